@@ -1,0 +1,15 @@
+"""rpdmp: Riemannian periodic dynamic movement primitives.
+
+Periodic DMPs whose state lives on the manifold of the data: positions (R^n), orientations
+(unit quaternions S^3 or rotation matrices SO(3)) and stiffness (SPD matrices), after
+F. Abu-Dakka, M. Saveriano, L. Peternel, "Learning periodic skills for robotic manipulation:
+Insights on orientation and impedance", Robotics and Autonomous Systems 180 (2024) 104763,
+doi:10.1016/j.robot.2024.104763.
+"""
+
+from __future__ import annotations
+
+from .dmp import DMPState, PeriodicDMP
+
+__all__ = ["DMPState", "PeriodicDMP"]
+__version__ = "0.1.0"

@@ -1,0 +1,412 @@
+"""The Riemannian periodic DMP: pure functions plus a thin class holding parameters.
+
+Notation (see :mod:`rpdmp.dmp`): Y point on the manifold M, z scaled velocity in coordinates
+of T_Y M, phi phase, Omega = 2 pi / period, G goal (Frechet mean of one demonstrated period),
+f(phi) forcing term, r amplitude modulator.
+
+    z' = Omega (alpha_z (beta_z Log_Y(G) - z) + r f(phi))
+    Y' = Omega z          (integrated with Exp_Y)
+    phi' = Omega
+
+Discretisation. The integrator is a leapfrog / trapezoidal scheme: with step h = dt Omega,
+
+    u_t   = ( z_t (1 - c) + h (alpha_z beta_z L_t + r f_t) ) / (1 + c),   c = h alpha_z / 2
+    Y_t+1 = Exp_Yt(h u_t)
+    z_t+1 = u_t                 (or its parallel transport from Y_t to Y_t+1)
+
+It is second-order accurate, unconditionally stable for the damping term, and the fit inverts
+exactly the same scheme: for a demonstration sampled at the rollout's dt, a forcing term that
+matched the targets exactly would reproduce the samples to rounding error, so the only error
+left is the regression error of the basis.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ..manifolds import Manifold, UnitQuaternion, manifold_from_dict
+from ..manifolds.base import Array
+from . import basis
+from .regression import RecursiveLeastSquares, check_method, fit_lstsq, fit_lwr
+
+logger = logging.getLogger(__name__)
+
+FORMAT = "rpdmp.periodic_dmp"
+VERSION = 1
+TWO_PI = 2.0 * math.pi
+
+
+class NotFittedError(ValueError):
+    """Raised when a model is used before ``fit``."""
+
+
+@dataclass
+class DMPState:
+    """State of a periodic DMP: point ``y``, scaled velocity coordinates ``z``, phase in [0, 2 pi)."""
+
+    y: Array
+    z: Array
+    phase: float = 0.0
+    #: world-frame velocity coordinates of the last step (``Omega * u``), for controllers
+    velocity: Array = field(default_factory=lambda: np.zeros(0))
+
+    def copy(self) -> DMPState:
+        return DMPState(self.y.copy(), self.z.copy(), float(self.phase), self.velocity.copy())
+
+
+# ---------------------------------------------------------------------- pure functions
+def check_positive(value: Any, name: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected a positive number, got {value!r}") from exc
+    if not math.isfinite(v) or v <= 0:
+        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
+    return v
+
+
+def demo_forcing(
+    manifold: Manifold,
+    samples: Array,
+    dt: float,
+    omega: float,
+    alpha_z: float,
+    beta_z: float,
+    goal: Array,
+    transport: bool,
+) -> tuple[Array, Array]:
+    """Forcing-term targets ``f_t`` [T, d] and incoming states ``z_t`` [T, d] of one period.
+
+    The period is treated as circular: sample 0 follows sample T-1.
+    """
+    h = dt * omega
+    nxt = np.roll(samples, -1, axis=0)
+    u = manifold.log_coords(nxt, samples) / h  # velocity from t to t+1, at Y_t
+    prev_u = np.roll(u, 1, axis=0)
+    prev_y = np.roll(samples, 1, axis=0)
+    z_in = manifold.transport_coords(prev_u, prev_y, samples) if transport else prev_u
+    att = manifold.log_coords(goal, samples)
+    c = 0.5 * h * alpha_z
+    f = (u * (1.0 + c) - z_in * (1.0 - c)) / h - alpha_z * beta_z * att
+    return f, z_in
+
+
+def integrate_step(
+    manifold: Manifold,
+    y: Array,
+    z: Array,
+    forcing: Array,
+    goal: Array,
+    h: float,
+    alpha_z: float,
+    beta_z: float,
+    transport: bool,
+) -> tuple[Array, Array, Array]:
+    """One leapfrog step of length ``h = dt * Omega`` for a single point; returns (y_next, z_next, u)."""
+    frame = manifold.frame1(y)
+    att = manifold.log1(goal, y, frame)
+    c = 0.5 * h * alpha_z
+    u = (z * (1.0 - c) + h * (alpha_z * beta_z * att + forcing)) / (1.0 + c)
+    y_next = manifold.exp1(h * u, y, frame)
+    if transport and not manifold.velocity_coords_parallel:
+        # A geodesic's own velocity is parallel along it; only coordinates that rotate with the
+        # base point (whitened SPD) need the explicit transport.
+        return y_next, manifold.transport1(u, y, y_next), u
+    return y_next, u, u
+
+
+# ---------------------------------------------------------------------- the class
+class PeriodicDMP:
+    """Periodic DMP on a Riemannian manifold (R-pDMP; the classical pDMP on ``Euclidean(n)``).
+
+    Abu-Dakka, Saveriano, Peternel (2024), doi:10.1016/j.robot.2024.104763.
+
+    Parameters
+    ----------
+    manifold : Manifold, default ``Euclidean(1)``
+    n_basis : number of von Mises basis functions N
+    alpha_z, beta_z : gains; ``beta_z`` defaults to ``alpha_z / 4`` (critical damping)
+    width : basis width h; default ``1.0 * n_basis`` (see :mod:`rpdmp.dmp.basis`)
+    regression : ``"lstsq"`` (global least squares, default), ``"lwr"`` (the paper's locally
+        weighted regression) or ``"rls"`` (recursive least squares)
+    transport : use parallel transport for the covariant derivative of z
+    forgetting : RLS forgetting factor in (0, 1]
+
+    Learned attributes end in ``_``: ``goal_``, ``weights_`` [N, dim], ``omega_``, ``period_``,
+    ``dt_``, ``y0_``, ``z0_``, ``n_samples_``.
+    """
+
+    def __init__(
+        self,
+        manifold: Manifold | None = None,
+        n_basis: int = 20,
+        alpha_z: float = 48.0,
+        beta_z: float | None = None,
+        *,
+        width: float | None = None,
+        regression: str = "lstsq",
+        transport: bool = False,
+        forgetting: float = 1.0,
+    ) -> None:
+        from ..manifolds import Euclidean
+
+        self.manifold = Euclidean(1) if manifold is None else manifold
+        if not isinstance(self.manifold, Manifold):
+            raise ValueError(f"manifold: expected a Manifold, got {type(manifold).__name__}")
+        if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)) or n_basis < 2:
+            raise ValueError(f"n_basis: expected an integer >= 2, got {n_basis!r}")
+        self.n_basis = int(n_basis)
+        self.alpha_z = check_positive(alpha_z, "alpha_z")
+        self.beta_z = self.alpha_z / 4.0 if beta_z is None else check_positive(beta_z, "beta_z")
+        self.width = basis.default_width(self.n_basis) if width is None else check_positive(width, "width")
+        self.regression = check_method(regression)
+        self.transport = bool(transport)
+        if not 0.0 < float(forgetting) <= 1.0:
+            raise ValueError(f"forgetting: expected 0 < forgetting <= 1, got {forgetting!r}")
+        self.forgetting = float(forgetting)
+        self.centers = basis.centers(self.n_basis)
+        self._rls: RecursiveLeastSquares | None = None
+
+    def __repr__(self) -> str:
+        return (
+            f"PeriodicDMP({self.manifold!r}, n_basis={self.n_basis}, alpha_z={self.alpha_z:g}, "
+            f"beta_z={self.beta_z:g}, regression={self.regression!r}, transport={self.transport})"
+        )
+
+    # ------------------------------------------------------------------ fitting
+    def check_samples(self, samples: ArrayLike, name: str = "samples") -> Array:
+        """Validate one sequence of points ``[T, *point_shape]`` and make it continuous."""
+        y = self.manifold.check_point(samples, name)
+        if y.ndim != 1 + len(self.manifold.point_shape):
+            raise ValueError(
+                f"{name}: expected one sequence of shape (T, {', '.join(map(str, self.manifold.point_shape))}),"
+                f" got {y.shape}"
+            )
+        if y.shape[0] < max(self.n_basis, 4):
+            raise ValueError(
+                f"{name}: {y.shape[0]} samples are fewer than needed (at least n_basis = {self.n_basis} and 4)"
+            )
+        return self.manifold.make_continuous(y)
+
+    def fit(self, samples: ArrayLike, dt: float, *, goal: ArrayLike | None = None) -> PeriodicDMP:
+        """Learn from one period of samples ``[T, *point_shape]`` spaced by ``dt`` seconds.
+
+        The period is ``T * dt`` (sample 0 follows sample T-1). ``goal`` defaults to the
+        Frechet mean of the samples.
+        """
+        dt = check_positive(dt, "dt")
+        y = self.check_samples(samples)
+        n = y.shape[0]
+        omega = TWO_PI / (n * dt)
+        g = self.manifold.mean(y) if goal is None else self.manifold.check_point(goal, "goal")
+        f, z_in = demo_forcing(self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport)
+        phase = TWO_PI * np.arange(n) / n
+        self.weights_ = self._regress(phase, f)
+        self.goal_ = g
+        self.omega_ = omega
+        self.period_ = n * dt
+        self.dt_ = dt
+        self.y0_ = y[0].copy()
+        self.z0_ = z_in[0].copy()
+        self.n_samples_ = n
+        return self
+
+    def _regress(self, phase: Array, f: Array) -> Array:
+        if self.regression == "lwr":
+            return fit_lwr(basis.activations(phase, self.centers, self.width), f)
+        phi = basis.features(phase, self.centers, self.width)
+        if self.regression == "lstsq":
+            return fit_lstsq(phi, f)
+        self._rls = RecursiveLeastSquares(self.n_basis, f.shape[1], self.forgetting)
+        self._rls.update_batch(phi, f)
+        return self._rls.weights.copy()
+
+    def partial_fit(self, phase: ArrayLike, target: ArrayLike) -> PeriodicDMP:
+        """Online update of the weights with forcing-term targets at given phases (RLS).
+
+        Requires a fitted model (for goal and frequency); ``phase`` [k], ``target`` [k, dim].
+        """
+        self._require_fit()
+        ph = np.atleast_1d(np.asarray(phase, dtype=float))
+        tg = np.asarray(target, dtype=float).reshape(len(ph), self.manifold.dim)
+        if not (np.all(np.isfinite(ph)) and np.all(np.isfinite(tg))):
+            raise ValueError("target: contains NaN or infinite values")
+        if self._rls is None:
+            self._rls = RecursiveLeastSquares(self.n_basis, self.manifold.dim, self.forgetting)
+            self._rls.weights = self.weights_.copy()
+            self._rls.cov = np.eye(self.n_basis) * 1e2
+        self._rls.update_batch(basis.features(ph, self.centers, self.width), tg)
+        self.weights_ = self._rls.weights.copy()
+        return self
+
+    def forcing(self, phase: ArrayLike) -> Array:
+        """Learned forcing term ``f(phi)`` ``[..., dim]``."""
+        self._require_fit()
+        return basis.features(phase, self.centers, self.width) @ self.weights_
+
+    # ------------------------------------------------------------------ running
+    def _require_fit(self) -> None:
+        if not hasattr(self, "weights_"):
+            raise NotFittedError("model: this PeriodicDMP is not fitted yet; call fit() first")
+
+    def initial_state(
+        self, y0: ArrayLike | None = None, z0: ArrayLike | None = None, phase: float = 0.0
+    ) -> DMPState:
+        """The state at the first demonstrated sample, or at a given point/velocity/phase."""
+        self._require_fit()
+        if y0 is None:
+            y = self.y0_.copy()
+            z = self.z0_.copy() if z0 is None else np.asarray(z0, float).copy()
+        else:
+            y = self.manifold.check_point(y0, "y0")
+            if y.shape != self.manifold.point_shape:
+                raise ValueError(f"y0: expected one point of shape {self.manifold.point_shape}, got {y.shape}")
+            z = np.zeros(self.manifold.dim) if z0 is None else np.asarray(z0, float).copy()
+        if z.shape != (self.manifold.dim,) or not np.all(np.isfinite(z)):
+            raise ValueError(f"z0: expected {self.manifold.dim} finite numbers, got shape {z.shape}")
+        ph = float(phase)
+        if not math.isfinite(ph):
+            raise ValueError(f"phase: expected a finite number, got {phase!r}")
+        return DMPState(y, z, ph % TWO_PI, np.zeros(self.manifold.dim))
+
+    def step(
+        self,
+        state: DMPState,
+        dt: float,
+        *,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+        omega: float | None = None,
+    ) -> DMPState:
+        """Advance ``state`` by ``dt`` seconds and return the new state (the input is unchanged).
+
+        ``omega`` (rad/s) overrides the learned frequency, e.g. from an adaptive oscillator.
+        """
+        self._require_fit()
+        om = (self.omega_ * frequency_scale) if omega is None else float(omega)
+        h = dt * om
+        f = amplitude * (basis.features(state.phase, self.centers, self.width) @ self.weights_)
+        y, z, u = integrate_step(
+            self.manifold, state.y, state.z, f, self.goal_, h, self.alpha_z, self.beta_z, self.transport
+        )
+        return DMPState(y, z, (state.phase + h) % TWO_PI, om * u)
+
+    def rollout(
+        self,
+        n_steps: int,
+        *,
+        dt: float | None = None,
+        y0: ArrayLike | None = None,
+        z0: ArrayLike | None = None,
+        phase: float = 0.0,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+    ) -> Array:
+        """Integrate ``n_steps`` samples ``[n_steps, *point_shape]``; sample 0 is the start.
+
+        Starts at the first demonstrated sample (phase 0) unless ``y0`` (and optionally ``z0``,
+        ``phase``) are given; ``dt`` defaults to the demonstration's.
+        """
+        self._require_fit()
+        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+            raise ValueError(f"n_steps: expected a positive integer, got {n_steps!r}")
+        step_dt = self.dt_ if dt is None else check_positive(dt, "dt")
+        check_positive(frequency_scale, "frequency_scale")
+        if not math.isfinite(float(amplitude)) or float(amplitude) < 0:
+            raise ValueError(f"amplitude: expected a finite number >= 0, got {amplitude!r}")
+        state = self.initial_state(y0, z0, phase)
+        om = self.omega_ * float(frequency_scale)
+        h = step_dt * om
+        # Forcing values along the (state-independent) phase are computed in one batch.
+        phases = (state.phase + h * np.arange(n_steps)) % TWO_PI
+        forcing = float(amplitude) * (basis.features(phases, self.centers, self.width) @ self.weights_)
+        out = np.empty((n_steps, *self.manifold.point_shape))
+        y, z = state.y, state.z
+        m, g, a, b, tr = self.manifold, self.goal_, self.alpha_z, self.beta_z, self.transport
+        for k in range(n_steps):
+            out[k] = y
+            y, z, _ = integrate_step(m, y, z, forcing[k], g, h, a, b, tr)
+        return out
+
+    # ------------------------------------------------------------------ serialisation
+    def get_params(self) -> dict[str, Any]:
+        return {
+            "manifold": self.manifold.to_dict(),
+            "n_basis": self.n_basis,
+            "alpha_z": self.alpha_z,
+            "beta_z": self.beta_z,
+            "width": self.width,
+            "regression": self.regression,
+            "transport": self.transport,
+            "forgetting": self.forgetting,
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types; ``from_dict`` rebuilds a model whose rollout is bit-identical."""
+        self._require_fit()
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            **self.get_params(),
+            "centers": self.centers.tolist(),
+            "omega": self.omega_,
+            "period": self.period_,
+            "dt": self.dt_,
+            "n_samples": self.n_samples_,
+            "goal": self.goal_.tolist(),
+            "weights": self.weights_.tolist(),
+            "y0": self.y0_.tolist(),
+            "z0": self.z0_.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> PeriodicDMP:
+        if not isinstance(d, dict):
+            raise ValueError(f"d: expected a dict, got {type(d).__name__}")
+        if d.get("format") != FORMAT:
+            raise ValueError(f"format: expected {FORMAT!r}, got {d.get('format')!r}")
+        if d.get("version") != VERSION:
+            raise ValueError(f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})")
+        try:
+            m = manifold_from_dict(d["manifold"])
+            dmp = cls(
+                m,
+                n_basis=int(d["n_basis"]),
+                alpha_z=d["alpha_z"],
+                beta_z=d["beta_z"],
+                width=d["width"],
+                regression=d.get("regression", "lstsq"),
+                transport=bool(d.get("transport", False)),
+                forgetting=d.get("forgetting", 1.0),
+            )
+            dmp.centers = np.asarray(d["centers"], dtype=float)
+            dmp.omega_ = float(d["omega"])
+            dmp.period_ = float(d["period"])
+            dmp.dt_ = float(d["dt"])
+            dmp.n_samples_ = int(d["n_samples"])
+            dmp.goal_ = np.asarray(d["goal"], dtype=float).reshape(m.point_shape)
+            dmp.weights_ = np.asarray(d["weights"], dtype=float).reshape(dmp.n_basis, m.dim)
+            dmp.y0_ = np.asarray(d["y0"], dtype=float).reshape(m.point_shape)
+            dmp.z0_ = np.asarray(d["z0"], dtype=float).reshape(m.dim)
+        except KeyError as exc:
+            raise ValueError(f"{exc.args[0]}: missing from the model description") from exc
+        if dmp.centers.shape != (dmp.n_basis,):
+            raise ValueError(f"centers: expected {dmp.n_basis} values, got shape {dmp.centers.shape}")
+        for name in ("goal_", "weights_", "y0_", "z0_"):
+            if not np.all(np.isfinite(getattr(dmp, name))):
+                raise ValueError(f"{name[:-1]}: contains NaN or infinite values")
+        return dmp
+
+    def copy(self) -> PeriodicDMP:
+        return copy.deepcopy(self)
+
+
+def is_quaternion(manifold: Manifold) -> bool:
+    return isinstance(manifold, UnitQuaternion)

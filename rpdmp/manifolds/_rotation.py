@@ -1,0 +1,158 @@
+"""Vectorised quaternion and rotation-matrix kernels (w, x, y, z order everywhere).
+
+Small-angle branches use Taylor series; the switch points are derived from the float64
+machine epsilon so the series is exact to rounding where it is used.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .base import Array
+
+EPS = float(np.finfo(np.float64).eps)
+#: below this angle, sin(x)/x = 1 - x^2/6 + x^4/120 is exact to rounding
+SMALL_ANGLE = EPS ** (1.0 / 6.0)
+
+
+def qmul(a: Array, b: Array) -> Array:
+    """Hamilton product ``a * b`` of quaternions ``[..., 4]`` (w, x, y, z)."""
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def qconj(q: Array) -> Array:
+    """Conjugate (inverse for unit quaternions)."""
+    out = np.array(q, dtype=float, copy=True)
+    out[..., 1:] *= -1.0
+    return out
+
+
+def sinc(x: Array) -> Array:
+    """sin(x)/x with a Taylor branch near 0."""
+    x = np.asarray(x, dtype=float)
+    small = np.abs(x) < SMALL_ANGLE
+    safe = np.where(small, 1.0, x)
+    x2 = x * x
+    return np.where(small, 1.0 - x2 / 6.0 + x2 * x2 / 120.0, np.sin(safe) / safe)
+
+
+def quat_exp(v: Array) -> Array:
+    """exp of a pure quaternion ``(0, v)``, ``v`` ``[..., 3]``: ``(cos|v|, sinc(|v|) v)``."""
+    n = np.linalg.norm(v, axis=-1)
+    return np.concatenate([np.cos(n)[..., None], sinc(n)[..., None] * v], axis=-1)
+
+
+def quat_log(q: Array) -> Array:
+    """log of a unit quaternion as the 3-vector ``theta * axis`` with theta = atan2(|v|, w).
+
+    No hemisphere choice: ``q`` and ``-q`` give different results (theta in [0, pi]), which is
+    the logarithm of S^3. At ``q = -1`` the axis is undefined and the x axis is returned.
+    """
+    w = q[..., 0]
+    v = q[..., 1:]
+    s = np.linalg.norm(v, axis=-1)
+    theta = np.arctan2(s, w)
+    # theta / s; for s -> 0 and w > 0 this tends to 1/w (1 + s^2/(3 w^2)) ~ 1
+    small = s < SMALL_ANGLE
+    safe_s = np.where(small, 1.0, s)
+    factor = np.where(small, (1.0 + s * s / 3.0) / np.where(w > 0, w, 1.0), theta / safe_s)
+    out = factor[..., None] * v
+    anti = small & (w <= 0)
+    if np.any(anti):
+        # Antipodal: any axis is a valid answer; keep it finite and deterministic.
+        axis = np.where(s[..., None] > 0, v / np.where(s > 0, s, 1.0)[..., None], [1.0, 0.0, 0.0])
+        out = np.where(anti[..., None], theta[..., None] * axis, out)
+    return out
+
+
+def hat(w: Array) -> Array:
+    """Skew-symmetric matrix ``[w]x`` of ``w`` ``[..., 3]``."""
+    z = np.zeros(w.shape[:-1])
+    x, y, zz = w[..., 0], w[..., 1], w[..., 2]
+    return np.stack(
+        [
+            np.stack([z, -zz, y], axis=-1),
+            np.stack([zz, z, -x], axis=-1),
+            np.stack([-y, x, z], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+def vee(m: Array) -> Array:
+    """Inverse of :func:`hat`, using the antisymmetric part of ``m``."""
+    return 0.5 * np.stack(
+        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]],
+        axis=-1,
+    )
+
+
+def matrix_from_quaternion(q: Array) -> Array:
+    """Rotation matrices ``[..., 3, 3]`` from unit quaternions ``[..., 4]`` (w, x, y, z)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        axis=-2,
+    )
+
+
+def quaternion_from_matrix(r: Array) -> Array:
+    """Unit quaternions (w >= 0) from rotation matrices, Shepperd's method, vectorised."""
+    r = np.asarray(r, dtype=float)
+    m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
+    tr = m00 + m11 + m22
+    # Four candidate formulas; pick the numerically largest pivot per matrix.
+    cand = np.stack(
+        [
+            np.stack([1 + tr, r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1),
+            np.stack([r[..., 2, 1] - r[..., 1, 2], 1 + m00 - m11 - m22, r[..., 0, 1] + r[..., 1, 0], r[..., 0, 2] + r[..., 2, 0]], -1),
+            np.stack([r[..., 0, 2] - r[..., 2, 0], r[..., 0, 1] + r[..., 1, 0], 1 - m00 + m11 - m22, r[..., 1, 2] + r[..., 2, 1]], -1),
+            np.stack([r[..., 1, 0] - r[..., 0, 1], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 2] + r[..., 2, 1], 1 - m00 - m11 + m22], -1),
+        ],
+        axis=-2,
+    )  # fmt: skip
+    pivots = np.stack([tr, m00, m11, m22], axis=-1)
+    idx = np.argmax(pivots, axis=-1)
+    q = np.take_along_axis(cand, idx[..., None, None], axis=-2)[..., 0, :]
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def rotvec_from_matrix(r: Array) -> Array:
+    """Rotation vector (angle in [0, pi]) of rotation matrices, robust near 0 and pi."""
+    return 2.0 * quat_log(quaternion_from_matrix(r))
+
+
+def matrix_from_rotvec(w: Array) -> Array:
+    """Rodrigues' formula with Taylor branches near 0."""
+    w = np.asarray(w, dtype=float)
+    theta = np.linalg.norm(w, axis=-1)
+    small = theta < SMALL_ANGLE
+    t = np.where(small, 1.0, theta)
+    t2 = theta * theta
+    a = np.where(small, 1.0 - t2 / 6.0, np.sin(t) / t)
+    b = np.where(small, 0.5 - t2 / 24.0, (1.0 - np.cos(t)) / (t * t))
+    k = hat(w)
+    eye = np.broadcast_to(np.eye(3), k.shape)
+    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+
+
+def rotate(q: Array, v: Array) -> Array:
+    """Rotate vectors ``v`` ``[..., 3]`` by unit quaternions ``q``."""
+    qv = q[..., 1:]
+    t = 2.0 * np.cross(qv, v)
+    return v + q[..., :1] * t + np.cross(qv, t)

@@ -1,0 +1,174 @@
+"""Unit quaternions as the sphere S^3 (not as SO(3)): q and -q are different points.
+
+Coordinates of a tangent vector V at Q are the world-frame angular velocity
+``omega = 2 Im(V Q^*)`` (so ``dQ/dt = 1/2 (0, omega) Q``). The Riemannian distance on S^3 is
+``arccos(Q1 . Q2) = |omega| / 2``. Because the logarithm is taken on S^3 (``atan2(|v|, w)`` with no
+hemisphere flip), demonstrations that swing close to pi rad of rotation away from their mean keep
+a consistent attractor direction.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._rotation import SMALL_ANGLE, qconj, qmul, quat_exp, quat_log, rotate, sinc
+from .base import Array, Manifold
+
+#: accepted deviation of |q| from 1 on input
+UNIT_TOL = 1e-6
+
+
+class UnitQuaternion(Manifold):
+    """The unit sphere S^3 of quaternions ``[..., 4]`` in w, x, y, z order."""
+
+    point_shape = (4,)
+    dim = 3
+
+    def __init__(self, unit_tol: float = UNIT_TOL) -> None:
+        self.unit_tol = float(unit_tol)
+
+    def _check_constraint(self, arr: Array, name: str) -> None:
+        dev = np.abs(np.linalg.norm(arr, axis=-1) - 1.0)
+        if dev.size and float(dev.max()) > self.unit_tol:
+            i = np.unravel_index(int(np.argmax(dev)), dev.shape)
+            raise ValueError(
+                f"{name}: quaternion at index {tuple(int(j) for j in i)} is not unit "
+                f"(| |q| - 1 | = {float(dev.max()):.3g} > {self.unit_tol:g})"
+            )
+
+    def _clean(self, arr: Array) -> Array:
+        return arr / np.linalg.norm(arr, axis=-1, keepdims=True)
+
+    def make_continuous(self, points: Array) -> Array:
+        """Flip signs so that consecutive quaternions have a non-negative dot product."""
+        q = np.asarray(points, dtype=float)
+        if q.shape[0] < 2:
+            return q.copy()
+        dots = np.einsum("...i,...i->...", q[1:], q[:-1])
+        flips = np.concatenate([np.ones(1), np.where(dots < 0, -1.0, 1.0)])
+        return q * np.cumprod(flips)[:, None]
+
+    # ---------------------------------------------------------------- maps
+    def exp(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
+        v = np.asarray(tangent_vec, dtype=float)
+        q = np.asarray(base_point, dtype=float)
+        n = np.linalg.norm(v, axis=-1, keepdims=True)
+        out = np.cos(n) * q + sinc(n) * v
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+    def log(self, point: ArrayLike, base_point: ArrayLike) -> Array:
+        p = np.asarray(point, dtype=float)
+        q = np.asarray(base_point, dtype=float)
+        d = np.sum(p * q, axis=-1, keepdims=True)
+        u = p - d * q
+        s = np.linalg.norm(u, axis=-1, keepdims=True)
+        theta = np.arctan2(s, d)
+        small = s < SMALL_ANGLE
+        factor = np.where(small, 1.0 + s * s / 6.0, theta / np.where(small, 1.0, s))
+        return factor * u
+
+    def to_coords(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
+        v = np.asarray(tangent_vec, dtype=float)
+        q = np.asarray(base_point, dtype=float)
+        return 2.0 * qmul(v, qconj(q))[..., 1:]
+
+    def from_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
+        w = np.asarray(coords, dtype=float)
+        q = np.asarray(base_point, dtype=float)
+        pure = np.concatenate([np.zeros((*w.shape[:-1], 1)), 0.5 * w], axis=-1)
+        return qmul(pure, q)
+
+    def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
+        p = np.asarray(point, dtype=float)
+        q = np.asarray(base_point, dtype=float)
+        return 2.0 * quat_log(qmul(p, qconj(q)))
+
+    def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
+        w = np.asarray(coords, dtype=float)
+        q = np.asarray(base_point, dtype=float)
+        out = qmul(quat_exp(0.5 * w), q)
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+    # ---------------------------------------------------------------- fast paths (one point)
+    velocity_coords_parallel = True
+
+    def frame1(self, base_point: Array) -> Any:
+        return base_point.tolist()
+
+    def log1(self, point: Array, base_point: Array, frame: Any) -> Array:
+        qw, qx, qy, qz = frame
+        pw, px, py, pz = point.tolist()
+        w = pw * qw + px * qx + py * qy + pz * qz
+        x = -pw * qx + px * qw - py * qz + pz * qy
+        y = -pw * qy + px * qz + py * qw - pz * qx
+        z = -pw * qz - px * qy + py * qx + pz * qw
+        s = math.sqrt(x * x + y * y + z * z)
+        if s < SMALL_ANGLE:
+            if w <= 0:
+                return self.log_coords(point, base_point)
+            f = 2.0 * (1.0 + s * s / 3.0) / w
+        else:
+            f = 2.0 * math.atan2(s, w) / s
+        return np.array([f * x, f * y, f * z])
+
+    def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
+        qw, qx, qy, qz = frame
+        vx, vy, vz = (0.5 * coords).tolist()
+        n = math.sqrt(vx * vx + vy * vy + vz * vz)
+        c = math.cos(n)
+        sc = 1.0 - n * n / 6.0 if n < SMALL_ANGLE else math.sin(n) / n
+        aw, ax, ay, az = c, sc * vx, sc * vy, sc * vz
+        out = np.array(
+            [
+                aw * qw - ax * qx - ay * qy - az * qz,
+                aw * qx + ax * qw + ay * qz - az * qy,
+                aw * qy - ax * qz + ay * qw + az * qx,
+                aw * qz + ax * qy - ay * qx + az * qw,
+            ]
+        )
+        return out / math.sqrt(float(out @ out))
+
+    def inner(self, tangent_a: ArrayLike, tangent_b: ArrayLike, base_point: ArrayLike) -> Array:
+        return np.sum(np.asarray(tangent_a, float) * np.asarray(tangent_b, float), axis=-1)
+
+    def coords_norm_scale(self) -> float:
+        return 0.5
+
+    def dist(self, point_a: ArrayLike, point_b: ArrayLike) -> Array:
+        a = np.asarray(point_a, dtype=float)
+        b = np.asarray(point_b, dtype=float)
+        # 2 atan2(|a - b|, |a + b|) = arccos(a . b), accurate at 0 and pi
+        return 2.0 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+    def parallel_transport(
+        self, tangent_vec: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
+        v = np.asarray(tangent_vec, dtype=float)
+        x = np.asarray(base_point, dtype=float)
+        y = np.asarray(end_point, dtype=float)
+        c = np.sum(x * y, axis=-1, keepdims=True)
+        return v - np.sum(y * v, axis=-1, keepdims=True) / (1.0 + c) * (x + y)
+
+    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+        # In angular-velocity coordinates the transport along Q -> P rotates omega by half
+        # of the relative rotation P Q^*.
+        w = np.asarray(coords, dtype=float)
+        half = quat_exp(0.25 * self.log_coords(end_point, base_point))
+        return rotate(half, w)
+
+    def _initial_mean(self, pts: Array, w: Array) -> Array:
+        m = np.einsum("n,ni->i", w, pts)
+        n = np.linalg.norm(m)
+        return m / n if n > 1e-9 else pts[int(np.argmax(w))]
+
+    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+        shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
+        q = rng.standard_normal((*shape, 4))
+        return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "UnitQuaternion"}

@@ -1,0 +1,180 @@
+"""Symmetric positive-definite matrices with the affine-invariant metric.
+
+Coordinates of a tangent vector B at S are the Mandel vector of the *whitened* matrix
+``S^-1/2 B S^-1/2`` (diagonal first, then sqrt(2) times the upper off-diagonal entries, row by
+row). The affine-invariant norm of B is exactly the Euclidean norm of its coordinates, and
+scaling every matrix by a constant leaves coordinates unchanged: a DMP in these coordinates does
+not depend on the unit of stiffness.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .base import Array, Manifold
+
+#: accepted relative asymmetry |S - S^T| / |S| on input
+SYM_TOL = 1e-8
+
+
+def _mT(a: Array) -> Array:
+    return np.swapaxes(a, -1, -2)
+
+
+def sym_funcm(s: Array, func: Any) -> Array:
+    """``V f(L) V^T`` for symmetric ``s = V L V^T``."""
+    lam, vec = np.linalg.eigh(s)
+    return (vec * func(lam)[..., None, :]) @ _mT(vec)
+
+
+def _sqrt_and_invsqrt(s: Array) -> tuple[Array, Array]:
+    lam, vec = np.linalg.eigh(s)
+    r = np.sqrt(lam)
+    return (vec * r[..., None, :]) @ _mT(vec), (vec / r[..., None, :]) @ _mT(vec)
+
+
+class SPD(Manifold):
+    """SPD matrices ``[..., m, m]`` (stiffness, damping, covariance)."""
+
+    def __init__(self, m: int = 3, sym_tol: float = SYM_TOL) -> None:
+        if not isinstance(m, (int, np.integer)) or isinstance(m, bool) or m < 1:
+            raise ValueError(f"m: expected a positive integer, got {m!r}")
+        self.m = int(m)
+        self.point_shape = (self.m, self.m)
+        self.dim = self.m * (self.m + 1) // 2
+        self.sym_tol = float(sym_tol)
+        iu = np.triu_indices(self.m, k=1)
+        self._rows = np.concatenate([np.arange(self.m), iu[0]])
+        self._cols = np.concatenate([np.arange(self.m), iu[1]])
+        self._scale = np.concatenate([np.ones(self.m), np.full(len(iu[0]), np.sqrt(2.0))])
+
+    def __repr__(self) -> str:
+        return f"SPD({self.m})"
+
+    # ---------------------------------------------------------------- validation
+    def _check_constraint(self, arr: Array, name: str) -> None:
+        asym = np.abs(arr - _mT(arr)).max(axis=(-1, -2))
+        size = np.abs(arr).max(axis=(-1, -2))
+        if np.any(asym > self.sym_tol * np.maximum(size, np.finfo(float).tiny)):
+            raise ValueError(f"{name}: matrix is not symmetric (relative asymmetry > {self.sym_tol:g})")
+        lam = np.linalg.eigvalsh(0.5 * (arr + _mT(arr)))
+        bad = lam[..., 0] <= self.m * np.finfo(float).eps * np.abs(lam[..., -1])
+        if np.any(bad):
+            raise ValueError(
+                f"{name}: matrix is not positive definite (smallest eigenvalue "
+                f"{float(np.min(lam[..., 0])):.3g})"
+            )
+
+    def _clean(self, arr: Array) -> Array:
+        return 0.5 * (arr + _mT(arr))
+
+    # ---------------------------------------------------------------- Mandel notation
+    def mandel(self, sym: ArrayLike) -> Array:
+        """Mandel vector ``[..., m(m+1)/2]`` of symmetric matrices ``[..., m, m]``."""
+        a = np.asarray(sym, dtype=float)
+        return a[..., self._rows, self._cols] * self._scale
+
+    def unmandel(self, vec: ArrayLike) -> Array:
+        """Symmetric matrices from Mandel vectors."""
+        v = np.asarray(vec, dtype=float) / self._scale
+        out = np.zeros((*v.shape[:-1], self.m, self.m))
+        out[..., self._rows, self._cols] = v
+        out[..., self._cols, self._rows] = v
+        return out
+
+    # ---------------------------------------------------------------- maps
+    def exp(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
+        s = np.asarray(base_point, dtype=float)
+        half, ihalf = _sqrt_and_invsqrt(s)
+        inner = ihalf @ np.asarray(tangent_vec, dtype=float) @ ihalf
+        out = half @ sym_funcm(0.5 * (inner + _mT(inner)), np.exp) @ half
+        return 0.5 * (out + _mT(out))
+
+    def log(self, point: ArrayLike, base_point: ArrayLike) -> Array:
+        s = np.asarray(base_point, dtype=float)
+        half, ihalf = _sqrt_and_invsqrt(s)
+        inner = ihalf @ np.asarray(point, dtype=float) @ ihalf
+        out = half @ sym_funcm(0.5 * (inner + _mT(inner)), np.log) @ half
+        return 0.5 * (out + _mT(out))
+
+    def to_coords(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
+        _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        return self.mandel(ihalf @ np.asarray(tangent_vec, dtype=float) @ ihalf)
+
+    def from_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
+        half, _ = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        return half @ self.unmandel(coords) @ half
+
+    def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
+        _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        inner = ihalf @ np.asarray(point, dtype=float) @ ihalf
+        return self.mandel(sym_funcm(0.5 * (inner + _mT(inner)), np.log))
+
+    def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
+        half, _ = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        out = half @ sym_funcm(self.unmandel(coords), np.exp) @ half
+        return 0.5 * (out + _mT(out))
+
+    # ---------------------------------------------------------------- fast paths (one point)
+    def frame1(self, base_point: Array) -> Any:
+        return _sqrt_and_invsqrt(base_point)
+
+    def log1(self, point: Array, base_point: Array, frame: Any) -> Array:
+        ihalf = frame[1]
+        lam, vec = np.linalg.eigh(ihalf @ point @ ihalf)
+        return self.mandel((vec * np.log(lam)) @ vec.T)
+
+    def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
+        half = frame[0]
+        lam, vec = np.linalg.eigh(self.unmandel(coords))
+        out = half @ ((vec * np.exp(lam)) @ vec.T) @ half
+        return 0.5 * (out + out.T)
+
+    def inner(self, tangent_a: ArrayLike, tangent_b: ArrayLike, base_point: ArrayLike) -> Array:
+        _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        a = ihalf @ np.asarray(tangent_a, dtype=float) @ ihalf
+        b = ihalf @ np.asarray(tangent_b, dtype=float) @ ihalf
+        return np.sum(a * b, axis=(-1, -2))
+
+    def dist(self, point_a: ArrayLike, point_b: ArrayLike) -> Array:
+        _, ihalf = _sqrt_and_invsqrt(np.asarray(point_a, dtype=float))
+        inner = ihalf @ np.asarray(point_b, dtype=float) @ ihalf
+        lam = np.linalg.eigvalsh(0.5 * (inner + _mT(inner)))
+        return np.sqrt(np.sum(np.log(lam) ** 2, axis=-1))
+
+    def parallel_transport(
+        self, tangent_vec: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
+        # P(B) = E B E^T with E = (A S^-1)^1/2 = S^1/2 (S^-1/2 A S^-1/2)^1/2 S^-1/2
+        s = np.asarray(base_point, dtype=float)
+        a = np.asarray(end_point, dtype=float)
+        half, ihalf = _sqrt_and_invsqrt(s)
+        m = ihalf @ a @ ihalf
+        e = half @ sym_funcm(0.5 * (m + _mT(m)), np.sqrt) @ ihalf
+        return e @ np.asarray(tangent_vec, dtype=float) @ _mT(e)
+
+    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+        # In whitened coordinates transport is the orthogonal conjugation W -> U W U^T with
+        # U = A^-1/2 S^1/2 (S^-1/2 A S^-1/2)^1/2.
+        s = np.asarray(base_point, dtype=float)
+        a = np.asarray(end_point, dtype=float)
+        half, ihalf = _sqrt_and_invsqrt(s)
+        _, a_ihalf = _sqrt_and_invsqrt(a)
+        m = ihalf @ a @ ihalf
+        u = a_ihalf @ half @ sym_funcm(0.5 * (m + _mT(m)), np.sqrt)
+        return self.mandel(u @ self.unmandel(coords) @ _mT(u))
+
+    def _initial_mean(self, pts: Array, w: Array) -> Array:
+        # The log-Euclidean mean is close to the affine-invariant one and always SPD.
+        return sym_funcm(np.einsum("n,nij->ij", w, sym_funcm(pts, np.log)), np.exp)
+
+    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+        shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
+        a = rng.standard_normal((*shape, self.m, self.m))
+        return sym_funcm(0.5 * (a + _mT(a)), np.exp)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"type": "SPD", "m": self.m}
