@@ -5,10 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
 from numpy.typing import NDArray
 
-Array = NDArray[np.float64]
+Array = NDArray[Any]
 
 
 @dataclass
@@ -39,7 +38,7 @@ class Demonstration:
 
     @property
     def n_samples(self) -> int:
-        return int(len(self.t))
+        return len(self.t)
 
     @property
     def duration_s(self) -> float:

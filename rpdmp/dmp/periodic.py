@@ -49,13 +49,16 @@ class NotFittedError(ValueError):
 
 @dataclass
 class DMPState:
-    """State of a periodic DMP: point ``y``, scaled velocity coordinates ``z``, phase in [0, 2 pi)."""
+    """State of a periodic DMP: point ``y``, scaled velocity coordinates ``z``, phase."""
 
     y: Array
     z: Array
     phase: float = 0.0
-    #: world-frame velocity coordinates of the last step (``Omega * u``), for controllers
+    #: velocity coordinates of the last step (``Omega * u``; world-frame angular velocity for
+    #: rotations, m/s for positions), for controllers
     velocity: Array = field(default_factory=lambda: np.zeros(0))
+    #: cached decomposition of ``y`` (manifold-specific); None means "compute when needed"
+    frame: Any = field(default=None, repr=False, compare=False)
 
     def copy(self) -> DMPState:
         return DMPState(self.y.copy(), self.z.copy(), float(self.phase), self.velocity.copy())
@@ -108,9 +111,15 @@ def integrate_step(
     alpha_z: float,
     beta_z: float,
     transport: bool,
-) -> tuple[Array, Array, Array]:
-    """One leapfrog step of length ``h = dt * Omega`` for a single point; returns (y_next, z_next, u)."""
-    frame = manifold.frame1(y)
+    frame: Any = None,
+) -> tuple[Array, Array, Array, Any]:
+    """One leapfrog step of length ``h = dt * Omega`` for a single point.
+
+    Returns ``(y_next, z_next, u, frame_next)``; ``frame_next`` is the cached decomposition of
+    ``y_next`` when the step had to compute it anyway, else None.
+    """
+    if frame is None:
+        frame = manifold.frame1(y)
     att = manifold.log1(goal, y, frame)
     c = 0.5 * h * alpha_z
     u = (z * (1.0 - c) + h * (alpha_z * beta_z * att + forcing)) / (1.0 + c)
@@ -118,8 +127,9 @@ def integrate_step(
     if transport and not manifold.velocity_coords_parallel:
         # A geodesic's own velocity is parallel along it; only coordinates that rotate with the
         # base point (whitened SPD) need the explicit transport.
-        return y_next, manifold.transport1(u, y, y_next), u
-    return y_next, u, u
+        frame_next = manifold.frame1(y_next)
+        return y_next, manifold.transport1(u, y, y_next, frame, frame_next), u, frame_next
+    return y_next, u, u, None
 
 
 # ---------------------------------------------------------------------- the class
@@ -165,7 +175,9 @@ class PeriodicDMP:
         self.n_basis = int(n_basis)
         self.alpha_z = check_positive(alpha_z, "alpha_z")
         self.beta_z = self.alpha_z / 4.0 if beta_z is None else check_positive(beta_z, "beta_z")
-        self.width = basis.default_width(self.n_basis) if width is None else check_positive(width, "width")
+        self.width = (
+            basis.default_width(self.n_basis) if width is None else check_positive(width, "width")
+        )
         self.regression = check_method(regression)
         self.transport = bool(transport)
         if not 0.0 < float(forgetting) <= 1.0:
@@ -173,6 +185,7 @@ class PeriodicDMP:
         self.forgetting = float(forgetting)
         self.centers = basis.centers(self.n_basis)
         self._rls: RecursiveLeastSquares | None = None
+        self._basis_cache: tuple[Array, Array, Array, Array] | None = None
 
     def __repr__(self) -> str:
         return (
@@ -186,12 +199,13 @@ class PeriodicDMP:
         y = self.manifold.check_point(samples, name)
         if y.ndim != 1 + len(self.manifold.point_shape):
             raise ValueError(
-                f"{name}: expected one sequence of shape (T, {', '.join(map(str, self.manifold.point_shape))}),"
-                f" got {y.shape}"
+                f"{name}: expected one sequence of shape (T, *{self.manifold.point_shape}), "
+                f"got {y.shape}"
             )
         if y.shape[0] < max(self.n_basis, 4):
             raise ValueError(
-                f"{name}: {y.shape[0]} samples are fewer than needed (at least n_basis = {self.n_basis} and 4)"
+                f"{name}: {y.shape[0]} samples are too few (need at least n_basis = "
+                f"{self.n_basis} and at least 4)"
             )
         return self.manifold.make_continuous(y)
 
@@ -206,7 +220,9 @@ class PeriodicDMP:
         n = y.shape[0]
         omega = TWO_PI / (n * dt)
         g = self.manifold.mean(y) if goal is None else self.manifold.check_point(goal, "goal")
-        f, z_in = demo_forcing(self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport)
+        f, z_in = demo_forcing(
+            self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport
+        )
         phase = TWO_PI * np.arange(n) / n
         self.weights_ = self._regress(phase, f)
         self.goal_ = g
@@ -267,10 +283,14 @@ class PeriodicDMP:
         else:
             y = self.manifold.check_point(y0, "y0")
             if y.shape != self.manifold.point_shape:
-                raise ValueError(f"y0: expected one point of shape {self.manifold.point_shape}, got {y.shape}")
+                raise ValueError(
+                    f"y0: expected one point of shape {self.manifold.point_shape}, got {y.shape}"
+                )
             z = np.zeros(self.manifold.dim) if z0 is None else np.asarray(z0, float).copy()
         if z.shape != (self.manifold.dim,) or not np.all(np.isfinite(z)):
-            raise ValueError(f"z0: expected {self.manifold.dim} finite numbers, got shape {z.shape}")
+            raise ValueError(
+                f"z0: expected {self.manifold.dim} finite numbers, got shape {z.shape}"
+            )
         ph = float(phase)
         if not math.isfinite(ph):
             raise ValueError(f"phase: expected a finite number, got {phase!r}")
@@ -292,11 +312,36 @@ class PeriodicDMP:
         self._require_fit()
         om = (self.omega_ * frequency_scale) if omega is None else float(omega)
         h = dt * om
-        f = amplitude * (basis.features(state.phase, self.centers, self.width) @ self.weights_)
-        y, z, u = integrate_step(
-            self.manifold, state.y, state.z, f, self.goal_, h, self.alpha_z, self.beta_z, self.transport
+        f = self._forcing1(state.phase, amplitude)
+        y, z, u, frame = integrate_step(
+            self.manifold,
+            state.y,
+            state.z,
+            f,
+            self.goal_,
+            h,
+            self.alpha_z,
+            self.beta_z,
+            self.transport,
+            state.frame,
         )
-        return DMPState(y, z, (state.phase + h) % TWO_PI, om * u)
+        return DMPState(y, z, (state.phase + h) % TWO_PI, om * u, frame)
+
+    def _forcing1(self, phase: float, amplitude: float) -> Array:
+        # psi_i = exp(h cos(phi) cos(c_i) + h sin(phi) sin(c_i) - h): one small matmul and one
+        # exp per step; the normaliser sum(psi) comes out of the same product as a last column.
+        cache = self._basis_cache
+        if cache is None or cache[0] is not self.weights_ or cache[1] is not self.centers:
+            lin = np.stack(
+                [self.width * np.cos(self.centers), self.width * np.sin(self.centers),
+                 np.full(self.n_basis, -self.width)]
+            )  # fmt: skip
+            w1 = np.concatenate([self.weights_, np.ones((self.n_basis, 1))], axis=1)
+            cache = (self.weights_, self.centers, lin, w1)
+            self._basis_cache = cache
+        psi = np.exp(np.array([math.cos(phase), math.sin(phase), 1.0]) @ cache[2])
+        r = psi @ cache[3]
+        return r[:-1] * (amplitude / r[-1])
 
     def rollout(
         self,
@@ -326,13 +371,15 @@ class PeriodicDMP:
         h = step_dt * om
         # Forcing values along the (state-independent) phase are computed in one batch.
         phases = (state.phase + h * np.arange(n_steps)) % TWO_PI
-        forcing = float(amplitude) * (basis.features(phases, self.centers, self.width) @ self.weights_)
+        forcing = float(amplitude) * (
+            basis.features(phases, self.centers, self.width) @ self.weights_
+        )
         out = np.empty((n_steps, *self.manifold.point_shape))
-        y, z = state.y, state.z
+        y, z, frame = state.y, state.z, None
         m, g, a, b, tr = self.manifold, self.goal_, self.alpha_z, self.beta_z, self.transport
         for k in range(n_steps):
             out[k] = y
-            y, z, _ = integrate_step(m, y, z, forcing[k], g, h, a, b, tr)
+            y, z, _, frame = integrate_step(m, y, z, forcing[k], g, h, a, b, tr, frame)
         return out
 
     # ------------------------------------------------------------------ serialisation
@@ -373,7 +420,9 @@ class PeriodicDMP:
         if d.get("format") != FORMAT:
             raise ValueError(f"format: expected {FORMAT!r}, got {d.get('format')!r}")
         if d.get("version") != VERSION:
-            raise ValueError(f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})")
+            raise ValueError(
+                f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})"
+            )
         try:
             m = manifold_from_dict(d["manifold"])
             dmp = cls(
@@ -398,7 +447,9 @@ class PeriodicDMP:
         except KeyError as exc:
             raise ValueError(f"{exc.args[0]}: missing from the model description") from exc
         if dmp.centers.shape != (dmp.n_basis,):
-            raise ValueError(f"centers: expected {dmp.n_basis} values, got shape {dmp.centers.shape}")
+            raise ValueError(
+                f"centers: expected {dmp.n_basis} values, got shape {dmp.centers.shape}"
+            )
         for name in ("goal_", "weights_", "y0_", "z0_"):
             if not np.all(np.isfinite(getattr(dmp, name))):
                 raise ValueError(f"{name[:-1]}: contains NaN or infinite values")

@@ -22,7 +22,8 @@ def manifold_from_dict(d: dict[str, Any]) -> Manifold:
     """Rebuild a manifold from :meth:`Manifold.to_dict`."""
     if not isinstance(d, dict) or d.get("type") not in _REGISTRY:
         raise ValueError(
-            f"manifold: unknown manifold description {d!r}; expected type one of {sorted(_REGISTRY)}"
+            f"manifold: unknown manifold description {d!r}; "
+            f"expected type one of {sorted(_REGISTRY)}"
         )
     kind = d["type"]
     if kind == "Euclidean":

@@ -116,15 +116,17 @@ def quaternion_from_matrix(r: Array) -> Array:
     m00, m11, m22 = r[..., 0, 0], r[..., 1, 1], r[..., 2, 2]
     tr = m00 + m11 + m22
     # Four candidate formulas; pick the numerically largest pivot per matrix.
+    m01, m02, m10 = r[..., 0, 1], r[..., 0, 2], r[..., 1, 0]
+    m12, m20, m21 = r[..., 1, 2], r[..., 2, 0], r[..., 2, 1]
     cand = np.stack(
         [
-            np.stack([1 + tr, r[..., 2, 1] - r[..., 1, 2], r[..., 0, 2] - r[..., 2, 0], r[..., 1, 0] - r[..., 0, 1]], -1),
-            np.stack([r[..., 2, 1] - r[..., 1, 2], 1 + m00 - m11 - m22, r[..., 0, 1] + r[..., 1, 0], r[..., 0, 2] + r[..., 2, 0]], -1),
-            np.stack([r[..., 0, 2] - r[..., 2, 0], r[..., 0, 1] + r[..., 1, 0], 1 - m00 + m11 - m22, r[..., 1, 2] + r[..., 2, 1]], -1),
-            np.stack([r[..., 1, 0] - r[..., 0, 1], r[..., 0, 2] + r[..., 2, 0], r[..., 1, 2] + r[..., 2, 1], 1 - m00 - m11 + m22], -1),
+            np.stack([1 + tr, m21 - m12, m02 - m20, m10 - m01], -1),
+            np.stack([m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20], -1),
+            np.stack([m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21], -1),
+            np.stack([m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22], -1),
         ],
         axis=-2,
-    )  # fmt: skip
+    )
     pivots = np.stack([tr, m00, m11, m22], axis=-1)
     idx = np.argmax(pivots, axis=-1)
     q = np.take_along_axis(cand, idx[..., None, None], axis=-2)[..., 0, :]

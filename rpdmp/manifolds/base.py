@@ -25,7 +25,8 @@ from numpy.typing import ArrayLike, NDArray
 
 logger = logging.getLogger(__name__)
 
-Array = NDArray[np.float64]
+#: float arrays; kept loose (NDArray[Any]) because numpy's own stubs widen dtypes freely
+Array = NDArray[Any]
 
 
 class Manifold(ABC):
@@ -52,7 +53,9 @@ class Manifold(ABC):
         try:
             arr = np.asarray(x, dtype=float)
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"{name}: expected an array of numbers, got {type(x).__name__}") from exc
+            raise ValueError(
+                f"{name}: expected an array of numbers, got {type(x).__name__}"
+            ) from exc
         k = len(self.point_shape)
         if arr.ndim < k or arr.shape[arr.ndim - k :] != self.point_shape:
             raise ValueError(
@@ -102,7 +105,9 @@ class Manifold(ABC):
         """Transport ``tangent_vec`` along the geodesic from ``base_point`` to ``end_point``."""
 
     @abstractmethod
-    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+    def random_point(
+        self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
+    ) -> Array:
         """Random points, shape ``[*size, *point_shape]``."""
 
     @abstractmethod
@@ -118,7 +123,9 @@ class Manifold(ABC):
         """``exp(from_coords(coords, base_point), base_point)``."""
         return self.exp(self.from_coords(coords, base_point), base_point)
 
-    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+    def transport_coords(
+        self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
         """Parallel transport expressed in coordinates."""
         vec = self.from_coords(coords, base_point)
         return self.to_coords(self.parallel_transport(vec, base_point, end_point), end_point)
@@ -142,7 +149,9 @@ class Manifold(ABC):
         """``exp_coords`` for a single point (fast path)."""
         return self.exp_coords(coords, base_point)
 
-    def transport1(self, coords: Array, base_point: Array, end_point: Array) -> Array:
+    def transport1(
+        self, coords: Array, base_point: Array, end_point: Array, frame: Any, end_frame: Any
+    ) -> Array:
         """``transport_coords`` for a single point (fast path)."""
         return self.transport_coords(coords, base_point, end_point)
 
@@ -182,7 +191,9 @@ class Manifold(ABC):
         else:
             w = np.asarray(weights, dtype=float)
             if w.shape != (n,) or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
-                raise ValueError("weights: expected n non-negative finite numbers with positive sum")
+                raise ValueError(
+                    "weights: expected n non-negative finite numbers with positive sum"
+                )
             w = w / w.sum()
         g = self._initial_mean(pts, w) if initial is None else np.asarray(initial, dtype=float)
         scale = self.coords_norm_scale()

@@ -36,8 +36,12 @@ class Euclidean(Manifold):
     def from_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         return self.to_coords(coords, base_point)
 
-    log_coords = log
-    exp_coords = exp
+    def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
+        return self.log(point, base_point)
+
+    def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
+        return self.exp(coords, base_point)
+
     velocity_coords_parallel = True
 
     def log1(self, point: Array, base_point: Array, frame: Any) -> Array:
@@ -46,10 +50,14 @@ class Euclidean(Manifold):
     def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
         return base_point + coords
 
-    def transport1(self, coords: Array, base_point: Array, end_point: Array) -> Array:
+    def transport1(
+        self, coords: Array, base_point: Array, end_point: Array, frame: Any, end_frame: Any
+    ) -> Array:
         return coords
 
-    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+    def transport_coords(
+        self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
         return np.asarray(coords, dtype=float)
 
     def inner(self, tangent_a: ArrayLike, tangent_b: ArrayLike, base_point: ArrayLike) -> Array:
@@ -79,7 +87,9 @@ class Euclidean(Manifold):
             return pts.mean(axis=0)
         return super().mean(pts, weights, tol=tol, max_iter=max_iter, initial=initial)
 
-    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+    def random_point(
+        self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
+    ) -> Array:
         shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
         return rng.standard_normal((*shape, self.n))
 

@@ -153,7 +153,9 @@ class UnitQuaternion(Manifold):
         c = np.sum(x * y, axis=-1, keepdims=True)
         return v - np.sum(y * v, axis=-1, keepdims=True) / (1.0 + c) * (x + y)
 
-    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+    def transport_coords(
+        self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
         # In angular-velocity coordinates the transport along Q -> P rotates omega by half
         # of the relative rotation P Q^*.
         w = np.asarray(coords, dtype=float)
@@ -165,7 +167,9 @@ class UnitQuaternion(Manifold):
         n = np.linalg.norm(m)
         return m / n if n > 1e-9 else pts[int(np.argmax(w))]
 
-    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+    def random_point(
+        self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
+    ) -> Array:
         shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
         q = rng.standard_normal((*shape, 4))
         return q / np.linalg.norm(q, axis=-1, keepdims=True)

@@ -123,7 +123,9 @@ class SO3(Manifold):
         return rot @ base_point
 
     def inner(self, tangent_a: ArrayLike, tangent_b: ArrayLike, base_point: ArrayLike) -> Array:
-        return 0.5 * np.sum(np.asarray(tangent_a, float) * np.asarray(tangent_b, float), axis=(-1, -2))
+        return 0.5 * np.sum(
+            np.asarray(tangent_a, float) * np.asarray(tangent_b, float), axis=(-1, -2)
+        )
 
     def dist(self, point_a: ArrayLike, point_b: ArrayLike) -> Array:
         return np.linalg.norm(self.log_coords(point_b, point_a), axis=-1)
@@ -136,13 +138,17 @@ class SO3(Manifold):
         w = self.transport_coords(self.to_coords(tangent_vec, r), r, p)
         return self.from_coords(w, p)
 
-    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+    def transport_coords(
+        self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
         # Bi-invariant metric: transport along exp(t xi) R rotates omega by exp(xi / 2).
         xi = self.log_coords(end_point, base_point)
         half = matrix_from_rotvec(0.5 * xi)
         return np.einsum("...ij,...j->...i", half, np.asarray(coords, float))
 
-    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+    def random_point(
+        self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
+    ) -> Array:
         shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
         q = rng.standard_normal((*shape, 4))
         return matrix_from_quaternion(q / np.linalg.norm(q, axis=-1, keepdims=True))

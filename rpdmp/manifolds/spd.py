@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dsyev as _dsyev
 
 from .base import Array, Manifold
 
@@ -28,6 +29,18 @@ def sym_funcm(s: Array, func: Any) -> Array:
     """``V f(L) V^T`` for symmetric ``s = V L V^T``."""
     lam, vec = np.linalg.eigh(s)
     return (vec * func(lam)[..., None, :]) @ _mT(vec)
+
+
+def _eigh1(a: Array) -> tuple[Array, Array]:
+    """Eigendecomposition of one small symmetric matrix.
+
+    Calls LAPACK's dsyev directly: about 4x less overhead than ``np.linalg.eigh`` for a 3x3,
+    which matters in a 1 kHz control loop. Falls back to numpy if LAPACK reports a failure.
+    """
+    lam, vec, info = _dsyev(a)
+    if info != 0:
+        return np.linalg.eigh(a)
+    return lam, vec
 
 
 def _sqrt_and_invsqrt(s: Array) -> tuple[Array, Array]:
@@ -50,6 +63,13 @@ class SPD(Manifold):
         self._rows = np.concatenate([np.arange(self.m), iu[0]])
         self._cols = np.concatenate([np.arange(self.m), iu[1]])
         self._scale = np.concatenate([np.ones(self.m), np.full(len(iu[0]), np.sqrt(2.0))])
+        self._flat = self._rows * self.m + self._cols
+        # for each of the m*m entries: which Mandel component, and the factor to apply
+        full = np.zeros((self.m, self.m), dtype=int)
+        full[self._rows, self._cols] = np.arange(self.dim)
+        full[self._cols, self._rows] = np.arange(self.dim)
+        self._gather = full.ravel()
+        self._inv_scale = (1.0 / self._scale)[self._gather]
 
     def __repr__(self) -> str:
         return f"SPD({self.m})"
@@ -59,7 +79,9 @@ class SPD(Manifold):
         asym = np.abs(arr - _mT(arr)).max(axis=(-1, -2))
         size = np.abs(arr).max(axis=(-1, -2))
         if np.any(asym > self.sym_tol * np.maximum(size, np.finfo(float).tiny)):
-            raise ValueError(f"{name}: matrix is not symmetric (relative asymmetry > {self.sym_tol:g})")
+            raise ValueError(
+                f"{name}: matrix is not symmetric (relative asymmetry > {self.sym_tol:g})"
+            )
         lam = np.linalg.eigvalsh(0.5 * (arr + _mT(arr)))
         bad = lam[..., 0] <= self.m * np.finfo(float).eps * np.abs(lam[..., -1])
         if np.any(bad):
@@ -75,15 +97,14 @@ class SPD(Manifold):
     def mandel(self, sym: ArrayLike) -> Array:
         """Mandel vector ``[..., m(m+1)/2]`` of symmetric matrices ``[..., m, m]``."""
         a = np.asarray(sym, dtype=float)
-        return a[..., self._rows, self._cols] * self._scale
+        flat = a.reshape(*a.shape[:-2], self.m * self.m)
+        return flat[..., self._flat] * self._scale
 
     def unmandel(self, vec: ArrayLike) -> Array:
         """Symmetric matrices from Mandel vectors."""
-        v = np.asarray(vec, dtype=float) / self._scale
-        out = np.zeros((*v.shape[:-1], self.m, self.m))
-        out[..., self._rows, self._cols] = v
-        out[..., self._cols, self._rows] = v
-        return out
+        v = np.asarray(vec, dtype=float)
+        out = v[..., self._gather] * self._inv_scale
+        return out.reshape(*v.shape[:-1], self.m, self.m)
 
     # ---------------------------------------------------------------- maps
     def exp(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
@@ -120,18 +141,28 @@ class SPD(Manifold):
 
     # ---------------------------------------------------------------- fast paths (one point)
     def frame1(self, base_point: Array) -> Any:
-        return _sqrt_and_invsqrt(base_point)
+        lam, vec = _eigh1(base_point)
+        r = np.sqrt(lam)
+        return (vec * r) @ vec.T, (vec / r) @ vec.T
 
     def log1(self, point: Array, base_point: Array, frame: Any) -> Array:
         ihalf = frame[1]
-        lam, vec = np.linalg.eigh(ihalf @ point @ ihalf)
+        lam, vec = _eigh1(ihalf @ point @ ihalf)
         return self.mandel((vec * np.log(lam)) @ vec.T)
 
     def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
         half = frame[0]
-        lam, vec = np.linalg.eigh(self.unmandel(coords))
+        lam, vec = _eigh1(self.unmandel(coords))
         out = half @ ((vec * np.exp(lam)) @ vec.T) @ half
         return 0.5 * (out + out.T)
+
+    def transport1(
+        self, coords: Array, base_point: Array, end_point: Array, frame: Any, end_frame: Any
+    ) -> Array:
+        half, ihalf = frame
+        lam, vec = _eigh1(ihalf @ end_point @ ihalf)
+        u = end_frame[1] @ half @ ((vec * np.sqrt(lam)) @ vec.T)
+        return self.mandel(u @ self.unmandel(coords) @ u.T)
 
     def inner(self, tangent_a: ArrayLike, tangent_b: ArrayLike, base_point: ArrayLike) -> Array:
         _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
@@ -156,7 +187,9 @@ class SPD(Manifold):
         e = half @ sym_funcm(0.5 * (m + _mT(m)), np.sqrt) @ ihalf
         return e @ np.asarray(tangent_vec, dtype=float) @ _mT(e)
 
-    def transport_coords(self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike) -> Array:
+    def transport_coords(
+        self, coords: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
+    ) -> Array:
         # In whitened coordinates transport is the orthogonal conjugation W -> U W U^T with
         # U = A^-1/2 S^1/2 (S^-1/2 A S^-1/2)^1/2.
         s = np.asarray(base_point, dtype=float)
@@ -171,7 +204,9 @@ class SPD(Manifold):
         # The log-Euclidean mean is close to the affine-invariant one and always SPD.
         return sym_funcm(np.einsum("n,nij->ij", w, sym_funcm(pts, np.log)), np.exp)
 
-    def random_point(self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None) -> Array:
+    def random_point(
+        self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
+    ) -> Array:
         shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
         a = rng.standard_normal((*shape, self.m, self.m))
         return sym_funcm(0.5 * (a + _mT(a)), np.exp)
