@@ -1,0 +1,277 @@
+"""Assertions and synthetic cycles for testing code that uses rpdmp (numpy only).
+
+In the style of ``pytransform3d``'s ``assert_*`` helpers: each assertion raises
+``AssertionError`` with a message that says which element failed and by how much. The
+comparison helpers know the geometry (``q`` and ``-q`` are the same rotation). The cycle
+generators return exactly one period of a smooth periodic signal, sampled without repeating the
+first sample at the end (sample 0 follows sample ``n - 1``), as :meth:`rpdmp.PeriodicDMP.fit`
+expects.
+
+Quaternions are ``[..., 4]`` in w, x, y, z order; rotation matrices ``[..., 3, 3]``; SPD
+matrices ``[..., m, m]``. These helpers are implemented independently of
+:mod:`rpdmp.manifolds` so that tests can use them as references.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+Array = NDArray[np.float64]
+
+__all__ = [
+    "assert_quaternion_equal",
+    "assert_rotation_matrix",
+    "assert_spd",
+    "assert_unit_quaternion",
+    "drilling_stiffness_cycle",
+    "matrix_from_quaternion",
+    "position_cycle",
+    "quaternion_distance",
+    "quaternion_from_rotvec",
+    "rotation_angle",
+    "rotation_matrix_cycle",
+    "smooth_quaternion_cycle",
+    "spd_distance",
+]
+
+
+# ---------------------------------------------------------------------- conversions
+def quaternion_from_rotvec(rotvec: ArrayLike) -> Array:
+    """Unit quaternions ``[..., 4]`` (w, x, y, z) of rotation vectors ``[..., 3]`` (radians)."""
+    r = np.asarray(rotvec, dtype=float)
+    angle = np.linalg.norm(r, axis=-1, keepdims=True)
+    half = 0.5 * angle
+    # sin(a/2)/a, with its series below 1e-4 (error < 1e-18 there)
+    small = angle < 1e-4
+    safe = np.where(small, 1.0, angle)
+    k = np.where(small, 0.5 - angle**2 / 48.0, np.sin(half) / safe)
+    return np.concatenate([np.cos(half), k * r], axis=-1)
+
+
+def matrix_from_quaternion(q: ArrayLike) -> Array:
+    """Rotation matrices ``[..., 3, 3]`` of unit quaternions ``[..., 4]`` (w, x, y, z)."""
+    a = np.asarray(q, dtype=float)
+    w, x, y, z = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    rows = [
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+    ]
+    return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
+
+
+def _qmul(a: Array, b: Array) -> Array:
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+# ---------------------------------------------------------------------- distances
+def quaternion_distance(q1: ArrayLike, q2: ArrayLike) -> Array:
+    """``arccos |q1 . q2|`` (half the rotation angle between them), accurate near 0 and pi/2."""
+    a = np.asarray(q1, dtype=float)
+    b = np.asarray(q2, dtype=float)
+    sign = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    b = b * sign
+    return 2.0 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+
+
+def rotation_angle(r1: ArrayLike, r2: ArrayLike) -> Array:
+    """Angle in [0, pi] of the rotation ``r1^T r2`` between rotation matrices ``[..., 3, 3]``."""
+    m = np.swapaxes(np.asarray(r1, dtype=float), -1, -2) @ np.asarray(r2, dtype=float)
+    anti = 0.5 * np.stack(
+        [m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]],
+        axis=-1,
+    )
+    cos = 0.5 * (np.trace(m, axis1=-2, axis2=-1) - 1.0)
+    return np.arctan2(np.linalg.norm(anti, axis=-1), cos)
+
+
+def spd_distance(a: ArrayLike, b: ArrayLike) -> Array:
+    """Affine-invariant distance ``|| logm(A^-1/2 B A^-1/2) ||_F`` (computed via Cholesky)."""
+    sa = np.asarray(a, dtype=float)
+    sb = np.asarray(b, dtype=float)
+    low = np.linalg.cholesky(sa)
+    x = np.linalg.solve(low, sb)
+    m = np.linalg.solve(low, np.swapaxes(x, -1, -2))
+    lam = np.linalg.eigvalsh(0.5 * (m + np.swapaxes(m, -1, -2)))
+    return np.sqrt(np.sum(np.log(lam) ** 2, axis=-1))
+
+
+# ---------------------------------------------------------------------- assertions
+def assert_unit_quaternion(q: ArrayLike, atol: float = 1e-12) -> None:
+    """Assert that every quaternion in ``q`` ``[..., 4]`` has norm 1 within ``atol``."""
+    a = np.asarray(q, dtype=float)
+    if a.shape[-1:] != (4,):
+        raise AssertionError(f"expected quaternions of shape (..., 4), got {a.shape}")
+    dev = np.abs(np.linalg.norm(a, axis=-1) - 1.0)
+    if not np.all(np.isfinite(a)) or (dev.size and float(dev.max()) > atol):
+        i = np.unravel_index(int(np.nanargmax(dev)), dev.shape) if dev.size else ()
+        raise AssertionError(f"quaternion {i} is not unit: | |q| - 1 | = {dev[i]:.3g} > {atol:g}")
+
+
+def assert_quaternion_equal(
+    actual: ArrayLike, desired: ArrayLike, atol: float = 1e-9, err_msg: str = ""
+) -> None:
+    """Assert that quaternions represent the same rotations (``q`` and ``-q`` are equal).
+
+    ``atol`` bounds the componentwise difference after aligning the signs.
+    """
+    a = np.asarray(actual, dtype=float)
+    d = np.asarray(desired, dtype=float)
+    a, d = np.broadcast_arrays(a, d)
+    sign = np.where(np.sum(a * d, axis=-1, keepdims=True) < 0, -1.0, 1.0)
+    np.testing.assert_allclose(a, d * sign, rtol=0.0, atol=atol, err_msg=err_msg)
+
+
+def assert_rotation_matrix(r: ArrayLike, atol: float = 1e-12) -> None:
+    """Assert ``R^T R = I`` (max abs entry within ``atol``) and ``det R = 1``, ``[..., 3, 3]``."""
+    a = np.asarray(r, dtype=float)
+    if a.shape[-2:] != (3, 3):
+        raise AssertionError(f"expected rotation matrices of shape (..., 3, 3), got {a.shape}")
+    ortho = np.abs(np.swapaxes(a, -1, -2) @ a - np.eye(3)).max(axis=(-1, -2))
+    worst = float(ortho.max()) if ortho.size else 0.0
+    if not np.all(np.isfinite(a)) or worst > atol:
+        raise AssertionError(f"matrix is not orthogonal: max |R^T R - I| = {worst:.3g} > {atol:g}")
+    det = np.linalg.det(a)
+    if np.any(np.abs(det - 1.0) > atol * 10):
+        raise AssertionError(f"det R is not 1: {det[np.argmax(np.abs(det - 1.0))]!r}")
+
+
+def assert_spd(s: ArrayLike, rtol: float = 1e-12) -> None:
+    """Assert that matrices ``[..., m, m]`` are symmetric and positive definite.
+
+    Symmetric: ``max |S - S^T| <= rtol * max |S|``. Positive definite: the smallest eigenvalue is
+    positive (the Cholesky factorisation succeeds and no eigenvalue is <= 0).
+    """
+    a = np.asarray(s, dtype=float)
+    if a.ndim < 2 or a.shape[-1] != a.shape[-2]:
+        raise AssertionError(f"expected square matrices of shape (..., m, m), got {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise AssertionError("matrix contains NaN or infinite values")
+    asym = np.abs(a - np.swapaxes(a, -1, -2)).max(axis=(-1, -2))
+    size = np.abs(a).max(axis=(-1, -2))
+    rel = asym / np.maximum(size, np.finfo(float).tiny)
+    if rel.size and float(rel.max()) > rtol:
+        raise AssertionError(
+            f"matrix is not symmetric: relative asymmetry {rel.max():.3g} > {rtol:g}"
+        )
+    lam = np.linalg.eigvalsh(0.5 * (a + np.swapaxes(a, -1, -2)))
+    if np.any(lam[..., 0] <= 0):
+        raise AssertionError(f"matrix is not positive definite: eigenvalue {lam[..., 0].min():.3g}")
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError as exc:
+        raise AssertionError("matrix is not positive definite (Cholesky failed)") from exc
+
+
+# ---------------------------------------------------------------------- synthetic cycles
+def _phase(n: int) -> Array:
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"n: expected a positive integer, got {n!r}")
+    return 2.0 * np.pi * np.arange(n) / n
+
+
+def smooth_quaternion_cycle(
+    n: int = 1000,
+    *,
+    max_angle: float = 1.0,
+    harmonics: Sequence[int] = (1, 2, 3),
+    center: ArrayLike | None = None,
+    seed: int = 0,
+) -> Array:
+    """One period of a smooth orientation cycle as unit quaternions ``[n, 4]`` (w, x, y, z).
+
+    The rotation vector ``r(phi) = sum_k (a_k cos k phi + b_k sin k phi) / k^2`` (random
+    ``a_k, b_k`` from ``seed``) is scaled so that ``max |r| = max_angle`` rad, then
+    ``q(phi) = exp(r(phi) / 2) * center``. With odd harmonics only, ``r(phi + pi) = -r(phi)``:
+    the samples are symmetric about ``center``, which is then their Frechet mean, and they reach
+    exactly ``max_angle`` of rotation away from it.
+    """
+    phi = _phase(n)
+    rng = np.random.default_rng(seed)
+    r = np.zeros((n, 3))
+    for k in harmonics:
+        a, b = rng.standard_normal((2, 3))
+        r += (np.cos(k * phi)[:, None] * a + np.sin(k * phi)[:, None] * b) / float(k) ** 2
+    r *= float(max_angle) / float(np.linalg.norm(r, axis=-1).max())
+    q = quaternion_from_rotvec(r)
+    if center is not None:
+        c = np.asarray(center, dtype=float)
+        q = _qmul(q, c / np.linalg.norm(c))
+    return q
+
+
+def rotation_matrix_cycle(
+    n: int = 1000,
+    *,
+    max_angle: float = 1.0,
+    harmonics: Sequence[int] = (1, 2, 3),
+    center: ArrayLike | None = None,
+    seed: int = 0,
+) -> Array:
+    """:func:`smooth_quaternion_cycle` as rotation matrices ``[n, 3, 3]``."""
+    q = smooth_quaternion_cycle(
+        n, max_angle=max_angle, harmonics=harmonics, center=center, seed=seed
+    )
+    return matrix_from_quaternion(q)
+
+
+def position_cycle(
+    n: int = 1000, *, size: float = 0.12, center: ArrayLike = (0.5, 0.0, 0.4)
+) -> Array:
+    """One period of a smooth 3-D position cycle ``[n, 3]`` in metres.
+
+    A tilted ellipse of diameter ``size`` with a second harmonic (figure-of-eight component)
+    along z: its extent along x is ``size``.
+    """
+    phi = _phase(n)
+    half = 0.5 * float(size)
+    p = np.stack(
+        [
+            half * np.cos(phi),
+            0.6 * half * np.sin(phi) + 0.1 * half * np.sin(2.0 * phi),
+            0.3 * half * np.sin(2.0 * phi) + 0.1 * half * np.cos(phi),
+        ],
+        axis=-1,
+    )
+    return p + np.asarray(center, dtype=float)
+
+
+def drilling_stiffness_cycle(
+    n: int = 1000,
+    *,
+    k_min: float = 300.0,
+    k_max: float = 3000.0,
+    orientation: ArrayLike | None = None,
+) -> Array:
+    """The drilling (rotary handle) stiffness profile of METHOD.md section 4, ``[n, 3, 3]`` N/m.
+
+    ``K_t = R_t blockdiag(R(theta_t) diag(k_max, k_min) R(theta_t)^T, k_max) R_t^T`` with the
+    handle angle ``theta_t = 2 pi t / n`` (one turn per period) and the end-effector orientation
+    ``R_t`` (``orientation`` ``[n, 3, 3]`` or one ``[3, 3]`` matrix; identity by default).
+    """
+    theta = _phase(n)
+    c, s = np.cos(theta), np.sin(theta)
+    k = np.zeros((n, 3, 3))
+    # R(theta) diag(k_max, k_min) R(theta)^T written out
+    k[:, 0, 0] = k_max * c * c + k_min * s * s
+    k[:, 1, 1] = k_max * s * s + k_min * c * c
+    k[:, 0, 1] = k[:, 1, 0] = (k_max - k_min) * c * s
+    k[:, 2, 2] = k_max
+    if orientation is not None:
+        r = np.broadcast_to(np.asarray(orientation, dtype=float), (n, 3, 3))
+        k = r @ k @ np.swapaxes(r, -1, -2)
+        k = 0.5 * (k + np.swapaxes(k, -1, -2))
+    return k
