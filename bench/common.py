@@ -180,16 +180,14 @@ def drilling_stiffness_cycle(
     pos = center + 0.1 * np.stack([np.cos(t), np.sin(t), np.zeros_like(t)], axis=-1)
     wob = np.stack([0.15 * np.sin(t), 0.1 * np.cos(t), np.zeros_like(t)], axis=-1)
     quats = _rotvec_quat(wob)
-    k = _drilling_profile_local(pos, quats, center, k_max, k_min)
-    try:  # prefer the library's generator when it has landed (same formula)
-        from rpdmp import impedance  # type: ignore[attr-defined]
+    try:  # the library's generator (same formula) when present
+        from rpdmp.impedance import drilling_stiffness_profile
 
-        gen = impedance.drilling_stiffness_profile
-        k_lib = np.asarray(gen(pos, quats, k_max=k_max, k_min=k_min), dtype=float)
-        if k_lib.shape == k.shape and np.allclose(k_lib, k, rtol=1e-6, atol=1e-6 * k_max):
-            k = k_lib
-    except (ImportError, AttributeError, TypeError, ValueError):
-        pass
+        k = drilling_stiffness_profile(
+            pos, quats, k_max=k_max, k_min=k_min, center=center, axis=[0.0, 0.0, 1.0]
+        )
+    except ImportError:
+        k = _drilling_profile_local(pos, quats, center, k_max, k_min)
     return Cycle("drilling stiffness (SPD 3x3)", SPD(3), k, period / n, "")
 
 
