@@ -1,0 +1,113 @@
+"""Cartesian impedance control of the Panda (METHOD.md section 4) and its small-array maths.
+
+    f_p = K_p (x_d - x_a) + D_p (xd_d - xd_a)
+    f_o = K_o Log(Q_d Q_a^-1) + D_o (w_d - w_a)
+    tau = J^T [f_p; f_o] + N^T (k_n (q_rest - q) - d_n qd) + g(q) + c(q, qd)
+
+with D_p from K_p by double diagonalisation (``rpdmp.impedance.damping_from_stiffness``), a
+nullspace posture term projected by N = I - J^+ J, gravity and Coriolis torques from PyBullet's
+inverse dynamics, and torques clamped at the Panda's limits. Everything per step is plain numpy
+on 3- to 9-vectors (scipy's Rotation costs ~100 us per call, too slow for a 1 kHz loop).
+Quaternions are w, x, y, z.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .robot import HOME_Q, TORQUE_LIMITS, Array, RobotState
+from .rotations import orientation_error
+
+
+# ---------------------------------------------------------------------- damping
+def damping_batch(stiffness: Array, mass: float) -> Array:
+    """Damping ``[..., 3, 3]`` for stiffness ``[..., 3, 3]`` by double diagonalisation.
+
+    :func:`rpdmp.impedance.damping_from_stiffness` with an isotropic nominal ``mass`` (kg):
+    critical damping, mode by mode.
+    """
+    from rpdmp.impedance import damping_from_stiffness
+
+    return np.asarray(damping_from_stiffness(np.asarray(stiffness, dtype=float), mass=float(mass)))
+
+
+# ---------------------------------------------------------------------- the controller
+@dataclass
+class ImpedanceGains:
+    """Gains that do not come from the skill.
+
+    ``translational_stiffness`` is the constant K_p (N/m) when the skill has no stiffness
+    channel; ``mass`` (kg) and ``rotational_inertia`` (kg m^2) are the nominal inertias the
+    double diagonalisation uses for critical damping.
+    """
+
+    translational_stiffness: float = 2000.0
+    mass: float = 2.0
+    orientation_stiffness: float = 150.0
+    rotational_inertia: float = 0.05
+    nullspace_stiffness: float = 10.0
+    nullspace_damping: float = 2.0
+    #: Damping applied in joint space to every arm joint (N m s/rad), on top of the task terms.
+    joint_damping: float = 0.2
+
+
+@dataclass
+class Command:
+    """Desired pose, twist and translational impedance for one control step (world frame)."""
+
+    position: Array
+    orientation: Array  # w, x, y, z
+    linear_velocity: Array
+    angular_velocity: Array
+    stiffness: Array  # (3, 3) N/m
+    damping: Array  # (3, 3) N s/m
+
+
+class CartesianImpedanceController:
+    """Torques for the Panda from a :class:`Command` (see the module docstring for the law)."""
+
+    def __init__(self, gains: ImpedanceGains | None = None, rest: ArrayLike | None = None) -> None:
+        self.gains = ImpedanceGains() if gains is None else gains
+        self.rest = HOME_Q.copy() if rest is None else np.asarray(rest, dtype=float).copy()
+        g = self.gains
+        self.k_o = g.orientation_stiffness * np.eye(3)
+        self.d_o = 2.0 * np.sqrt(g.orientation_stiffness * g.rotational_inertia) * np.eye(3)
+        self.last_wrench = np.zeros(6)
+
+    def constant_stiffness(self) -> tuple[Array, Array]:
+        """The constant (K_p, D_p) used when a skill has no stiffness channel."""
+        k = self.gains.translational_stiffness * np.eye(3)
+        return k, damping_batch(k, self.gains.mass)
+
+    def torques(
+        self,
+        state: RobotState,
+        jacobian: Array,
+        bias: Array,
+        cmd: Command,
+        finger: Callable[[Array, Array], Array],
+    ) -> Array:
+        """Clamped joint torques (9,) for arm and fingers."""
+        g = self.gains
+        e_p = cmd.position - state.position
+        e_o = orientation_error(cmd.orientation, state.orientation)
+        f = cmd.stiffness @ e_p + cmd.damping @ (cmd.linear_velocity - state.linear_velocity)
+        m = self.k_o @ e_o + self.d_o @ (cmd.angular_velocity - state.angular_velocity)
+        wrench = np.concatenate([f, m])
+        self.last_wrench = wrench
+        q, qd = state.q[:7], state.qd[:7]
+        tau = jacobian.T @ wrench
+        # Nullspace posture term, projected with a damped pseudo-inverse (no effect on the task).
+        jjt = jacobian @ jacobian.T + 1e-4 * np.eye(6)
+        j_pinv = jacobian.T @ np.linalg.solve(jjt, np.eye(6))
+        null = np.eye(7) - j_pinv @ jacobian
+        tau += null.T @ (g.nullspace_stiffness * (self.rest - q) - g.nullspace_damping * qd)
+        tau -= g.joint_damping * qd
+        out = np.empty(9)
+        out[:7] = np.clip(tau + bias[:7], -TORQUE_LIMITS, TORQUE_LIMITS)
+        out[7:] = bias[7:9] + finger(state.q, state.qd)
+        return out
