@@ -85,10 +85,24 @@ class Cycle:
     samples: Array
     dt: float
     unit: str
+    #: for quaternions: report the rotation angle ``2 arccos |q1 . q2|`` instead of the S^3 distance
+    rotation_angle: bool = False
 
     @property
     def metric(self) -> Callable[[Array, Array], Array]:
+        if self.rotation_angle:
+            return lambda a, b: 2.0 * quat_error(a, b)
         return metric_for(self.manifold)
+
+    @property
+    def error_name(self) -> str:
+        if isinstance(self.manifold, UnitQuaternion):
+            return "rotation angle (rad)" if self.rotation_angle else "S^3 dist arccos|q.q|"
+        if isinstance(self.manifold, SO3):
+            return "rotation angle (rad)"
+        if isinstance(self.manifold, SPD):
+            return "affine-invariant dist"
+        return "distance (m)"
 
 
 def cycle_errors(model: Any, cycle: Cycle, n_cycles: int = 1) -> Array:
@@ -144,7 +158,7 @@ def wide_orientation_cycle(
         return Cycle(
             "wide orientation 0.9 pi (SO3)", SO3(), matrix_from_quaternion(q), period / n, "rad"
         )
-    return Cycle("wide orientation 0.9 pi (S^3)", UnitQuaternion(), q, period / n, "rad")
+    return Cycle("wide orientation 0.9 pi (S^3)", UnitQuaternion(), q, period / n, "rad", True)
 
 
 def _drilling_profile_local(
@@ -259,3 +273,30 @@ def load_letter_c() -> Cycle:
     s = np.swapaxes(m, -1, -2) @ m
     dt = float(d["modelKin"].dt)
     return Cycle("letter-C", SPD(2), mirror_periodic(0.5 * (s + np.swapaxes(s, -1, -2))), dt, "")
+
+
+# ------------------------------------------------------------------------------ tables
+def fmt(x: float) -> str:
+    """Compact scientific notation for a table cell."""
+    if not math.isfinite(x):
+        return str(x)
+    return f"{x:.2e}"
+
+
+def verdict(value: float, target: float | None) -> str:
+    if target is None:
+        return "-"
+    return "PASS" if math.isfinite(value) and value <= target else "FAIL"
+
+
+def format_table(title: str, header: list[str], rows: list[list[str]]) -> str:
+    """A plain-text table (columns padded, header underlined) under a title."""
+    cells = [header, *rows]
+    widths = [max(len(r[i]) for r in cells) for i in range(len(header))]
+    line = "  ".join("-" * w for w in widths)
+    out = [title, "=" * len(title)]
+    out.append("  ".join(h.ljust(w) for h, w in zip(header, widths, strict=True)))
+    out.append(line)
+    for r in rows:
+        out.append("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    return "\n".join(out) + "\n"
