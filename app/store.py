@@ -1,0 +1,462 @@
+"""The demonstration store: MCAP files, fitted models and the collaboration table on disk.
+
+Layout under ``root`` (default ``recordings/``)::
+
+    <id>.mcap               one demonstration, exactly as uploaded or written by the studio
+    <id>.meta.json          its summary (period estimated once, at insert)
+    models/<id>.json        a model, exactly ``Skill.to_dict()``
+    models/<id>.meta.json   its summary (demo, options, metrics)
+    collaboration.json      the state-to-action table
+    index.json              every summary in one file, so listing reads one file
+
+``index.json`` is a cache: when it is missing, unreadable or names other files than the folder
+holds, it is rebuilt from the sidecars (and, for an MCAP file dropped in by hand, from the file).
+Every write goes to a temporary file that is fsynced and renamed over the target, so a process
+killed mid-write leaves either the old state or the new one; temporary files never end in
+``.mcap`` and are removed at start-up. Ids are made here, never taken from user input as paths.
+One re-entrant lock serialises changes: the simulator thread adds demos too.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import logging
+import os
+import re
+import secrets
+import shutil
+import tempfile
+import threading
+from collections import OrderedDict
+from collections.abc import Iterator
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from app.demo import Demonstration
+from app.mcap_io import read_demo, write_demo
+
+logger = logging.getLogger(__name__)
+
+INDEX_VERSION = 1
+ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
+#: decoded demonstrations kept in memory (an upload is decoded to validate it; a fit follows)
+CACHE_SIZE = 8
+TMP_DIR = ".tmp"
+
+
+class NotFoundError(LookupError):
+    """No demo or model with that id; ``str(err)`` is the user-facing message."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "not found"
+
+
+def utc_now() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
+
+def new_id() -> str:
+    """A fresh id: creation time (sortable) plus random hex."""
+    return datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S") + "-" + secrets.token_hex(4)
+
+
+def valid_id(item_id: str) -> bool:
+    return bool(ID_PATTERN.match(item_id))
+
+
+def _fsync_dir(path: Path) -> None:
+    with contextlib.suppress(OSError):  # not every file system lets a directory be fsynced
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file, fsync and rename."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def atomic_write_json(path: Path, obj: Any) -> None:
+    atomic_write_bytes(path, json.dumps(obj, indent=1, allow_nan=False).encode())
+
+
+def _estimate_period(demo: Demonstration) -> float | None:
+    """The demo's period (s) from positions and sign-continuous quaternions, or None."""
+    try:
+        from rpdmp.period import estimate_period
+    except ImportError:  # pragma: no cover - the library ships it
+        return None
+    q = np.asarray(demo.orientation, dtype=np.float64)
+    # q and -q are the same rotation: make neighbours agree so the signal is continuous.
+    flips = np.concatenate([[1.0], np.sign(np.sum(q[1:] * q[:-1], axis=1))])
+    flips[flips == 0] = 1.0
+    q = q * np.cumprod(flips)[:, None]
+    x = np.hstack([np.asarray(demo.position, dtype=np.float64), q])
+    try:
+        return float(estimate_period(demo.t, x))
+    except ValueError as exc:
+        logger.info("demo %r: no period estimated (%s)", demo.name, exc)
+        return None
+
+
+def demo_summary(demo: Demonstration, demo_id: str, name: str, size: int) -> dict[str, Any]:
+    """The summary stored in the index for ``demo`` (period estimated here, once)."""
+    period = _estimate_period(demo)
+    meta = demo.metadata
+    return {
+        "id": demo_id,
+        "name": name,
+        "created": utc_now(),
+        "duration_s": demo.duration_s,
+        "n_samples": demo.n_samples,
+        "channels": demo.channels,
+        "period_s": period,
+        "n_cycles": (demo.duration_s / period) if period else None,
+        "source": demo.source,
+        "flavour": meta.get("flavour", "json"),
+        "topic": meta.get("topic", "/ee_pose"),
+        "pose_topics": [s for s in meta.get("pose_topics", "/ee_pose").split(",") if s],
+        "robot": demo.robot,
+        "scene": demo.scene,
+        "size_bytes": size,
+    }
+
+
+class DemoStore:
+    """Demonstrations, models and the collaboration table in one folder (thread-safe)."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self.models_dir = self.root / "models"
+        self.tmp_dir = self.root / TMP_DIR
+        for d in (self.root, self.models_dir, self.tmp_dir):
+            d.mkdir(parents=True, exist_ok=True)
+        self._lock = threading.RLock()
+        self._cache: OrderedDict[str, Demonstration] = OrderedDict()
+        self._demos: dict[str, dict[str, Any]] = {}
+        self._models: dict[str, dict[str, Any]] = {}
+        self._clean_tmp()
+        self._load_index()
+
+    # ---------------------------------------------------------------------------- index
+
+    @property
+    def index_path(self) -> Path:
+        return self.root / "index.json"
+
+    def _clean_tmp(self) -> None:
+        for p in [
+            *self.tmp_dir.iterdir(),
+            *self.root.glob(".*.tmp"),
+            *self.models_dir.glob(".*.tmp"),
+        ]:
+            with contextlib.suppress(OSError):
+                p.unlink()
+
+    def _ids_on_disk(self) -> tuple[set[str], set[str]]:
+        demos = {
+            e.name[:-5]
+            for e in os.scandir(self.root)
+            if e.name.endswith(".mcap") and valid_id(e.name[:-5]) and e.is_file()
+        }
+        models = {
+            e.name[:-5]
+            for e in os.scandir(self.models_dir)
+            if e.name.endswith(".json")
+            and not e.name.endswith(".meta.json")
+            and valid_id(e.name[:-5])
+        }
+        return demos, models
+
+    def _load_index(self) -> None:
+        with self._lock:
+            try:
+                index = json.loads(self.index_path.read_text())
+                if index.get("version") != INDEX_VERSION:
+                    raise ValueError(f"index version {index.get('version')!r}")
+                self._demos = dict(index["demos"])
+                self._models = dict(index["models"])
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                if self.index_path.exists():
+                    logger.warning("index %s unreadable (%s): rebuilding", self.index_path, exc)
+                self._demos, self._models = {}, {}
+            self._sync()
+
+    def _sync(self) -> None:
+        """Make the index name exactly the files on disk (cheap when it already does)."""
+        demo_ids, model_ids = self._ids_on_disk()
+        if demo_ids == set(self._demos) and model_ids == set(self._models):
+            return
+        logger.info("index of %s is stale: rebuilding from the files", self.root)
+        self._demos = {i: s for i, s in self._demos.items() if i in demo_ids}
+        for i in sorted(demo_ids - set(self._demos)):
+            summary = self._summary_from_files(i)
+            if summary is not None:
+                self._demos[i] = summary
+        self._models = {i: s for i, s in self._models.items() if i in model_ids}
+        for i in sorted(model_ids - set(self._models)):
+            self._models[i] = self._model_summary_from_files(i)
+        self._write_index()
+
+    def _summary_from_files(self, demo_id: str) -> dict[str, Any] | None:
+        sidecar = self.root / f"{demo_id}.meta.json"
+        with contextlib.suppress(OSError, ValueError):
+            summary = json.loads(sidecar.read_text())
+            if isinstance(summary, dict) and summary.get("id") == demo_id:
+                return summary
+        path = self.demo_path(demo_id)
+        try:  # a file dropped in by hand: decode it once and keep its summary
+            demo = read_demo(path)
+        except ValueError as exc:
+            logger.warning("ignoring %s: %s", path, exc)
+            return None
+        summary = demo_summary(demo, demo_id, demo.name, path.stat().st_size)
+        created = datetime.fromtimestamp(path.stat().st_mtime, timezone.utc)
+        summary["created"] = created.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+        atomic_write_json(sidecar, summary)
+        return summary
+
+    def _model_summary_from_files(self, model_id: str) -> dict[str, Any]:
+        with contextlib.suppress(OSError, ValueError):
+            summary = json.loads((self.models_dir / f"{model_id}.meta.json").read_text())
+            if isinstance(summary, dict) and summary.get("id") == model_id:
+                return summary
+        path = self.models_dir / f"{model_id}.json"
+        created = datetime.fromtimestamp(path.stat().st_mtime, timezone.utc)
+        return {
+            "id": model_id,
+            "created": created.isoformat(timespec="milliseconds").replace("+00:00", "Z"),
+        }
+
+    def _write_index(self) -> None:
+        atomic_write_json(
+            self.index_path,
+            {"version": INDEX_VERSION, "demos": self._demos, "models": self._models},
+        )
+
+    # ---------------------------------------------------------------------------- demos
+
+    def demo_path(self, demo_id: str) -> Path:
+        """Path of the stored MCAP file (``demo_id`` must be a store id, never a user path)."""
+        if not valid_id(demo_id):
+            raise NotFoundError(f"demo {demo_id!r} not found")
+        return self.root / f"{demo_id}.mcap"
+
+    @contextlib.contextmanager
+    def upload_file(self) -> Iterator[Path]:
+        """A temporary (empty) file inside the store to stream an upload into; removed on exit
+        unless :meth:`add_demo_file` moved it into place."""
+        fd, name = tempfile.mkstemp(dir=self.tmp_dir, suffix=".upload")
+        os.close(fd)
+        path = Path(name)
+        try:
+            yield path
+        finally:
+            with contextlib.suppress(OSError):
+                path.unlink()
+
+    def add_demo(self, demo: Demonstration, name: str | None = None) -> dict[str, Any]:
+        """Store ``demo`` in the studio layout; return its summary."""
+        buf = io.BytesIO()
+        write_demo(demo, buf)
+        data = buf.getvalue()
+        demo_id = new_id()
+        summary = demo_summary(demo, demo_id, name or demo.name, len(data))
+        with self._lock:
+            atomic_write_bytes(self.demo_path(demo_id), data)
+            self._commit_demo(demo_id, summary, demo)
+        logger.info("stored demo %s (%s, %d samples)", demo_id, summary["name"], demo.n_samples)
+        return dict(summary)
+
+    def add_demo_file(
+        self,
+        source: str | Path | bytes,
+        name: str | None = None,
+        topic: str | None = None,
+        *,
+        move: bool = False,
+    ) -> dict[str, Any]:
+        """Validate an MCAP file by reading it, then store it unchanged; return its summary.
+
+        ``move=True`` renames ``source`` (a path inside this store, see :meth:`upload_file`)
+        instead of copying it. Raises :class:`~app.mcap_io.DemoFormatError` (a ValueError)
+        and leaves the store unchanged when the file is no usable demonstration.
+        """
+        demo = read_demo(source, topic=topic)
+        demo_id = new_id()
+        path = self.demo_path(demo_id)
+        if isinstance(source, bytes):
+            size = len(source)
+        else:
+            size = Path(source).stat().st_size
+        fallback = Path(source).stem if not isinstance(source, bytes) and not move else "upload"
+        label = name or (demo.name if demo.name != "demo" else fallback)
+        summary = demo_summary(demo, demo_id, label, size)
+        with self._lock:
+            if isinstance(source, bytes):
+                atomic_write_bytes(path, source)
+            elif move:
+                with open(source, "rb+") as f:
+                    os.fsync(f.fileno())
+                os.replace(source, path)
+                _fsync_dir(self.root)
+            else:
+                tmp = self.tmp_dir / f"{demo_id}.copy"
+                shutil.copyfile(source, tmp)
+                with open(tmp, "rb+") as f:
+                    os.fsync(f.fileno())
+                os.replace(tmp, path)
+                _fsync_dir(self.root)
+            self._commit_demo(demo_id, summary, demo)
+        logger.info("stored upload %s (%s, %s)", demo_id, label, summary["flavour"])
+        return dict(summary)
+
+    def _commit_demo(self, demo_id: str, summary: dict[str, Any], demo: Demonstration) -> None:
+        try:
+            atomic_write_json(self.root / f"{demo_id}.meta.json", summary)
+            self._demos[demo_id] = summary
+            self._write_index()
+        except BaseException:
+            self.demo_path(demo_id).unlink(missing_ok=True)
+            self._demos.pop(demo_id, None)
+            raise
+        self._remember(demo_id, demo)
+
+    def _remember(self, demo_id: str, demo: Demonstration) -> None:
+        self._cache[demo_id] = demo
+        self._cache.move_to_end(demo_id)
+        while len(self._cache) > CACHE_SIZE:
+            self._cache.popitem(last=False)
+
+    def list_demos(self) -> list[dict[str, Any]]:
+        """Every demo summary, oldest first (from the index: no file is decoded)."""
+        with self._lock:
+            self._sync()
+            return sorted(
+                (dict(s) for s in self._demos.values()), key=lambda s: (s["created"], s["id"])
+            )
+
+    def get_demo(self, demo_id: str) -> dict[str, Any]:
+        with self._lock:
+            summary = self._demos.get(demo_id)
+            if summary is None or not self.demo_path(demo_id).exists():
+                raise NotFoundError(f"demo {demo_id!r} not found")
+            return dict(summary)
+
+    def load_demo(self, demo_id: str) -> Demonstration:
+        """The decoded demonstration (the pose topic chosen at insert)."""
+        summary = self.get_demo(demo_id)
+        with self._lock:
+            cached = self._cache.get(demo_id)
+            if cached is not None:
+                self._cache.move_to_end(demo_id)
+                return cached
+        demo = read_demo(self.demo_path(demo_id), topic=summary.get("topic"))
+        with self._lock:
+            self._remember(demo_id, demo)
+        return demo
+
+    def delete_demo(self, demo_id: str) -> None:
+        with self._lock:
+            self.get_demo(demo_id)
+            self.demo_path(demo_id).unlink(missing_ok=True)
+            (self.root / f"{demo_id}.meta.json").unlink(missing_ok=True)
+            self._demos.pop(demo_id, None)
+            self._cache.pop(demo_id, None)
+            self._write_index()
+        logger.info("deleted demo %s", demo_id)
+
+    # ---------------------------------------------------------------------------- models
+
+    def model_path(self, model_id: str) -> Path:
+        if not valid_id(model_id):
+            raise NotFoundError(f"model {model_id!r} not found")
+        return self.models_dir / f"{model_id}.json"
+
+    def add_model(self, model: dict[str, Any], meta: dict[str, Any]) -> dict[str, Any]:
+        """Store ``model`` (``Skill.to_dict()``) with its summary ``meta``; return the summary."""
+        model_id = new_id()
+        summary = {**meta, "id": model_id, "created": utc_now()}
+        data = json.dumps(model, allow_nan=False).encode()
+        with self._lock:
+            path = self.model_path(model_id)
+            atomic_write_bytes(path, data)
+            try:
+                atomic_write_json(self.models_dir / f"{model_id}.meta.json", summary)
+                self._models[model_id] = summary
+                self._write_index()
+            except BaseException:
+                path.unlink(missing_ok=True)
+                self._models.pop(model_id, None)
+                raise
+        logger.info("stored model %s", model_id)
+        return dict(summary)
+
+    def list_models(self) -> list[dict[str, Any]]:
+        with self._lock:
+            self._sync()
+            return sorted(
+                (dict(s) for s in self._models.values()), key=lambda s: (s["created"], s["id"])
+            )
+
+    def get_model_summary(self, model_id: str) -> dict[str, Any]:
+        with self._lock:
+            summary = self._models.get(model_id)
+            if summary is None or not self.model_path(model_id).exists():
+                raise NotFoundError(f"model {model_id!r} not found")
+            return dict(summary)
+
+    def get_model(self, model_id: str) -> dict[str, Any]:
+        """The model JSON (``Skill.to_dict()``) as stored."""
+        self.get_model_summary(model_id)
+        try:
+            model: dict[str, Any] = json.loads(self.model_path(model_id).read_text())
+        except FileNotFoundError:
+            raise NotFoundError(f"model {model_id!r} not found") from None
+        return model
+
+    def delete_model(self, model_id: str) -> None:
+        with self._lock:
+            self.get_model_summary(model_id)
+            self.model_path(model_id).unlink(missing_ok=True)
+            (self.models_dir / f"{model_id}.meta.json").unlink(missing_ok=True)
+            self._models.pop(model_id, None)
+            self._write_index()
+        logger.info("deleted model %s", model_id)
+
+    # ---------------------------------------------------------------------------- table
+
+    @property
+    def table_path(self) -> Path:
+        return self.root / "collaboration.json"
+
+    def get_table(self) -> dict[str, Any] | None:
+        """The stored collaboration table, or None when none was ever stored."""
+        with self._lock:
+            try:
+                table: dict[str, Any] = json.loads(self.table_path.read_text())
+            except FileNotFoundError:
+                return None
+            return table
+
+    def put_table(self, table: dict[str, Any]) -> None:
+        with self._lock:
+            atomic_write_json(self.table_path, table)
