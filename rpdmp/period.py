@@ -1,0 +1,246 @@
+"""Period and phase estimation for multi-cycle demonstrations.
+
+Two stages:
+
+1. A coarse period from a YIN-style normalised difference function (computed with FFTs, summed
+   over standardised channels): the first deep minimum, refined by parabolic interpolation.
+2. A phase signal: every channel is band-passed around the coarse fundamental (which removes
+   drift of the mean and the harmonics), turned into an analytic signal, and the channels are
+   combined after aligning their phases. Its unwrapped angle is the demonstration's phase; the
+   mean period over the full cycles follows from it, and so do the cycle boundaries and a phase
+   per sample for aligning cycles whose rate varies.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .manifolds.base import Array
+
+logger = logging.getLogger(__name__)
+
+TWO_PI = 2.0 * math.pi
+#: a dip of the normalised difference function below this counts as a candidate period
+YIN_THRESHOLD = 0.35
+#: minimum number of cycles the estimator needs to see
+MIN_CYCLES = 1.5
+#: harmonics of the mean-cycle template used to refine the phase
+N_HARMONICS = 6
+#: degree of the polynomial phase model (a rate that drifts slowly over the recording)
+PHASE_DEGREE = 5
+#: degree of the polynomial drift of the mean modelled alongside the cycle
+DRIFT_DEGREE = 2
+
+
+class PeriodError(ValueError):
+    """The demonstration has no clear period or too few cycles."""
+
+
+@dataclass
+class PhaseEstimate:
+    """Result of :func:`estimate_phase`.
+
+    ``phase`` is the unwrapped phase per sample (rad, 0 at ``t[start]``); samples
+    ``start .. stop - 1`` cover ``n_cycles`` full cycles.
+    """
+
+    period: float
+    phase: Array
+    start: int
+    stop: int
+    n_cycles: int
+    coarse_period: float
+    periodicity: float  # 1 - depth of the YIN dip: 1 = perfectly periodic
+
+
+def _uniform(t: Array, x: Array) -> tuple[Array, Array, float]:
+    dt = float(np.median(np.diff(t)))
+    n = int(math.floor((t[-1] - t[0]) / dt + 1e-6)) + 1
+    tu = t[0] + dt * np.arange(n)
+    xu = np.stack([np.interp(tu, t, x[:, j]) for j in range(x.shape[1])], axis=1)
+    return tu, xu, dt
+
+
+def _standardise(x: Array) -> Array:
+    # remove a linear trend (drift of the mean) and scale every channel to unit variance
+    n = x.shape[0]
+    s = np.linspace(-1.0, 1.0, n)
+    a = np.stack([np.ones(n), s], axis=1)
+    coef, *_ = np.linalg.lstsq(a, x, rcond=None)
+    r = x - a @ coef
+    sd = r.std(axis=0)
+    keep = sd > 1e-12 * max(float(np.abs(x).max()), 1e-300)
+    return r[:, keep] / sd[keep]
+
+
+def _difference_function(x: Array, max_lag: int) -> Array:
+    """Mean over channels of d(tau) = mean_t |x_t - x_t+tau|^2 / 2, for tau = 0 .. max_lag."""
+    n = x.shape[0]
+    size = 1 << int(math.ceil(math.log2(2 * n)))
+    spec = np.fft.rfft(x, size, axis=0)
+    acf = np.fft.irfft(spec * np.conj(spec), size, axis=0)[: max_lag + 1].sum(axis=1)
+    sq = np.sum(x * x, axis=1)
+    csum = np.concatenate([[0.0], np.cumsum(sq)])
+    lags = np.arange(max_lag + 1)
+    head = csum[n - lags] - csum[0]  # sum_{t < n - tau} |x_t|^2
+    tail = csum[n] - csum[lags]  # sum_{t >= tau} |x_t|^2
+    overlap = (n - lags) * x.shape[1]
+    return (head + tail - 2.0 * acf) / (2.0 * overlap)
+
+
+def coarse_period(t: ArrayLike, x: ArrayLike) -> tuple[float, float]:
+    """Coarse period (s) and periodicity score of a multi-channel signal ``x`` [T, d]."""
+    tt, xx = _check(t, x)
+    _, xu, dt = _uniform(tt, xx)
+    z = _standardise(xu)
+    if z.shape[1] == 0:
+        raise PeriodError("demonstration: the signal is constant; there is no period to find")
+    n = z.shape[0]
+    max_lag = int(n / MIN_CYCLES)
+    d = _difference_function(z, max_lag)
+    # cumulative-mean normalisation (YIN): d'(tau) = d(tau) * tau / sum_{k<=tau} d(k)
+    cm = np.cumsum(d[1:]) / np.arange(1, max_lag + 1)
+    dn = np.ones(max_lag + 1)
+    dn[1:] = d[1:] / np.maximum(cm, 1e-300)
+    below = np.flatnonzero(dn[2:] < YIN_THRESHOLD) + 2
+    if below.size == 0:
+        best = float(dn[2:].min()) if max_lag > 2 else 1.0
+        raise PeriodError(
+            "demonstration: no clear period (best normalised difference "
+            f"{best:.2f} >= {YIN_THRESHOLD}); it needs at least {MIN_CYCLES} similar cycles"
+        )
+    k = int(below[0])
+    while k + 1 <= max_lag and dn[k + 1] < dn[k]:
+        k += 1
+    if k >= max_lag:
+        raise PeriodError(
+            f"demonstration: fewer than {MIN_CYCLES} cycles; cannot estimate the period"
+        )
+    # parabolic refinement around the minimum
+    a, b, c = dn[k - 1], dn[k], dn[k + 1]
+    den = a - 2.0 * b + c
+    off = 0.5 * (a - c) / den if den > 0 else 0.0
+    return (k + off) * dt, float(1.0 - dn[k])
+
+
+def _check(t: ArrayLike, x: ArrayLike) -> tuple[Array, Array]:
+    tt = np.asarray(t, dtype=float)
+    xx = np.asarray(x, dtype=float)
+    if tt.ndim != 1 or tt.size < 8:
+        raise ValueError(f"t: expected a 1-D array of at least 8 times, got shape {tt.shape}")
+    if xx.ndim == 1:
+        xx = xx[:, None]
+    if xx.ndim != 2 or xx.shape[0] != tt.size:
+        raise ValueError(f"x: expected shape ({tt.size}, d), got {xx.shape}")
+    if not (np.all(np.isfinite(tt)) and np.all(np.isfinite(xx))):
+        raise ValueError("t, x: contain NaN or infinite values")
+    if np.any(np.diff(tt) <= 0):
+        raise ValueError("t: timestamps must be strictly increasing")
+    return tt, xx
+
+
+def _band_analytic(z: Array, dt: float, period: float) -> Array:
+    """Analytic signals of the channels band-passed around 1/period (reflect-padded)."""
+    n = z.shape[0]
+    # Extend by one period on each side with the neighbouring cycle (x(t - P) ~ x(t)), so the
+    # phase keeps running through the ends instead of folding back as with reflection.
+    pad = min(n - 1, int(round(period / dt)))
+    zp = np.concatenate([z[:pad], z, z[n - pad :]])
+    m = zp.shape[0]
+    spec = np.fft.fft(zp, axis=0)
+    freq = np.fft.fftfreq(m, dt)
+    f0 = 1.0 / period
+    band = (freq > 0.6 * f0) & (freq < 1.5 * f0)
+    spec = np.where(band[:, None], 2.0 * spec, 0.0)
+    return np.fft.ifft(spec, axis=0)[pad : pad + n]
+
+
+def _fourier(phase: Array, n_harmonics: int) -> tuple[Array, Array]:
+    k = np.arange(1, n_harmonics + 1)
+    a = np.outer(phase, k)
+    c, s = np.cos(a), np.sin(a)
+    basis = np.concatenate([np.ones((phase.size, 1)), c, s], axis=1)
+    deriv = np.concatenate([np.zeros((phase.size, 1)), -s * k, c * k], axis=1)
+    return basis, deriv
+
+
+def _refine_phase(z: Array, theta: Array, degree: int = PHASE_DEGREE, iters: int = 8) -> Array:
+    """Refine a phase track by fitting ``z(t) ~ template(phi(t))`` with a smooth phase.
+
+    ``phi`` is a polynomial of time (the rate may drift slowly), the template is a Fourier series
+    of the mean cycle. Alternates a least-squares fit of the template with Gauss-Newton steps on
+    the polynomial coefficients. A global polynomial stays well defined at the ends of the
+    recording, where filter-based phase estimates are biased.
+    """
+    n = theta.size
+    s = np.linspace(-1.0, 1.0, n)
+    vander = np.vander(s, max(degree, DRIFT_DEGREE) + 1, increasing=True)[:, : degree + 1]
+    coef_phi, *_ = np.linalg.lstsq(vander, theta, rcond=None)
+    # slow drift of the mean is part of the model (not removed beforehand: detrending a
+    # periodic signal over a fractional number of cycles would bias the phase)
+    drift = vander[:, 1 : DRIFT_DEGREE + 1]
+    for _ in range(iters):
+        phi = vander @ coef_phi
+        basis, deriv = _fourier(phi, N_HARMONICS)
+        basis = np.concatenate([basis, drift], axis=1)
+        deriv = np.concatenate([deriv, np.zeros_like(drift)], axis=1)
+        coef, *_ = np.linalg.lstsq(basis, z, rcond=None)
+        r = (z - basis @ coef).ravel()
+        g = deriv @ coef  # d template / d phi, [n, d]
+        jac = (g[:, :, None] * vander[:, None, :]).reshape(-1, degree + 1)
+        step, *_ = np.linalg.lstsq(jac, r, rcond=None)
+        coef_phi = coef_phi + step
+        if float(np.max(np.abs(vander @ step))) < 1e-6:
+            break
+    return vander @ coef_phi
+
+
+def estimate_phase(t: ArrayLike, x: ArrayLike) -> PhaseEstimate:
+    """Period, per-sample phase and full-cycle range of a demonstration ``x`` [T, d]."""
+    tt, xx = _check(t, x)
+    p0, periodicity = coarse_period(tt, xx)
+    tu, xu, dt = _uniform(tt, xx)
+    z = _standardise(xu)
+    an = _band_analytic(z, dt, p0)
+    # align channel phases to the strongest channel, then sum: one phase signal for all
+    power = np.mean(np.abs(an) ** 2, axis=0)
+    ref = an[:, int(np.argmax(power))]
+    rot = np.sum(an * np.conj(ref)[:, None], axis=0)
+    combined = an @ (np.conj(rot) / np.maximum(np.abs(rot), 1e-300))
+    theta_u = np.unwrap(np.angle(combined))
+    if theta_u[-1] < theta_u[0]:
+        theta_u = -theta_u
+    raw = xu - xu.mean(axis=0)
+    sd = raw.std(axis=0)
+    raw = raw[:, sd > 0] / sd[sd > 0]
+    theta_u = _refine_phase(raw, theta_u - theta_u[0])
+    theta_u = theta_u - theta_u[0]
+    theta = np.interp(tt, tu, theta_u)
+    total = float(theta[-1])
+    n_cycles = int(math.floor(total / TWO_PI + 1e-9))
+    if n_cycles < 1:
+        raise PeriodError("demonstration: fewer than one full cycle")
+    # Centre the full cycles in the recording: the band-pass phase is least reliable at the ends.
+    lo = 0.5 * (total - n_cycles * TWO_PI)
+    start = int(np.searchsorted(theta, lo))
+    end_phase = theta[start] + n_cycles * TWO_PI
+    stop = int(np.searchsorted(theta, end_phase - 1e-12))
+    stop = min(max(stop, start + 2), tt.size)
+    # Mean period of the whole recording: its duration over the number of cycles it holds.
+    period = TWO_PI * float(tt[-1] - tt[0]) / total
+    phase = theta - theta[start]
+    return PhaseEstimate(period, phase, start, stop, n_cycles, p0, periodicity)
+
+
+def estimate_period(t: ArrayLike, x: ArrayLike) -> float:
+    """Mean period (s) of a multi-cycle demonstration ``x`` [T, d] sampled at times ``t``.
+
+    Robust to noise, a drifting mean and a slowly varying rate. Raises :class:`PeriodError`
+    (a ``ValueError``) when there is no clear period or fewer than 1.5 cycles.
+    """
+    return estimate_phase(t, x).period
