@@ -9,7 +9,17 @@ doi:10.1016/j.robot.2024.104763.
 
 from __future__ import annotations
 
-from .dmp import DMPState, PeriodicDMP
+from .dmp import DMPState, NotFittedError, PeriodicDMP
+from .period import PeriodError, estimate_period
+from .skill import Skill, SkillState
 
-__all__ = ["DMPState", "PeriodicDMP"]
+__all__ = [
+    "DMPState",
+    "NotFittedError",
+    "PeriodError",
+    "PeriodicDMP",
+    "Skill",
+    "SkillState",
+    "estimate_period",
+]
 __version__ = "0.1.0"

@@ -66,8 +66,9 @@ def _uniform(t: Array, x: Array) -> tuple[Array, Array, float]:
     return tu, xu, dt
 
 
-def _standardise(x: Array) -> Array:
-    # remove a linear trend (drift of the mean) and scale every channel to unit variance
+def _standardise(x: Array, per_column: bool = True) -> Array:
+    # remove a linear trend (drift of the mean) and scale to unit variance, per column or as a
+    # whole
     n = x.shape[0]
     s = np.linspace(-1.0, 1.0, n)
     a = np.stack([np.ones(n), s], axis=1)
@@ -75,7 +76,10 @@ def _standardise(x: Array) -> Array:
     r = x - a @ coef
     sd = r.std(axis=0)
     keep = sd > 1e-12 * max(float(np.abs(x).max()), 1e-300)
-    return r[:, keep] / sd[keep]
+    if per_column:
+        return r[:, keep] / sd[keep]
+    total = float(np.sqrt(np.mean(sd[keep] ** 2))) if np.any(keep) else 1.0
+    return r[:, keep] / total
 
 
 def _difference_function(x: Array, max_lag: int) -> Array:
@@ -93,11 +97,11 @@ def _difference_function(x: Array, max_lag: int) -> Array:
     return (head + tail - 2.0 * acf) / (2.0 * overlap)
 
 
-def coarse_period(t: ArrayLike, x: ArrayLike) -> tuple[float, float]:
+def coarse_period(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> tuple[float, float]:
     """Coarse period (s) and periodicity score of a multi-channel signal ``x`` [T, d]."""
     tt, xx = _check(t, x)
     _, xu, dt = _uniform(tt, xx)
-    z = _standardise(xu)
+    z = _standardise(xu, per_column=standardize)
     if z.shape[1] == 0:
         raise PeriodError("demonstration: the signal is constant; there is no period to find")
     n = z.shape[0]
@@ -200,12 +204,17 @@ def _refine_phase(z: Array, theta: Array, degree: int = PHASE_DEGREE, iters: int
     return vander @ coef_phi
 
 
-def estimate_phase(t: ArrayLike, x: ArrayLike) -> PhaseEstimate:
-    """Period, per-sample phase and full-cycle range of a demonstration ``x`` [T, d]."""
+def estimate_phase(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> PhaseEstimate:
+    """Period, per-sample phase and full-cycle range of a demonstration ``x`` [T, d].
+
+    With ``standardize`` every column is scaled to unit variance; without it the columns keep
+    their relative scale (pass features already weighted, so that a quiet noisy axis does not
+    count as much as the moving ones).
+    """
     tt, xx = _check(t, x)
-    p0, periodicity = coarse_period(tt, xx)
+    p0, periodicity = coarse_period(tt, xx, standardize=standardize)
     tu, xu, dt = _uniform(tt, xx)
-    z = _standardise(xu)
+    z = _standardise(xu, per_column=standardize)
     an = _band_analytic(z, dt, p0)
     # align channel phases to the strongest channel, then sum: one phase signal for all
     power = np.mean(np.abs(an) ** 2, axis=0)
@@ -217,7 +226,7 @@ def estimate_phase(t: ArrayLike, x: ArrayLike) -> PhaseEstimate:
         theta_u = -theta_u
     raw = xu - xu.mean(axis=0)
     sd = raw.std(axis=0)
-    raw = raw[:, sd > 0] / sd[sd > 0]
+    raw = raw[:, sd > 0] / (sd[sd > 0] if standardize else float(np.sqrt(np.mean(sd**2))))
     theta_u = _refine_phase(raw, theta_u - theta_u[0])
     theta_u = theta_u - theta_u[0]
     theta = np.interp(tt, tu, theta_u)

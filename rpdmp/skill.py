@@ -1,0 +1,502 @@
+"""A robot skill: position, orientation and stiffness DMPs driven by one phase.
+
+Running separate primitives lets position and orientation drift out of phase; a :class:`Skill`
+shares one phase and one frequency between all of its channels, so they stay in step for any
+number of cycles, under frequency modulation and with an external phase source (an adaptive
+oscillator that follows a partner).
+
+Fitting from a real demonstration (several noisy cycles at a wavering rate):
+
+1. the period and a phase per sample are estimated from all channels together
+   (:mod:`rpdmp.period`), which aligns the cycles even when the rate varies;
+2. each channel's mean cycle is fitted to *all* samples of the full cycles at once: a Fourier
+   series of the phase in the tangent space at the channel's Frechet mean, with a slow
+   polynomial drift of the mean as nuisance terms. Averaging over cycles removes the noise;
+3. a :class:`~rpdmp.dmp.PeriodicDMP` per channel is fitted to the mean cycle sampled on a
+   uniform phase grid.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .dmp import DMPState, NotFittedError, PeriodicDMP
+from .dmp.periodic import check_positive
+from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
+from .manifolds._rotation import matrix_from_quaternion, quaternion_from_matrix
+from .manifolds.base import Array
+from .period import PeriodError, estimate_phase
+
+logger = logging.getLogger(__name__)
+
+FORMAT = "rpdmp.skill"
+VERSION = 1
+TWO_PI = 2.0 * math.pi
+ORIENTATIONS = ("quaternion", "so3")
+#: default grid spacing of the fitted mean cycle (s): the studio's control period
+GRID_DT = 0.002
+#: bounds on the number of grid samples per cycle
+MIN_GRID, MAX_GRID = 200, 2000
+#: degree of the slow drift of the mean modelled while fitting the mean cycle
+DRIFT_DEGREE = 2
+
+__all__ = ["FORMAT", "VERSION", "PeriodError", "Skill", "SkillState"]
+
+
+@dataclass
+class SkillState:
+    """State of a skill: the shared phase and each channel's DMP state."""
+
+    phase: float
+    channels: dict[str, DMPState]
+    orientation: str = "quaternion"
+
+    @property
+    def values(self) -> dict[str, Array]:
+        """Current point of each channel; orientation always as a w, x, y, z quaternion."""
+        out = {name: st.y for name, st in self.channels.items()}
+        if self.orientation == "so3" and "orientation" in out:
+            out["rotation_matrix"] = out["orientation"]
+            out["orientation"] = quaternion_from_matrix(out["orientation"])
+        return out
+
+    @property
+    def velocities(self) -> dict[str, Array]:
+        """Velocity coordinates per channel: m/s, world-frame rad/s, whitened 1/s for SPD."""
+        return {name: st.velocity for name, st in self.channels.items()}
+
+    def copy(self) -> SkillState:
+        return SkillState(
+            self.phase, {k: v.copy() for k, v in self.channels.items()}, self.orientation
+        )
+
+
+def _fourier_design(phase: Array, n_harmonics: int) -> Array:
+    k = np.arange(1, n_harmonics + 1)
+    a = np.outer(phase, k)
+    return np.concatenate([np.ones((phase.size, 1)), np.cos(a), np.sin(a)], axis=1)
+
+
+def _drift_design(s: Array, degree: int) -> Array:
+    # centred powers of s in [-1, 1] (zero mean over a uniform window)
+    cols = [s**d - (0.0 if d % 2 else 1.0 / (d + 1)) for d in range(1, degree + 1)]
+    return np.stack(cols, axis=1) if cols else np.zeros((s.size, 0))
+
+
+class Skill:
+    """Position, orientation and stiffness periodic DMPs sharing one phase.
+
+    Parameters
+    ----------
+    n_basis, alpha_z, beta_z, width, regression, transport
+        Passed to every channel's :class:`~rpdmp.dmp.PeriodicDMP`.
+    orientation : ``"quaternion"`` (S^3, default) or ``"so3"`` (rotation matrices)
+    samples_per_cycle : grid size of the fitted mean cycle; default ``period / 2 ms`` (200..2000)
+    harmonics : Fourier harmonics of the mean cycle; default ``max(5, n_basis // 2)``
+
+    Learned attributes: ``period_`` (s), ``omega_`` (rad/s), ``channels_`` (name ->
+    PeriodicDMP), ``n_cycles_``, ``fit_report_`` (dict: period, cycles used, spread per
+    channel, reproduction error of the mean cycle per channel).
+    """
+
+    def __init__(
+        self,
+        n_basis: int = 30,
+        alpha_z: float = 48.0,
+        beta_z: float | None = None,
+        *,
+        width: float | None = None,
+        regression: str = "lstsq",
+        transport: bool = False,
+        orientation: str = "quaternion",
+        samples_per_cycle: int | None = None,
+        harmonics: int | None = None,
+    ) -> None:
+        # Validate once by building a template DMP (same messages as PeriodicDMP).
+        self._template = PeriodicDMP(
+            Euclidean(1),
+            n_basis,
+            alpha_z,
+            beta_z,
+            width=width,
+            regression=regression,
+            transport=transport,
+        )
+        self.n_basis = self._template.n_basis
+        self.alpha_z = self._template.alpha_z
+        self.beta_z = self._template.beta_z
+        self.width = width
+        self.regression = regression
+        self.transport = bool(transport)
+        if orientation not in ORIENTATIONS:
+            raise ValueError(
+                f"orientation: expected one of {list(ORIENTATIONS)}, got {orientation!r}"
+            )
+        self.orientation = orientation
+        if samples_per_cycle is not None and (
+            isinstance(samples_per_cycle, bool)
+            or not isinstance(samples_per_cycle, (int, np.integer))
+            or samples_per_cycle < max(2 * self.n_basis, 8)
+        ):
+            raise ValueError(
+                f"samples_per_cycle: expected an integer >= {max(2 * self.n_basis, 8)}, "
+                f"got {samples_per_cycle!r}"
+            )
+        self.samples_per_cycle = samples_per_cycle
+        if harmonics is not None and (
+            isinstance(harmonics, bool)
+            or not isinstance(harmonics, (int, np.integer))
+            or harmonics < 1
+        ):
+            raise ValueError(f"harmonics: expected a positive integer, got {harmonics!r}")
+        self.harmonics = harmonics
+
+    def __repr__(self) -> str:
+        chans = list(getattr(self, "channels_", {}))
+        return f"Skill(n_basis={self.n_basis}, orientation={self.orientation!r}, channels={chans})"
+
+    # ------------------------------------------------------------------ fitting
+    def _manifold_for(self, name: str, arr: Array) -> Manifold:
+        if name == "orientation":
+            return UnitQuaternion() if self.orientation == "quaternion" else SO3()
+        if name == "stiffness":
+            if arr.ndim != 3 or arr.shape[1] != arr.shape[2] or arr.shape[1] not in (2, 3):
+                raise ValueError(
+                    f"stiffness: expected shape (T, 3, 3) or (T, 2, 2), got {arr.shape}"
+                )
+            return SPD(arr.shape[1])
+        if name == "position":
+            return Euclidean(3)
+        if arr.ndim == 1:
+            return Euclidean(1)
+        if arr.ndim != 2:
+            raise ValueError(f"{name}: expected shape (T, n) for an extra channel, got {arr.shape}")
+        return Euclidean(arr.shape[1])
+
+    def _check_channel(self, name: str, value: ArrayLike, n: int) -> tuple[Manifold, Array]:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: expected an array of numbers") from exc
+        if arr.ndim == 0 or arr.shape[0] != n:
+            raise ValueError(f"{name}: expected {n} samples (one per time in t), got {arr.shape}")
+        if name == "orientation":
+            if arr.shape[1:] == (4,):
+                arr = UnitQuaternion().check_point(arr, name)
+                if self.orientation == "so3":
+                    arr = matrix_from_quaternion(arr)
+            elif arr.shape[1:] == (3, 3):
+                arr = SO3().check_point(arr, name)
+                if self.orientation == "quaternion":
+                    arr = quaternion_from_matrix(arr)
+            else:
+                raise ValueError(
+                    f"orientation: expected shape (T, 4) quaternions w, x, y, z or (T, 3, 3) "
+                    f"rotation matrices, got {arr.shape}"
+                )
+        if name == "position" and arr.shape[1:] != (3,):
+            raise ValueError(f"position: expected shape (T, 3), got {arr.shape}")
+        if arr.ndim == 1:
+            arr = arr[:, None]
+        m = self._manifold_for(name, arr)
+        arr = m.check_point(arr, name)
+        return m, m.make_continuous(arr)
+
+    def fit(
+        self,
+        t: ArrayLike,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+        extra: Mapping[str, ArrayLike] | None = None,
+        period: float | None = None,
+    ) -> Skill:
+        """Fit the skill to a demonstration of one or more cycles.
+
+        Parameters
+        ----------
+        t : (T,) sample times in seconds, strictly increasing
+        position : (T, 3) metres
+        orientation : (T, 4) unit quaternions w, x, y, z, or (T, 3, 3) rotation matrices
+        stiffness : (T, m, m) SPD matrices, m = 3 or 2 (a task plane), N/m
+        extra : more Euclidean channels, name -> (T,) or (T, n)
+        period : the period in seconds, if known; otherwise estimated (needs 1.5+ cycles)
+        """
+        tt = np.asarray(t, dtype=float)
+        if tt.ndim != 1 or tt.size < 8:
+            raise ValueError(f"t: expected a 1-D array of at least 8 times, got shape {tt.shape}")
+        if not np.all(np.isfinite(tt)):
+            raise ValueError("t: contains NaN or infinite values")
+        if np.any(np.diff(tt) <= 0):
+            raise ValueError("t: timestamps must be strictly increasing")
+        given: dict[str, Any] = {}
+        for name, value in (
+            ("position", position),
+            ("orientation", orientation),
+            ("stiffness", stiffness),
+        ):
+            if value is not None:
+                given[name] = value
+        for name, value in (extra or {}).items():
+            if name in ("position", "orientation", "stiffness", "rotation_matrix"):
+                raise ValueError(f"extra: channel name {name!r} is reserved")
+            given[str(name)] = value
+        if not given:
+            raise ValueError("channels: give at least one of position, orientation, stiffness")
+        data = {name: self._check_channel(name, v, tt.size) for name, v in given.items()}
+
+        # Chart coordinates at each channel's Frechet mean: for the phase estimate and the fit.
+        coords: dict[str, Array] = {}
+        means: dict[str, Array] = {}
+        for name, (m, y) in data.items():
+            g = m.mean(y)
+            means[name] = g
+            coords[name] = m.log_coords(y, g)
+
+        if period is None:
+            # every channel counts equally; within a channel the axes keep their scale
+            feats = []
+            for c in coords.values():
+                sd = float(np.sqrt(np.mean(np.var(c, axis=0))))
+                if sd > 0:
+                    feats.append(c / sd)
+            if not feats:
+                raise PeriodError("demonstration: every channel is constant; there is no cycle")
+            est = estimate_phase(tt, np.concatenate(feats, axis=1), standardize=False)
+            per, phase, start, stop, n_cycles = (
+                est.period, est.phase, est.start, est.stop, est.n_cycles
+            )  # fmt: skip
+        else:
+            per = check_positive(period, "period")
+            n_cycles = int(math.floor((tt[-1] - tt[0]) / per + 1e-9))
+            if n_cycles < 1:
+                raise PeriodError(
+                    f"demonstration: {tt[-1] - tt[0]:.3g} s is shorter than one period "
+                    f"({per:.3g} s)"
+                )
+            phase = TWO_PI * (tt - tt[0]) / per
+            start = 0
+            stop = int(np.searchsorted(phase, n_cycles * TWO_PI - 1e-9)) if n_cycles else tt.size
+            stop = max(stop, min(tt.size, 8))
+        sl = slice(start, stop)
+        ph_used = phase[sl]
+        if ph_used.size < max(2 * self.n_basis, 8):
+            raise ValueError(
+                f"t: only {ph_used.size} samples in the full cycles; need at least "
+                f"{max(2 * self.n_basis, 8)}"
+            )
+
+        grid_n = self.samples_per_cycle or int(np.clip(round(per / GRID_DT), MIN_GRID, MAX_GRID))
+        grid_n = max(grid_n, 2 * self.n_basis)
+        grid_phase = TWO_PI * np.arange(grid_n) / grid_n
+        n_harm = self.harmonics or max(5, self.n_basis // 2)
+        n_harm = min(n_harm, max(1, (ph_used.size - 1) // 4))
+        design = _fourier_design(ph_used, n_harm)
+        s_used = np.linspace(-1.0, 1.0, ph_used.size)
+        drift = _drift_design(s_used, DRIFT_DEGREE if n_cycles >= 2 else 0)
+        full = np.concatenate([design, drift], axis=1)
+        grid_design = _fourier_design(grid_phase, n_harm)
+        dt_grid = per / grid_n
+
+        channels: dict[str, PeriodicDMP] = {}
+        report_channels: dict[str, dict[str, Any]] = {}
+        cycle_id = np.floor(ph_used / TWO_PI + 1e-9).astype(int)
+        cycle_id = np.clip(cycle_id, 0, max(n_cycles - 1, 0))
+        for name, (m, y) in data.items():
+            c = coords[name][sl]
+            coef, *_ = np.linalg.lstsq(full, c, rcond=None)
+            fourier_coef = coef[: design.shape[1]]
+            cycle = m.exp_coords(grid_design @ fourier_coef, means[name])
+            # spread: distance of each sample to the mean cycle at its phase (drift removed)
+            at_phase = m.exp_coords(
+                design @ fourier_coef + drift @ coef[design.shape[1] :], means[name]
+            )
+            dist = m.dist(y[sl], at_phase)
+            per_cycle = np.sqrt(
+                np.bincount(cycle_id, weights=dist**2, minlength=n_cycles)
+                / np.maximum(np.bincount(cycle_id, minlength=n_cycles), 1)
+            )
+            dmp = PeriodicDMP(
+                m,
+                self.n_basis,
+                self.alpha_z,
+                self.beta_z,
+                width=self.width,
+                regression=self.regression,
+                transport=self.transport,
+            ).fit(cycle, dt_grid)
+            rep = dmp.rollout(grid_n)
+            err = m.dist(rep, cycle)
+            channels[name] = dmp
+            report_channels[name] = {
+                "manifold": m.to_dict(),
+                "spread_mean": float(np.sqrt(np.mean(dist**2))),
+                "spread_max_cycle": float(per_cycle.max()) if per_cycle.size else 0.0,
+                "fit_error_mean": float(err.mean()),
+                "fit_error_max": float(err.max()),
+            }
+
+        self.channels_ = channels
+        self.period_ = float(per)
+        self.omega_ = TWO_PI / self.period_
+        self.n_cycles_ = int(n_cycles)
+        self.dt_ = dt_grid
+        self.fit_report_ = {
+            "period_s": self.period_,
+            "n_cycles": self.n_cycles_,
+            "period_given": period is not None,
+            "t_phase0_s": float(tt[start] - tt[0]),
+            "samples_used": int(ph_used.size),
+            "samples_per_cycle": int(grid_n),
+            "harmonics": int(n_harm),
+            "channels": report_channels,
+        }
+        logger.debug("fitted skill: %s", self.fit_report_)
+        return self
+
+    # ------------------------------------------------------------------ running
+    def _require_fit(self) -> None:
+        if not hasattr(self, "channels_"):
+            raise NotFittedError("model: this Skill is not fitted yet; call fit() first")
+
+    @property
+    def channel_names(self) -> list[str]:
+        self._require_fit()
+        return list(self.channels_)
+
+    def initial_state(self) -> SkillState:
+        """The state at phase 0 of the learned cycle."""
+        self._require_fit()
+        return SkillState(
+            0.0, {k: d.initial_state() for k, d in self.channels_.items()}, self.orientation
+        )
+
+    def step(
+        self,
+        state: SkillState,
+        dt: float,
+        *,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+        omega: float | None = None,
+    ) -> SkillState:
+        """Advance every channel by ``dt`` with one shared phase and frequency.
+
+        ``omega`` (rad/s) overrides the learned frequency (e.g. from
+        :class:`rpdmp.oscillator.AdaptiveOscillator`).
+        """
+        self._require_fit()
+        om = self.omega_ * frequency_scale if omega is None else float(omega)
+        new: dict[str, DMPState] = {}
+        for name, dmp in self.channels_.items():
+            st = state.channels[name]
+            st.phase = state.phase
+            new[name] = dmp.step(st, dt, amplitude=amplitude, omega=om)
+        return SkillState((state.phase + dt * om) % TWO_PI, new, self.orientation)
+
+    def rollout(
+        self,
+        n_steps: int,
+        dt: float = GRID_DT,
+        *,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+    ) -> dict[str, Array]:
+        """Integrate ``n_steps`` samples from phase 0; returns channel -> array.
+
+        ``{"position": (n, 3), "orientation": (n, 4) w-x-y-z, "stiffness": (n, m, m), ...}``
+        (with ``orientation="so3"`` also ``"rotation_matrix": (n, 3, 3)``).
+        """
+        self._require_fit()
+        dt = check_positive(dt, "dt")
+        out: dict[str, Array] = {}
+        for name, dmp in self.channels_.items():
+            out[name] = dmp.rollout(
+                n_steps, dt=dt, frequency_scale=frequency_scale, amplitude=amplitude
+            )
+        if self.orientation == "so3" and "orientation" in out:
+            out["rotation_matrix"] = out["orientation"]
+            out["orientation"] = quaternion_from_matrix(out["orientation"])
+        return out
+
+    def phases(self, n_steps: int, dt: float = GRID_DT, frequency_scale: float = 1.0) -> Array:
+        """Phase of each rollout sample."""
+        self._require_fit()
+        return (self.omega_ * frequency_scale * dt * np.arange(n_steps)) % TWO_PI
+
+    # ------------------------------------------------------------------ serialisation
+    def to_dict(self) -> dict[str, Any]:
+        """The model document: plain JSON types, versioned; see ``rpdmp/schemas/``."""
+        self._require_fit()
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "period": self.period_,
+            "omega": self.omega_,
+            "orientation": self.orientation,
+            "params": {
+                "n_basis": self.n_basis,
+                "alpha_z": self.alpha_z,
+                "beta_z": self.beta_z,
+                "width": self.width,
+                "regression": self.regression,
+                "transport": self.transport,
+                "samples_per_cycle": self.samples_per_cycle,
+                "harmonics": self.harmonics,
+            },
+            "n_cycles": self.n_cycles_,
+            "dt": self.dt_,
+            "channels": {name: dmp.to_dict() for name, dmp in self.channels_.items()},
+            "fit_report": self.fit_report_,
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Skill:
+        """Rebuild a skill from :meth:`to_dict` (rollouts are bit-identical)."""
+        if not isinstance(d, Mapping):
+            raise ValueError(f"d: expected a dict, got {type(d).__name__}")
+        if d.get("format") != FORMAT:
+            raise ValueError(f"format: expected {FORMAT!r}, got {d.get('format')!r}")
+        if d.get("version") != VERSION:
+            raise ValueError(
+                f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})"
+            )
+        try:
+            p = d["params"]
+            skill = cls(
+                n_basis=p["n_basis"],
+                alpha_z=p["alpha_z"],
+                beta_z=p["beta_z"],
+                width=p.get("width"),
+                regression=p.get("regression", "lstsq"),
+                transport=p.get("transport", False),
+                orientation=d.get("orientation", "quaternion"),
+                samples_per_cycle=p.get("samples_per_cycle"),
+                harmonics=p.get("harmonics"),
+            )
+            chans = d["channels"]
+            if not isinstance(chans, Mapping) or not chans:
+                raise ValueError("channels: expected a non-empty object of channel models")
+            skill.channels_ = {str(k): PeriodicDMP.from_dict(v) for k, v in chans.items()}
+            skill.period_ = float(d["period"])
+            skill.omega_ = float(d["omega"])
+            skill.n_cycles_ = int(d.get("n_cycles", 1))
+            skill.dt_ = float(d["dt"])
+            skill.fit_report_ = dict(d.get("fit_report", {}))
+        except KeyError as exc:
+            raise ValueError(f"{exc.args[0]}: missing from the skill document") from exc
+        for name, dmp in skill.channels_.items():
+            if not math.isclose(dmp.omega_, skill.omega_, rel_tol=1e-12):
+                raise ValueError(
+                    f"channels.{name}.omega: {dmp.omega_} differs from the skill's "
+                    f"{skill.omega_}; channels must share one frequency"
+                )
+        return skill
