@@ -1,0 +1,387 @@
+"""Adaptive frequency oscillator with an adaptive Fourier series (online phase and frequency).
+
+After Gams, Ijspeert, Schaal and Lenarcic, "On-line learning and modulation of periodic movements
+with nonlinear dynamical systems", Autonomous Robots 27 (2009), doi:10.1007/s10514-009-9118-y,
+and Petric, Gams, Ijspeert and Zlajpah, "On-line frequency adaptation and movement imitation for
+rhythmic robotic tasks", IJRR 30 (2011), doi:10.1177/0278364911421511.
+
+A phase oscillator is coupled to a truncated Fourier series of the input that it learns at the
+same time; the coupling is driven by the *residual* of that series, so the feedback vanishes once
+the input is represented and the oscillator then runs freely at the learned frequency:
+
+    y_hat(phi) = sum_{i=0}^{M} alpha_i cos(i phi) + beta_i sin(i phi)
+    e          = y - y_hat(phi)
+    phi'       = omega + K_phi d
+    omega'     =         K_omega d
+    alpha_i'   = eta e cos(i phi),    beta_i' = eta e sin(i phi)
+
+with the phase detector ``d`` either
+
+* ``"gradient"`` (default): ``d = e * y1'(phi) / (P1 + rho * var_y)`` where
+  ``y1'(phi) = -alpha_1 sin(phi) + beta_1 cos(phi)`` is the slope of the learned fundamental,
+  ``P1 = (alpha_1^2 + beta_1^2) / 2`` its mean square and ``var_y`` a running variance of the
+  input (time constant ``tau``). For a small phase lag ``delta`` of the input,
+  ``e ~ y1'(phi) delta`` so ``d`` averages to ``delta`` (rad) whatever the amplitude, the unit of
+  the input or the phase offset the series settled to: ``K_phi`` (1/s) and ``K_omega`` (1/s^2)
+  are the gains of a second-order phase-locked loop, ``s^2 + K_phi s + K_omega``
+  (``K_phi = 2 sqrt(K_omega)`` is critical damping). ``rho var_y`` regularises the start, while
+  the series is still empty. Only the fundamental drives ``d``: weighting harmonics would let
+  the oscillator slide down to sub-harmonics of the input.
+* ``"sin"``: ``d = -e sin(phi)``, the equations of Gams et al. and Petric et al.
+  (``phi' = omega - K e sin(phi)``, ``omega' = -K e sin(phi)`` with ``K_phi = K_omega = K``).
+  Its loop gain is proportional to the amplitude of the input and to the sine of the phase
+  offset at which the series settles, which changes after a frequency step; it is kept for
+  comparison (see ``bench/bench_skill_parts.py``).
+
+The integration is explicit Euler with the sample interval ``dt`` of the input; ``K_phi dt``,
+``eta dt`` and ``dt / tau`` must stay well below 1.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any, Literal, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from .manifolds.base import Array
+
+__all__ = ["AdaptiveOscillator", "OscillatorRun", "OscillatorState"]
+
+logger = logging.getLogger(__name__)
+
+TWO_PI = 2.0 * math.pi
+_TINY = float(np.finfo(np.float64).tiny)
+DETECTORS = ("gradient", "sin")
+
+
+@dataclass
+class OscillatorState:
+    """Mutable state of :class:`AdaptiveOscillator`.
+
+    Attributes
+    ----------
+    phase : float
+        Phase ``phi`` in ``[0, 2 pi)`` (rad).
+    omega : float
+        Frequency estimate (rad/s).
+    alpha, beta : ndarray, shape (M + 1,)
+        Fourier coefficients (units of the input); ``beta[0]`` stays 0.
+    mean, var : float
+        Running mean and variance of the input (time constant ``tau``).
+    n_samples : int
+        Samples seen since the last reset (the first one initialises ``alpha[0]`` and ``mean``).
+    """
+
+    phase: float
+    omega: float
+    alpha: Array
+    beta: Array
+    mean: float = 0.0
+    var: float = 0.0
+    n_samples: int = 0
+
+    def copy(self) -> OscillatorState:
+        """A deep copy (the coefficient arrays are copied)."""
+        return OscillatorState(
+            self.phase,
+            self.omega,
+            self.alpha.copy(),
+            self.beta.copy(),
+            self.mean,
+            self.var,
+            self.n_samples,
+        )
+
+
+class OscillatorRun(NamedTuple):
+    """Outputs of :meth:`AdaptiveOscillator.run`, one row per input sample (after its step).
+
+    ``phase`` is wrapped to ``[0, 2 pi)``; ``np.unwrap(phase)`` gives the continuous phase.
+    ``y_hat`` is the prediction before the update and ``error = y - y_hat``.
+    """
+
+    phase: Array
+    omega: Array
+    y_hat: Array
+    error: Array
+
+
+def _number(value: Any, name: str, *, low: float | None = 0.0, strict: bool = True) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}: expected a number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name}: expected a finite number, got {value!r}")
+    if low is not None and (v < low or (strict and v == low)):
+        raise ValueError(
+            f"{name}: expected a number {'>' if strict else '>='} {low:g}, got {value!r}"
+        )
+    return v
+
+
+class AdaptiveOscillator:
+    """Adaptive frequency oscillator with an adaptive Fourier series (Gams 2009, Petric 2011).
+
+    The equations are in the module docstring. ``step`` feeds one sample, ``run`` a sampled
+    signal; the state (phase, frequency, coefficients) persists between calls.
+
+    Parameters
+    ----------
+    omega0 : float
+        Initial frequency guess (rad/s), inside ``[omega_min, omega_max]``.
+    phase_gain : float, optional
+        ``K_phi`` (1/s for the gradient detector).
+    frequency_gain : float, optional
+        ``K_omega`` (1/s^2 for the gradient detector).
+    learning_rate : float, optional
+        ``eta`` (1/s): learning rate of the Fourier coefficients.
+    n_harmonics : int, optional
+        ``M``: harmonics of the series (plus the constant term).
+    detector : {"gradient", "sin"}, optional
+        Phase detector (see the module docstring). With ``"sin"`` the gains multiply the input
+        unit: ``K`` of the papers is ``phase_gain = frequency_gain = K``.
+    tau : float or None, optional
+        Time constant (s) of the running input variance; ``None`` is two periods of ``omega0``.
+    variance_weight : float, optional
+        ``rho``: weight of the input variance in the detector's normaliser, ``> 0``.
+    omega_min, omega_max : float, optional
+        Band (rad/s) the frequency estimate is clipped to.
+    phase0 : float, optional
+        Initial phase (rad).
+
+    Examples
+    --------
+    >>> osc = AdaptiveOscillator(omega0=2 * np.pi * 0.4)
+    >>> t = np.arange(0.0, 30.0, 0.002)
+    >>> out = osc.run(np.sin(2 * np.pi * 0.6 * t), dt=0.002)
+    >>> bool(abs(osc.frequency - 0.6) < 0.01)
+    True
+    """
+
+    def __init__(
+        self,
+        omega0: float,
+        *,
+        phase_gain: float = 2.8,
+        frequency_gain: float = 4.0,
+        learning_rate: float = 2.0,
+        n_harmonics: int = 5,
+        detector: Literal["gradient", "sin"] = "gradient",
+        tau: float | None = None,
+        variance_weight: float = 0.5,
+        omega_min: float = 0.1,
+        omega_max: float = 200.0,
+        phase0: float = 0.0,
+    ) -> None:
+        self.omega0 = _number(omega0, "omega0")
+        self.phase_gain = _number(phase_gain, "phase_gain", strict=False)
+        self.frequency_gain = _number(frequency_gain, "frequency_gain", strict=False)
+        self.learning_rate = _number(learning_rate, "learning_rate", strict=False)
+        if (
+            isinstance(n_harmonics, bool)
+            or not isinstance(n_harmonics, (int, np.integer))
+            or n_harmonics < 1
+        ):
+            raise ValueError(f"n_harmonics: expected an integer >= 1, got {n_harmonics!r}")
+        self.n_harmonics = int(n_harmonics)
+        if detector not in DETECTORS:
+            raise ValueError(
+                f"detector: unknown detector {detector!r}; expected one of {DETECTORS}"
+            )
+        self.detector: Literal["gradient", "sin"] = detector
+        self.tau = 2.0 * TWO_PI / self.omega0 if tau is None else _number(tau, "tau")
+        self.variance_weight = _number(variance_weight, "variance_weight")
+        self.omega_min = _number(omega_min, "omega_min")
+        self.omega_max = _number(omega_max, "omega_max")
+        if self.omega_min >= self.omega_max:
+            raise ValueError(f"omega_min: must be below omega_max ({omega_min!r} >= {omega_max!r})")
+        if not self.omega_min <= self.omega0 <= self.omega_max:
+            raise ValueError(
+                f"omega0: {omega0!r} is outside [omega_min, omega_max] = "
+                f"[{self.omega_min:g}, {self.omega_max:g}]"
+            )
+        self.phase0 = _number(phase0, "phase0", low=None) % TWO_PI
+        self._k = np.arange(self.n_harmonics + 1, dtype=float)
+        self.state = self.initial_state()
+
+    # ------------------------------------------------------------------ state
+    def initial_state(self) -> OscillatorState:
+        """The state before any input: ``phase0``, ``omega0`` and zero coefficients."""
+        m = self.n_harmonics + 1
+        return OscillatorState(self.phase0, self.omega0, np.zeros(m), np.zeros(m))
+
+    def reset(self) -> None:
+        """Return to :meth:`initial_state`."""
+        self.state = self.initial_state()
+
+    @property
+    def phase(self) -> float:
+        """Current phase (rad, in ``[0, 2 pi)``)."""
+        return self.state.phase
+
+    @property
+    def omega(self) -> float:
+        """Current frequency estimate (rad/s)."""
+        return self.state.omega
+
+    @property
+    def frequency(self) -> float:
+        """Current frequency estimate (Hz)."""
+        return self.state.omega / TWO_PI
+
+    def predict(self, phase: ArrayLike | None = None) -> Array:
+        """The learned series ``y_hat(phi)``, shape of ``phase`` (default: the current phase)."""
+        phi = np.asarray(self.state.phase if phase is None else phase, dtype=float)
+        arg = phi[..., None] * self._k
+        return np.cos(arg) @ self.state.alpha + np.sin(arg) @ self.state.beta
+
+    # ------------------------------------------------------------------ dynamics
+    def step(self, y: float, dt: float) -> tuple[float, float]:
+        """Advance by one input sample.
+
+        Parameters
+        ----------
+        y : float
+            Input sample.
+        dt : float
+            Time since the previous sample (s), > 0.
+
+        Returns
+        -------
+        phase, omega : float
+            The new phase (rad, ``[0, 2 pi)``) and frequency (rad/s).
+        """
+        self._step(_number(y, "y", low=None), _number(dt, "dt"))
+        return self.state.phase, self.state.omega
+
+    def _step(self, y: float, dt: float) -> float:
+        s = self.state
+        if s.n_samples == 0:
+            # Start the series and the running mean at the first sample, not at 0: an offset
+            # (a position of 0.5 m) must not look like a huge residual.
+            s.alpha[0] = y
+            s.mean = y
+        s.n_samples += 1
+        arg = s.phase * self._k
+        cos_k, sin_k = np.cos(arg), np.sin(arg)
+        y_hat = float(cos_k @ s.alpha + sin_k @ s.beta)
+        err = y - y_hat
+        a = dt / self.tau
+        s.mean += a * (y - s.mean)
+        s.var += a * ((y - s.mean) ** 2 - s.var)
+        if self.detector == "gradient":
+            a1, b1 = float(s.alpha[1]), float(s.beta[1])
+            slope = -a1 * sin_k[1] + b1 * cos_k[1]
+            d = err * slope / (0.5 * (a1 * a1 + b1 * b1) + self.variance_weight * s.var + _TINY)
+        else:
+            d = -err * sin_k[1]
+        eta_e = dt * self.learning_rate * err
+        s.alpha += eta_e * cos_k
+        s.beta += eta_e * sin_k
+        s.phase = (s.phase + dt * (s.omega + self.phase_gain * d)) % TWO_PI
+        s.omega = min(max(s.omega + dt * self.frequency_gain * d, self.omega_min), self.omega_max)
+        return y_hat
+
+    def run(self, y: ArrayLike, dt: float) -> OscillatorRun:
+        """Feed a sampled signal; the state continues from (and is left at) its current value.
+
+        Parameters
+        ----------
+        y : array_like, shape (T,)
+            Input samples, uniformly spaced by ``dt``.
+        dt : float
+            Sample interval (s), > 0.
+
+        Returns
+        -------
+        OscillatorRun
+            ``phase``, ``omega``, ``y_hat`` and ``error``, each of shape (T,).
+        """
+        try:
+            arr = np.asarray(y, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"y: expected an array of numbers, got {type(y).__name__}") from exc
+        if arr.ndim != 1:
+            raise ValueError(f"y: expected shape (T,), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError("y: contains NaN or infinite values")
+        h = _number(dt, "dt")
+        n = arr.shape[0]
+        phase, omega, y_hat = np.empty(n), np.empty(n), np.empty(n)
+        # A nonlinear recurrence: every sample needs the state left by the previous one.
+        for i, yi in enumerate(arr.tolist()):
+            y_hat[i] = self._step(yi, h)
+            phase[i] = self.state.phase
+            omega[i] = self.state.omega
+        return OscillatorRun(phase=phase, omega=omega, y_hat=y_hat, error=arr - y_hat)
+
+    # ------------------------------------------------------------------ serialisation
+    _GAINS = (
+        "phase_gain",
+        "frequency_gain",
+        "learning_rate",
+        "n_harmonics",
+        "detector",
+        "tau",
+        "variance_weight",
+        "omega_min",
+        "omega_max",
+        "phase0",
+    )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Gains and current state as plain JSON types."""
+        d: dict[str, Any] = {"omega0": self.omega0}
+        d.update({k: getattr(self, k) for k in self._GAINS})
+        s = self.state
+        d["state"] = {
+            "phase": s.phase,
+            "omega": s.omega,
+            "alpha": s.alpha.tolist(),
+            "beta": s.beta.tolist(),
+            "mean": s.mean,
+            "var": s.var,
+            "n_samples": s.n_samples,
+        }
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> AdaptiveOscillator:
+        """Rebuild from :meth:`to_dict`; gains are validated as in the constructor."""
+        if not isinstance(d, dict):
+            raise ValueError(f"d: expected a dict, got {type(d).__name__}")
+        if "omega0" not in d:
+            raise ValueError("omega0: missing field")
+        unknown = set(d) - {"omega0", "state", *cls._GAINS}
+        if unknown:
+            raise ValueError(f"{sorted(unknown)[0]}: unknown field")
+        osc = cls(d["omega0"], **{k: d[k] for k in cls._GAINS if k in d})
+        st = d.get("state")
+        if st is None:
+            return osc
+        if not isinstance(st, dict):
+            raise ValueError(f"state: expected an object, got {type(st).__name__}")
+        m = osc.n_harmonics + 1
+        for key in ("alpha", "beta"):
+            arr = np.asarray(st.get(key), dtype=object)
+            if arr.shape != (m,):
+                raise ValueError(f"state.{key}: expected {m} coefficients, got shape {arr.shape}")
+        alpha = np.array([_number(v, "state.alpha", low=None) for v in st["alpha"]])
+        beta = np.array([_number(v, "state.beta", low=None) for v in st["beta"]])
+        n_samples = st.get("n_samples", 0)
+        if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 0:
+            raise ValueError(f"state.n_samples: expected an integer >= 0, got {n_samples!r}")
+        osc.state = OscillatorState(
+            phase=_number(st.get("phase"), "state.phase", low=None) % TWO_PI,
+            omega=_number(st.get("omega"), "state.omega"),
+            alpha=alpha,
+            beta=beta,
+            mean=_number(st.get("mean", 0.0), "state.mean", low=None),
+            var=_number(st.get("var", 0.0), "state.var", strict=False),
+            n_samples=n_samples,
+        )
+        return osc
