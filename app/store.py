@@ -293,10 +293,12 @@ class DemoStore:
         topic: str | None = None,
         *,
         move: bool = False,
+        default_name: str | None = None,
     ) -> dict[str, Any]:
         """Validate an MCAP file by reading it, then store it unchanged; return its summary.
 
-        ``move=True`` renames ``source`` (a path inside this store, see :meth:`upload_file`)
+        The name is ``name``, else the one recorded in the file, else ``default_name``, else
+        the file's stem. ``move=True`` renames ``source`` (a path inside this store, see :meth:`upload_file`)
         instead of copying it. Raises :class:`~app.mcap_io.DemoFormatError` (a ValueError)
         and leaves the store unchanged when the file is no usable demonstration.
         """
@@ -307,8 +309,9 @@ class DemoStore:
             size = len(source)
         else:
             size = Path(source).stat().st_size
-        fallback = Path(source).stem if not isinstance(source, bytes) and not move else "upload"
-        label = name or (demo.name if demo.name != "demo" else fallback)
+        if default_name is None:
+            default_name = "upload" if isinstance(source, bytes) or move else Path(source).stem
+        label = name or (demo.name if demo.name != "demo" else default_name)
         summary = demo_summary(demo, demo_id, label, size)
         with self._lock:
             if isinstance(source, bytes):

@@ -1,0 +1,90 @@
+"""Shared dependencies: settings, the store and the access-token check, as ``Annotated`` aliases.
+
+The application's settings live on ``app.state.settings`` (set by the lifespan from
+``create_app(settings)`` or from :func:`app.settings.get_settings`, which tests may override
+through ``app.dependency_overrides``). When a client was created without running the lifespan,
+the first request builds the settings and the store itself.
+"""
+
+from __future__ import annotations
+
+import secrets
+import threading
+from typing import Annotated
+
+from fastapi import Depends, FastAPI, HTTPException, Request, Security, status
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from app.settings import Settings, get_settings
+from app.store import DemoStore
+
+_init_lock = threading.Lock()
+
+bearer = HTTPBearer(
+    auto_error=False,
+    description="Required when the server was started with RPDMP_TOKEN: `Authorization: "
+    "Bearer <token>`.",
+)
+
+
+def resolve_settings(app: FastAPI) -> Settings:
+    """The settings an app runs with: explicit, else the (overridable) ``get_settings``."""
+    explicit: Settings | None = getattr(app.state, "settings_override", None)
+    if explicit is not None:
+        return explicit
+    factory = app.dependency_overrides.get(get_settings, get_settings)
+    settings: Settings = factory()
+    return settings
+
+
+def ensure_state(app: FastAPI) -> None:
+    """Create ``app.state.settings`` and ``app.state.store`` unless the lifespan did."""
+    if getattr(app.state, "store", None) is not None:
+        return
+    with _init_lock:
+        if getattr(app.state, "store", None) is None:
+            settings = resolve_settings(app)
+            app.state.settings = settings
+            app.state.store = DemoStore(settings.data_dir)
+            if not hasattr(app.state, "sim"):
+                app.state.sim = None
+
+
+def app_settings(request: Request) -> Settings:
+    ensure_state(request.app)
+    settings: Settings = request.app.state.settings
+    return settings
+
+
+def app_store(request: Request) -> DemoStore:
+    ensure_state(request.app)
+    store: DemoStore = request.app.state.store
+    return store
+
+
+SettingsDep = Annotated[Settings, Depends(app_settings)]
+StoreDep = Annotated[DemoStore, Depends(app_store)]
+
+
+def require_token(
+    settings: SettingsDep,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Security(bearer)],
+) -> None:
+    """401 unless the request carries the configured token (no-op without a token)."""
+    if not settings.token:
+        return
+    if credentials is None:
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            detail="missing access token: send 'Authorization: Bearer <token>'",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    if not secrets.compare_digest(credentials.credentials.encode(), settings.token.encode()):
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            detail="invalid access token",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+
+
+AuthDep = Depends(require_token)

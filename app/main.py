@@ -1,0 +1,138 @@
+"""The FastAPI application: ``create_app(settings)``; heavy resources start in the lifespan.
+
+The lifespan builds ``app.state.settings``, ``app.state.store`` (:class:`~app.store.DemoStore`)
+and ``app.state.sim`` (``app.sim.service.SimService``: PyBullet and the viser viewer, each in
+its own thread), and stops the simulation on shutdown. The simulation's routes
+(``app.api.sim``) are included when that module exists.
+
+With a token configured, every route under /api except /api/health needs
+``Authorization: Bearer <token>``; /api/health stays open so probes work (it reveals no data).
+"""
+
+from __future__ import annotations
+
+import importlib
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+import rpdmp
+from app.api import collaboration, demos, health, models, schema
+from app.api.deps import AuthDep, ensure_state, resolve_settings
+from app.api.limits import BodySizeLimitMiddleware
+from app.settings import Settings
+from app.store import DemoStore
+
+logger = logging.getLogger(__name__)
+
+STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+
+DESCRIPTION = """\
+Teach-and-replay studio for periodic robot skills: upload demonstrations (MCAP), fit
+Riemannian periodic DMPs to position, orientation and stiffness, download the model JSON
+(`Skill.to_dict()`) and roll it out.
+
+Errors are `{"detail": "..."}` with a 4xx status. When the server runs with `RPDMP_TOKEN`,
+send `Authorization: Bearer <token>` (all of /api except /api/health).
+"""
+
+
+def _missing(exc: ModuleNotFoundError, *names: str) -> bool:
+    """Whether ``exc`` says that one of ``names`` (not something they import) is missing."""
+    return exc.name in names
+
+
+def _start_simulation(app: FastAPI, settings: Settings, store: DemoStore) -> None:
+    app.state.sim = None
+    if not settings.simulation:
+        logger.info("simulation disabled (RPDMP_SIM=0)")
+        return
+    try:
+        from app.sim.service import SimService
+    except ModuleNotFoundError as exc:
+        if not _missing(exc, "app.sim.service", "app.sim"):
+            raise
+        logger.warning("simulation service unavailable: %s", exc)
+        return
+    sim = SimService(store=store, settings=settings)
+    sim.start()
+    app.state.sim = sim
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    settings = resolve_settings(app)
+    app.state.settings = settings
+    store = DemoStore(settings.data_dir)
+    app.state.store = store
+    _start_simulation(app, settings, store)
+    logger.info("rpdmp studio: data in %s, %d demos", settings.data_dir, len(store.list_demos()))
+    try:
+        yield
+    finally:
+        sim = getattr(app.state, "sim", None)
+        if sim is not None:
+            sim.stop()
+            app.state.sim = None
+
+
+def _validation_detail(exc: RequestValidationError) -> str:
+    """Pydantic's error list as one line: ``body.periods: Input should be greater than 0``."""
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err.get("loc", ()))
+        parts.append(f"{loc}: {err.get('msg', 'invalid')}" if loc else str(err.get("msg")))
+    return "; ".join(parts) or "invalid request"
+
+
+async def _on_validation_error(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)  # registered for this type only
+    return JSONResponse({"detail": _validation_detail(exc)}, status_code=422)
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The studio application; ``settings`` default to :func:`app.settings.get_settings`."""
+    app = FastAPI(
+        title="rpdmp studio",
+        version=rpdmp.__version__,
+        description=DESCRIPTION,
+        lifespan=lifespan,
+        docs_url="/docs",
+    )
+    app.state.settings_override = settings
+
+    def limit_bytes() -> int:
+        ensure_state(app)
+        limit: int = app.state.settings.max_upload_bytes
+        return limit
+
+    app.add_middleware(BodySizeLimitMiddleware, limit_bytes=limit_bytes)
+    app.add_exception_handler(RequestValidationError, _on_validation_error)
+
+    app.include_router(health.router)
+    for module in (demos, models, collaboration, schema):
+        app.include_router(module.router, dependencies=[AuthDep])
+    _include_sim_router(app)
+
+    if (STATIC_DIR / "index.html").is_file():
+        app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
+    return app
+
+
+def _include_sim_router(app: FastAPI) -> None:
+    try:
+        sim = importlib.import_module("app.api.sim")
+    except ModuleNotFoundError as exc:
+        if not _missing(exc, "app.api.sim"):
+            raise
+        logger.warning("simulation routes unavailable: %s", exc)
+        return
+    router: Any = sim.router
+    app.include_router(router, dependencies=[AuthDep])
