@@ -47,7 +47,16 @@ MIN_GRID, MAX_GRID = 200, 2000
 #: degree of the slow drift of the mean modelled while fitting the mean cycle
 DRIFT_DEGREE = 2
 
-__all__ = ["FORMAT", "VERSION", "PeriodError", "Skill", "SkillState"]
+__all__ = ["FORMAT", "VERSION", "PeriodError", "Skill", "SkillState", "skill_schema"]
+
+
+def skill_schema() -> dict[str, Any]:
+    """The JSON Schema of the model document written by :meth:`Skill.to_dict`."""
+    import json
+    from importlib.resources import files
+
+    text = files("rpdmp").joinpath("schemas/skill.schema.json").read_text(encoding="utf-8")
+    return dict(json.loads(text))
 
 
 @dataclass
