@@ -1,0 +1,430 @@
+"""Task scenes: the drilling machine's rotary handle and the two-person saw.
+
+Each scene is a PyBullet body with one joint (a revolute wheel, a prismatic saw guide) that the
+robot's hand holds through a stiff spring-damper between the end-effector point and the grip
+point (a "hand grip": it transmits force, not torque, as a hand on a crank knob). The spring's
+force acts on both bodies through ``applyExternalForce`` each step, so the robot's motor torques
+stay exactly what the controller commanded (and clamped).
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .robot import EE_LINK, Array, RobotState, quaternion_xyzw_from_wxyz
+from .rotations import quat_from_rotvec, quat_multiply
+
+SCENES: tuple[str, ...] = ("drill", "saw")
+
+
+def check_scene(scene: object) -> str:
+    """Return ``scene`` if it names a known scene, else raise ``ValueError`` saying which exist."""
+    if not isinstance(scene, str) or scene not in SCENES:
+        raise ValueError(f"scene: unknown scene {scene!r}; expected one of {list(SCENES)}")
+    return scene
+
+
+def quaternion_from_matrix(r: Array) -> Array:
+    """Unit quaternion (w, x, y, z) of a proper rotation matrix (3, 3) (Shepperd's method)."""
+    tr = float(np.trace(r))
+    if tr > 0.0:
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q = [0.25 * s, (r[2, 1] - r[1, 2]) / s, (r[0, 2] - r[2, 0]) / s, (r[1, 0] - r[0, 1]) / s]
+    else:
+        i = int(np.argmax(np.diag(r)))
+        j, k = (i + 1) % 3, (i + 2) % 3
+        s = 2.0 * math.sqrt(max(1.0 + r[i, i] - r[j, j] - r[k, k], 1e-300))
+        q = [0.0, 0.0, 0.0, 0.0]
+        q[0] = (r[k, j] - r[j, k]) / s
+        q[1 + i] = 0.25 * s
+        q[1 + j] = (r[j, i] + r[i, j]) / s
+        q[1 + k] = (r[k, i] + r[i, k]) / s
+    out = np.asarray(q)
+    return out / np.linalg.norm(out)
+
+
+@dataclass
+class GripSpring:
+    """Spring-damper between the end-effector point and the grip point of a scene (N/m, N s/m)."""
+
+    stiffness: float = 4000.0
+    damping: float = 40.0
+    #: Force limit (N): a grip that is pulled harder than this slips instead of exploding.
+    max_force: float = 200.0
+
+    def force(self, p_grip: Array, v_grip: Array, p_ee: Array, v_ee: Array) -> Array:
+        """Force on the end-effector (N); the grip receives the opposite."""
+        f = self.stiffness * (p_grip - p_ee) + self.damping * (v_grip - v_ee)
+        n = float(np.linalg.norm(f))
+        if n > self.max_force:
+            f *= self.max_force / n
+        return f
+
+
+class Scene(ABC):
+    """A task object coupled to the robot's hand. Built into an existing PyBullet client."""
+
+    name: str = ""
+    #: Nullspace rest posture of the arm for this scene (7,)
+    rest_posture: Array
+
+    def __init__(self, pb: Any, client: int, robot_uid: int) -> None:
+        self.pb = pb
+        self.client = client
+        self.robot_uid = robot_uid
+        self.grip = GripSpring()
+        self.grip_force = np.zeros(3)  # last force on the end-effector (N)
+        self.attached = True
+
+    @abstractmethod
+    def grip_state(self) -> tuple[Array, Array]:
+        """World position (3,) and velocity (3,) of the grip point."""
+
+    @abstractmethod
+    def align_to(self, position: Array) -> None:
+        """Move the object (at rest) so that its grip point is as close as possible to ``position``."""
+
+    @abstractmethod
+    def pre_step(self, dt: float) -> None:
+        """Apply the scene's own loads (friction, drill load, partner) before a physics step."""
+
+    @abstractmethod
+    def metrics(self) -> dict[str, float]:
+        """Scene-specific numbers for the run report and the snapshot."""
+
+    def apply_grip(self, robot: RobotState) -> None:
+        """Spring-couple the end-effector to the grip point for the next physics step."""
+        if not self.attached:
+            self.grip_force = np.zeros(3)
+            return
+        p_g, v_g = self.grip_state()
+        f = self.grip.force(p_g, v_g, robot.position, robot.linear_velocity)
+        self.grip_force = f
+        self.pb.applyExternalForce(
+            self.robot_uid,
+            EE_LINK,
+            f.tolist(),
+            robot.position.tolist(),
+            self.pb.WORLD_FRAME,
+            physicsClientId=self.client,
+        )
+        self._apply_grip_reaction(-f, p_g)
+
+    @abstractmethod
+    def _apply_grip_reaction(self, force: Array, point: Array) -> None: ...
+
+    def _joint_body(
+        self, base_position: Array, base_wxyz: Array, joint_type: int, mass: float, shape: int
+    ) -> int:
+        """A fixed base with one moving link (inertia from ``shape``) on its local z axis."""
+        pb, c = self.pb, self.client
+        uid = int(
+            pb.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=-1,
+                basePosition=base_position.tolist(),
+                baseOrientation=quaternion_xyzw_from_wxyz(base_wxyz).tolist(),
+                linkMasses=[mass],
+                linkCollisionShapeIndices=[shape],
+                linkVisualShapeIndices=[-1],
+                linkPositions=[[0.0, 0.0, 0.0]],
+                linkOrientations=[[0.0, 0.0, 0.0, 1.0]],
+                linkInertialFramePositions=[[0.0, 0.0, 0.0]],
+                linkInertialFrameOrientations=[[0.0, 0.0, 0.0, 1.0]],
+                linkParentIndices=[0],
+                linkJointTypes=[joint_type],
+                linkJointAxis=[[0.0, 0.0, 1.0]],
+                physicsClientId=c,
+            )
+        )
+        # Nothing in the scenes collides: contact is the grip spring alone.
+        pb.setCollisionFilterGroupMask(uid, -1, 0, 0, physicsClientId=c)
+        pb.setCollisionFilterGroupMask(uid, 0, 0, 0, physicsClientId=c)
+        pb.changeDynamics(uid, 0, linearDamping=0.0, angularDamping=0.0, physicsClientId=c)
+        # Zero the default velocity motor; friction is applied explicitly by pre_step.
+        pb.setJointMotorControl2(uid, 0, pb.VELOCITY_CONTROL, force=0.0, physicsClientId=c)
+        return uid
+
+    def _set_friction(self, uid: int, force: float) -> None:
+        """Coulomb friction of the joint: a velocity motor held at zero with bounded effort."""
+        self.pb.setJointMotorControl2(
+            uid,
+            0,
+            self.pb.VELOCITY_CONTROL,
+            targetVelocity=0.0,
+            force=force,
+            physicsClientId=self.client,
+        )
+
+    def _joint(self, uid: int) -> tuple[float, float]:
+        s = self.pb.getJointState(uid, 0, physicsClientId=self.client)
+        return float(s[0]), float(s[1])
+
+
+# ---------------------------------------------------------------------- drilling
+@dataclass
+class DrillParams:
+    """The drilling machine's handwheel. Axis tilted 45 deg down toward the robot's front."""
+
+    center: tuple[float, float, float] = (0.6, 0.0, 0.45)
+    #: wheel axis (unit after normalisation); the wheel turns positively about it
+    axis: tuple[float, float, float] = (math.sqrt(0.5), 0.0, -math.sqrt(0.5))
+    radius: float = 0.10  # crank radius (m)
+    handle_offset: float = 0.05  # the knob stands this far out of the wheel, toward the robot
+    inertia: float = 0.02  # kg m^2 about the axis
+    viscous: float = 0.05  # N m s/rad
+    friction: float = 0.15  # N m, Coulomb friction of the spindle
+    feed_per_turn: float = 0.002  # m of drill depth per turn
+    load_per_m: float = 25.0  # N m of cutting load per m of depth
+    max_load: float = 0.6  # N m
+
+
+class DrillScene(Scene):
+    """A handwheel with a crank knob on a revolute joint, friction and a depth-dependent load."""
+
+    name = "drill"
+
+    def __init__(
+        self, pb: Any, client: int, robot_uid: int, params: DrillParams | None = None
+    ) -> None:
+        super().__init__(pb, client, robot_uid)
+        self.params = p = DrillParams() if params is None else params
+        self.center = np.asarray(p.center, dtype=float)
+        a = np.asarray(p.axis, dtype=float)
+        self.axis = a / np.linalg.norm(a)
+        helper = np.array([0.0, 1.0, 0.0]) if abs(self.axis[1]) < 0.9 else np.eye(3)[0]
+        e2 = np.cross(self.axis, helper)
+        self.e2 = e2 / np.linalg.norm(e2)
+        self.e1 = np.cross(self.e2, self.axis)  # (e1, e2, axis) is right-handed
+        base_r = np.stack([self.e1, self.e2, self.axis], axis=1)
+        # A disc whose inertia about its axis is ``p.inertia``: I = m r^2 / 2.
+        mass = 2.0
+        disc = pb.createCollisionShape(
+            pb.GEOM_CYLINDER,
+            radius=math.sqrt(2.0 * p.inertia / mass),
+            height=0.02,
+            physicsClientId=client,
+        )
+        self.uid = self._joint_body(
+            self.center, quaternion_from_matrix(base_r), pb.JOINT_REVOLUTE, mass, disc
+        )
+        pb.changeDynamics(self.uid, 0, jointDamping=p.viscous, physicsClientId=client)
+        # Hand orientation at angle theta = 0 of the knob's own frame: tool z along the wheel
+        # axis (pointing into the wheel), tool x along the tangent.
+        self.start_angle = -0.5 * math.pi
+        self.angle0 = 0.0  # joint angle when a run started
+        self.rest_posture = np.array([0.0, -0.2, 0.0, -2.2, 0.0, 2.8, -0.785])
+
+    # geometry ------------------------------------------------------------
+    def grip_at(self, theta: float | Array) -> Array:
+        """World position of the knob at wheel angle(s) ``theta`` (rad), ``[..., 3]``."""
+        th = np.asarray(theta, dtype=float)[..., None]
+        return (
+            self.center
+            - self.params.handle_offset * self.axis
+            + self.params.radius * (np.cos(th) * self.e1 + np.sin(th) * self.e2)
+        )
+
+    def hand_orientation(self, theta: float, wobble: float = 0.0, tilt: float = 0.0) -> Array:
+        """Hand orientation (w, x, y, z) at wheel angle ``theta``, wobbling about the axis."""
+        tangent = -math.sin(self.start_angle) * self.e1 + math.cos(self.start_angle) * self.e2
+        y_axis = np.cross(self.axis, tangent)
+        base = quaternion_from_matrix(np.stack([tangent, y_axis, self.axis], axis=1))
+        dq = quat_from_rotvec(wobble * self.axis + tilt * tangent)
+        return quat_multiply(dq, base)
+
+    def wheel_angle(self) -> float:
+        """Wheel angle (rad) about its axis, with the knob at ``grip_at(angle)``."""
+        return self._joint(self.uid)[0]
+
+    def turns(self) -> float:
+        return (self.wheel_angle() - self.angle0) / (2.0 * math.pi)
+
+    def depth(self) -> float:
+        return max(self.turns(), 0.0) * self.params.feed_per_turn
+
+    def load_torque(self) -> float:
+        p = self.params
+        return p.friction + min(p.load_per_m * self.depth(), p.max_load)
+
+    # Scene ---------------------------------------------------------------
+    def grip_state(self) -> tuple[Array, Array]:
+        th, om = self._joint(self.uid)
+        r = self.params.radius
+        p = self.grip_at(th)
+        v = om * r * (-math.sin(th) * self.e1 + math.cos(th) * self.e2)
+        return p, v
+
+    def align_to(self, position: Array) -> None:
+        rel = np.asarray(position, dtype=float) - self.center
+        th = math.atan2(float(rel @ self.e2), float(rel @ self.e1))
+        self.pb.resetJointState(self.uid, 0, th, 0.0, physicsClientId=self.client)
+        self.angle0 = th
+
+    def pre_step(self, dt: float) -> None:
+        self._set_friction(self.uid, self.load_torque())
+
+    def _apply_grip_reaction(self, force: Array, point: Array) -> None:
+        self.pb.applyExternalForce(
+            self.uid,
+            0,
+            force.tolist(),
+            point.tolist(),
+            self.pb.WORLD_FRAME,
+            physicsClientId=self.client,
+        )
+
+    def metrics(self) -> dict[str, float]:
+        return {
+            "wheel_angle": self.wheel_angle(),
+            "wheel_turns": self.turns(),
+            "drill_depth": self.depth(),
+            "load_torque": self.load_torque(),
+        }
+
+
+# ---------------------------------------------------------------------- sawing
+@dataclass
+class SawParams:
+    """The two-person saw on a prismatic guide along the task axis (45 deg about z)."""
+
+    grip: tuple[float, float, float] = (0.45, 0.0, 0.30)  # robot's handle at s = 0
+    axis_angle: float = math.pi / 4.0  # task axis about z (rad)
+    length: float = 0.8  # robot handle to partner handle (m)
+    mass: float = 1.0  # kg
+    viscous: float = 8.0  # N s/m, cutting drag
+    friction: float = 3.0  # N, Coulomb friction in the cut
+    travel: float = 0.25  # guide limit either way (m)
+
+
+@dataclass
+class Partner:
+    """The human at the far end: pulls during its half of the cycle, compliant in the other.
+
+    ``phase`` in [0, 1) advances at ``rate`` (Hz); the partner pulls while ``phase < duty``
+    with ``pull_force`` (N, toward itself) and otherwise only adds light damping.
+    """
+
+    rate: float = 0.5
+    pull_force: float = 30.0
+    duty: float = 0.5
+    damping: float = 2.0
+    phase: float = 0.0
+
+    def advance(self, dt: float, rate_scale: float = 1.0) -> None:
+        self.phase = (self.phase + dt * self.rate * rate_scale) % 1.0
+
+    @property
+    def pulling(self) -> bool:
+        return self.phase < self.duty
+
+    def force(self, velocity: float, scale: float = 1.0) -> float:
+        """Force along the task axis (N, positive toward the partner)."""
+        if self.pulling:
+            return self.pull_force * scale
+        return -self.damping * velocity
+
+
+class SawScene(Scene):
+    """A saw on a prismatic guide held by the robot at one end and the partner at the other."""
+
+    name = "saw"
+
+    def __init__(
+        self,
+        pb: Any,
+        client: int,
+        robot_uid: int,
+        params: SawParams | None = None,
+        partner: Partner | None = None,
+    ) -> None:
+        super().__init__(pb, client, robot_uid)
+        self.params = p = SawParams() if params is None else params
+        self.partner = Partner() if partner is None else partner
+        self.origin = np.asarray(p.grip, dtype=float)
+        c, s = math.cos(p.axis_angle), math.sin(p.axis_angle)
+        self.axis = np.array([c, s, 0.0])
+        side = np.array([-s, c, 0.0])
+        base_r = np.stack([side, np.array([0.0, 0.0, 1.0]), self.axis], axis=1)
+        base_r[:, 1] = np.cross(self.axis, side)
+        blade = pb.createCollisionShape(
+            pb.GEOM_BOX, halfExtents=[0.02, 0.005, 0.5 * p.length], physicsClientId=client
+        )
+        self.uid = self._joint_body(
+            self.origin, quaternion_from_matrix(base_r), pb.JOINT_PRISMATIC, p.mass, blade
+        )
+        pb.changeDynamics(
+            self.uid,
+            0,
+            jointDamping=p.viscous,
+            jointLowerLimit=-p.travel,
+            jointUpperLimit=p.travel,
+            physicsClientId=client,
+        )
+        self.partner_force = 0.0
+        self.partner_scale = 1.0
+        #: hand orientation: tool z down, tool x along the saw
+        self.orientation = quaternion_from_matrix(
+            np.stack([self.axis, np.cross([0.0, 0.0, -1.0], self.axis), [0.0, 0.0, -1.0]], 1)
+        )
+        self.rest_posture = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+
+    def slide(self) -> tuple[float, float]:
+        """Saw position (m, along the axis from the robot's nominal grip) and velocity (m/s)."""
+        return self._joint(self.uid)
+
+    def grip_state(self) -> tuple[Array, Array]:
+        s, v = self.slide()
+        return self.origin + s * self.axis, v * self.axis
+
+    def align_to(self, position: Array) -> None:
+        s = float((np.asarray(position, dtype=float) - self.origin) @ self.axis)
+        s = float(np.clip(s, -self.params.travel, self.params.travel))
+        self.pb.resetJointState(self.uid, 0, s, 0.0, physicsClientId=self.client)
+
+    def pre_step(self, dt: float) -> None:
+        self._set_friction(self.uid, self.params.friction)
+        s, v = self.slide()
+        f = self.partner.force(v, self.partner_scale)
+        self.partner_force = f
+        p_far = self.origin + (s + self.params.length) * self.axis
+        self.pb.applyExternalForce(
+            self.uid,
+            0,
+            (f * self.axis).tolist(),
+            p_far.tolist(),
+            self.pb.WORLD_FRAME,
+            physicsClientId=self.client,
+        )
+
+    def _apply_grip_reaction(self, force: Array, point: Array) -> None:
+        self.pb.applyExternalForce(
+            self.uid,
+            0,
+            force.tolist(),
+            point.tolist(),
+            self.pb.WORLD_FRAME,
+            physicsClientId=self.client,
+        )
+
+    def metrics(self) -> dict[str, float]:
+        s, v = self.slide()
+        return {
+            "saw_position": s,
+            "saw_velocity": v,
+            "partner_force": self.partner_force,
+            "partner_phase": self.partner.phase,
+        }
+
+
+def build_scene(name: str, pb: Any, client: int, robot_uid: int) -> Scene:
+    """The scene called ``name`` ("drill" or "saw") in a PyBullet client."""
+    check_scene(name)
+    if name == "drill":
+        return DrillScene(pb, client, robot_uid)
+    return SawScene(pb, client, robot_uid)

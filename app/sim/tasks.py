@@ -1,0 +1,601 @@
+"""The drilling and sawing tasks: scripted teaching and replay of a skill under impedance control.
+
+Both entry points build their own :class:`~app.sim.world.World` (PyBullet DIRECT, 1 kHz) and
+free it on return; the :class:`~app.sim.service.SimService` calls them from its simulation
+thread, tests and the CLI call them directly (headless, unpaced).
+
+- :func:`teach_scripted`: drill: a scripted person turns the handwheel through the virtual hand
+  (pose recorded at 250 Hz, the stiffness profile generated from it by
+  :func:`rpdmp.impedance.drilling_stiffness_profile`); saw: the robot saws with the simulated
+  partner, its stiffness set online by the state-to-action table
+  (:class:`rpdmp.collaboration.CollaborationTable`) and recorded.
+- :func:`replay_skill`: the skill's rollout is the reference of the Cartesian impedance
+  controller (K_p from its stiffness channel, else constant); the executed motion is recorded
+  at the rollout's dt from the skill's phase 0, so sample ``i`` compares with
+  ``skill.rollout(n, dt=REPLAY_DT)[i]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from app.demo import Demonstration
+
+from .controller import CartesianImpedanceController, Command, ImpedanceGains, damping_batch
+from .recorder import Recorder
+from .robot import Array
+from .rotations import angular_velocity_from_quats, orientation_error
+from .scenes import DrillScene, SawScene, check_scene
+from .teacher import ScriptedDrillTeacher, SmoothNoise, TeachingArm, VirtualHand
+from .world import DT, RunGuard, World
+
+logger = logging.getLogger(__name__)
+
+#: Sample interval of taught demonstrations (s): 250 Hz.
+TEACH_DT = 0.004
+#: Sample interval of executed replays (s): 500 Hz, the default dt of ``Skill.rollout``.
+REPLAY_DT = 0.002
+#: Most periods a single run may ask for.
+MAX_PERIODS = 50
+#: Default number of periods of a replay when none is given.
+DEFAULT_REPLAY_PERIODS = 3
+#: Drilling: stiffness range of the generated profile (N/m), METHOD.md section 4.
+DRILL_K_MAX = 3000.0
+DRILL_K_MIN = 300.0
+#: Sawing: where the robot's impedance pulls the saw (m along the task axis from its grip).
+SAW_HOME = -0.06
+
+
+@dataclass
+class RunHooks:
+    """How a caller (the service thread) watches and interrupts a run.
+
+    ``should_stop`` is polled every few steps; ``publish`` receives a state snapshot about
+    every ``publish_every`` steps; ``paced`` sleeps so simulated time keeps to wall time.
+    """
+
+    should_stop: Callable[[], bool] | None = None
+    publish: Callable[[dict[str, Any]], None] | None = None
+    publish_every: int = 20
+    paced: bool = False
+    _t0: float = field(default=0.0, repr=False)
+
+    def start(self) -> None:
+        self._t0 = time.perf_counter()
+
+    def tick(self, k: int, sim_time: float, snapshot: Callable[[], dict[str, Any]]) -> bool:
+        """Call every step ``k``; False when the caller asked to stop."""
+        if k % 10 == 0:
+            if self.should_stop is not None and self.should_stop():
+                return False
+            if self.paced:
+                ahead = sim_time - (time.perf_counter() - self._t0)
+                if ahead > 0.002:
+                    time.sleep(ahead)
+        if self.publish is not None and k % self.publish_every == 0:
+            self.publish(snapshot())
+        return True
+
+
+def check_periods(periods: object, name: str = "periods") -> int:
+    if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)):
+        raise ValueError(f"{name}: expected an integer number of periods, got {periods!r}")
+    if not 1 <= int(periods) <= MAX_PERIODS:
+        raise ValueError(f"{name}: expected 1 to {MAX_PERIODS} periods, got {periods!r}")
+    return int(periods)
+
+
+def snapshot_of(world: World, stiffness: Array | None, status: str, mode: str) -> dict[str, Any]:
+    """A JSON-ready snapshot of the world for viewers."""
+    st = world.robot.read()
+    return {
+        "mode": mode,
+        "scene": world.scene.name,
+        "status": status,
+        "time": world.time,
+        "joint_positions": st.q.tolist(),
+        "ee_position": st.position.tolist(),
+        "ee_orientation": st.orientation.tolist(),
+        "stiffness": None if stiffness is None else np.asarray(stiffness).tolist(),
+        "scene_state": world.scene.metrics(),
+        "grip_force": world.scene.grip_force.tolist(),
+    }
+
+
+# ---------------------------------------------------------------------- the table
+def load_table(table: Any = None) -> Any:
+    """A :class:`rpdmp.collaboration.CollaborationTable` from a table, a dict or None (default)."""
+    from rpdmp.collaboration import CollaborationTable
+
+    if table is None:
+        return CollaborationTable.default()
+    if isinstance(table, CollaborationTable):
+        return table
+    if isinstance(table, dict):
+        return CollaborationTable.from_dict(table)
+    raise ValueError(
+        f"table: expected a CollaborationTable or its dict, got {type(table).__name__}"
+    )
+
+
+# ---------------------------------------------------------------------- teaching
+class TeachSession:
+    """Kinesthetic teaching in a world: a virtual hand pulls the compliant arm; records the run.
+
+    Use :meth:`step` once per physics step with the current hand target, then
+    :meth:`demonstration`. On the saw, the state-to-action table gives the stiffness that
+    is recorded with the pose (the partner saws along on its clock).
+    """
+
+    def __init__(self, world: World, *, table: Any = None, record_dt: float = TEACH_DT) -> None:
+        self.world = world
+        self.hand = VirtualHand()
+        self.arm = TeachingArm()
+        self.every = max(1, round(record_dt / DT))
+        scene = world.scene
+        self.is_saw = isinstance(scene, SawScene)
+        self.table_ctl = load_table(table).controller() if self.is_saw else None
+        self.recorder = Recorder(self.every * DT, stiffness=self.is_saw)
+        self.guard = RunGuard(lost_error=math.inf)  # a hand may be anywhere while teaching
+        self.k = 0
+        self.stiffness: Array | None = None
+        self.hand_error = 0.0
+
+    def step(self, position: Array, orientation: Array) -> bool:
+        w = self.world
+        st = w.robot.read()
+        jac = w.robot.jacobian(st.q)
+        bias = w.robot.bias_torques(st.q, st.qd)
+        motor = self.arm.torques(
+            st, jac, bias, w.scene.rest_posture, w.robot.finger_torques(st.q, st.qd)
+        )
+        hand = jac.T @ self.hand.wrench(st, position, orientation)
+        tau = motor.copy()
+        tau[:7] += hand  # the person's hand: an external wrench, not bounded by the motors
+        self.hand_error = float(np.linalg.norm(position - st.position))
+        if not self.guard.check(st, tau, 0.0, DT):
+            return False
+        if self.table_ctl is not None:
+            self.stiffness = table_stiffness(self.table_ctl, w.scene, DT)
+        if self.k % self.every == 0:
+            self.recorder.add(st, tau, self.stiffness)
+        w.step(st, tau)
+        self.k += 1
+        return True
+
+    def demonstration(self, name: str, source: str = "simulator") -> Demonstration:
+        scene = self.world.scene
+        k = None
+        if isinstance(scene, DrillScene) and self.recorder.n >= 2:
+            from rpdmp.impedance import drilling_stiffness_profile
+
+            k = drilling_stiffness_profile(
+                self.recorder.positions,
+                self.recorder.orientations,
+                k_max=DRILL_K_MAX,
+                k_min=DRILL_K_MIN,
+                center=scene.center - scene.params.handle_offset * scene.axis,
+                axis=scene.axis,
+            )
+        demo = self.recorder.demonstration(name=name, scene=scene.name, source=source, stiffness=k)
+        demo.metadata.update(scene_metrics(scene))
+        return demo
+
+
+def table_stiffness(ctl: Any, scene: Any, dt: float) -> Array:
+    """The table's stiffness (3, 3) for the saw's current state (base frame, N/m)."""
+    p, v = scene.grip_state()
+    return np.asarray(ctl.update(p, v, dt), dtype=float)
+
+
+def scene_metrics(scene: Any) -> dict[str, str]:
+    return {f"sim_{k}": f"{v:.6g}" for k, v in scene.metrics().items()}
+
+
+def teach_scripted(
+    scene: str,
+    periods: int,
+    *,
+    seed: int = 0,
+    table: Any = None,
+    partner_rate: float = 0.5,
+    hooks: RunHooks | None = None,
+) -> Demonstration:
+    """A scripted teacher performs ``periods`` cycles of the task; returns the recording.
+
+    drill: turns the handwheel ``periods`` times through the virtual hand (rate wobbling by
+    about 10%, tremor of ~1 mm); the stiffness profile is the drilling profile of the recorded
+    poses. saw: the robot saws with the partner (``partner_rate`` Hz, wobbling by 5%), its
+    stiffness from ``table`` (default: the paper's table); the stiffness in use is recorded.
+    """
+    check_scene(scene)
+    periods = check_periods(periods)
+    rng = np.random.default_rng(seed)
+    hooks = hooks or RunHooks()
+    with World(scene) as world:
+        if isinstance(world.scene, DrillScene):
+            demo = _teach_drill(world, periods, rng, hooks)
+        else:
+            demo = _saw_with_table(world, periods, rng, hooks, load_table(table), partner_rate)
+    demo.name = f"{scene}-scripted-{periods}x"
+    demo.metadata.update({"seed": str(seed), "periods": str(periods), "teacher": "scripted"})
+    return demo
+
+
+def _teach_drill(
+    world: World, periods: int, rng: np.random.Generator, hooks: RunHooks
+) -> Demonstration:
+    scene = world.scene
+    assert isinstance(scene, DrillScene)
+    teacher = ScriptedDrillTeacher(scene, rng=rng, period=float(rng.uniform(2.3, 2.7)))
+    start = scene.grip_at(scene.start_angle)
+    world.place(start, scene.hand_orientation(scene.start_angle))
+    session = TeachSession(world)
+    hooks.start()
+    limit = int((periods * 2.0 / teacher.rate + 10.0) / DT)
+    for k in range(limit):
+        p, q = teacher.target(DT)
+        if not session.step(p, q):
+            raise RuntimeError(f"scripted teaching failed: {session.guard.reason}")
+        if scene.turns() >= periods:
+            break
+        if not hooks.tick(k, world.time, lambda: snapshot_of(world, None, "teaching", "teach")):
+            break
+    return session.demonstration("drill")
+
+
+# ---------------------------------------------------------------------- sawing with the table
+def _saw_with_table(
+    world: World,
+    periods: int,
+    rng: np.random.Generator,
+    hooks: RunHooks,
+    table: Any,
+    partner_rate: float,
+) -> Demonstration:
+    scene = world.scene
+    assert isinstance(scene, SawScene)
+    rate = float(partner_rate)
+    if not (math.isfinite(rate) and 0.1 <= rate <= 2.0):
+        raise ValueError(f"partner_rate: expected 0.1 to 2 Hz, got {partner_rate!r}")
+    scene.partner.rate = rate
+    scene.partner.phase = 0.0
+    home = scene.origin + SAW_HOME * scene.axis
+    world.place(home, scene.orientation)
+    ctl = CartesianImpedanceController(ImpedanceGains(), rest=world.robot.read().q[:7])
+    table_ctl = table.controller()
+    every = round(TEACH_DT / DT)
+    rec = Recorder(every * DT, stiffness=True)
+    guard = RunGuard()
+    wobble = SmoothNoise(rng, 1, 0.05, 0.3)
+    force_noise = SmoothNoise(rng, 1, 0.05, 2.0)
+    zero = np.zeros(3)
+    n = int(periods / rate / DT)
+    hooks.start()
+    k_now = np.eye(3)
+    for k in range(n):
+        st = world.robot.read()
+        k_now = table_stiffness(table_ctl, scene, DT)
+        d_now = damping_batch(k_now, ctl.gains.mass)
+        cmd = Command(home, scene.orientation, zero, zero, k_now, d_now)
+        jac = world.robot.jacobian(st.q)
+        bias = world.robot.bias_torques(st.q, st.qd)
+        tau = ctl.torques(st, jac, bias, cmd, world.robot.finger_torques)
+        if not guard.check(st, tau, 0.0, DT):
+            raise RuntimeError(f"sawing with the table failed: {guard.reason}")
+        if k % every == 0:
+            rec.add(st, tau, k_now)
+        scene.partner.advance(DT, 1.0 + float(wobble.step()[0]))
+        scene.partner_scale = 1.0 + float(force_noise.step()[0])
+        world.step(st, tau)
+        if not hooks.tick(k, world.time, lambda: snapshot_of(world, k_now, "sawing", "teach")):
+            break
+    demo = rec.demonstration(name="saw", scene="saw", source="simulator")
+    demo.metadata.update(scene_metrics(scene))
+    demo.metadata["partner_rate_hz"] = f"{rate:g}"
+    return demo
+
+
+# ---------------------------------------------------------------------- replay
+@dataclass
+class Reference:
+    """A sampled reference at REPLAY_DT: pose, twist, stiffness and damping per sample."""
+
+    position: Array
+    orientation: Array
+    velocity: Array
+    angular_velocity: Array
+    stiffness: Array
+    damping: Array
+    has_stiffness: bool
+
+    def __len__(self) -> int:
+        return len(self.position)
+
+    def command(self, i: int, frac: float) -> Command:
+        """Linear interpolation between samples ``i`` and ``i + 1`` (``frac`` in [0, 1))."""
+        j = min(i + 1, len(self) - 1)
+        a, b = 1.0 - frac, frac
+        q = a * self.orientation[i] + b * self.orientation[j]
+        return Command(
+            a * self.position[i] + b * self.position[j],
+            q / np.linalg.norm(q),
+            a * self.velocity[i] + b * self.velocity[j],
+            a * self.angular_velocity[i] + b * self.angular_velocity[j],
+            a * self.stiffness[i] + b * self.stiffness[j],
+            a * self.damping[i] + b * self.damping[j],
+        )
+
+
+def skill_reference(
+    skill: Any, n: int, dt: float, controller: CartesianImpedanceController
+) -> Reference:
+    """Roll the skill out for ``n`` samples at ``dt`` from phase 0 and derive the twist and gains."""
+    out = skill.rollout(n, dt=dt)
+    if "position" not in out or "orientation" not in out:
+        raise ValueError("skill: replay needs a skill with position and orientation channels")
+    pos = np.asarray(out["position"], dtype=float)
+    ori = np.asarray(out["orientation"], dtype=float)
+    if ori.ndim == 3:  # SO(3) skills roll out rotation matrices
+        from app.fitting import as_quaternions
+
+        ori = as_quaternions(ori)
+    if pos.shape != (n, 3) or ori.shape != (n, 4):
+        raise ValueError(f"skill: unexpected rollout shapes {pos.shape}, {ori.shape}")
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(ori))):
+        raise FloatingPointError("the skill's rollout contains NaN or infinite values")
+    ori = ori / np.linalg.norm(ori, axis=1, keepdims=True)
+    has_k = "stiffness" in out and out["stiffness"] is not None
+    if has_k:
+        k = np.asarray(out["stiffness"], dtype=float)
+        if k.shape != (n, 3, 3) or not np.all(np.isfinite(k)):
+            raise FloatingPointError(
+                "the skill's stiffness rollout is not a finite (n, 3, 3) array"
+            )
+        k = 0.5 * (k + np.swapaxes(k, 1, 2))
+        d = damping_batch(k, controller.gains.mass)
+    else:
+        k0, d0 = controller.constant_stiffness()
+        k = np.broadcast_to(k0, (n, 3, 3)).copy()
+        d = np.broadcast_to(d0, (n, 3, 3)).copy()
+    vel = np.gradient(pos, dt, axis=0) if n > 1 else np.zeros((n, 3))
+    return Reference(pos, ori, vel, angular_velocity_from_quats(ori, dt), k, d, has_k)
+
+
+def replay_skill(
+    skill: Any,
+    scene: str,
+    periods: int | None = None,
+    *,
+    table: Any = None,
+    paced: bool = False,
+    hooks: RunHooks | None = None,
+    gains: ImpedanceGains | None = None,
+) -> tuple[Demonstration, dict[str, Any]]:
+    """Run ``skill`` on the robot in ``scene`` for ``periods`` periods (default 3).
+
+    Returns the executed demonstration (sampled at ``REPLAY_DT`` from the skill's phase 0)
+    and a report: tracking errors (position m, orientation rad and deg; mean and max), the
+    task's figures (drill: wheel turns done and commanded; saw: stroke amplitude, period,
+    forces, all stiffness SPD) and ``status`` ("completed", or why the run stopped, with
+    ``reason``). A run that goes wrong (NaN, runaway, target out of reach) stops with a
+    status; it does not raise.
+    """
+    check_scene(scene)
+    periods = DEFAULT_REPLAY_PERIODS if periods is None else check_periods(periods)
+    period = float(getattr(skill, "period_", float("nan")))
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"skill: expected a fitted skill with a positive period_, got {period!r}")
+    hooks = hooks or RunHooks(paced=paced)
+    hooks.paced = hooks.paced or paced
+    ctl = CartesianImpedanceController(gains)
+    n = max(2, round(periods * period / REPLAY_DT))
+    report: dict[str, Any] = {
+        "scene": scene,
+        "periods": periods,
+        "period_s": period,
+        "dt": REPLAY_DT,
+        "n_samples": 0,
+        "status": "running",
+        "reason": "",
+    }
+    try:
+        ref = skill_reference(skill, n, REPLAY_DT, ctl)
+    except FloatingPointError as exc:
+        report.update(status="invalid_reference", reason=str(exc))
+        empty = Demonstration(
+            t=np.zeros(0), position=np.zeros((0, 3)), orientation=np.zeros((0, 4))
+        )
+        return empty, report
+    with World(scene) as world:
+        return _replay(world, ref, periods, period, ctl, hooks, report, table)
+
+
+def _replay(
+    world: World,
+    ref: Reference,
+    periods: int,
+    period: float,
+    ctl: CartesianImpedanceController,
+    hooks: RunHooks,
+    report: dict[str, Any],
+    table: Any,
+) -> tuple[Demonstration, dict[str, Any]]:
+    scene = world.scene
+    ctl.rest = scene.rest_posture.copy()
+    residual = world.place(ref.position[0], ref.orientation[0])
+    ctl.rest = world.robot.read().q[:7].copy()
+    report["start_residual_m"] = residual
+    sub = round(REPLAY_DT / DT)
+    n = len(ref)
+    rec = Recorder(REPLAY_DT, stiffness=True, capacity=n)
+    guard = RunGuard()
+    table_ctl = None
+    if isinstance(scene, SawScene):
+        _sync_partner(scene, ref, period)
+        if not ref.has_stiffness:
+            table_ctl = load_table(table).controller()
+    stiff_min = math.inf
+    pos_err = np.full(n, np.nan)
+    ori_err = np.full(n, np.nan)
+    saw_s = np.full(n, np.nan)
+    partner_f = np.zeros(n)
+    grip_f = np.zeros(n)
+    hooks.start()
+    cmd = ref.command(0, 0.0)
+    status = "completed"
+    for k in range(n * sub):
+        i, r = divmod(k, sub)
+        cmd = ref.command(i, r / sub)
+        if table_ctl is not None:
+            cmd.stiffness = table_stiffness(table_ctl, scene, DT)
+            cmd.damping = damping_batch(cmd.stiffness, ctl.gains.mass)
+        st = world.robot.read()
+        jac = world.robot.jacobian(st.q)
+        bias = world.robot.bias_torques(st.q, st.qd)
+        tau = ctl.torques(st, jac, bias, cmd, world.robot.finger_torques)
+        e = float(np.linalg.norm(cmd.position - st.position))
+        if not guard.check(st, tau, e, DT):
+            status = guard.status
+            break
+        if r == 0:
+            rec.add(st, tau, cmd.stiffness)
+            pos_err[i] = e
+            ori_err[i] = float(np.linalg.norm(orientation_error(cmd.orientation, st.orientation)))
+            stiff_min = min(stiff_min, float(np.linalg.eigvalsh(cmd.stiffness)[0]))
+            grip_f[i] = float(np.linalg.norm(scene.grip_force))
+            if isinstance(scene, SawScene):
+                saw_s[i] = scene.slide()[0]
+                partner_f[i] = scene.partner_force
+        if isinstance(scene, SawScene):
+            scene.partner.advance(DT)
+        world.step(st, tau)
+        if not hooks.tick(
+            k, world.time, lambda: snapshot_of(world, cmd.stiffness, "replaying", "replay")
+        ):
+            status = "stopped"
+            break
+    m = rec.n
+    report["status"] = status
+    report["reason"] = (
+        guard.reason
+        if status == guard.status
+        else ("stopped on request" if status == "stopped" else "")
+    )
+    report["n_samples"] = m
+    report["duration_s"] = m * REPLAY_DT
+    report["stiffness_source"] = (
+        "skill" if ref.has_stiffness else ("table" if table_ctl else "constant")
+    )
+    if m:
+        pe, oe = pos_err[:m], ori_err[:m]
+        report.update(
+            mean_position_error_m=float(np.mean(pe)),
+            max_position_error_m=float(np.max(pe)),
+            mean_orientation_error_rad=float(np.mean(oe)),
+            max_orientation_error_rad=float(np.max(oe)),
+            mean_orientation_error_deg=float(np.degrees(np.mean(oe))),
+            max_orientation_error_deg=float(np.degrees(np.max(oe))),
+            mean_grip_force_n=float(np.mean(grip_f[:m])),
+            max_grip_force_n=float(np.max(grip_f[:m])),
+            min_stiffness_eigenvalue=stiff_min,
+        )
+    if isinstance(scene, DrillScene):
+        report.update(_drill_report(scene, ref, m))
+    elif isinstance(scene, SawScene) and m:
+        report.update(saw_report(saw_s[:m], partner_f[:m], REPLAY_DT, rec_stiffness(rec)))
+    demo = rec.demonstration(name="replay", scene=scene.name, source="simulator")
+    demo.metadata.update(scene_metrics(scene))
+    demo.metadata.update({"replay_status": status, "periods": str(periods), "dt": f"{REPLAY_DT:g}"})
+    return demo, report
+
+
+def rec_stiffness(rec: Recorder) -> Array:
+    return rec._k[: rec.n]
+
+
+def _sync_partner(scene: SawScene, ref: Reference, period: float) -> None:
+    """Partner at the skill's rate, starting its pull when the reference leaves the robot's end.
+
+    A person sawing with the robot pulls as soon as the saw starts toward them; in the taught
+    run that is where the saw is nearest the robot.
+    """
+    s = (ref.position - scene.origin) @ scene.axis
+    n_period = max(2, min(len(s), round(period / REPLAY_DT)))
+    i_min = int(np.argmin(s[:n_period]))
+    scene.partner.rate = 1.0 / period
+    scene.partner.phase = (-(i_min * REPLAY_DT) / period) % 1.0
+
+
+def _drill_report(scene: DrillScene, ref: Reference, m: int) -> dict[str, Any]:
+    from rpdmp.impedance import wheel_angle
+
+    hub = scene.center - scene.params.handle_offset * scene.axis
+    upto = max(m, 1)
+    commanded = float(wheel_angle(ref.position[:upto], center=hub, axis=scene.axis)[-1])
+    turns_cmd = commanded / (2.0 * math.pi)
+    done = scene.turns()
+    return {
+        "wheel_turns": done,
+        "commanded_turns": turns_cmd,
+        "all_turns_completed": bool(done >= turns_cmd - 0.02),
+        "drill_depth_m": scene.depth(),
+    }
+
+
+def saw_report(s: Array, partner_force: Array, dt: float, stiffness: Array) -> dict[str, Any]:
+    """Stroke per cycle (peak to peak of the saw position), period, forces, all-SPD flag.
+
+    Cycles are cut at the saw's turning points nearest the robot (local minima of the
+    position, at least half a mean period apart).
+    """
+    out: dict[str, Any] = {}
+    eig = np.linalg.eigvalsh(stiffness) if len(stiffness) else np.zeros((0, 3))
+    out["all_stiffness_spd"] = bool(len(eig) and np.all(eig[:, 0] > 0.0))
+    out["min_stiffness_eigenvalue"] = float(eig[:, 0].min()) if len(eig) else float("nan")
+    out["max_partner_force_n"] = float(np.max(np.abs(partner_force))) if len(partner_force) else 0.0
+    strokes, periods = stroke_cycles(s, dt)
+    out["strokes_m"] = strokes.tolist()
+    out["cycle_periods_s"] = periods.tolist()
+    if len(strokes):
+        last = strokes[-min(3, len(strokes)) :]
+        out["stroke_amplitude_m"] = float(np.mean(last))
+        out["period_measured_s"] = float(np.mean(periods[-min(3, len(periods)) :]))
+        ok = np.abs(strokes - out["stroke_amplitude_m"]) <= 0.1 * out["stroke_amplitude_m"]
+        # first cycle from which every stroke stays within 10% of the steady one
+        steady = next((i for i in range(len(ok)) if ok[i:].all()), len(ok))
+        out["steady_from_cycle"] = int(steady + 1)
+    else:
+        out["stroke_amplitude_m"] = float(np.ptp(s)) if len(s) else 0.0
+        out["period_measured_s"] = float("nan")
+        out["steady_from_cycle"] = -1
+    return out
+
+
+def stroke_cycles(s: Array, dt: float) -> tuple[Array, Array]:
+    """Peak-to-peak stroke (m) and duration (s) of each full cycle of a saw position trace."""
+    if len(s) < 8:
+        return np.zeros(0), np.zeros(0)
+    x = s - np.mean(s)
+    # zero crossings going up (away from the robot) mark cycles, with hysteresis on noise
+    band = 0.1 * float(np.std(x))
+    up = []
+    armed = False
+    for i in range(1, len(x)):  # runs once per report, not per control step
+        if x[i] < -band:
+            armed = True
+        elif armed and x[i] > 0.0:
+            up.append(i)
+            armed = False
+    if len(up) < 2:
+        return np.zeros(0), np.zeros(0)
+    idx = np.asarray(up)
+    strokes = np.array([np.ptp(s[a:b]) for a, b in zip(idx[:-1], idx[1:], strict=True)])
+    return strokes, np.diff(idx) * dt

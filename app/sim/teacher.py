@@ -1,0 +1,135 @@
+"""Kinesthetic teaching: a virtual hand pulls the compliant, gravity-compensated arm.
+
+The hand is a 6-DoF spring-damper from the end-effector to a target pose (ECOSYSTEM.md: about
+300 N/m and 30 N s/m is a stable teaching model), with force and torque limits so that a
+target out of reach stretches the arm instead of throwing it. The arm itself only gets gravity
+and Coriolis compensation, joint damping (so it stops when the hand lets go) and a weak
+nullspace posture term. The :class:`ScriptedDrillTeacher` moves the hand target like a person
+turning the handwheel: a wavering rate and small tremor.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .robot import TORQUE_LIMITS, Array, RobotState
+from .rotations import orientation_error, quat_from_rotvec, quat_multiply
+from .scenes import DrillScene
+
+
+@dataclass
+class VirtualHand:
+    """Spring-damper hand with saturation (SI units)."""
+
+    stiffness: float = 300.0
+    damping: float = 30.0
+    rot_stiffness: float = 20.0
+    rot_damping: float = 1.5
+    max_force: float = 80.0
+    max_torque: float = 10.0
+
+    def wrench(self, state: RobotState, position: Array, orientation: Array) -> Array:
+        """Wrench (6,) [force; torque] the hand applies to the end-effector, world frame."""
+        f = self.stiffness * (position - state.position) - self.damping * state.linear_velocity
+        m = self.rot_stiffness * orientation_error(orientation, state.orientation)
+        m -= self.rot_damping * state.angular_velocity
+        nf, nm = float(np.linalg.norm(f)), float(np.linalg.norm(m))
+        if nf > self.max_force:
+            f *= self.max_force / nf
+        if nm > self.max_torque:
+            m *= self.max_torque / nm
+        return np.concatenate([f, m])
+
+
+@dataclass
+class TeachingArm:
+    """The arm's own torques while it is taught: compensation, damping, posture."""
+
+    joint_damping: float = 2.0
+    wrist_damping: float = 0.5
+    posture_stiffness: float = 2.0
+
+    def torques(
+        self, state: RobotState, jacobian: Array, bias: Array, rest: Array, fingers: Array
+    ) -> Array:
+        """Motor torques (9,), clamped at the Panda's limits."""
+        q, qd = state.q[:7], state.qd[:7]
+        damp = np.array([self.joint_damping] * 4 + [self.wrist_damping] * 3)
+        jjt = jacobian @ jacobian.T + 1e-4 * np.eye(6)
+        null = np.eye(7) - jacobian.T @ np.linalg.solve(jjt, jacobian)
+        tau = bias[:7] - damp * qd + null @ (self.posture_stiffness * (rest - q))
+        out = np.empty(9)
+        out[:7] = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
+        out[7:] = bias[7:9] + fingers
+        return out
+
+
+class SmoothNoise:
+    """Band-limited noise (a first-order low-pass of white noise), unit-free, per dimension."""
+
+    def __init__(self, rng: np.random.Generator, dim: int, scale: float, cutoff_hz: float):
+        self.rng, self.scale = rng, float(scale)
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * cutoff_hz * 1e-3)
+        self.value = np.zeros(dim)
+        self._gain = math.sqrt((2.0 - self.alpha) / self.alpha)  # keeps the output std ~ scale
+
+    def step(self) -> Array:
+        w = self.rng.standard_normal(self.value.shape) * self.scale * self._gain
+        self.value += self.alpha * (w - self.value)
+        return self.value
+
+
+class ScriptedDrillTeacher:
+    """A person turning the handwheel ``periods`` times: wavering rate, wrist wobble, tremor.
+
+    Call :meth:`target` every 1 ms step; it returns the hand target (position, orientation).
+    """
+
+    def __init__(
+        self,
+        scene: DrillScene,
+        *,
+        period: float = 2.5,
+        rng: np.random.Generator,
+        wobble: float = 0.30,
+        tremor: float = 0.001,
+    ) -> None:
+        self.scene = scene
+        self.rate = 1.0 / period
+        self.rng = rng
+        self.wobble = wobble
+        self.phase_offsets = rng.uniform(0.0, 2.0 * math.pi, size=2)
+        self.theta = scene.start_angle
+        self.turned = 0.0
+        self.time = 0.0
+        self.pos_noise = SmoothNoise(rng, 3, tremor, 3.0)
+        self.rot_noise = SmoothNoise(rng, 3, 0.01, 2.0)
+        # The hand leads the knob slightly: it has to pull the wheel against its load.
+        self.lead = 0.15
+
+    def current_rate(self) -> float:
+        t, (a, b) = self.time, self.phase_offsets
+        ramp = min(1.0, self.time / 0.8)  # a person starts gently
+        wave = (
+            1.0
+            + 0.08 * math.sin(2.0 * math.pi * t / 7.3 + a)
+            + 0.04 * math.sin(2.0 * math.pi * t / 3.1 + b)
+        )
+        return self.rate * wave * (0.3 + 0.7 * ramp)
+
+    def target(self, dt: float) -> tuple[Array, Array]:
+        self.time += dt
+        d = 2.0 * math.pi * self.current_rate() * dt
+        self.turned += d
+        self.theta += d
+        th = self.theta + self.lead * min(1.0, self.time / 0.8)
+        rel = self.turned
+        pos = self.scene.grip_at(th) + self.pos_noise.step()
+        orient = self.scene.hand_orientation(
+            th, wobble=self.wobble * math.sin(rel), tilt=0.08 * math.sin(2.0 * rel)
+        )
+        orient = quat_multiply(quat_from_rotvec(self.rot_noise.step()), orient)
+        return pos, orient
