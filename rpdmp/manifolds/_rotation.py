@@ -62,10 +62,12 @@ def quat_log(q: Array) -> Array:
     v = q[..., 1:]
     s = np.linalg.norm(v, axis=-1)
     theta = np.arctan2(s, w)
-    # theta / s; for s -> 0 and w > 0 this tends to 1/w (1 + s^2/(3 w^2)) ~ 1
+    # theta / s = atan(x) / (x w) with x = s / w; series atan(x)/x = 1 - x^2/3 + x^4/5 near 0
     small = s < SMALL_ANGLE
     safe_s = np.where(small, 1.0, s)
-    factor = np.where(small, (1.0 + s * s / 3.0) / np.where(w > 0, w, 1.0), theta / safe_s)
+    safe_w = np.where(w > 0, w, 1.0)
+    x2 = (s / safe_w) ** 2
+    factor = np.where(small, (1.0 - x2 / 3.0 + x2 * x2 / 5.0) / safe_w, theta / safe_s)
     out = factor[..., None] * v
     anti = small & (w <= 0)
     if np.any(anti):

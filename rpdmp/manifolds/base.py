@@ -17,6 +17,7 @@ coordinate array ``[..., dim]``.
 from __future__ import annotations
 
 import logging
+import math
 from abc import ABC, abstractmethod
 from typing import Any
 
@@ -27,6 +28,9 @@ logger = logging.getLogger(__name__)
 
 #: float arrays; kept loose (NDArray[Any]) because numpy's own stubs widen dtypes freely
 Array = NDArray[Any]
+
+#: a Karcher step this small that no longer shrinks is rounding noise, not progress
+NOISE_FLOOR = 1e-8
 
 
 class Manifold(ABC):
@@ -197,11 +201,15 @@ class Manifold(ABC):
             w = w / w.sum()
         g = self._initial_mean(pts, w) if initial is None else np.asarray(initial, dtype=float)
         scale = self.coords_norm_scale()
+        prev = math.inf
         for _ in range(max_iter):
             step = np.einsum("n,nd->d", w, self.log_coords(pts, g))
             g = self.exp_coords(step, g)
-            if scale * float(np.linalg.norm(step)) < tol:
+            size = scale * float(np.linalg.norm(step))
+            # converged, or stalled at the rounding-noise floor of ill-conditioned data
+            if size < tol or (size < NOISE_FLOOR and size > 0.5 * prev):
                 return g
+            prev = size
         logger.warning("Frechet mean: no convergence to tol=%g in %d iterations", tol, max_iter)
         return g
 

@@ -67,9 +67,20 @@ class UnitQuaternion(Manifold):
         u = p - d * q
         s = np.linalg.norm(u, axis=-1, keepdims=True)
         theta = np.arctan2(s, d)
-        small = s < SMALL_ANGLE
-        factor = np.where(small, 1.0 + s * s / 6.0, theta / np.where(small, 1.0, s))
-        return factor * u
+        # Taylor branch only near the base point; near the antipode theta / s is well defined
+        # for any s > 0 (and at s == 0 exactly every direction is a valid answer).
+        small = (s < SMALL_ANGLE) & (d > 0)
+        tiny = s < np.finfo(float).tiny
+        # theta / s = atan(x) / (x d), x = s / d: series 1 - x^2/3 + x^4/5 near the base point
+        x2 = (s / np.where(d > 0, d, 1.0)) ** 2
+        series = (1.0 - x2 / 3.0 + x2 * x2 / 5.0) / np.where(d > 0, d, 1.0)
+        factor = np.where(small, series, theta / np.where(small | tiny, 1.0, s))
+        out = factor * u
+        if np.any(tiny & (d <= 0)):
+            # exactly antipodal: a deterministic unit tangent direction, scaled by pi
+            perp = qmul(np.broadcast_to(np.array([0.0, 1.0, 0.0, 0.0]), q.shape), q)
+            out = np.where(tiny & (d <= 0), np.pi * perp, out)
+        return out
 
     def to_coords(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
         v = np.asarray(tangent_vec, dtype=float)
@@ -110,7 +121,8 @@ class UnitQuaternion(Manifold):
         if s < SMALL_ANGLE:
             if w <= 0:
                 return self.log_coords(point, base_point)
-            f = 2.0 * (1.0 + s * s / 3.0) / w
+            x2 = (s / w) ** 2
+            f = 2.0 * (1.0 - x2 / 3.0 + x2 * x2 / 5.0) / w
         else:
             f = 2.0 * math.atan2(s, w) / s
         return np.array([f * x, f * y, f * z])

@@ -18,6 +18,7 @@ from ._rotation import (
     hat,
     matrix_from_quaternion,
     matrix_from_rotvec,
+    quaternion_from_matrix,
     rotvec_from_matrix,
     vee,
 )
@@ -100,7 +101,8 @@ class SO3(Manifold):
         w, x, y, z = w / n, x / n, y / n, z / n
         s = math.sqrt(x * x + y * y + z * z)
         if s < SMALL_ANGLE:
-            f = 2.0 * (1.0 + s * s / 3.0) / w
+            x2 = (s / w) ** 2
+            f = 2.0 * (1.0 - x2 / 3.0 + x2 * x2 / 5.0) / w
         else:
             f = 2.0 * math.atan2(s, w) / s
         return np.array([f * x, f * y, f * z])
@@ -154,11 +156,17 @@ class SO3(Manifold):
         return matrix_from_quaternion(q / np.linalg.norm(q, axis=-1, keepdims=True))
 
     def _initial_mean(self, pts: Array, w: Array) -> Array:
-        # Chordal mean (projected arithmetic mean) is a good start for the Karcher iteration.
-        m = np.einsum("n,nij->ij", w, pts)
-        u, _, vt = np.linalg.svd(m)
-        d = np.sign(np.linalg.det(u @ vt))
-        return u @ np.diag([1.0, 1.0, d]) @ vt
+        # The chordal mean (projected average matrix) is a poor start when rotations swing
+        # close to pi: it can land on the far side. Averaging sign-continuous quaternions
+        # keeps the start in the right hemisphere for sequences such as demonstrations.
+        q = quaternion_from_matrix(pts)
+        dots = np.einsum("ni,ni->n", q[1:], q[:-1])
+        q = q * np.cumprod(np.concatenate([[1.0], np.where(dots < 0, -1.0, 1.0)]))[:, None]
+        m = np.einsum("n,ni->i", w, q)
+        n = float(np.linalg.norm(m))
+        if n < 1e-9:
+            return pts[int(np.argmax(w))]
+        return matrix_from_quaternion(m / n)
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "SO3"}
