@@ -23,7 +23,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .dmp import DMPState, PeriodicDMP
+from .dmp import DMPState, NotFittedError, PeriodicDMP
 from .manifolds import SPD, Euclidean, Manifold, UnitQuaternion
 from .manifolds.base import Array
 
@@ -123,13 +123,9 @@ class _EmbeddedDMP(ABC):
         Accepts the keyword arguments of :meth:`PeriodicDMP.rollout`; ``y0`` is a point of the
         manifold.
         """
+        self._require_fit()
         if kwargs.get("y0") is not None:
-            y0 = self.manifold.check_point(kwargs["y0"], "y0")
-            if y0.shape != self.manifold.point_shape:
-                raise ValueError(
-                    f"y0: expected one point of shape {self.manifold.point_shape}, got {y0.shape}"
-                )
-            kwargs["y0"] = self.encode(y0[None])[0]
+            kwargs["y0"] = self._encode_start(kwargs["y0"])
         return self.dmp.rollout(n_steps, **kwargs)
 
     def rollout(self, n_steps: int, **kwargs: Any) -> Array:
@@ -144,14 +140,25 @@ class _EmbeddedDMP(ABC):
 
     def initial_state(self, y0: ArrayLike | None = None, phase: float = 0.0) -> DMPState:
         """Step-interface state (its ``y`` is in embedded coordinates; see :meth:`point`)."""
+        self._require_fit()
         if y0 is None:
             return self.dmp.initial_state(phase=phase)
+        return self.dmp.initial_state(self._encode_start(y0), phase=phase)
+
+    def _require_fit(self) -> None:
+        if not hasattr(self.dmp, "weights_"):
+            raise NotFittedError(
+                f"model: this {type(self).__name__} is not fitted yet; call fit() first"
+            )
+
+    def _encode_start(self, y0: ArrayLike) -> Array:
+        """Validate one start point and return its embedding."""
         y = self.manifold.check_point(y0, "y0")
         if y.shape != self.manifold.point_shape:
             raise ValueError(
                 f"y0: expected one point of shape {self.manifold.point_shape}, got {y.shape}"
             )
-        return self.dmp.initial_state(self.encode(y[None])[0], phase=phase)
+        return self.encode(y[None])[0]
 
     def step(self, state: DMPState, dt: float, **kwargs: Any) -> DMPState:
         """Advance the classical DMP by ``dt`` (see :meth:`PeriodicDMP.step`)."""
@@ -167,6 +174,7 @@ class _EmbeddedDMP(ABC):
 
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types; :meth:`from_dict` rebuilds a model with a bit-identical rollout."""
+        self._require_fit()
         return {
             "format": self.FORMAT,
             "version": VERSION,
@@ -230,6 +238,12 @@ class NormalizedQuaternionDMP(_EmbeddedDMP):
 
     def encode(self, points: Array) -> Array:
         return np.asarray(points, dtype=float).copy()
+
+    def _encode_start(self, y0: ArrayLike) -> Array:
+        # q and -q are one orientation; start on the demonstration's side of the sphere, as
+        # the demonstration itself was made sign-continuous, instead of crossing zero.
+        q = super()._encode_start(y0)
+        return -q if float(q @ self.dmp.goal_) < 0.0 else q
 
     def decode(self, raw: Array) -> Array:
         raw = np.asarray(raw, dtype=float)
@@ -310,7 +324,10 @@ class CholeskySPDDMP(_EmbeddedDMP):
 
     def constraint_violation(self, raw: ArrayLike) -> float:
         """``max(0, -min L_ii) / min |G_ii|`` over a rollout ``[..., m(m+1)/2]`` (G: goal)."""
+        self._require_fit()
         v = np.asarray(raw, dtype=float)
+        if v.ndim < 1 or v.shape[-1] != self.embedding_dim:
+            raise ValueError(f"raw: expected shape (..., {self.embedding_dim}), got {v.shape}")
         low = float(np.min(v[..., self._diag]))
         self.min_diagonal_ = low
         return max(0.0, -low) / self._demo_min_diagonal

@@ -136,6 +136,17 @@ def test_step_interface_matches_rollout(quat_cycle: np.ndarray) -> None:
     np.testing.assert_allclose(np.array(stepped), model.rollout(50), rtol=0, atol=1e-12)
 
 
+def test_quaternion_start_of_either_sign_gives_the_same_orientations(
+    quat_cycle: np.ndarray,
+) -> None:
+    model = NormalizedQuaternionDMP().fit(quat_cycle, DT)
+    start = quat_cycle[50]
+    a = model.rollout(200, y0=start)
+    b = model.rollout(200, y0=-start)
+    np.testing.assert_array_equal(a, b)
+    assert quat_error(a[0], start) < 1e-7
+
+
 def test_perturbed_start_returns_to_cycle(spd_cycle: np.ndarray) -> None:
     model = CholeskySPDDMP(2).fit(spd_cycle, DT)
     start = spd_cycle[0] * 1.5
@@ -157,8 +168,13 @@ def test_invalid_samples_raise_value_error_naming_argument(
         CholeskySPDDMP(2).fit(spd_cycle[0], DT)
     with pytest.raises(ValueError, match="dt"):
         NormalizedQuaternionDMP().fit(quat_cycle, 0.0)
-    with pytest.raises(ValueError, match="not fitted"):
+    with pytest.raises(ValueError, match="NormalizedQuaternionDMP is not fitted"):
         NormalizedQuaternionDMP().rollout(10)
+    with pytest.raises(ValueError, match="CholeskySPDDMP is not fitted"):
+        CholeskySPDDMP(2).to_dict()
+    fitted = CholeskySPDDMP(2).fit(spd_cycle, DT)
+    with pytest.raises(ValueError, match="y0: expected one point"):
+        fitted.rollout(5, y0=spd_cycle[:2])
 
 
 def test_from_dict_rejects_other_models(quat_cycle: np.ndarray) -> None:
