@@ -69,21 +69,13 @@ def demo_arrays(demo: Demonstration) -> dict[str, Array]:
     return out
 
 
-def as_quaternions(orientation: Array) -> Array:
-    """Orientation rollout as w, x, y, z quaternions (rotation matrices are converted)."""
-    o = np.asarray(orientation, dtype=np.float64)
-    if o.ndim == 2 and o.shape[1] == 4:
-        return o
-    from rpdmp.manifolds._rotation import quaternion_from_matrix
-
-    return np.asarray(quaternion_from_matrix(o), dtype=np.float64)
-
-
 def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
     """Fit a :class:`rpdmp.Skill` to every channel of ``demo``; raise :class:`FitError`."""
     from rpdmp import Skill
 
     arrays = demo_arrays(demo)
+    options = dict(options)
+    period = options.pop("period_s", None)
     started = time.perf_counter()
     try:
         skill = Skill(**options)
@@ -92,15 +84,21 @@ def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
     except ValueError as exc:
         raise FitError(f"options: {exc}") from exc
     try:
-        skill.fit(demo.t, **arrays)
+        skill.fit(
+            demo.t,
+            position=arrays.get("position"),
+            orientation=arrays.get("orientation"),
+            stiffness=arrays.get("stiffness"),
+            period=period,
+        )
     except ValueError as exc:
         raise FitError(f"the demonstration cannot be fitted: {exc}") from exc
     fit_s = time.perf_counter() - started
     metrics = reproduction_metrics(skill, demo, arrays)
-    report = dict(getattr(skill, "fit_report_", {}) or {})
+    report = dict(skill.fit_report_)
     metrics.update(
         period_s=float(skill.period_),
-        n_cycles=_jsonable(report.get("n_cycles")),
+        n_cycles=int(skill.n_cycles_),
         fit_time_s=fit_s,
         fit_report=_jsonable(report),
     )
@@ -108,11 +106,13 @@ def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
 
 
 def rollout_arrays(skill: Skill, n_steps: int, dt: float) -> dict[str, Array]:
+    """Position, orientation (w, x, y, z) and stiffness of a rollout from phase 0."""
     out = skill.rollout(n_steps, dt=dt)
-    arrays = {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
-    if "orientation" in arrays:
-        arrays["orientation"] = as_quaternions(arrays["orientation"])
-    return arrays
+    return {
+        k: np.asarray(out[k], dtype=np.float64)
+        for k in ("position", "orientation", "stiffness")
+        if k in out
+    }
 
 
 def _channel_errors(ref: dict[str, Array], out: dict[str, Array]) -> dict[str, NDArray[Any]]:
@@ -161,24 +161,42 @@ def compare_with_demo(
     period_s: float,
     demo: Demonstration,
     ref: dict[str, Array] | None = None,
+    t_phase0_s: float | None = None,
+    *,
+    fold: bool = False,
 ) -> dict[str, Any] | None:
     """Mean and max error per channel of a rollout (from phase 0, step ``dt``) against ``demo``.
 
-    Each demo sample is compared with the rollout sample nearest its time, after the phase
-    shift (within one period) that matches best; demo samples past the end of the rollout are
-    left out. None when the rollout is shorter than one period.
+    Each demo sample is compared with the rollout sample nearest its time. The rollout is
+    shifted so that its phase 0 falls at ``t_phase0_s`` of the demo (the fit reports it); when
+    that is unknown, the shift within one period that matches best is used. Demo samples past
+    the end of the rollout are left out. None when the rollout is shorter than one period.
+
+    ``fold=True`` compares every demo sample with the rollout's first period at the same
+    phase (needs ``t_phase0_s``): the error of the learned cycle against every demonstrated
+    cycle, from a rollout of one period only.
     """
     ref = demo_arrays(demo) if ref is None else ref
     t = np.asarray(demo.t, dtype=np.float64)
     n_roll = min(len(v) for v in roll.values())
     n_period = max(1, round(period_s / dt))
-    roll_idx = np.round((t - t[0]) / dt).astype(np.int64)
-    usable = roll_idx + n_period < n_roll
+    if fold:
+        if t_phase0_s is None:
+            raise ValueError("t_phase0_s: needed to fold the demonstration onto one period")
+        since = ((t - t[0] - t_phase0_s) % period_s) / dt
+        roll_idx = np.minimum(np.round(since).astype(np.int64), n_period)
+        t_phase0_s, n_period = 0.0, 1  # the rollout index already holds the phase
+    else:
+        roll_idx = np.round((t - t[0]) / dt).astype(np.int64)
+    usable = roll_idx + n_period <= n_roll
     if not usable.any():
         return None
     ref = {k: v[usable] for k, v in ref.items()}
     roll_idx = roll_idx[usable]
-    shift = _best_shift(ref, roll, roll_idx, n_period)
+    if t_phase0_s is None:
+        shift = _best_shift(ref, roll, roll_idx, n_period)
+    else:
+        shift = round(((-t_phase0_s) % period_s) / dt) % n_period
     aligned = {k: v[roll_idx + shift] for k, v in roll.items()}
     errors = _channel_errors(ref, aligned)
     return {
@@ -192,15 +210,25 @@ def compare_with_demo(
     }
 
 
+def phase0_time(skill: Skill) -> float | None:
+    """Demo time (s from its start) of the learned cycle's phase 0, when the fit reports it."""
+    value = skill.fit_report_.get("t_phase0_s")
+    return float(value) if isinstance(value, (int, float)) else None
+
+
 def reproduction_metrics(
     skill: Skill, demo: Demonstration, ref: dict[str, Array] | None = None
 ) -> dict[str, Any]:
-    """Errors of a rollout spanning the whole demo, at the demo's median sample interval."""
+    """Errors of the learned cycle against every demonstrated cycle (see ``fold``), at the
+    demo's median sample interval; a full-length rollout when the phase 0 time is unknown."""
     t = np.asarray(demo.t, dtype=np.float64)
     dt = float(np.median(np.diff(t)))
     period = float(skill.period_)
-    n_steps = round((t[-1] - t[0]) / dt) + max(1, round(period / dt)) + 2
-    out = compare_with_demo(rollout_arrays(skill, n_steps, dt), dt, period, demo, ref)
+    n_period = max(1, round(period / dt))
+    t0 = phase0_time(skill)
+    n_steps = n_period + 2 if t0 is not None else round((t[-1] - t[0]) / dt) + n_period + 2
+    roll = rollout_arrays(skill, n_steps, dt)
+    out = compare_with_demo(roll, dt, period, demo, ref, t0, fold=t0 is not None)
     if out is None:  # pragma: no cover - the rollout spans the demo plus one period
         raise FitError("rollout too short to compare with the demonstration")
     return out

@@ -47,6 +47,8 @@ ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 #: decoded demonstrations kept in memory (an upload is decoded to validate it; a fit follows)
 CACHE_SIZE = 8
 TMP_DIR = ".tmp"
+#: samples used to estimate a demo's period for its summary
+PERIOD_SAMPLES = 4000
 
 
 class NotFoundError(LookupError):
@@ -98,7 +100,7 @@ def atomic_write_json(path: Path, obj: Any) -> None:
     atomic_write_bytes(path, json.dumps(obj, indent=1, allow_nan=False).encode())
 
 
-def _estimate_period(demo: Demonstration) -> float | None:
+def estimate_demo_period(demo: Demonstration) -> float | None:
     """The demo's period (s) from positions and sign-continuous quaternions, or None."""
     try:
         from rpdmp.period import estimate_period
@@ -110,8 +112,10 @@ def _estimate_period(demo: Demonstration) -> float | None:
     flips[flips == 0] = 1.0
     q = q * np.cumprod(flips)[:, None]
     x = np.hstack([np.asarray(demo.position, dtype=np.float64), q])
+    # The listing needs a period to a few per mille, not the fit's precision: thin the samples.
+    stride = max(1, len(x) // PERIOD_SAMPLES)
     try:
-        return float(estimate_period(demo.t, x))
+        return float(estimate_period(demo.t[::stride], x[::stride]))
     except ValueError as exc:
         logger.info("demo %r: no period estimated (%s)", demo.name, exc)
         return None
@@ -119,7 +123,7 @@ def _estimate_period(demo: Demonstration) -> float | None:
 
 def demo_summary(demo: Demonstration, demo_id: str, name: str, size: int) -> dict[str, Any]:
     """The summary stored in the index for ``demo`` (period estimated here, once)."""
-    period = _estimate_period(demo)
+    period = estimate_demo_period(demo)
     meta = demo.metadata
     return {
         "id": demo_id,
@@ -298,9 +302,10 @@ class DemoStore:
         """Validate an MCAP file by reading it, then store it unchanged; return its summary.
 
         The name is ``name``, else the one recorded in the file, else ``default_name``, else
-        the file's stem. ``move=True`` renames ``source`` (a path inside this store, see :meth:`upload_file`)
-        instead of copying it. Raises :class:`~app.mcap_io.DemoFormatError` (a ValueError)
-        and leaves the store unchanged when the file is no usable demonstration.
+        the file's stem. ``move=True`` renames ``source`` (a path inside this store, see
+        :meth:`upload_file`) instead of copying it. Raises
+        :class:`~app.mcap_io.DemoFormatError` (a ValueError) and leaves the store unchanged
+        when the file is no usable demonstration.
         """
         demo = read_demo(source, topic=topic)
         demo_id = new_id()

@@ -18,7 +18,8 @@ MULTIPART_SLACK_BYTES = 64 * 1024
 
 
 def too_large_detail(limit_bytes: int) -> str:
-    return f"upload too large: the limit is {round(limit_bytes / (1024 * 1024), 3):g} MB (RPDMP_MAX_UPLOAD_MB)"
+    mb = round(limit_bytes / (1024 * 1024), 3)
+    return f"upload too large: the limit is {mb:g} MB (RPDMP_MAX_UPLOAD_MB)"
 
 
 class BodySizeLimitMiddleware:

@@ -12,7 +12,14 @@ from fastapi import APIRouter, Body, HTTPException, Query, Response, status
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import StoreDep
-from app.fitting import FitError, compare_with_demo, fit_skill, rollout_arrays, rollout_demo
+from app.fitting import (
+    FitError,
+    compare_with_demo,
+    fit_skill,
+    phase0_time,
+    rollout_arrays,
+    rollout_demo,
+)
 from app.mcap_io import DemoFormatError, write_demo
 from app.store import NotFoundError
 
@@ -25,21 +32,33 @@ MAX_ROLLOUT_STEPS = 200_000
 
 
 class FitOptions(BaseModel):
-    """Options passed to :class:`rpdmp.Skill` (omitted ones keep the library's defaults)."""
+    """Options of :class:`rpdmp.Skill` (omitted ones keep the library's defaults)."""
 
     model_config = ConfigDict(extra="forbid")
 
-    n_basis: int | None = Field(default=None, ge=2, le=500, description="basis functions per DoF")
+    n_basis: int | None = Field(default=None, ge=2, le=500, description="basis functions")
     alpha_z: float | None = Field(default=None, gt=0, le=1e4, description="DMP gain alpha_z")
-    beta_z: float | None = Field(default=None, gt=0, le=1e4, description="DMP gain beta_z")
+    beta_z: float | None = Field(
+        default=None, gt=0, le=1e4, description="DMP gain beta_z (default alpha_z / 4)"
+    )
+    width: float | None = Field(default=None, gt=0, le=1e4, description="basis width")
     orientation: Literal["quaternion", "so3"] | None = Field(
-        default=None, description="orientation manifold: unit quaternions or rotation matrices"
+        default=None, description="orientation manifold: unit quaternions S^3 or SO(3)"
     )
-    regression: str | None = Field(
-        default=None, max_length=64, description="weight regression method"
+    regression: Literal["lstsq", "lwr", "rls"] | None = Field(
+        default=None, description="weight regression: least squares, LWR or recursive LS"
     )
-    transport: str | None = Field(
-        default=None, max_length=64, description="tangent-space transport"
+    transport: bool | None = Field(
+        default=None, description="parallel transport in the covariant derivative"
+    )
+    samples_per_cycle: int | None = Field(
+        default=None, ge=8, le=20000, description="grid size of the fitted mean cycle"
+    )
+    harmonics: int | None = Field(
+        default=None, ge=1, le=500, description="Fourier harmonics of the mean cycle"
+    )
+    period_s: float | None = Field(
+        default=None, gt=0, le=3600, description="the period if known (else estimated)"
     )
 
 
@@ -321,7 +340,9 @@ def rollout(
     demo_id = summary.get("demo_id")
     if demo_id:
         try:
-            comparison = compare_with_demo(roll, body.dt, period, store.load_demo(demo_id))
+            demo = store.load_demo(demo_id)
+            t0 = phase0_time(skill)
+            comparison = compare_with_demo(roll, body.dt, period, demo, t_phase0_s=t0)
         except (NotFoundError, DemoFormatError):
             logger.info("model %s: demo %s is gone; rollout without errors", model_id, demo_id)
     out: dict[str, Any] = {
