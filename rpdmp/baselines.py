@@ -117,25 +117,61 @@ class _EmbeddedDMP(ABC):
         self.violation_ = 0.0
         return self
 
-    def rollout_raw(self, n_steps: int, **kwargs: Any) -> Array:
-        """The classical DMP's rollout in embedded coordinates, before any correction.
+    def rollout_raw(
+        self,
+        n_steps: int,
+        *,
+        dt: float | None = None,
+        y0: ArrayLike | None = None,
+        z0: ArrayLike | None = None,
+        phase: float = 0.0,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+    ) -> Array:
+        """The classical DMP's rollout ``[n_steps, embedding_dim]``, before any correction.
 
-        Accepts the keyword arguments of :meth:`PeriodicDMP.rollout`; ``y0`` is a point of the
-        manifold.
+        Arguments as in :meth:`PeriodicDMP.rollout`; ``y0`` is a point of the manifold and
+        ``z0`` a velocity in embedded coordinates.
         """
         self._require_fit()
-        if kwargs.get("y0") is not None:
-            kwargs["y0"] = self._encode_start(kwargs["y0"])
-        return self.dmp.rollout(n_steps, **kwargs)
+        start = None if y0 is None else self._encode_start(y0)
+        return self.dmp.rollout(
+            n_steps,
+            dt=dt,
+            y0=start,
+            z0=z0,
+            phase=phase,
+            frequency_scale=frequency_scale,
+            amplitude=amplitude,
+        )
 
-    def rollout(self, n_steps: int, **kwargs: Any) -> Array:
+    def rollout(
+        self,
+        n_steps: int,
+        *,
+        dt: float | None = None,
+        y0: ArrayLike | None = None,
+        z0: ArrayLike | None = None,
+        phase: float = 0.0,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+    ) -> Array:
         """Rollout ``[n_steps, *point_shape]`` after the correction onto the manifold.
 
-        Same arguments as :meth:`PeriodicDMP.rollout`. The violation of the uncorrected rollout
-        is kept in ``violation_``.
+        Same arguments as :meth:`rollout_raw`. The violation of the uncorrected rollout is
+        kept in ``violation_``.
         """
-        raw = self.rollout_raw(n_steps, **kwargs)
+        raw = self.rollout_raw(
+            n_steps,
+            dt=dt,
+            y0=y0,
+            z0=z0,
+            phase=phase,
+            frequency_scale=frequency_scale,
+            amplitude=amplitude,
+        )
         self.violation_ = self.constraint_violation(raw)
+        logger.debug("%s rollout: violation before correction %.3g", self, self.violation_)
         return self.decode(raw)
 
     def initial_state(self, y0: ArrayLike | None = None, phase: float = 0.0) -> DMPState:
@@ -160,9 +196,19 @@ class _EmbeddedDMP(ABC):
             )
         return self.encode(y[None])[0]
 
-    def step(self, state: DMPState, dt: float, **kwargs: Any) -> DMPState:
-        """Advance the classical DMP by ``dt`` (see :meth:`PeriodicDMP.step`)."""
-        return self.dmp.step(state, dt, **kwargs)
+    def step(
+        self,
+        state: DMPState,
+        dt: float,
+        *,
+        frequency_scale: float = 1.0,
+        amplitude: float = 1.0,
+        omega: float | None = None,
+    ) -> DMPState:
+        """Advance the classical DMP by ``dt`` seconds (see :meth:`PeriodicDMP.step`)."""
+        return self.dmp.step(
+            state, dt, frequency_scale=frequency_scale, amplitude=amplitude, omega=omega
+        )
 
     def point(self, state: DMPState) -> Array:
         """The corrected manifold point of a step-interface state."""
