@@ -47,7 +47,7 @@ class ImpedanceGains:
 
     translational_stiffness: float = 2000.0
     mass: float = 2.0
-    orientation_stiffness: float = 150.0
+    orientation_stiffness: float = 300.0
     rotational_inertia: float = 0.05
     nullspace_stiffness: float = 10.0
     nullspace_damping: float = 2.0

@@ -169,7 +169,7 @@ class Panda:
         *,
         iterations: int = 300,
     ) -> tuple[Array, float]:
-        """Arm joints (7,) reaching a pose, near the ``rest`` posture, and the position residual (m).
+        """Arm joints (7,) reaching a pose near the ``rest`` posture, and the residual (m).
 
         Damped least squares on the pose error with the posture pulled toward ``rest`` in the
         nullspace, joints kept inside their limits. An unreachable pose gives the closest

@@ -56,7 +56,7 @@ def quat_from_rotvec(r: Array) -> Array:
 
 
 def orientation_error(q_desired: Array, q_actual: Array) -> Array:
-    """World-frame angular displacement ``Log(Q_d Q_a^-1)`` ``[..., 3]`` (rad), actual to desired."""
+    """World-frame rotation ``Log(Q_d Q_a^-1)`` ``[..., 3]`` (rad) from actual to desired."""
     return rotvec_from_quat(quat_multiply(q_desired, quat_conjugate(q_actual)))
 
 

@@ -87,7 +87,7 @@ class Scene(ABC):
 
     @abstractmethod
     def align_to(self, position: Array) -> None:
-        """Move the object (at rest) so that its grip point is as close as possible to ``position``."""
+        """Move the object (at rest) so that its grip point is nearest to ``position``."""
 
     @abstractmethod
     def pre_step(self, dt: float) -> None:

@@ -17,11 +17,13 @@ thread, tests and the CLI call them directly (headless, unpaced).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -246,7 +248,7 @@ def _teach_drill(
             raise RuntimeError(f"scripted teaching failed: {session.guard.reason}")
         if scene.turns() >= periods:
             break
-        if not hooks.tick(k, world.time, lambda: snapshot_of(world, None, "teaching", "teach")):
+        if not hooks.tick(k, world.time, partial(snapshot_of, world, None, "teaching", "teach")):
             break
     return session.demonstration("drill")
 
@@ -295,7 +297,7 @@ def _saw_with_table(
         scene.partner.advance(DT, 1.0 + float(wobble.step()[0]))
         scene.partner_scale = 1.0 + float(force_noise.step()[0])
         world.step(st, tau)
-        if not hooks.tick(k, world.time, lambda: snapshot_of(world, k_now, "sawing", "teach")):
+        if not hooks.tick(k, world.time, partial(snapshot_of, world, k_now, "sawing", "teach")):
             break
     demo = rec.demonstration(name="saw", scene="saw", source="simulator")
     demo.metadata.update(scene_metrics(scene))
@@ -337,16 +339,13 @@ class Reference:
 def skill_reference(
     skill: Any, n: int, dt: float, controller: CartesianImpedanceController
 ) -> Reference:
-    """Roll the skill out for ``n`` samples at ``dt`` from phase 0 and derive the twist and gains."""
-    out = skill.rollout(n, dt=dt)
+    """The skill's rollout (``n`` samples at ``dt`` from phase 0) with its twist and gains."""
+    with np.errstate(all="ignore"):  # a diverging model is reported below, not warned about
+        out = skill.rollout(n, dt=dt)
     if "position" not in out or "orientation" not in out:
         raise ValueError("skill: replay needs a skill with position and orientation channels")
     pos = np.asarray(out["position"], dtype=float)
     ori = np.asarray(out["orientation"], dtype=float)
-    if ori.ndim == 3:  # SO(3) skills roll out rotation matrices
-        from app.fitting import as_quaternions
-
-        ori = as_quaternions(ori)
     if pos.shape != (n, 3) or ori.shape != (n, 4):
         raise ValueError(f"skill: unexpected rollout shapes {pos.shape}, {ori.shape}")
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(ori))):
@@ -478,7 +477,7 @@ def _replay(
             scene.partner.advance(DT)
         world.step(st, tau)
         if not hooks.tick(
-            k, world.time, lambda: snapshot_of(world, cmd.stiffness, "replaying", "replay")
+            k, world.time, partial(snapshot_of, world, cmd.stiffness, "replaying", "replay")
         ):
             status = "stopped"
             break
@@ -597,5 +596,5 @@ def stroke_cycles(s: Array, dt: float) -> tuple[Array, Array]:
     if len(up) < 2:
         return np.zeros(0), np.zeros(0)
     idx = np.asarray(up)
-    strokes = np.array([np.ptp(s[a:b]) for a, b in zip(idx[:-1], idx[1:], strict=True)])
+    strokes = np.array([np.ptp(s[a:b]) for a, b in itertools.pairwise(idx)])
     return strokes, np.diff(idx) * dt

@@ -1,0 +1,478 @@
+"""The simulation service: one thread owns PyBullet; commands in through a queue, snapshots out.
+
+PyBullet is not thread-safe, so exactly one thread (``sim``) builds worlds and steps them.
+Callers (the HTTP routes, the viewer) use :class:`SimService` methods, which validate their
+arguments in the caller's thread (so bad commands fail at once with a precise error), put a
+command on the queue and wait for its result. The thread never dies of a failed command: the
+exception goes back to the caller and the snapshot's ``status`` says what happened.
+
+Modes: ``idle``; ``teach`` (an interactive session: the arm follows a virtual hand whose
+target the caller moves, paced to real time at 1 kHz); ``scripted`` (a scripted teacher,
+unpaced); ``replay`` (a skill under impedance control, paced or not). Teaching while a replay
+runs, or replaying while someone teaches, is refused with :class:`SimBusyError`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .scenes import check_scene
+from .tasks import (
+    MAX_PERIODS,
+    RunHooks,
+    TeachSession,
+    check_periods,
+    replay_skill,
+    snapshot_of,
+    teach_scripted,
+)
+from .world import DT, World
+
+logger = logging.getLogger(__name__)
+
+#: Longest interactive teaching session (s of simulated time); recording stops there.
+MAX_TEACH_SECONDS = 600.0
+#: Longest a caller waits for a command (s).
+COMMAND_TIMEOUT = 900.0
+
+
+class SimError(Exception):
+    """A command the simulation refuses; ``status_code`` is the HTTP status to answer with."""
+
+    status_code = 400
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else self.__class__.__name__
+
+
+class SimBusyError(SimError):
+    """The simulation is doing something that excludes this command (409)."""
+
+    status_code = 409
+
+
+class SimStateError(SimError):
+    """The command needs a state the simulation is not in, e.g. no teaching session (409)."""
+
+    status_code = 409
+
+
+class SimNotFoundError(SimError):
+    """A model (or other resource) the command names does not exist (404)."""
+
+    status_code = 404
+
+
+class SimUnavailableError(SimError):
+    """The simulation thread is not running (503)."""
+
+    status_code = 503
+
+
+@dataclass
+class _Command:
+    kind: str
+    args: dict[str, Any]
+    future: Future[Any] = field(default_factory=Future)
+
+
+def _check_vector(value: Any, n: int, name: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected {n} numbers") from exc
+    if arr.shape != (n,):
+        raise ValueError(f"{name}: expected {n} numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: contains NaN or infinite values")
+    return arr
+
+
+class SimService:
+    """Owns the simulation thread. ``start()`` once, ``stop()`` on shutdown (idempotent).
+
+    Parameters
+    ----------
+    store : the demo store (:class:`app.store.DemoStore`): taught and executed demos are saved
+        with ``store.add_demo``, replayed models read with ``store.get_model`` and the
+        collaboration table with ``store.get_table``. Without a store nothing is saved.
+    settings : the service settings (unused by the simulation itself for now).
+    """
+
+    def __init__(self, store: Any = None, settings: Any = None) -> None:
+        self.store = store
+        self.settings = settings
+        self._queue: queue.Queue[_Command | None] = queue.Queue()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._mode = "idle"
+        self._snapshot: dict[str, Any] = {"mode": "idle", "status": "not started"}
+        # interactive teaching state (touched by the sim thread only)
+        self._world: World | None = None
+        self._session: TeachSession | None = None
+        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._teach_t0 = 0.0
+
+    # ------------------------------------------------------------------ lifecycle
+    def start(self) -> None:
+        with self._lock:
+            if self._thread is not None and self._thread.is_alive():
+                return
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name="sim", daemon=True)
+            self._thread.start()
+            self._snapshot = {"mode": "idle", "status": "ready"}
+        logger.info("simulation thread started")
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """Stop the thread (interrupting any run) and wait for it; safe to call twice."""
+        thread = self._thread
+        if thread is None:
+            return
+        self._stop.set()
+        self._queue.put(None)
+        thread.join(timeout)
+        if thread.is_alive():
+            logger.warning("simulation thread did not stop within %.1f s", timeout)
+            return
+        with self._lock:
+            self._thread = None
+            self._mode = "idle"
+            self._snapshot = {"mode": "idle", "status": "stopped"}
+        logger.info("simulation thread stopped")
+
+    @property
+    def running(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    @property
+    def mode(self) -> str:
+        return self._mode
+
+    def snapshot(self) -> dict[str, Any]:
+        """The latest state (a copy): mode, scene, status, joints, end-effector pose (w, x, y,
+        z), stiffness in use, scene state. Cheap and thread-safe; poll it at any rate."""
+        with self._lock:
+            snap = dict(self._snapshot)
+        snap["mode"] = self._mode
+        return snap
+
+    # ------------------------------------------------------------------ commands (any thread)
+    def teach_start(self, scene: str, *, timeout: float = 60.0) -> dict[str, Any]:
+        """Begin an interactive teaching session in ``scene``; returns the first snapshot."""
+        check_scene(scene)
+        self._claim("teach", refuse={"replay": "a replay is running; wait for it to finish"})
+        return self._call("teach_start", {"scene": scene}, timeout, release_on_error=True)
+
+    def set_hand_target(self, position: Any, orientation: Any) -> dict[str, Any]:
+        """Move the virtual hand's target: position (3,) m, orientation (4,) w, x, y, z."""
+        p = _check_vector(position, 3, "position")
+        q = _check_vector(orientation, 4, "orientation")
+        nq = float(np.linalg.norm(q))
+        if not 0.5 < nq < 2.0:
+            raise ValueError(
+                f"orientation: expected a unit quaternion w, x, y, z, got norm {nq:.3g}"
+            )
+        if self._mode != "teach":
+            raise SimStateError("no teaching session: start one with /api/teach/start")
+        return dict(self._call("teach_target", {"position": p, "orientation": q / nq}, 10.0))
+
+    def teach_stop(self, *, name: str | None = None, timeout: float = 60.0) -> dict[str, Any]:
+        """End the session; the recording is saved as a demo and its summary returned."""
+        if self._mode != "teach":
+            raise SimStateError("no teaching session to stop")
+        return dict(self._call("teach_stop", {"name": name}, timeout))
+
+    def teach_scripted(
+        self, scene: str, periods: int, *, seed: int = 0, timeout: float = COMMAND_TIMEOUT
+    ) -> dict[str, Any]:
+        """A scripted teacher performs ``periods`` cycles; the demo is saved, summary returned."""
+        check_scene(scene)
+        check_periods(periods)
+        self._claim(
+            "scripted",
+            refuse={
+                "replay": "a replay is running; wait for it to finish",
+                "teach": "a teaching session is running; stop it first",
+            },
+        )
+        args = {"scene": scene, "periods": periods, "seed": int(seed)}
+        return dict(self._call("scripted", args, timeout, release_on_error=True))
+
+    def replay(
+        self,
+        model_id: str,
+        scene: str,
+        periods: int | None = None,
+        *,
+        paced: bool = False,
+        timeout: float = COMMAND_TIMEOUT,
+    ) -> dict[str, Any]:
+        """Replay a stored model; returns ``{"report": ..., "demo": summary or None}``."""
+        check_scene(scene)
+        if periods is not None:
+            check_periods(periods)
+        skill = self._load_skill(model_id)
+        self._claim(
+            "replay",
+            refuse={
+                "teach": "a teaching session is running; stop it before replaying",
+                "scripted": "a scripted teaching run is in progress",
+            },
+        )
+        args = {"skill": skill, "scene": scene, "periods": periods, "paced": bool(paced)}
+        return dict(self._call("replay", args, timeout, release_on_error=True))
+
+    def replay_skill(
+        self, skill: Any, scene: str, periods: int | None = None, *, paced: bool = False
+    ) -> dict[str, Any]:
+        """Replay an in-memory :class:`rpdmp.Skill` (same result as :meth:`replay`)."""
+        check_scene(scene)
+        if periods is not None:
+            check_periods(periods)
+        self._claim("replay", refuse={"teach": "a teaching session is running"})
+        args = {"skill": skill, "scene": scene, "periods": periods, "paced": bool(paced)}
+        return dict(self._call("replay", args, COMMAND_TIMEOUT, release_on_error=True))
+
+    # ------------------------------------------------------------------ helpers (caller side)
+    def _load_skill(self, model_id: str) -> Any:
+        from rpdmp import Skill
+
+        if self.store is None:
+            raise SimNotFoundError(f"model {model_id!r} not found (no store)")
+        try:
+            model = self.store.get_model(model_id)
+        except LookupError as exc:
+            raise SimNotFoundError(str(exc) or f"model {model_id!r} not found") from None
+        try:
+            return Skill.from_dict(model)
+        except ValueError as exc:
+            raise ValueError(f"model: {exc}") from exc
+
+    def _claim(self, mode: str, refuse: dict[str, str]) -> None:
+        if not self.running:
+            raise SimUnavailableError("the simulation is not running")
+        with self._lock:
+            if self._mode in refuse:
+                raise SimBusyError(refuse[self._mode])
+            if self._mode == mode == "teach":
+                raise SimBusyError("a teaching session is already running; stop it first")
+            if self._mode not in ("idle", mode):
+                raise SimBusyError(f"the simulation is busy ({self._mode})")
+            if self._mode == mode and mode in ("replay", "scripted"):
+                raise SimBusyError(f"a {mode} run is already in progress")
+            self._mode = mode
+
+    def _release(self) -> None:
+        with self._lock:
+            self._mode = "idle"
+
+    def _call(
+        self, kind: str, args: dict[str, Any], timeout: float, *, release_on_error: bool = False
+    ) -> Any:
+        if not self.running:
+            if release_on_error:
+                self._release()
+            raise SimUnavailableError("the simulation is not running")
+        cmd = _Command(kind, args)
+        self._queue.put(cmd)
+        try:
+            return cmd.future.result(timeout)
+        except TimeoutError:
+            raise SimBusyError(
+                f"the simulation did not answer {kind!r} within {timeout:g} s"
+            ) from None
+
+    def _publish(self, snap: dict[str, Any]) -> None:
+        with self._lock:
+            self._snapshot = snap
+
+    # ------------------------------------------------------------------ the simulation thread
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            teaching = self._session is not None
+            try:
+                cmd = self._queue.get(timeout=0.001 if teaching else 0.1)
+            except queue.Empty:
+                cmd = None
+            if cmd is not None:
+                self._execute(cmd)
+            if self._session is not None:
+                self._advance_teaching()
+        self._close_teaching()
+        # Fail whatever is still queued so no caller waits forever.
+        while True:
+            try:
+                left = self._queue.get_nowait()
+            except queue.Empty:
+                break
+            if left is not None and not left.future.done():
+                left.future.set_exception(SimUnavailableError("the simulation stopped"))
+
+    def _execute(self, cmd: _Command) -> None:
+        handler: Callable[[dict[str, Any]], Any] = getattr(self, f"_do_{cmd.kind}")
+        try:
+            result = handler(cmd.args)
+        except Exception as exc:  # the thread must survive any failed command
+            logger.warning("simulation command %s failed: %s", cmd.kind, exc)
+            if cmd.kind in ("teach_start", "scripted", "replay"):
+                self._close_teaching() if cmd.kind == "teach_start" else None
+                self._release()
+            self._publish({"mode": self._mode, "status": f"error: {exc}"})
+            cmd.future.set_exception(exc)
+            return
+        cmd.future.set_result(result)
+
+    def _hooks(self, paced: bool) -> RunHooks:
+        return RunHooks(should_stop=self._stop.is_set, publish=self._publish, paced=paced)
+
+    def _save(self, demo: Any) -> dict[str, Any] | None:
+        if self.store is None:
+            return None
+        summary: dict[str, Any] = self.store.add_demo(demo)
+        return summary
+
+    # teaching -----------------------------------------------------------
+    def _do_teach_start(self, args: dict[str, Any]) -> dict[str, Any]:
+        self._close_teaching()
+        world = World(args["scene"])
+        try:
+            scene = world.scene
+            if scene.name == "drill":
+                from .scenes import DrillScene
+
+                assert isinstance(scene, DrillScene)
+                p0, q0 = scene.grip_at(scene.start_angle), scene.hand_orientation(scene.start_angle)
+            else:
+                from .scenes import SawScene
+                from .tasks import SAW_HOME
+
+                assert isinstance(scene, SawScene)
+                p0, q0 = scene.origin + SAW_HOME * scene.axis, scene.orientation
+            world.place(p0, q0)
+            table = self.store.get_table() if self.store is not None else None
+            self._session = TeachSession(world, table=table)
+        except Exception:
+            world.close()
+            raise
+        self._world = world
+        st = world.robot.read()
+        self._target = (st.position.copy(), st.orientation.copy())
+        self._teach_t0 = time.perf_counter()
+        snap = snapshot_of(world, None, "teaching", "teach")
+        snap["hand_target"] = {
+            "position": st.position.tolist(),
+            "orientation": st.orientation.tolist(),
+        }
+        self._publish(snap)
+        return snap
+
+    def _do_teach_target(self, args: dict[str, Any]) -> dict[str, Any]:
+        if self._session is None:
+            raise SimStateError("no teaching session: start one with /api/teach/start")
+        self._target = (args["position"], args["orientation"])
+        return {"position": args["position"].tolist(), "orientation": args["orientation"].tolist()}
+
+    def _advance_teaching(self) -> None:
+        """Step the teaching session up to wall-clock time (at most 50 ms per call)."""
+        session, world, target = self._session, self._world, self._target
+        if session is None or world is None or target is None:
+            return
+        due = int((time.perf_counter() - self._teach_t0) / DT) - session.k
+        if world.time >= MAX_TEACH_SECONDS:
+            return
+        for _ in range(min(max(due, 0), 50)):
+            if not session.step(*target):
+                self._publish({"mode": "teach", "status": f"stopped: {session.guard.reason}"})
+                self._teach_t0 = -math.inf  # freeze: no further steps, stop() saves what exists
+                return
+        if due > 0:
+            snap = snapshot_of(world, session.stiffness, "teaching", "teach")
+            snap["hand_target"] = {
+                "position": np.asarray(target[0]).tolist(),
+                "orientation": np.asarray(target[1]).tolist(),
+            }
+            snap["hand_error_m"] = session.hand_error
+            self._publish(snap)
+
+    def _do_teach_stop(self, args: dict[str, Any]) -> dict[str, Any]:
+        session = self._session
+        if session is None:
+            raise SimStateError("no teaching session to stop")
+        try:
+            if session.recorder.n < 2:
+                raise SimStateError("the teaching session recorded nothing yet")
+            demo = session.demonstration(args.get("name") or f"{session.world.scene.name}-taught")
+            demo.metadata["teacher"] = "interactive"
+            summary = self._save(demo) or demo.summary()
+        finally:
+            self._close_teaching()
+            self._release()
+            self._publish({"mode": "idle", "status": "ready"})
+        return summary
+
+    def _close_teaching(self) -> None:
+        if self._world is not None:
+            self._world.close()
+        self._world = None
+        self._session = None
+        self._target = None
+
+    # runs ------------------------------------------------------------------
+    def _do_scripted(self, args: dict[str, Any]) -> dict[str, Any]:
+        try:
+            table = self.store.get_table() if self.store is not None else None
+            demo = teach_scripted(
+                args["scene"],
+                args["periods"],
+                seed=args["seed"],
+                table=table,
+                hooks=self._hooks(paced=False),
+            )
+            summary = self._save(demo) or demo.summary()
+        finally:
+            self._release()
+        self._publish({"mode": "idle", "status": "ready", "last": summary})
+        return summary
+
+    def _do_replay(self, args: dict[str, Any]) -> dict[str, Any]:
+        try:
+            table = self.store.get_table() if self.store is not None else None
+            demo, report = replay_skill(
+                args["skill"],
+                args["scene"],
+                args["periods"],
+                table=table,
+                hooks=self._hooks(paced=args["paced"]),
+            )
+            summary = self._save(demo) if demo.n_samples >= 2 else None
+        finally:
+            self._release()
+        self._publish({"mode": "idle", "status": f"replay {report['status']}"})
+        return {
+            "report": report,
+            "demo": summary,
+            "demo_id": None if summary is None else summary.get("id"),
+        }
+
+
+__all__ = [
+    "MAX_PERIODS",
+    "SimBusyError",
+    "SimError",
+    "SimNotFoundError",
+    "SimService",
+    "SimStateError",
+    "SimUnavailableError",
+]

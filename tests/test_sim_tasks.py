@@ -1,0 +1,141 @@
+"""Headless runs of the simulated tasks: scripted teaching, impedance replay, robustness."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from rpdmp import Skill  # noqa: E402
+
+from app.demo import Demonstration  # noqa: E402
+from app.sim.scenes import DrillScene  # noqa: E402
+from app.sim.tasks import REPLAY_DT, replay_skill, teach_scripted  # noqa: E402
+from app.sim.world import World  # noqa: E402
+
+
+def fit(demo: Demonstration, n_basis: int = 30) -> Skill:
+    return Skill(n_basis=n_basis).fit(
+        demo.t, position=demo.position, orientation=demo.orientation, stiffness=demo.stiffness
+    )
+
+
+@pytest.fixture(scope="module")
+def drill_demo() -> Demonstration:
+    return teach_scripted("drill", 3, seed=1)
+
+
+@pytest.fixture(scope="module")
+def drill_skill(drill_demo: Demonstration) -> Skill:
+    return fit(drill_demo)
+
+
+def wheel_geometry() -> tuple[np.ndarray, np.ndarray, float]:
+    with World("drill") as world:
+        scene = world.scene
+        assert isinstance(scene, DrillScene)
+        hub = scene.center - scene.params.handle_offset * scene.axis
+        return hub, scene.axis, scene.params.radius
+
+
+def test_scripted_drill_teaching_records_a_demo_that_fits(drill_demo: Demonstration) -> None:
+    d = drill_demo
+    assert d.scene == "drill" and d.source == "simulator"
+    dt = np.diff(d.t)
+    assert d.t[0] == 0.0 and np.all(dt > 0) and dt.max() <= 0.01  # >= 100 Hz
+    assert np.allclose(np.linalg.norm(d.orientation, axis=1), 1.0, atol=1e-9)
+    # the hand stayed on the knob: every sample on the crank circle within 5 mm
+    hub, axis, radius = wheel_geometry()
+    rel = d.position - hub
+    radial = rel - np.outer(rel @ axis, axis)
+    assert np.abs(np.linalg.norm(radial, axis=1) - radius).max() < 0.005
+    assert float(d.metadata["sim_wheel_turns"]) >= 3.0
+    # stiffness profile: eigenvalues k_min, k_max, k_max at every sample
+    assert d.stiffness is not None and d.stiffness.shape == (d.n_samples, 3, 3)
+    eig = np.linalg.eigvalsh(d.stiffness)
+    assert np.allclose(eig, [300.0, 3000.0, 3000.0], rtol=1e-6)
+    assert d.joint_positions is not None and d.joint_positions.shape == (d.n_samples, 9)
+    skill = fit(d)
+    # the scripted teacher turns the wheel once per ~2.3-2.7 s (rate wobble of about 10%)
+    assert 2.0 < skill.period_ < 3.1
+    assert skill.fit_report_["n_cycles"] >= 2
+
+
+def test_drill_replay_tracks_and_turns_the_wheel(drill_skill: Skill) -> None:
+    demo, rep = replay_skill(drill_skill, "drill", 2)
+    assert rep["status"] == "completed", rep["reason"]
+    assert rep["mean_position_error_m"] <= 0.005
+    assert rep["mean_orientation_error_deg"] <= 1.0
+    assert rep["all_turns_completed"]
+    assert rep["wheel_turns"] == pytest.approx(rep["commanded_turns"], abs=0.03)
+    assert rep["commanded_turns"] == pytest.approx(2.0, abs=0.05)
+    # the executed demo starts at phase 0 and is sampled like the rollout: sample by sample
+    n = demo.n_samples
+    assert n == round(2 * drill_skill.period_ / REPLAY_DT)
+    assert np.allclose(np.diff(demo.t), REPLAY_DT)
+    ref = drill_skill.rollout(n, dt=REPLAY_DT)
+    err = np.linalg.norm(demo.position - ref["position"], axis=1)
+    assert err.mean() == pytest.approx(rep["mean_position_error_m"], rel=1e-6)
+    assert err[0] < 1e-3
+
+
+def shifted_skill(skill: Skill, offset: np.ndarray, scale: float = 1.0) -> Skill:
+    """The same skill with its position channel moved (and its forcing scaled)."""
+    d = skill.to_dict()
+    clone = Skill.from_dict(d)
+    pos = clone.channels_["position"]
+    pos.goal_ = pos.goal_ + offset
+    pos.y0_ = pos.y0_ + offset
+    pos.weights_ = pos.weights_ * scale
+    return clone
+
+
+@pytest.mark.parametrize(
+    ("offset", "scale"),
+    [
+        (np.array([1.5, 0.0, 0.0]), 1.0),  # out of reach
+        (np.array([0.0, 0.0, -0.6]), 1.0),  # under the table
+        (np.zeros(3), 40.0),  # a wild amplitude
+    ],
+)
+def test_bad_models_stop_with_a_status_not_an_exception(
+    drill_skill: Skill, offset: np.ndarray, scale: float
+) -> None:
+    demo, rep = replay_skill(shifted_skill(drill_skill, offset, scale), "drill", 1)
+    assert rep["status"] in {"completed", "tracking_lost", "runaway", "nan"}
+    if rep["status"] != "completed":
+        assert rep["reason"]
+    assert np.all(np.isfinite(demo.position))
+    assert rep["max_position_error_m"] > 0.05  # the report shows the failure
+
+
+def test_non_finite_model_is_refused_with_a_status(drill_skill: Skill) -> None:
+    bad = shifted_skill(drill_skill, np.zeros(3))
+    bad.channels_["position"].weights_[:] = np.inf
+    demo, rep = replay_skill(bad, "drill", 1)
+    assert rep["status"] == "invalid_reference"
+    assert "NaN" in rep["reason"] or "infinite" in rep["reason"]
+    assert demo.n_samples == 0
+
+
+def test_unknown_scene_and_bad_periods_raise_value_errors(drill_skill: Skill) -> None:
+    with pytest.raises(ValueError, match=r"scene: unknown scene 'lathe'; expected one of \['drill', 'saw'\]"):
+        teach_scripted("lathe", 2)
+    with pytest.raises(ValueError, match="periods"):
+        teach_scripted("drill", 0)
+    with pytest.raises(ValueError, match="periods"):
+        replay_skill(drill_skill, "drill", 2.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="scene: unknown scene"):
+        replay_skill(drill_skill, "Drill", 1)
+
+
+def test_quaternion_order_conversions_round_trip() -> None:
+    from app.sim.robot import quaternion_wxyz_from_xyzw, quaternion_xyzw_from_wxyz
+
+    q = np.array([math.cos(0.3), math.sin(0.3), 0.0, 0.0])  # w first: rotation about x
+    xyzw = quaternion_xyzw_from_wxyz(q)
+    assert np.allclose(xyzw, [math.sin(0.3), 0.0, 0.0, math.cos(0.3)])
+    assert np.allclose(quaternion_wxyz_from_xyzw(xyzw), q)
