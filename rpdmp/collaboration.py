@@ -164,7 +164,7 @@ def _check_choice(x: Any, path: str, what: str, choices: tuple[str, ...]) -> str
 
 def _check_keys(d: Any, path: str, fields: tuple[str, ...], optional: tuple[str, ...] = ()) -> None:
     if not isinstance(d, dict):
-        raise ValueError(f"{path}: expected an object, got {type(d).__name__}")
+        raise ValueError(f"{path or 'table'}: expected an object, got {type(d).__name__}")
     sep = "." if path else ""
     for key in d:
         if key not in fields and key not in optional:
