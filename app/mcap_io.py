@@ -192,6 +192,9 @@ def _check_demo(demo: Demonstration) -> tuple[Array, Array, Array]:
         raise ValueError(f"demo.position: expected shape ({len(t)}, 3), got {p.shape}")
     if q.shape != (len(t), 4):
         raise ValueError(f"demo.orientation: expected shape ({len(t)}, 4), got {q.shape}")
+    for name, a in (("t", t), ("position", p), ("orientation", q)):
+        if not np.isfinite(a).all():
+            raise ValueError(f"demo.{name}: contains NaN or infinite values")
     if demo.start_ns < 0:
         raise ValueError(
             f"demo.start_ns: must be >= 0 (MCAP times are unsigned), got {demo.start_ns}"

@@ -1,0 +1,74 @@
+"""Shared fixtures: synthetic periodic demonstrations and an API client on a temporary store."""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable, Iterator
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.demo import Demonstration
+from app.main import create_app
+from app.mcap_io import write_demo
+from app.settings import Settings
+
+START_NS = 1_765_000_000_000_000_000
+
+
+def periodic_demo(
+    n_cycles: float = 4.0,
+    period: float = 1.0,
+    rate: float = 200.0,
+    *,
+    stiffness: bool = True,
+    noise: float = 0.0,
+    seed: int = 0,
+    name: str = "circle",
+) -> Demonstration:
+    """A hand circling with a rocking wrist and a breathing stiffness (several cycles)."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(round(n_cycles * period * rate)) / rate
+    w = 2 * np.pi / period
+    p = np.c_[0.5 + 0.1 * np.cos(w * t), 0.1 * np.sin(w * t), 0.4 + 0.03 * np.sin(2 * w * t)]
+    p = p + rng.normal(0.0, noise, p.shape)
+    a = 0.3 * np.sin(w * t)
+    q = np.c_[np.cos(a / 2), np.zeros_like(t), np.sin(a / 2) * 0.6, np.sin(a / 2) * 0.8]
+    demo = Demonstration(t=t, position=p, orientation=q, name=name, scene="test", start_ns=START_NS)
+    if stiffness:
+        kt = t[::4]
+        k = np.zeros((len(kt), 3, 3))
+        k[:, 0, 0] = 400 + 100 * np.sin(w * kt)
+        k[:, 1, 1] = 600.0
+        k[:, 2, 2] = 800 + 50 * np.cos(w * kt)
+        demo.stiffness_t, demo.stiffness = kt, k
+    return demo
+
+
+def mcap_bytes(demo: Demonstration) -> bytes:
+    buf = io.BytesIO()
+    write_demo(demo, buf)
+    return buf.getvalue()
+
+
+@pytest.fixture
+def demo_factory() -> Callable[..., Demonstration]:
+    return periodic_demo
+
+
+@pytest.fixture
+def demo_file() -> bytes:
+    """A 4-cycle studio MCAP file (200 Hz, 1 s period, with stiffness)."""
+    return mcap_bytes(periodic_demo())
+
+
+@pytest.fixture
+def settings(tmp_path) -> Settings:  # type: ignore[no-untyped-def]
+    return Settings(data_dir=tmp_path / "recordings", simulation=False)
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings)) as c:
+        yield c
