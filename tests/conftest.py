@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import os
+
+# One BLAS thread: the suite shares two cores with parallel work, and OpenBLAS threads on a
+# busy machine make small least-squares problems 10-100x slower. Must precede numpy's import.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import io
 from collections.abc import Callable, Iterator
 
