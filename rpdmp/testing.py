@@ -144,9 +144,10 @@ def assert_rotation_matrix(r: ArrayLike, atol: float = 1e-12) -> None:
     worst = float(ortho.max()) if ortho.size else 0.0
     if not np.all(np.isfinite(a)) or worst > atol:
         raise AssertionError(f"matrix is not orthogonal: max |R^T R - I| = {worst:.3g} > {atol:g}")
-    det = np.linalg.det(a)
-    if np.any(np.abs(det - 1.0) > atol * 10):
-        raise AssertionError(f"det R is not 1: {det[np.argmax(np.abs(det - 1.0))]!r}")
+    det = np.atleast_1d(np.linalg.det(a)).ravel()
+    worst_det = float(det[int(np.argmax(np.abs(det - 1.0)))])
+    if abs(worst_det - 1.0) > 10 * atol:
+        raise AssertionError(f"det R is not 1: {worst_det!r}")
 
 
 def assert_spd(s: ArrayLike, rtol: float = 1e-12) -> None:

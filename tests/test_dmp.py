@@ -25,6 +25,7 @@ from rpdmp.testing import (
     assert_spd,
     assert_unit_quaternion,
     drilling_stiffness_cycle,
+    matrix_from_quaternion,
     position_cycle,
     quaternion_distance,
     rotation_angle,
@@ -66,6 +67,11 @@ class Case:
         return self.name
 
 
+def _drilling_in_world(n: int) -> Array:
+    """The drilling profile seen in the world frame while the end effector also rotates."""
+    return drilling_stiffness_cycle(n, orientation=rotation_matrix_cycle(n, max_angle=0.4, seed=3))
+
+
 def _spd2_cycle(n: int) -> Array:
     return drilling_stiffness_cycle(n)[:, :2, :2]
 
@@ -78,7 +84,7 @@ CASES = [
     # the same cycle as rotation matrices: mean rotation error <= 0.002 rad
     Case("SO3", SO3(), rotation_matrix_cycle, rotation_angle, 2e-3),
     # drilling profile (300 .. 3000 N/m): mean affine-invariant distance <= 0.005
-    Case("SPD3", SPD(3), drilling_stiffness_cycle, spd_distance, 5e-3),
+    Case("SPD3", SPD(3), _drilling_in_world, spd_distance, 5e-3),
     Case("SPD2", SPD(2), _spd2_cycle, spd_distance, 5e-3),
 ]
 cases = pytest.mark.parametrize("case", CASES, ids=[c.name for c in CASES])
@@ -165,26 +171,18 @@ def test_reproduction_error_with_more_basis_functions_and_transport(
     assert_on_manifold(case.manifold, out)
 
 
-def test_quaternion_cycle_reaching_0_9_pi_from_its_mean() -> None:
-    # Odd harmonics only: the samples are symmetric about the identity, their Frechet mean on
-    # S^3, and reach exactly 0.9 pi rad of rotation away from it.
-    demo = smooth_quaternion_cycle(1000, max_angle=0.9 * math.pi, harmonics=(1, 3))
-    dmp = PeriodicDMP(UnitQuaternion(), n_basis=50, alpha_z=ALPHA_Z, beta_z=BETA_Z).fit(demo, DT)
-    reach = rotation_error_s3(demo, np.broadcast_to(dmp.goal_, demo.shape))
+@pytest.mark.parametrize("m", [UnitQuaternion(), SO3()], ids=["S3", "SO3"])
+def test_orientation_cycle_reaching_0_9_pi_from_its_mean(m: Manifold) -> None:
+    # Odd harmonics only: the samples are symmetric about the identity, their mean, and reach
+    # exactly 0.9 pi rad of rotation away from it.
+    q = smooth_quaternion_cycle(1000, max_angle=0.9 * math.pi, harmonics=(1, 3))
+    is_s3 = isinstance(m, UnitQuaternion)
+    demo = q if is_s3 else matrix_from_quaternion(q)
+    error: Callable[[Array, Array], Array] = rotation_error_s3 if is_s3 else rotation_angle
+    dmp = PeriodicDMP(m, n_basis=50, alpha_z=ALPHA_Z, beta_z=BETA_Z).fit(demo, DT)
+    reach = error(demo, np.broadcast_to(dmp.goal_, demo.shape))
     np.testing.assert_allclose(reach.max(), 0.9 * math.pi, rtol=1e-3)  # it swings that far
-    err = float(np.mean(rotation_error_s3(dmp.rollout(1000), demo)))
-    assert err <= 2e-3, f"mean rotation error {err:.3g} rad > 0.002"
-
-
-def test_rotation_matrix_cycle_reaching_0_9_pi_from_a_given_goal() -> None:
-    # On SO(3) the same samples have a different Frechet mean (a rotation by pi: +0.9 pi and
-    # -0.9 pi about one axis are only 0.2 pi apart there), so the centre is passed as the goal.
-    demo = rotation_matrix_cycle(1000, max_angle=0.9 * math.pi, harmonics=(1, 3))
-    dmp = PeriodicDMP(SO3(), n_basis=50, alpha_z=ALPHA_Z, beta_z=BETA_Z).fit(
-        demo, DT, goal=np.eye(3)
-    )
-    np.testing.assert_allclose(rotation_angle(demo, np.eye(3)).max(), 0.9 * math.pi, rtol=1e-3)
-    err = float(np.mean(rotation_angle(dmp.rollout(1000), demo)))
+    err = float(np.mean(error(dmp.rollout(1000), demo)))
     assert err <= 2e-3, f"mean rotation error {err:.3g} rad > 0.002"
 
 

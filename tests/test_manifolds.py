@@ -23,8 +23,12 @@ from rpdmp.testing import (
     assert_rotation_matrix,
     assert_spd,
     assert_unit_quaternion,
+    drilling_stiffness_cycle,
     matrix_from_quaternion,
+    position_cycle,
+    quaternion_distance,
     quaternion_from_rotvec,
+    rotation_angle,
     smooth_quaternion_cycle,
     spd_distance,
 )
@@ -875,3 +879,54 @@ def test_manifold_description_round_trip(m: Manifold) -> None:
     assert again == m and type(again) is type(m) and again.point_shape == m.point_shape
     assert hash(again) == hash(m)
     assert Euclidean(2) != Euclidean(3) and SPD(2) != SPD(3)
+
+
+# ---------------------------------------------------------------------- rpdmp.testing references
+def test_testing_distances_on_reference_values() -> None:
+    np.testing.assert_allclose(quaternion_distance(Q_IDENTITY, Q_Z90), math.pi / 4, rtol=1e-15)
+    np.testing.assert_allclose(quaternion_distance(Q_Z90, -Q_Z90), 0.0, atol=1e-16)  # q == -q
+    np.testing.assert_allclose(rotation_angle(np.eye(3), R_Z90), math.pi / 2, rtol=1e-15)
+    r = SO3().exp_coords([0.0, math.pi - 1e-9, 0.0], np.eye(3))
+    np.testing.assert_allclose(rotation_angle(np.eye(3), r), math.pi - 1e-9, rtol=1e-15)
+    a, b = np.diag([1.0, 2.0, 3.0]), np.diag([2.0, 2.0, 30.0])
+    np.testing.assert_allclose(
+        spd_distance(a, b), math.hypot(math.log(2), math.log(10)), rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        matrix_from_quaternion(quaternion_from_rotvec([0.0, 0.0, math.pi / 2])), R_Z90, atol=1e-15
+    )
+
+
+def test_testing_assertions_accept_and_reject() -> None:
+    q = _unit(np.array([0.2, -0.4, 0.5, 0.7]))
+    assert_quaternion_equal(-q, q, atol=1e-15)
+    with pytest.raises(AssertionError):
+        assert_quaternion_equal(q, Q_IDENTITY)
+    with pytest.raises(AssertionError):
+        assert_unit_quaternion(1.0 + 1e-9 * q)
+    assert_rotation_matrix(R_Z90)
+    for bad in (1.001 * R_Z90, -R_Z90):
+        with pytest.raises(AssertionError):
+            assert_rotation_matrix(bad)
+    assert_spd(np.diag([1e-3, 1e5]))
+    for bad in (np.array([[2.0, 1.0], [1.0 + 1e-9, 2.0]]), np.diag([1.0, -1e-9])):
+        with pytest.raises(AssertionError):
+            assert_spd(bad)
+
+
+def test_testing_cycles_are_one_smooth_period() -> None:
+    q = smooth_quaternion_cycle(500, max_angle=1.3)
+    assert_unit_quaternion(q)
+    steps = quaternion_distance(q, np.roll(q, -1, axis=0))  # steps[-1] is the wrap 499 -> 0
+    np.testing.assert_allclose(steps[-1], 0.5 * (steps[-2] + steps[0]), rtol=0.01)
+    np.testing.assert_allclose(2 * quaternion_distance(q, Q_IDENTITY).max(), 1.3, rtol=1e-12)
+    assert not np.allclose(q, smooth_quaternion_cycle(500, max_angle=1.3, seed=1))
+    k = drilling_stiffness_cycle(400, orientation=R_X90)
+    assert_spd(k)
+    lam = np.linalg.eigvalsh(k)
+    np.testing.assert_allclose(lam[:, 0], 300.0, rtol=1e-12)
+    np.testing.assert_allclose(lam[:, -1], 3000.0, rtol=1e-12)
+    p = position_cycle(300, size=0.12)
+    np.testing.assert_allclose(np.ptp(p[:, 0]), 0.12, rtol=1e-3)
+    jumps = np.linalg.norm(np.diff(p, axis=0, append=p[:1]), axis=-1)
+    np.testing.assert_allclose(jumps[-1], 0.5 * (jumps[-2] + jumps[0]), rtol=0.01)
