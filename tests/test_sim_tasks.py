@@ -122,7 +122,9 @@ def test_non_finite_model_is_refused_with_a_status(drill_skill: Skill) -> None:
 
 
 def test_unknown_scene_and_bad_periods_raise_value_errors(drill_skill: Skill) -> None:
-    with pytest.raises(ValueError, match=r"scene: unknown scene 'lathe'; expected one of \['drill', 'saw'\]"):
+    with pytest.raises(
+        ValueError, match=r"scene: unknown scene 'lathe'; expected one of \['drill', 'saw'\]"
+    ):
         teach_scripted("lathe", 2)
     with pytest.raises(ValueError, match="periods"):
         teach_scripted("drill", 0)

@@ -13,6 +13,7 @@ Quaternions are w, x, y, z.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -20,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .robot import HOME_Q, TORQUE_LIMITS, Array, RobotState
-from .rotations import orientation_error
+from .rotations import orientation_error_single
 
 
 # ---------------------------------------------------------------------- damping
@@ -53,6 +54,9 @@ class ImpedanceGains:
     nullspace_damping: float = 2.0
     #: Damping applied in joint space to every arm joint (N m s/rad), on top of the task terms.
     joint_damping: float = 0.2
+    #: Saturation of the Cartesian errors fed to the springs (m, rad).
+    max_position_error: float = 0.1
+    max_orientation_error: float = 0.5
 
 
 @dataclass
@@ -68,20 +72,36 @@ class Command:
 
 
 class CartesianImpedanceController:
-    """Torques for the Panda from a :class:`Command` (see the module docstring for the law)."""
+    """Torques for the Panda from a :class:`Command` (see the module docstring for the law).
+
+    The Cartesian errors are saturated (``max_position_error``, ``max_orientation_error``)
+    so that a reference out of reach pulls the arm with a bounded force instead of
+    slamming it into its torque limits.
+    """
 
     def __init__(self, gains: ImpedanceGains | None = None, rest: ArrayLike | None = None) -> None:
         self.gains = ImpedanceGains() if gains is None else gains
         self.rest = HOME_Q.copy() if rest is None else np.asarray(rest, dtype=float).copy()
         g = self.gains
-        self.k_o = g.orientation_stiffness * np.eye(3)
-        self.d_o = 2.0 * np.sqrt(g.orientation_stiffness * g.rotational_inertia) * np.eye(3)
+        self.k_o = float(g.orientation_stiffness)
+        self.d_o = 2.0 * float(np.sqrt(g.orientation_stiffness * g.rotational_inertia))
         self.last_wrench = np.zeros(6)
+        self._eye7 = np.eye(7)
+        self._reg = 1e-4 * np.eye(6)
+        self._cache_k: Array | None = None
+        self._cache_d = np.zeros((3, 3))
 
     def constant_stiffness(self) -> tuple[Array, Array]:
         """The constant (K_p, D_p) used when a skill has no stiffness channel."""
         k = self.gains.translational_stiffness * np.eye(3)
         return k, damping_batch(k, self.gains.mass)
+
+    def damping(self, stiffness: Array) -> Array:
+        """D_p for K_p by double diagonalisation; reuses the last result while K_p is unchanged."""
+        if self._cache_k is None or not np.array_equal(stiffness, self._cache_k):
+            self._cache_k = stiffness.copy()
+            self._cache_d = damping_batch(stiffness, self.gains.mass)
+        return self._cache_d
 
     def torques(
         self,
@@ -94,18 +114,26 @@ class CartesianImpedanceController:
         """Clamped joint torques (9,) for arm and fingers."""
         g = self.gains
         e_p = cmd.position - state.position
-        e_o = orientation_error(cmd.orientation, state.orientation)
-        f = cmd.stiffness @ e_p + cmd.damping @ (cmd.linear_velocity - state.linear_velocity)
-        m = self.k_o @ e_o + self.d_o @ (cmd.angular_velocity - state.angular_velocity)
-        wrench = np.concatenate([f, m])
+        n_p = math.sqrt(float(e_p @ e_p))
+        if n_p > g.max_position_error:
+            e_p *= g.max_position_error / n_p
+        e_o = orientation_error_single(cmd.orientation, state.orientation)
+        n_o = math.sqrt(float(e_o @ e_o))
+        if n_o > g.max_orientation_error:
+            e_o *= g.max_orientation_error / n_o
+        wrench = np.empty(6)
+        wrench[:3] = cmd.stiffness @ e_p + cmd.damping @ (
+            cmd.linear_velocity - state.linear_velocity
+        )
+        wrench[3:] = self.k_o * e_o + self.d_o * (cmd.angular_velocity - state.angular_velocity)
         self.last_wrench = wrench
         q, qd = state.q[:7], state.qd[:7]
-        tau = jacobian.T @ wrench
+        jt = jacobian.T
+        tau = jt @ wrench
         # Nullspace posture term, projected with a damped pseudo-inverse (no effect on the task).
-        jjt = jacobian @ jacobian.T + 1e-4 * np.eye(6)
-        j_pinv = jacobian.T @ np.linalg.solve(jjt, np.eye(6))
-        null = np.eye(7) - j_pinv @ jacobian
-        tau += null.T @ (g.nullspace_stiffness * (self.rest - q) - g.nullspace_damping * qd)
+        j_pinv = jt @ np.linalg.inv(jacobian @ jt + self._reg)
+        posture = g.nullspace_stiffness * (self.rest - q) - g.nullspace_damping * qd
+        tau += posture - jt @ (j_pinv.T @ posture)
         tau -= g.joint_damping * qd
         out = np.empty(9)
         out[:7] = np.clip(tau + bias[:7], -TORQUE_LIMITS, TORQUE_LIMITS)

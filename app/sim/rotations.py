@@ -6,6 +6,8 @@ call). Conversions to PyBullet's x, y, z, w order live in :mod:`app.sim.robot`.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -89,3 +91,23 @@ def angular_velocity_from_quats(q: Array, dt: float) -> Array:
     out[-1] = fwd[-1]
     out[1:-1] = 0.5 * (fwd[1:] + fwd[:-1])
     return out
+
+
+def orientation_error_single(q_desired: Array, q_actual: Array) -> Array:
+    """:func:`orientation_error` for one pair of quaternions (4,), in scalar arithmetic.
+
+    The control loop calls this every millisecond; for a single pair, float arithmetic is
+    several times faster than the broadcasting version.
+    """
+    aw, ax, ay, az = (float(v) for v in q_desired)
+    bw, bx, by, bz = (float(v) for v in q_actual)
+    # q_d * conj(q_a)
+    w = aw * bw + ax * bx + ay * by + az * bz
+    x = -aw * bx + ax * bw - ay * bz + az * by
+    y = -aw * by + ax * bz + ay * bw - az * bx
+    z = -aw * bz - ax * by + ay * bx + az * bw
+    if w < 0.0:
+        w, x, y, z = -w, -x, -y, -z
+    s = math.sqrt(x * x + y * y + z * z)
+    k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0
+    return np.array([x * k, y * k, z * k])

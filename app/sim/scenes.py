@@ -299,7 +299,9 @@ class SawParams:
     mass: float = 1.0  # kg
     viscous: float = 8.0  # N s/m, cutting drag
     friction: float = 3.0  # N, Coulomb friction in the cut
-    travel: float = 0.25  # guide limit either way (m)
+    travel: float = 0.4  # guide limit either way (m)
+    #: middle of the stroke (m along the axis from the robot's grip): the table's zone boundary
+    stroke_center: float = 0.0
 
 
 @dataclass
@@ -311,7 +313,7 @@ class Partner:
     """
 
     rate: float = 0.5
-    pull_force: float = 30.0
+    pull_force: float = 20.0
     duty: float = 0.5
     damping: float = 2.0
     phase: float = 0.0

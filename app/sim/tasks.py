@@ -192,9 +192,16 @@ class TeachSession:
 
 
 def table_stiffness(ctl: Any, scene: Any, dt: float) -> Array:
-    """The table's stiffness (3, 3) for the saw's current state (base frame, N/m)."""
-    p, v = scene.grip_state()
-    return np.asarray(ctl.update(p, v, dt), dtype=float)
+    """The table's stiffness (3, 3) for the saw's current state (base frame, N/m).
+
+    A table whose ``origin`` is the default (0, 0, 0) gets the saw's task coordinate from
+    the middle of the scene's stroke; a table with its own origin gets base-frame positions.
+    """
+    if any(ctl.table.origin):
+        p, v = scene.grip_state()
+        return np.asarray(ctl.update(p, v, dt), dtype=float)
+    s, sd = scene.slide()
+    return np.asarray(ctl.update(s - scene.params.stroke_center, sd, dt), dtype=float)
 
 
 def scene_metrics(scene: Any) -> dict[str, str]:
@@ -285,7 +292,7 @@ def _saw_with_table(
     for k in range(n):
         st = world.robot.read()
         k_now = table_stiffness(table_ctl, scene, DT)
-        d_now = damping_batch(k_now, ctl.gains.mass)
+        d_now = ctl.damping(k_now)
         cmd = Command(home, scene.orientation, zero, zero, k_now, d_now)
         jac = world.robot.jacobian(st.q)
         bias = world.robot.bias_torques(st.q, st.qd)
@@ -317,19 +324,28 @@ class Reference:
     stiffness: Array
     damping: Array
     has_stiffness: bool
+    #: equilibrium the controller pulls to, when it is not the skill's position (saw)
+    setpoint: Array | None = None
+    setpoint_velocity: Array | None = None
 
     def __len__(self) -> int:
         return len(self.position)
+
+    def position_at(self, i: int, frac: float) -> Array:
+        j = min(i + 1, len(self) - 1)
+        return (1.0 - frac) * self.position[i] + frac * self.position[j]
 
     def command(self, i: int, frac: float) -> Command:
         """Linear interpolation between samples ``i`` and ``i + 1`` (``frac`` in [0, 1))."""
         j = min(i + 1, len(self) - 1)
         a, b = 1.0 - frac, frac
         q = a * self.orientation[i] + b * self.orientation[j]
+        p = self.position if self.setpoint is None else self.setpoint
+        v = self.velocity if self.setpoint_velocity is None else self.setpoint_velocity
         return Command(
-            a * self.position[i] + b * self.position[j],
+            a * p[i] + b * p[j],
             q / np.linalg.norm(q),
-            a * self.velocity[i] + b * self.velocity[j],
+            a * v[i] + b * v[j],
             a * self.angular_velocity[i] + b * self.angular_velocity[j],
             a * self.stiffness[i] + b * self.stiffness[j],
             a * self.damping[i] + b * self.damping[j],
@@ -439,6 +455,14 @@ def _replay(
     table_ctl = None
     if isinstance(scene, SawScene):
         _sync_partner(scene, ref, period)
+        # The state-to-action scheme moves the saw by modulating stiffness against an
+        # equilibrium at the robot's end of the stroke (as in the taught run), not by moving
+        # the set point: along the task axis the equilibrium stays there; the skill's
+        # positions set the other two axes.
+        home = scene.origin + SAW_HOME * scene.axis
+        u = scene.axis
+        ref.setpoint = ref.position - np.outer((ref.position - home) @ u, u)
+        ref.setpoint_velocity = ref.velocity - np.outer(ref.velocity @ u, u)
         if not ref.has_stiffness:
             table_ctl = load_table(table).controller()
     stiff_min = math.inf
@@ -455,12 +479,12 @@ def _replay(
         cmd = ref.command(i, r / sub)
         if table_ctl is not None:
             cmd.stiffness = table_stiffness(table_ctl, scene, DT)
-            cmd.damping = damping_batch(cmd.stiffness, ctl.gains.mass)
+            cmd.damping = ctl.damping(cmd.stiffness)
         st = world.robot.read()
         jac = world.robot.jacobian(st.q)
         bias = world.robot.bias_torques(st.q, st.qd)
         tau = ctl.torques(st, jac, bias, cmd, world.robot.finger_torques)
-        e = float(np.linalg.norm(cmd.position - st.position))
+        e = float(np.linalg.norm(ref.position_at(i, r / sub) - st.position))
         if not guard.check(st, tau, e, DT):
             status = guard.status
             break
