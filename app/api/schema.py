@@ -1,8 +1,10 @@
-"""JSON Schemas of the studio's file formats (the model JSON, ``Skill.to_dict()``)."""
+"""JSON Schemas of the studio's documents: the model JSON (``Skill.to_dict()``) and the
+collaboration table (``CollaborationTable.to_dict()``)."""
 
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from importlib import resources
 from typing import Any
 
@@ -10,15 +12,25 @@ from fastapi import APIRouter, HTTPException, status
 
 router = APIRouter(prefix="/api/schemas", tags=["schemas"])
 
-#: schema name -> file in the ``rpdmp/schemas`` package folder
-SCHEMAS = {"skill": "skill.schema.json"}
 
-
-def load_schema(name: str) -> dict[str, Any]:
-    """The JSON Schema ``name`` shipped with the library; KeyError/FileNotFoundError."""
-    text = resources.files("rpdmp").joinpath("schemas", SCHEMAS[name]).read_text()
+def _skill_schema() -> dict[str, Any]:
+    text = resources.files("rpdmp").joinpath("schemas", "skill.schema.json").read_text()
     schema: dict[str, Any] = json.loads(text)
     return schema
+
+
+def _table_schema() -> dict[str, Any]:
+    from rpdmp.collaboration import CollaborationTable
+
+    schema: dict[str, Any] = CollaborationTable.json_schema()
+    return schema
+
+
+#: schema name -> loader (the library owns every schema)
+SCHEMAS: dict[str, Callable[[], dict[str, Any]]] = {
+    "skill": _skill_schema,
+    "collaboration_table": _table_schema,
+}
 
 
 @router.get("", summary="Names of the served schemas")
@@ -28,19 +40,22 @@ def list_schemas() -> list[str]:
 
 @router.get(
     "/{name}",
-    summary="A JSON Schema (e.g. `skill`: the model JSON)",
+    summary="A JSON Schema: `skill` (the model JSON) or `collaboration_table`",
     responses={
         404: {
             "content": {
-                "application/json": {"example": {"detail": "no schema 'x'; schemas: skill"}}
+                "application/json": {
+                    "example": {"detail": "no schema 'x'; schemas: collaboration_table, skill"}
+                }
             }
         }
     },
 )
 def get_schema(name: str) -> dict[str, Any]:
-    try:
-        return load_schema(name)
-    except (KeyError, FileNotFoundError) as exc:
+    loader = SCHEMAS.get(name)
+    if loader is None:
         raise HTTPException(
-            status.HTTP_404_NOT_FOUND, detail=f"no schema {name!r}; schemas: {', '.join(SCHEMAS)}"
-        ) from exc
+            status.HTTP_404_NOT_FOUND,
+            detail=f"no schema {name!r}; schemas: {', '.join(sorted(SCHEMAS))}",
+        )
+    return loader()
