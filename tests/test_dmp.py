@@ -198,6 +198,39 @@ def test_spd_error_does_not_depend_on_the_stiffness_unit(scale: float) -> None:
     assert_spd(out, rtol=1e-12)
 
 
+def spread_stiffness_cycle(n: int) -> Array:
+    """Stiffness whose eigenvalues span 6e-4 .. 1.4e5 while its axes rock by +-0.03 rad."""
+    phi = 2 * np.pi * np.arange(n) / n
+    lam = np.stack(
+        [
+            1e-3 * np.exp(0.5 * np.sin(phi)),
+            10.0 * np.exp(0.5 * np.cos(phi)),
+            1e5 * np.exp(0.3 * np.sin(2 * phi)),
+        ],
+        axis=-1,
+    )
+    theta = 0.4 + 0.03 * np.sin(phi)
+    v = np.zeros((n, 3, 3))
+    v[:, 0, 0] = v[:, 1, 1] = np.cos(theta)
+    v[:, 1, 0] = np.sin(theta)
+    v[:, 0, 1] = -np.sin(theta)
+    v[:, 2, 2] = 1.0
+    k = (v * lam[:, None, :]) @ np.swapaxes(v, -1, -2)
+    return np.asarray(0.5 * (k + np.swapaxes(k, -1, -2)))
+
+
+def test_spd_with_eigenvalues_from_1e_minus_3_to_1e5() -> None:
+    demo = spread_stiffness_cycle(1000)
+    out = make_dmp(CASES[3]).fit(demo, DT).rollout(1000)
+    err = float(np.mean(spd_distance(out, demo)))
+    assert err <= 5e-3, f"mean affine-invariant distance {err:.3g}"
+    assert_spd(out, rtol=1e-12)
+    # the smallest eigenvalue (1e-8 of the largest) is reproduced, not lost to rounding
+    np.testing.assert_allclose(
+        np.linalg.eigvalsh(out)[:, 0], np.linalg.eigvalsh(demo)[:, 0], rtol=0.01
+    )
+
+
 def test_quaternion_sign_jumps_in_the_demo_do_not_matter() -> None:
     q = smooth_quaternion_cycle(400)
     flips = np.where(np.random.default_rng(2).random(400) < 0.3, -1.0, 1.0)
@@ -347,7 +380,7 @@ def test_json_round_trip_reproduces_the_rollout_bit_for_bit(
 ) -> None:
     demo = case.demo(300)
     dmp = make_dmp(case, transport=transport, regression=regression).fit(demo, DT)
-    text = json.dumps(dmp.to_dict())
+    text = json.dumps(dmp.to_dict(), allow_nan=False)  # plain JSON: no NaN, no numpy types
     again = PeriodicDMP.from_dict(json.loads(text))
     assert again.get_params() == dmp.get_params()
     np.testing.assert_array_equal(again.rollout(700), dmp.rollout(700))
@@ -372,6 +405,21 @@ def test_step_sequence_equals_rollout(case: Case) -> None:
     out = dmp.rollout(450)
     scale = float(np.abs(out).max())
     np.testing.assert_allclose(np.array(ys), out, rtol=0, atol=1e-12 * scale)
+
+
+@cases
+def test_step_velocity_integrates_to_the_next_point(case: Case) -> None:
+    # DMPState.velocity is what a controller tracks: Exp_y(dt * velocity) is the next point
+    demo = case.demo(200)
+    dmp = make_dmp(case).fit(demo, DT)
+    m = case.manifold
+    state = dmp.initial_state()
+    for _ in range(30):
+        nxt = dmp.step(state, DT)
+        assert nxt.velocity.shape == (m.dim,)
+        expected = m.exp_coords(DT * nxt.velocity, state.y)
+        np.testing.assert_allclose(nxt.y, expected, rtol=1e-12, atol=1e-12 * np.abs(expected).max())
+        state = nxt
 
 
 def test_rollout_starts_at_the_given_state_and_phase() -> None:

@@ -116,6 +116,21 @@ def test_non_orthogonal_rotation_matrix() -> None:
         fit(SO3(), samples)
 
 
+def test_nearly_orthogonal_matrix_is_accepted_and_cleaned() -> None:
+    samples = rotation_matrix_cycle(N)
+    samples[0] += 3e-7 * np.random.default_rng(0).standard_normal((3, 3))
+    dmp = fit(SO3(), samples)
+    np.testing.assert_allclose(dmp.y0_.T @ dmp.y0_, np.eye(3), atol=1e-14)
+    np.testing.assert_allclose(dmp.y0_, samples[0], atol=1e-6)
+
+
+def test_slightly_asymmetric_matrix_is_accepted_and_symmetrised() -> None:
+    samples = drilling_stiffness_cycle(N)
+    samples[0, 0, 1] *= 1.0 + 1e-12
+    dmp = fit(SPD(3), samples)
+    np.testing.assert_array_equal(dmp.y0_, dmp.y0_.T)
+
+
 def test_rotation_matrix_with_determinant_minus_one() -> None:
     samples = rotation_matrix_cycle(N)
     samples[4] = -samples[4]  # orthogonal, a reflection
