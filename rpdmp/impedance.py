@@ -18,10 +18,12 @@ the angle of the hand around the wheel, stiff (``k_max``) along the end-effector
 from __future__ import annotations
 
 import logging
+import math
 from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dsyev as _dsyev
 
 from .manifolds._rotation import matrix_from_quaternion, quaternion_from_matrix
 from .manifolds.base import Array
@@ -39,6 +41,7 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 _EPS = float(np.finfo(np.float64).eps)
+_TINY = float(np.finfo(np.float64).tiny)
 #: relative tolerance on asymmetry of input matrices, |A - A^T| <= SYM_TOL |A|
 SYM_TOL = 1e-8
 #: relative tolerance on negative eigenvalues of a positive semi-definite stiffness
@@ -58,22 +61,41 @@ def _as_square(x: ArrayLike, name: str) -> Array:
         raise ValueError(f"{name}: expected an array of numbers, got {type(x).__name__}") from exc
     if arr.ndim < 2 or arr.shape[-1] != arr.shape[-2] or arr.shape[-1] == 0:
         raise ValueError(f"{name}: expected shape (..., m, m), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"{name}: contains NaN or infinite values")
-    asym = np.abs(arr - _mT(arr)).max(axis=(-1, -2), initial=0.0)
-    size = np.abs(arr).max(axis=(-1, -2), initial=0.0)
-    if np.any(asym > SYM_TOL * np.maximum(size, np.finfo(float).tiny)):
+    arr_t = _mT(arr)
+    if arr.ndim == 2:  # one matrix: plain reductions and floats are several times cheaper
+        bad = float(np.abs(arr - arr_t).max()) > SYM_TOL * max(float(np.abs(arr).max()), _TINY)
+    else:
+        asym = np.abs(arr - arr_t).max(axis=(-1, -2), initial=0.0)
+        size = np.abs(arr).max(axis=(-1, -2), initial=0.0)
+        bad = bool((asym > SYM_TOL * np.maximum(size, _TINY)).any())
+    if bad:
         raise ValueError(f"{name}: matrix is not symmetric (relative asymmetry > {SYM_TOL:g})")
-    return 0.5 * (arr + _mT(arr))
+    return 0.5 * (arr + arr_t)
+
+
+def _eigh(a: Array) -> tuple[Array, Array]:
+    """Eigen-decomposition; one small matrix goes straight to LAPACK dsyev (4x less overhead)."""
+    if a.ndim == 2:
+        lam, vec, info = _dsyev(a)
+        if info == 0:
+            return lam, vec
+    return np.linalg.eigh(a)
 
 
 def _eigh_checked(a: Array, name: str, *, strict: bool) -> tuple[Array, Array]:
     """Eigen-decomposition of symmetric ``a``; refuse negative (or, if strict, zero) eigenvalues."""
-    lam, vec = np.linalg.eigh(a)
-    scale = np.maximum(np.abs(lam).max(axis=-1, initial=0.0), np.finfo(float).tiny)
-    tol = (a.shape[-1] * _EPS if strict else PSD_TOL) * scale
-    bad = lam[..., 0] <= tol if strict else lam[..., 0] < -tol
-    if np.any(bad):
+    lam, vec = _eigh(a)
+    rel = a.shape[-1] * _EPS if strict else PSD_TOL
+    if lam.ndim == 1:  # eigenvalues ascending: lam[0] smallest, lam[-1] largest
+        tol = rel * max(abs(float(lam[0])), abs(float(lam[-1])), _TINY)
+        bad = float(lam[0]) <= tol if strict else float(lam[0]) < -tol
+    else:
+        scale = np.maximum(np.abs(lam).max(axis=-1, initial=0.0), _TINY)
+        low = lam[..., 0]
+        bad = bool((low <= rel * scale).any() if strict else (low < -rel * scale).any())
+    if bad:
         kind = "positive definite" if strict else "positive semi-definite"
         raise ValueError(
             f"{name}: matrix is not {kind} (smallest eigenvalue {float(np.min(lam[..., 0])):.3g})"
@@ -82,7 +104,7 @@ def _eigh_checked(a: Array, name: str, *, strict: bool) -> tuple[Array, Array]:
 
 
 def damping_from_stiffness(
-    K: ArrayLike, mass: ArrayLike | float | None = None, zeta: float = 1.0
+    K: ArrayLike, mass: ArrayLike | float | None = None, zeta: float = 1.0, *, check: bool = True
 ) -> Array:
     """Damping matrices by double diagonalisation.
 
@@ -105,6 +127,10 @@ def damping_from_stiffness(
         is a diagonal inertia; a matrix must be SPD and broadcast against ``K``.
     zeta : float, optional
         Damping ratio, ``>= 0`` (1 = critical damping).
+    check : bool, optional
+        Validate the inputs (default). ``False`` skips every check for a control loop that
+        feeds one SPD ``K`` per step from a trusted source (an SPD-pDMP rollout) with
+        ``mass=None``: about 3x cheaper for one 3x3; negative eigenvalues are then clipped to 0.
 
     Returns
     -------
@@ -117,11 +143,14 @@ def damping_from_stiffness(
         If ``K`` is not square, symmetric and PSD, has NaN, ``mass`` is not SPD or does not
         broadcast, or ``zeta`` is negative or not finite.
     """
+    if not check and mass is None:
+        lam, vec = _eigh(np.asarray(K, dtype=float))
+        return (vec * (2.0 * float(zeta) * np.sqrt(np.maximum(lam, 0.0)))[..., None, :]) @ _mT(vec)
     k = _as_square(K, "K")
     m = k.shape[-1]
     if isinstance(zeta, bool) or not isinstance(zeta, (int, float, np.floating, np.integer)):
         raise ValueError(f"zeta: expected a real number, got {type(zeta).__name__}")
-    if not np.isfinite(zeta) or zeta < 0:
+    if not math.isfinite(zeta) or zeta < 0:
         raise ValueError(f"zeta: expected a finite number >= 0, got {zeta!r}")
     two_zeta = 2.0 * float(zeta)
 

@@ -92,6 +92,10 @@ def test_damping_unit_mass_formula_and_batches() -> None:
     db = damping_from_stiffness(k[0, 0], masses)
     assert db.shape == (6, 3, 3)
     np.testing.assert_allclose(db[4], damping_from_stiffness(k[0, 0], masses[4]), rtol=1e-12)
+    # The unchecked control-loop path gives the same matrices.
+    np.testing.assert_allclose(damping_from_stiffness(k, check=False), d, rtol=1e-12, atol=1e-12)
+    d12 = damping_from_stiffness(k[1, 2], check=False)
+    np.testing.assert_allclose(d12, d[1, 2], rtol=1e-12, atol=1e-12)
     # Zero stiffness on an axis is allowed and gives zero damping on it.
     d0 = damping_from_stiffness(np.diag([400.0, 0.0, 100.0]))
     np.testing.assert_allclose(d0, np.diag([40.0, 0.0, 20.0]), atol=1e-12)

@@ -25,15 +25,16 @@ def periodic_input(
     return offset + amp * y, phase
 
 
-def phase_error(estimated: np.ndarray, true: np.ndarray) -> np.ndarray:
-    """Wrapped phase error after removing the constant offset estimated over the samples."""
+def phase_error(estimated: np.ndarray, true: np.ndarray, reference: slice) -> np.ndarray:
+    """Wrapped phase error after removing the constant offset estimated over ``reference``."""
     d = np.exp(1j * (estimated - true))
-    return np.angle(d * np.conj(np.mean(d) / np.abs(np.mean(d))))
+    offset = np.mean(d[reference])
+    return np.angle(d * np.conj(offset / np.abs(offset)))
 
 
-def lock_index(freq_hz: np.ndarray, target: float, start: int) -> int:
-    """First sample from which the estimate stays within LOCK_TOL of ``target`` for good."""
-    bad = np.flatnonzero(np.abs(freq_hz[start:] / target - 1.0) > LOCK_TOL)
+def lock_index(locked: np.ndarray, start: int) -> int:
+    """First sample from ``start`` on after which ``locked`` holds for good."""
+    bad = np.flatnonzero(~locked[start:])
     return start + (int(bad[-1]) + 1 if bad.size else 0)
 
 
@@ -46,7 +47,7 @@ def test_locks_to_a_constant_frequency_from_a_wrong_guess(guess_hz: float) -> No
     freq = out.omega / (2.0 * np.pi)
     late = slice(int(30.0 / DT), n)
     np.testing.assert_allclose(freq[late], 0.6, rtol=0.01)
-    assert np.abs(phase_error(out.phase[late], true_phase[late])).max() < 0.1
+    assert np.abs(phase_error(out.phase, true_phase, late)[late]).max() < 0.1
     # The learned series reproduces the signal: the residual is about the noise.
     assert np.sqrt(np.mean(out.error[late] ** 2)) < 0.07
 
@@ -58,12 +59,13 @@ def test_locks_to_a_step_change_within_five_cycles(f_before: float, f_after: flo
     freq = np.where(t < t_step, f_before, f_after)
     y, true_phase = periodic_input(freq, noise=0.05, seed=2)
     out = AdaptiveOscillator(2.0 * np.pi * f_before).run(y, DT)
-    step = int(t_step / DT)
-    locked = lock_index(out.omega / (2.0 * np.pi), f_after, step)
-    cycles = (t[locked] - t_step) * f_after
-    assert cycles < 5.0
-    err = phase_error(np.unwrap(out.phase[locked:]), true_phase[locked:])
-    assert np.abs(err).max() < 0.1
+    # Locked = frequency within 2 % and phase within 0.1 rad of the input's fundamental, up to
+    # the constant offset estimated over the last 10 s.
+    err = phase_error(np.unwrap(out.phase), true_phase, slice(int(40.0 / DT), None))
+    locked = (np.abs(out.omega / (2.0 * np.pi * f_after) - 1.0) < LOCK_TOL) & (np.abs(err) < 0.1)
+    start = lock_index(locked, int(t_step / DT))
+    assert (t[start] - t_step) * f_after < 5.0
+    assert np.sqrt(np.mean(err[int(40.0 / DT) :] ** 2)) < 0.03
 
 
 def test_gradient_detector_ignores_the_unit_and_offset_of_the_input() -> None:
@@ -84,7 +86,7 @@ def test_the_papers_sin_coupling_also_locks() -> None:
     out = osc.run(y, DT)
     late = slice(int(50.0 / DT), n)
     np.testing.assert_allclose(out.omega[late] / (2.0 * np.pi), 0.6, rtol=0.01)
-    assert np.abs(phase_error(out.phase[late], true_phase[late])).max() < 0.1
+    assert np.abs(phase_error(out.phase, true_phase, late)[late]).max() < 0.1
 
 
 def test_step_matches_run_and_state_round_trips() -> None:
