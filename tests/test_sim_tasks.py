@@ -7,14 +7,11 @@ import math
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-
-from rpdmp import Skill  # noqa: E402
-
-from app.demo import Demonstration  # noqa: E402
-from app.sim.scenes import DrillScene  # noqa: E402
-from app.sim.tasks import REPLAY_DT, replay_skill, teach_scripted  # noqa: E402
-from app.sim.world import World  # noqa: E402
+from app.demo import Demonstration
+from app.sim.scenes import DrillScene, SawScene
+from app.sim.tasks import REPLAY_DT, replay_skill, saw_report, teach_scripted
+from app.sim.world import World
+from rpdmp import Skill
 
 
 def fit(demo: Demonstration, n_basis: int = 30) -> Skill:
@@ -141,3 +138,48 @@ def test_quaternion_order_conversions_round_trip() -> None:
     xyzw = quaternion_xyzw_from_wxyz(q)
     assert np.allclose(xyzw, [math.sin(0.3), 0.0, 0.0, math.cos(0.3)])
     assert np.allclose(quaternion_wxyz_from_xyzw(xyzw), q)
+
+
+# ---------------------------------------------------------------------- sawing
+def saw_positions(demo: Demonstration) -> np.ndarray:
+    with World("saw") as world:
+        scene = world.scene
+        assert isinstance(scene, SawScene)
+        origin, axis = scene.origin, scene.axis
+    return np.asarray((demo.position - origin) @ axis)
+
+
+@pytest.fixture(scope="module")
+def saw_demo() -> Demonstration:
+    return teach_scripted("saw", 5, seed=2)
+
+
+def test_sawing_with_the_table_is_a_steady_stroke_with_spd_stiffness(
+    saw_demo: Demonstration,
+) -> None:
+    d = saw_demo
+    assert d.stiffness is not None and d.stiffness.shape == (d.n_samples, 3, 3)
+    rep = saw_report(saw_positions(d), np.zeros(1), float(d.t[1] - d.t[0]), d.stiffness)
+    assert rep["all_stiffness_spd"]
+    assert 1 <= rep["steady_from_cycle"] <= 3
+    assert 0.1 < rep["stroke_amplitude_m"] < 0.4
+    assert rep["period_measured_s"] == pytest.approx(2.0, rel=0.1)  # partner at 0.5 Hz
+    # the task frame is rotated 45 deg: the stiffness is not diagonal in the base frame
+    assert np.abs(d.stiffness[:, 0, 1]).max() > 100.0
+    # compliant while the saw travels to the partner, stiff when it comes back
+    v = np.gradient(saw_positions(d), d.t)
+    u = np.array([math.sqrt(0.5), math.sqrt(0.5), 0.0])
+    k_axis = np.einsum("i,tij,j->t", u, d.stiffness, u)
+    assert np.median(k_axis[v > 0.05]) < np.median(k_axis[v < -0.05])
+
+
+def test_replaying_the_learned_stiffness_keeps_the_stroke(saw_demo: Demonstration) -> None:
+    d = saw_demo
+    rep_table = saw_report(saw_positions(d), np.zeros(1), float(d.t[1] - d.t[0]), d.stiffness)
+    skill = fit(d)
+    _, rep = replay_skill(skill, "saw", 5)  # the first stroke is a start-up transient
+    assert rep["status"] == "completed", rep["reason"]
+    assert rep["stiffness_source"] == "skill"
+    assert rep["all_stiffness_spd"]
+    assert rep["stroke_amplitude_m"] == pytest.approx(rep_table["stroke_amplitude_m"], rel=0.1)
+    assert rep["max_partner_force_n"] > 0.0
