@@ -302,6 +302,18 @@ def test_twice_the_frequency_traces_the_same_path(case: Case) -> None:
     )
 
 
+@cases
+def test_half_the_frequency_or_a_finer_dt_trace_the_same_path(case: Case) -> None:
+    demo = case.demo(1000)
+    dmp = make_dmp(case).fit(demo, DT)
+    slow = dmp.rollout(4000, frequency_scale=0.5)  # two cycles of 2000 samples
+    err = float(np.mean(case.error(slow[2000::2], demo)))
+    assert err <= case.threshold, f"{case.name}: error at half frequency {err:.3g}"
+    # a control loop at dt / 2 runs the learned frequency with twice the samples per cycle
+    fine = dmp.rollout(4000, dt=DT / 2)
+    np.testing.assert_array_equal(fine, slow)
+
+
 def test_amplitude_scales_the_deviation_from_the_goal_exactly_in_rn() -> None:
     case = CASES[0]
     demo = case.demo(500)
@@ -383,6 +395,7 @@ def test_json_round_trip_reproduces_the_rollout_bit_for_bit(
     text = json.dumps(dmp.to_dict(), allow_nan=False)  # plain JSON: no NaN, no numpy types
     again = PeriodicDMP.from_dict(json.loads(text))
     assert again.get_params() == dmp.get_params()
+    assert again.to_dict() == json.loads(text)  # a second round trip changes nothing
     np.testing.assert_array_equal(again.rollout(700), dmp.rollout(700))
     np.testing.assert_array_equal(
         again.rollout(50, frequency_scale=1.7, amplitude=0.8),
