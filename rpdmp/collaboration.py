@@ -44,7 +44,7 @@ import dataclasses
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Any, Final, NamedTuple
+from typing import Any, Final, Literal, NamedTuple, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -55,10 +55,13 @@ __all__ = [
     "ACTIONS",
     "DIRECTIONS",
     "ZONES",
+    "Action",
     "CollaborationTable",
     "CollaborationTrace",
+    "Direction",
     "Rule",
     "StiffnessController",
+    "Zone",
     "json_schema",
 ]
 
@@ -66,6 +69,9 @@ logger = logging.getLogger(__name__)
 
 FORMAT: Final = "rpdmp.collaboration_table"
 VERSION: Final = 1
+Zone = Literal["near_robot", "near_human", "any"]
+Direction = Literal["toward_robot", "toward_human", "any"]
+Action = Literal["increase", "decrease", "compliant", "hold"]
 ZONES: Final = ("near_robot", "near_human", "any")
 DIRECTIONS: Final = ("toward_robot", "toward_human", "any")
 ACTIONS: Final = ("increase", "decrease", "compliant", "hold")
@@ -108,9 +114,9 @@ class Rule:
     can name its row.
     """
 
-    zone: str
-    direction: str
-    action: str
+    zone: Zone
+    direction: Direction
+    action: Action
     target: float | None = None
     rate: float | None = None
 
@@ -344,9 +350,9 @@ class CollaborationTable:
                     )
             rules.append(
                 Rule(
-                    zone=row["zone"],
-                    direction=row["direction"],
-                    action=row["action"],
+                    zone=cast(Zone, row["zone"]),
+                    direction=cast(Direction, row["direction"]),
+                    action=cast(Action, row["action"]),
                     target=None if row["target"] is None else float(row["target"]),
                     rate=None if row["rate"] is None else float(row["rate"]),
                 )

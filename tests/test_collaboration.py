@@ -242,7 +242,7 @@ def test_a_missing_task_state_is_named() -> None:
 
 def test_direct_construction_is_validated_too() -> None:
     rules = list(CollaborationTable.default().rules)
-    rules[1] = Rule("near_robot", "toward_human", "soften", None, 100.0)
+    rules[1] = Rule("near_robot", "toward_human", "soften", None, 100.0)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"^rules\[1\]\.action: unknown action 'soften'"):
         CollaborationTable(rules=tuple(rules))
     with pytest.raises(ValueError, match=r"^axis_angle_deg: expected a finite number"):
