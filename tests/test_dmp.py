@@ -231,6 +231,22 @@ def test_spd_with_eigenvalues_from_1e_minus_3_to_1e5() -> None:
     )
 
 
+def test_anisotropic_rocking_stiffness_cycle() -> None:
+    # 3000 N/m and 3 N/m axes rocking by +-0.3 rad: smooth (consecutive samples 0.08 apart),
+    # but spread wide in the affine-invariant metric, which the goal (Frechet mean) must handle
+    n = 1000
+    theta = 0.3 * np.sin(2 * np.pi * np.arange(n) / n)
+    c, s = np.cos(theta), np.sin(theta)
+    r = np.stack([np.stack([c, -s], axis=-1), np.stack([s, c], axis=-1)], axis=-2)
+    demo = r @ np.diag([3000.0, 3.0]) @ np.swapaxes(r, -1, -2)
+    demo = 0.5 * (demo + np.swapaxes(demo, -1, -2))
+    dmp = make_dmp(CASES[4]).fit(demo, DT)
+    out = dmp.rollout(n)
+    err = float(np.mean(spd_distance(out, demo)))
+    assert err <= 5e-3, f"mean affine-invariant distance {err:.3g}"
+    assert_spd(out, rtol=1e-12)
+
+
 def test_quaternion_sign_jumps_in_the_demo_do_not_matter() -> None:
     q = smooth_quaternion_cycle(400)
     flips = np.where(np.random.default_rng(2).random(400) < 0.3, -1.0, 1.0)

@@ -401,6 +401,25 @@ def test_weighted_mean_satisfies_the_first_order_condition(m: Manifold) -> None:
         np.testing.assert_allclose(g, np.average(pts, axis=0, weights=w), atol=1e-12)
 
 
+@pytest.mark.parametrize("ratio", [1e3, 1e4])
+def test_mean_of_anisotropic_rotated_spd_matrices(
+    ratio: float, caplog: pytest.LogCaptureFixture
+) -> None:
+    # Stiffness 1000:1 whose axes rock by +-0.3 rad (e.g. 3000 and 3 N/m): the samples are far
+    # apart in the affine-invariant metric, where a unit Karcher step overshoots.
+    m = SPD(2)
+    rots = [
+        np.array([[math.cos(t), -math.sin(t)], [math.sin(t), math.cos(t)]]) for t in (-0.3, 0, 0.3)
+    ]
+    pts = np.stack([r @ np.diag([ratio, 1.0]) @ r.T for r in rots])
+    with caplog.at_level("WARNING", logger="rpdmp"):
+        g = m.mean(pts)
+    np.testing.assert_allclose(np.mean(m.log_coords(pts, g), axis=0), 0.0, atol=1e-9)
+    # by the mirror symmetry of the samples, the mean is diagonal
+    assert abs(g[0, 1]) <= 1e-9 * abs(g[0, 0])
+    assert not [r for r in caplog.records if "no convergence" in r.getMessage()]
+
+
 def test_quaternion_mean_does_not_identify_q_with_minus_q() -> None:
     # S^3, not SO(3): the mean of samples around -q is near -q
     m = UnitQuaternion()
