@@ -32,6 +32,15 @@ and z holds the contact with the wood. In the base frame
 which has x-y off-diagonal terms ``(k - k_lat) cos(a) sin(a)`` whenever the task frame is rotated
 and ``k != k_lat``. Every ``K`` is SPD because all three values are ``> 0``.
 
+The JSON form (:meth:`CollaborationTable.to_dict`, schema :func:`json_schema`) is flat::
+
+    {"format": "rpdmp.collaboration_table", "version": 1,
+     "axis_angle_deg": 45.0, "origin": [0.0, 0.0, 0.0], "zone_threshold": 0.0,
+     "velocity_dead_band": 0.01, "min_stiffness": 100.0, "max_stiffness": 1500.0,
+     "initial_stiffness": 1500.0, "lateral_stiffness": 1000.0, "normal_stiffness": 2000.0,
+     "rules": [{"zone": "near_robot", "direction": "toward_robot", "action": "decrease",
+                "target": null, "rate": 4000.0}, ...]}
+
 The default table is the paper's: near robot & toward robot -> decrease; near robot & toward
 human -> compliant; near human & toward human -> compliant; near human & toward robot ->
 increase. The robot is compliant while the person pulls the saw toward themselves and stiffens,
@@ -705,6 +714,8 @@ def json_schema() -> dict[str, Any]:
         "type": "object",
         "additionalProperties": False,
         "required": list(_RULE_FIELDS),
+        "if": {"properties": {"action": {"const": "hold"}}},
+        "then": {"properties": {"target": {"type": "null"}, "rate": {"type": "null"}}},
         "properties": {
             "zone": {
                 "enum": list(ZONES),

@@ -164,6 +164,12 @@ def test_json_round_trip_and_schema() -> None:
     bad["rules"][0]["action"] = "fast"
     with pytest.raises(jsonschema.ValidationError):
         jsonschema.validate(bad, schema)
+    bad["rules"][0]["action"] = "hold"  # hold with a rate
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate(bad, schema)
+    bad["rules"][0]["rate"] = None
+    jsonschema.validate(bad, schema)  # a hold rule with null target and rate is fine
+    assert CollaborationTable.from_dict(bad).rules[0].action == "hold"
     # format and version are optional on input.
     doc.pop("format")
     doc.pop("version")
