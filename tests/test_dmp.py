@@ -186,6 +186,18 @@ def test_orientation_cycle_reaching_0_9_pi_from_its_mean(m: Manifold) -> None:
     assert err <= 2e-3, f"mean rotation error {err:.3g} rad > 0.002"
 
 
+@pytest.mark.parametrize("case", CASES[:3], ids=["R3", "S3", "SO3"])
+def test_transport_changes_nothing_where_velocity_coordinates_are_parallel(case: Case) -> None:
+    # In R^n and in world-frame angular velocity coordinates, the transport of a geodesic's own
+    # velocity leaves its coordinates unchanged: both variants must learn the same model.
+    demo = case.demo(300)
+    plain = make_dmp(case).fit(demo, DT)
+    moved = make_dmp(case, transport=True).fit(demo, DT)
+    scale = float(np.abs(plain.weights_).max())
+    np.testing.assert_allclose(moved.weights_, plain.weights_, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(moved.rollout(600), plain.rollout(600), rtol=0, atol=1e-9)
+
+
 @pytest.mark.parametrize("scale", [1e-3, 1e3])
 def test_spd_error_does_not_depend_on_the_stiffness_unit(scale: float) -> None:
     case = CASES[3]

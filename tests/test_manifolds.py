@@ -420,6 +420,19 @@ def test_mean_of_anisotropic_rotated_spd_matrices(
     assert not [r for r in caplog.records if "no convergence" in r.getMessage()]
 
 
+def test_rotation_mean_of_an_unordered_cluster_near_pi() -> None:
+    # quaternion_from_matrix picks w >= 0, so near a rotation by pi the signs of a cluster's
+    # quaternions disagree; the mean must not depend on the order of the samples
+    m = SO3()
+    rng = np.random.default_rng(12)
+    center = np.diag([1.0, -1.0, -1.0])
+    pts = m.exp_coords(0.2 * rng.standard_normal((30, 3)), center)
+    for order in (np.arange(30), rng.permutation(30)):
+        g = m.mean(pts[order])
+        np.testing.assert_allclose(np.mean(m.log_coords(pts, g), axis=0), 0.0, atol=1e-12)
+        assert float(m.dist(g, center)) < 0.2
+
+
 def test_quaternion_mean_does_not_identify_q_with_minus_q() -> None:
     # S^3, not SO(3): the mean of samples around -q is near -q
     m = UnitQuaternion()
