@@ -1,0 +1,115 @@
+"""The ``rpdmp`` command line: each command's output, --help, and one-line refusals (exit 2)."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from app.cli import main
+from app.mcap_io import read_demo, write_demo
+from rpdmp import Skill
+from tests.conftest import periodic_demo
+
+COMMANDS = ["serve", "fit", "rollout", "info", "teach", "replay"]
+
+
+@pytest.fixture
+def demo_path(tmp_path: Path) -> Path:
+    path = tmp_path / "demo.mcap"
+    write_demo(periodic_demo(period=0.8, n_cycles=5), path)
+    return path
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_for_each_command(command: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main([command, "--help"])
+    assert exit_.value.code == 0
+    assert f"usage: rpdmp {command}" in capsys.readouterr().out
+
+
+def test_fit_writes_exactly_skill_to_dict_and_rollout_writes_mcap(
+    demo_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    model = tmp_path / "model.json"
+    assert main(["fit", str(demo_path), "-o", str(model), "--n-basis", "20"]) == 0
+    assert re.search(r"period 0\.80\d\d s, \d cycles used", capsys.readouterr().out)
+    doc = json.loads(model.read_text())
+    skill = Skill.from_dict(doc)
+    assert skill.to_dict() == doc and doc["params"]["n_basis"] == 20
+    out = tmp_path / "out.mcap"
+    assert main(["rollout", str(model), "--periods", "3", "-o", str(out)]) == 0
+    rollout = read_demo(out)
+    n = round(3 * skill.period_ / 0.002) + 1
+    assert rollout.n_samples == n
+    np.testing.assert_allclose(rollout.position, skill.rollout(n, dt=0.002)["position"])
+
+
+def test_info(demo_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["info", str(demo_path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["n_samples"] == 800 and info["topic"] == "/ee_pose"
+    assert info["period_s"] == pytest.approx(0.8, rel=5e-3)
+    assert info["channels"] == ["position", "orientation", "stiffness"]
+    assert main(["info", str(demo_path)]) == 0
+    assert "period_s" in capsys.readouterr().out
+
+
+def one_line_error(capsys: pytest.CaptureFixture[str]) -> str:
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    return err.strip()
+
+
+def test_bad_inputs_exit_2_with_one_line(
+    demo_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "missing.mcap"
+    assert main(["fit", str(missing), "-o", str(tmp_path / "m.json")]) == 2
+    assert one_line_error(capsys) == f"rpdmp fit: error: {missing}: no such file"
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"junk")
+    assert main(["info", str(junk)]) == 2
+    assert "not an MCAP file" in one_line_error(capsys)
+    assert main(["rollout", str(demo_path), "-o", str(tmp_path / "x.mcap")]) == 2
+    assert "not a model JSON file" in one_line_error(capsys)
+    bad_model = tmp_path / "bad.json"
+    bad_model.write_text('{"format": "other"}')
+    assert main(["rollout", str(bad_model), "-o", str(tmp_path / "x.mcap")]) == 2
+    assert "not a usable model: format: expected 'rpdmp.skill'" in one_line_error(capsys)
+    assert main(["teach", "--scene", "drill", "-o", str(tmp_path / "t.mcap")]) == 2
+    assert "pass --scripted" in one_line_error(capsys)
+    assert not (tmp_path / "x.mcap").exists() and not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["fit"],
+        ["fit", "d.mcap"],
+        ["rollout", "m.json", "--periods", "-1", "-o", "x.mcap"],
+        ["teach", "--scene", "kitchen", "--scripted", "-o", "x.mcap"],
+        ["bogus"],
+    ],
+)
+def test_argument_errors_exit_2_with_one_line(
+    argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2
+    assert one_line_error(capsys).startswith("rpdmp")
+
+
+def test_serve_refuses_a_public_address_without_token(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.delenv("RPDMP_TOKEN", raising=False)
+    assert main(["serve", "--host", "0.0.0.0"]) == 2
+    assert one_line_error(capsys).startswith(
+        "rpdmp serve: error: refusing to bind 0.0.0.0 without an access token: set RPDMP_TOKEN"
+    )
