@@ -41,6 +41,8 @@ logger = logging.getLogger(__name__)
 FORMAT = "rpdmp.periodic_dmp"
 VERSION = 1
 TWO_PI = 2.0 * math.pi
+#: Karcher-mean tolerance for the goal (step norm in coordinates)
+GOAL_TOL = 1e-9
 
 
 class NotFittedError(ValueError):
@@ -219,7 +221,13 @@ class PeriodicDMP:
         y = self.check_samples(samples)
         n = y.shape[0]
         omega = TWO_PI / (n * dt)
-        g = self.manifold.mean(y) if goal is None else self.manifold.check_point(goal, "goal")
+        # The goal only has to be a fixed point near the centre of the cycle (the fit is exact
+        # for whichever goal it uses), so the mean need not be converged to rounding error.
+        g = (
+            self.manifold.mean(y, tol=GOAL_TOL)
+            if goal is None
+            else self.manifold.check_point(goal, "goal")
+        )
         f, z_in = demo_forcing(
             self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport
         )

@@ -202,13 +202,18 @@ class Manifold(ABC):
         g = self._initial_mean(pts, w) if initial is None else np.asarray(initial, dtype=float)
         scale = self.coords_norm_scale()
         prev = math.inf
+        tau = 1.0  # step length; shortened when the full Karcher step overshoots
         for _ in range(max_iter):
             step = np.einsum("n,nd->d", w, self.log_coords(pts, g))
-            g = self.exp_coords(step, g)
             size = scale * float(np.linalg.norm(step))
             # converged, or stalled at the rounding-noise floor of ill-conditioned data
             if size < tol or (size < NOISE_FLOOR and size > 0.5 * prev):
-                return g
+                return self.exp_coords(tau * step, g)
+            if size > prev:
+                tau = max(0.5 * tau, 1.0 / 64.0)
+            elif tau < 1.0:
+                tau = min(1.0, 1.25 * tau)
+            g = self.exp_coords(tau * step, g)
             prev = size
         logger.warning("Frechet mean: no convergence to tol=%g in %d iterations", tol, max_iter)
         return g
