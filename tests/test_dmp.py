@@ -128,6 +128,20 @@ def cycle_errors(case: Case, out: Array, demo: Array) -> Array:
     return np.asarray(case.error(per_cycle, demo[None])).mean(axis=1)
 
 
+def assert_plain_json(obj: object, path: str = "model") -> None:
+    """Only dict / list / str / int / float / bool / None, no numpy scalars, no NaN."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            assert type(k) is str, f"{path}: key {k!r}"
+            assert_plain_json(v, f"{path}.{k}")
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            assert_plain_json(v, f"{path}[{i}]")
+    else:
+        assert type(obj) in (str, int, float, bool, type(None)), f"{path}: {type(obj).__name__}"
+        assert not (type(obj) is float and not math.isfinite(obj)), f"{path}: {obj}"
+
+
 # ---------------------------------------------------------------------- reproduction accuracy
 @cases
 def test_reproduction_error_below_threshold(case: Case) -> None:
@@ -298,12 +312,14 @@ def test_long_rollout_stays_on_the_manifold(case: Case) -> None:
 
 
 @cases
-def test_perturbed_start_converges_back_onto_the_cycle(case: Case) -> None:
+@pytest.mark.parametrize("size", [0.3, 2.5])
+def test_perturbed_start_converges_back_onto_the_cycle(case: Case, size: float) -> None:
     demo = case.demo(200)
     dmp = make_dmp(case).fit(demo, DT)
     nominal = cycle_errors(case, dmp.rollout(3 * 200), demo)
     m = case.manifold
-    kick = np.full(m.dim, 1.0 / math.sqrt(m.dim)) * (0.03 if isinstance(m, Euclidean) else 0.3)
+    # size rad (rotations), size in log-stiffness (SPD), size / 10 m (positions)
+    kick = np.full(m.dim, size / math.sqrt(m.dim)) * (0.1 if isinstance(m, Euclidean) else 1.0)
     y0 = m.exp_coords(kick, dmp.y0_)
     out = dmp.rollout(3 * 200, y0=y0)
     start = float(case.error(out[0], demo[0]))
@@ -420,7 +436,9 @@ def test_json_round_trip_reproduces_the_rollout_bit_for_bit(
 ) -> None:
     demo = case.demo(300)
     dmp = make_dmp(case, transport=transport, regression=regression).fit(demo, DT)
-    text = json.dumps(dmp.to_dict(), allow_nan=False)  # plain JSON: no NaN, no numpy types
+    d = dmp.to_dict()
+    assert_plain_json(d)
+    text = json.dumps(d, allow_nan=False)
     again = PeriodicDMP.from_dict(json.loads(text))
     assert again.get_params() == dmp.get_params()
     assert again.to_dict() == json.loads(text)  # a second round trip changes nothing
