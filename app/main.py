@@ -15,7 +15,6 @@ import importlib
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -31,8 +30,6 @@ from app.settings import Settings
 from app.store import DemoStore
 
 logger = logging.getLogger(__name__)
-
-STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
 DESCRIPTION = """\
 Teach-and-replay studio for periodic robot skills: upload demonstrations (MCAP), fit
@@ -121,8 +118,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router, dependencies=[AuthDep])
     _include_sim_router(app)
 
-    if (STATIC_DIR / "index.html").is_file():
-        app.mount("/", StaticFiles(directory=STATIC_DIR, html=True), name="static")
+    static_dir = (settings or Settings.from_env()).static_dir
+    if (static_dir / "index.html").is_file():
+        app.mount("/", StaticFiles(directory=static_dir, html=True), name="static")
     return app
 
 

@@ -3,8 +3,9 @@
 Environment variables: ``RPDMP_DATA_DIR`` (demo store folder, default ``recordings``),
 ``RPDMP_HOST`` (default ``127.0.0.1``), ``RPDMP_PORT`` (default 8000), ``RPDMP_TOKEN`` (access
 token; required to bind anything but a loopback address), ``RPDMP_MAX_UPLOAD_MB`` (default 256),
-``RPDMP_VISER_PORT`` (3D viewer, default 8080) and ``RPDMP_SIM`` (``0`` disables the simulation
-service, e.g. for tests of the store and the API).
+``RPDMP_VISER_PORT`` (3D viewer, default 8080), ``RPDMP_SIM`` (``0`` disables the simulation
+service, e.g. for tests of the store and the API) and ``RPDMP_STATIC_DIR`` (the browser pages,
+default ``static/`` beside the ``app`` package).
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
 DEFAULT_VISER_PORT = 8080
 DEFAULT_MAX_UPLOAD_MB = 256.0
+DEFAULT_STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
 
 class SettingsError(ValueError):
@@ -48,6 +50,7 @@ class Settings:
     max_upload_mb: float = DEFAULT_MAX_UPLOAD_MB
     viser_port: int = DEFAULT_VISER_PORT
     simulation: bool = True
+    static_dir: Path = DEFAULT_STATIC_DIR
 
     @property
     def max_upload_bytes(self) -> int:
@@ -73,13 +76,16 @@ class Settings:
             values["viser_port"] = _int(env["RPDMP_VISER_PORT"], "RPDMP_VISER_PORT")
         if "RPDMP_SIM" in env:
             values["simulation"] = env["RPDMP_SIM"].strip().lower() not in ("0", "false", "no")
+        if "RPDMP_STATIC_DIR" in env:
+            values["static_dir"] = Path(env["RPDMP_STATIC_DIR"])
         names = {f.name for f in fields(cls)}
         unknown = set(overrides) - names
         if unknown:
             raise TypeError(f"unknown settings: {sorted(unknown)}")
         values.update({k: v for k, v in overrides.items() if v is not None})
-        if "data_dir" in values:
-            values["data_dir"] = Path(values["data_dir"])
+        for key in ("data_dir", "static_dir"):
+            if key in values:
+                values[key] = Path(values[key])
         return cls(**values).validated()
 
     def validated(self) -> Settings:
