@@ -259,7 +259,13 @@ class PeriodicDMP:
         """
         self._require_fit()
         ph = np.atleast_1d(np.asarray(phase, dtype=float))
-        tg = np.asarray(target, dtype=float).reshape(len(ph), self.manifold.dim)
+        tg = np.asarray(target, dtype=float)
+        if tg.size != len(ph) * self.manifold.dim:
+            raise ValueError(
+                f"target: expected shape ({len(ph)}, {self.manifold.dim}) to match phase, "
+                f"got {tg.shape}"
+            )
+        tg = tg.reshape(len(ph), self.manifold.dim)
         if not (np.all(np.isfinite(ph)) and np.all(np.isfinite(tg))):
             raise ValueError("target: contains NaN or infinite values")
         if self._rls is None:
@@ -318,6 +324,8 @@ class PeriodicDMP:
         ``omega`` (rad/s) overrides the learned frequency, e.g. from an adaptive oscillator.
         """
         self._require_fit()
+        if not dt > 0.0 or dt == math.inf:  # cheap check that also refuses NaN
+            raise ValueError(f"dt: expected a positive finite number, got {dt!r}")
         om = (self.omega_ * frequency_scale) if omega is None else float(omega)
         h = dt * om
         f = self._forcing1(state.phase, amplitude)
@@ -448,10 +456,10 @@ class PeriodicDMP:
             dmp.period_ = float(d["period"])
             dmp.dt_ = float(d["dt"])
             dmp.n_samples_ = int(d["n_samples"])
-            dmp.goal_ = np.asarray(d["goal"], dtype=float).reshape(m.point_shape)
-            dmp.weights_ = np.asarray(d["weights"], dtype=float).reshape(dmp.n_basis, m.dim)
-            dmp.y0_ = np.asarray(d["y0"], dtype=float).reshape(m.point_shape)
-            dmp.z0_ = np.asarray(d["z0"], dtype=float).reshape(m.dim)
+            dmp.goal_ = _array_field(d, "goal", m.point_shape)
+            dmp.weights_ = _array_field(d, "weights", (dmp.n_basis, m.dim))
+            dmp.y0_ = _array_field(d, "y0", m.point_shape)
+            dmp.z0_ = _array_field(d, "z0", (m.dim,))
         except KeyError as exc:
             raise ValueError(f"{exc.args[0]}: missing from the model description") from exc
         if dmp.centers.shape != (dmp.n_basis,):
@@ -465,6 +473,16 @@ class PeriodicDMP:
 
     def copy(self) -> PeriodicDMP:
         return copy.deepcopy(self)
+
+
+def _array_field(d: dict[str, Any], name: str, shape: tuple[int, ...]) -> Array:
+    try:
+        arr = np.asarray(d[name], dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name}: expected an array of numbers") from exc
+    if arr.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    return arr
 
 
 def is_quaternion(manifold: Manifold) -> bool:

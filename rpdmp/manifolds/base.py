@@ -202,6 +202,7 @@ class Manifold(ABC):
         g = self._initial_mean(pts, w) if initial is None else np.asarray(initial, dtype=float)
         scale = self.coords_norm_scale()
         prev = math.inf
+        prev_step: Array | None = None
         tau = 1.0  # step length; shortened when the full Karcher step overshoots
         for _ in range(max_iter):
             step = np.einsum("n,nd->d", w, self.log_coords(pts, g))
@@ -209,12 +210,15 @@ class Manifold(ABC):
             # converged, or stalled at the rounding-noise floor of ill-conditioned data
             if size < tol or (size < NOISE_FLOOR and size > 0.5 * prev):
                 return self.exp_coords(tau * step, g)
-            if size > prev:
+            # Overshooting shows as a growing step or as a step that turns back on the previous
+            # one (a two-cycle, common for widely spread SPD data): shorten the step then.
+            back = prev_step is not None and float(step @ prev_step) < 0.0
+            if size > prev or back:
                 tau = max(0.5 * tau, 1.0 / 64.0)
             elif tau < 1.0:
                 tau = min(1.0, 1.25 * tau)
             g = self.exp_coords(tau * step, g)
-            prev = size
+            prev, prev_step = size, step
         logger.warning("Frechet mean: no convergence to tol=%g in %d iterations", tol, max_iter)
         return g
 
