@@ -710,3 +710,51 @@ def test_from_dict_refuses_wrong_documents(skill5: Skill) -> None:
     off["channels"]["orientation"]["omega"] *= 1.001
     with pytest.raises(ValueError, match=r"channels\.orientation\.omega"):
         Skill.from_dict(off)
+
+
+# ---------------------------------------------------------------------- known failures
+@pytest.mark.parametrize("constant", ["stiffness", "orientation"])
+def test_a_constant_channel_does_not_block_the_fit(constant: str) -> None:
+    """A fixed stiffness (or a fixed orientation) next to a periodic position is a valid skill.
+
+    The constant channel's chart coordinates are rounding noise (~1e-32); scaling them to unit
+    variance for the period estimate makes them ~1e16 and every real column is then dropped as
+    "constant".
+    """
+    demo = make_demo(4, seed=51)
+    n = demo.t.size
+    fixed = {
+        "stiffness": np.broadcast_to(np.diag([1000.0, 500.0, 800.0]), (n, 3, 3)),
+        "orientation": np.broadcast_to(quaternion_from_rotvec(np.array([0.3, -0.2, 0.5])), (n, 4)),
+    }[constant]
+    kwargs: dict[str, Any] = {"position": demo.position, constant: fixed}
+    skill = Skill(n_basis=20).fit(demo.t, **kwargs)
+    assert skill.period_ == pytest.approx(demo.true_period, rel=0.01)
+    out = skill.rollout(1000)
+    np.testing.assert_allclose(out[constant], np.broadcast_to(fixed[0], out[constant].shape),
+                               rtol=1e-9, atol=1e-9)  # fmt: skip
+
+
+def test_a_narrow_figure_eight_is_fitted_with_its_full_period() -> None:
+    """A figure-eight 4 cm wide and 12 cm tall repeats every 1.5 s, not every 0.75 s.
+
+    Its vertical axis (the larger one) moves at twice the frequency; half a period later only
+    the narrow horizontal axis differs, which the coarse period search takes for a repeat.
+    """
+    t = np.arange(int(6 * 1.5 * 250)) / 250.0
+    th = TWO_PI * t / 1.5
+    rng = np.random.default_rng(52)
+    p = np.stack([0.02 * np.sin(th), np.full_like(th, 0.1), 0.4 + 0.06 * np.sin(2 * th)], axis=1)
+    p += 0.001 * rng.standard_normal(p.shape)
+    skill = Skill(n_basis=20).fit(t, position=p)
+    assert skill.period_ == pytest.approx(1.5, rel=0.01)
+
+
+def test_fit_reaches_the_targets_under_a_rate_wobble_of_two_cycles_per_recording() -> None:
+    """+-5 % rate wobble, two wobble periods over five cycles: the phase model (a degree-5
+    polynomial of time) cannot follow it, phase 0 lands ~0.1 rad off and the mean cycle blurs."""
+    demo = make_demo(5, rate="wobble", seed=53, wobble_cycles=2.0)
+    skill = fit_full(demo)
+    err = cycle_errors(demo, skill)
+    assert err.position_mean <= POSITION_TARGET
+    assert err.orientation_mean <= ORIENTATION_TARGET
