@@ -23,15 +23,20 @@ with the phase detector ``d`` either
   input (time constant ``tau``). For a small phase lag ``delta`` of the input,
   ``e ~ y1'(phi) delta`` so ``d`` averages to ``delta`` (rad) whatever the amplitude, the unit of
   the input or the phase offset the series settled to: ``K_phi`` (1/s) and ``K_omega`` (1/s^2)
-  are the gains of a second-order phase-locked loop, ``s^2 + K_phi s + K_omega``
-  (``K_phi = 2 sqrt(K_omega)`` is critical damping). ``rho var_y`` regularises the start, while
-  the series is still empty. Only the fundamental drives ``d``: weighting harmonics would let
-  the oscillator slide down to sub-harmonics of the input.
+  are the gains of a second-order phase-locked loop, ``s^2 + K_phi s + K_omega`` (the defaults
+  ``K_omega = 4``, ``K_phi = 2.8`` give a damping ratio of 0.7; the series' own adaptation,
+  which absorbs part of a phase drift, adds to the phase damping). ``rho var_y`` regularises
+  the start, while the series is still empty. Only the fundamental drives ``d``: weighting
+  harmonics would let the oscillator slide down to sub-harmonics of the input.
 * ``"sin"``: ``d = -e sin(phi)``, the equations of Gams et al. and Petric et al.
   (``phi' = omega - K e sin(phi)``, ``omega' = -K e sin(phi)`` with ``K_phi = K_omega = K``).
   Its loop gain is proportional to the amplitude of the input and to the sine of the phase
   offset at which the series settles, which changes after a frequency step; it is kept for
   comparison (see ``bench/bench_skill_parts.py``).
+
+Several channels (a 3-D position, say) can drive one phase: each channel ``j`` has its own
+series, and the detector pools them, ``d = sum_j e_j y1_j' / (sum_j P1_j + rho sum_j var_j)``
+(channels weigh in by their power), ``d = -sum_j e_j sin(phi)`` for ``"sin"``.
 
 The integration is explicit Euler with the sample interval ``dt`` of the input; ``K_phi dt``,
 ``eta dt`` and ``dt / tau`` must stay well below 1.
@@ -60,7 +65,7 @@ DETECTORS = ("gradient", "sin")
 
 @dataclass
 class OscillatorState:
-    """Mutable state of :class:`AdaptiveOscillator`.
+    """Mutable state of :class:`AdaptiveOscillator` (``d`` = number of channels).
 
     Attributes
     ----------
@@ -68,10 +73,10 @@ class OscillatorState:
         Phase ``phi`` in ``[0, 2 pi)`` (rad).
     omega : float
         Frequency estimate (rad/s).
-    alpha, beta : ndarray, shape (M + 1,)
+    alpha, beta : ndarray, shape (M + 1, d)
         Fourier coefficients (units of the input); ``beta[0]`` stays 0.
-    mean, var : float
-        Running mean and variance of the input (time constant ``tau``).
+    mean, var : ndarray, shape (d,)
+        Running mean and variance of each input channel (time constant ``tau``).
     n_samples : int
         Samples seen since the last reset (the first one initialises ``alpha[0]`` and ``mean``).
     """
@@ -80,19 +85,19 @@ class OscillatorState:
     omega: float
     alpha: Array
     beta: Array
-    mean: float = 0.0
-    var: float = 0.0
+    mean: Array
+    var: Array
     n_samples: int = 0
 
     def copy(self) -> OscillatorState:
-        """A deep copy (the coefficient arrays are copied)."""
+        """A deep copy."""
         return OscillatorState(
             self.phase,
             self.omega,
             self.alpha.copy(),
             self.beta.copy(),
-            self.mean,
-            self.var,
+            self.mean.copy(),
+            self.var.copy(),
             self.n_samples,
         )
 
@@ -100,8 +105,9 @@ class OscillatorState:
 class OscillatorRun(NamedTuple):
     """Outputs of :meth:`AdaptiveOscillator.run`, one row per input sample (after its step).
 
-    ``phase`` is wrapped to ``[0, 2 pi)``; ``np.unwrap(phase)`` gives the continuous phase.
-    ``y_hat`` is the prediction before the update and ``error = y - y_hat``.
+    ``phase`` (T,) is wrapped to ``[0, 2 pi)`` (``np.unwrap`` gives the continuous phase),
+    ``omega`` (T,) in rad/s. ``y_hat`` (the prediction before the update) and
+    ``error = y - y_hat`` have the shape of the input, (T,) or (T, d).
     """
 
     phase: Array
@@ -123,6 +129,12 @@ def _number(value: Any, name: str, *, low: float | None = 0.0, strict: bool = Tr
     return v
 
 
+def _int(value: Any, name: str, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+    return int(value)
+
+
 class AdaptiveOscillator:
     """Adaptive frequency oscillator with an adaptive Fourier series (Gams 2009, Petric 2011).
 
@@ -141,6 +153,8 @@ class AdaptiveOscillator:
         ``eta`` (1/s): learning rate of the Fourier coefficients.
     n_harmonics : int, optional
         ``M``: harmonics of the series (plus the constant term).
+    n_channels : int, optional
+        ``d``: input channels sharing the phase. With 1, inputs and predictions are scalars.
     detector : {"gradient", "sin"}, optional
         Phase detector (see the module docstring). With ``"sin"`` the gains multiply the input
         unit: ``K`` of the papers is ``phase_gain = frequency_gain = K``.
@@ -170,6 +184,7 @@ class AdaptiveOscillator:
         frequency_gain: float = 4.0,
         learning_rate: float = 2.0,
         n_harmonics: int = 5,
+        n_channels: int = 1,
         detector: Literal["gradient", "sin"] = "gradient",
         tau: float | None = None,
         variance_weight: float = 0.5,
@@ -181,13 +196,8 @@ class AdaptiveOscillator:
         self.phase_gain = _number(phase_gain, "phase_gain", strict=False)
         self.frequency_gain = _number(frequency_gain, "frequency_gain", strict=False)
         self.learning_rate = _number(learning_rate, "learning_rate", strict=False)
-        if (
-            isinstance(n_harmonics, bool)
-            or not isinstance(n_harmonics, (int, np.integer))
-            or n_harmonics < 1
-        ):
-            raise ValueError(f"n_harmonics: expected an integer >= 1, got {n_harmonics!r}")
-        self.n_harmonics = int(n_harmonics)
+        self.n_harmonics = _int(n_harmonics, "n_harmonics", 1)
+        self.n_channels = _int(n_channels, "n_channels", 1)
         if detector not in DETECTORS:
             raise ValueError(
                 f"detector: unknown detector {detector!r}; expected one of {DETECTORS}"
@@ -211,8 +221,9 @@ class AdaptiveOscillator:
     # ------------------------------------------------------------------ state
     def initial_state(self) -> OscillatorState:
         """The state before any input: ``phase0``, ``omega0`` and zero coefficients."""
-        m = self.n_harmonics + 1
-        return OscillatorState(self.phase0, self.omega0, np.zeros(m), np.zeros(m))
+        m, d = self.n_harmonics + 1, self.n_channels
+        z = np.zeros
+        return OscillatorState(self.phase0, self.omega0, z((m, d)), z((m, d)), z(d), z(d))
 
     def reset(self) -> None:
         """Return to :meth:`initial_state`."""
@@ -234,19 +245,39 @@ class AdaptiveOscillator:
         return self.state.omega / TWO_PI
 
     def predict(self, phase: ArrayLike | None = None) -> Array:
-        """The learned series ``y_hat(phi)``, shape of ``phase`` (default: the current phase)."""
+        """The learned series ``y_hat(phi)`` at ``phase`` (default: the current phase).
+
+        Returns shape ``phase.shape`` for one channel, ``phase.shape + (d,)`` otherwise.
+        """
         phi = np.asarray(self.state.phase if phase is None else phase, dtype=float)
         arg = phi[..., None] * self._k
-        return np.cos(arg) @ self.state.alpha + np.sin(arg) @ self.state.beta
+        out = np.cos(arg) @ self.state.alpha + np.sin(arg) @ self.state.beta
+        return out[..., 0] if self.n_channels == 1 else out
 
     # ------------------------------------------------------------------ dynamics
-    def step(self, y: float, dt: float) -> tuple[float, float]:
+    def _sample(self, y: Any) -> Array:
+        if self.n_channels == 1 and isinstance(y, (int, float, np.integer, np.floating)):
+            arr = np.array([_number(y, "y", low=None)])
+        else:
+            try:
+                arr = np.asarray(y, dtype=float).reshape(-1)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"y: expected numbers, got {type(y).__name__}") from exc
+            if arr.shape != (self.n_channels,):
+                raise ValueError(
+                    f"y: expected {self.n_channels} channel value(s), got shape {np.shape(y)}"
+                )
+            if not np.isfinite(arr).all():
+                raise ValueError("y: contains NaN or infinite values")
+        return arr
+
+    def step(self, y: float | ArrayLike, dt: float) -> tuple[float, float]:
         """Advance by one input sample.
 
         Parameters
         ----------
-        y : float
-            Input sample.
+        y : float or array_like, shape (d,)
+            Input sample (a number for one channel).
         dt : float
             Time since the previous sample (s), > 0.
 
@@ -255,33 +286,74 @@ class AdaptiveOscillator:
         phase, omega : float
             The new phase (rad, ``[0, 2 pi)``) and frequency (rad/s).
         """
-        self._step(_number(y, "y", low=None), _number(dt, "dt"))
+        h = _number(dt, "dt")
+        if self.n_channels == 1:
+            if isinstance(y, (float, int, np.floating, np.integer)) and not isinstance(y, bool):
+                yv = float(y)
+                if not math.isfinite(yv):
+                    raise ValueError(f"y: expected a finite number, got {y!r}")
+            else:
+                yv = float(self._sample(y)[0])
+            self._step1(yv, h)
+        else:
+            self._step(self._sample(y), h)
         return self.state.phase, self.state.omega
 
-    def _step(self, y: float, dt: float) -> float:
+    def _step1(self, y: float, dt: float) -> float:
+        """:meth:`_step` for one channel with Python floats (3x less overhead per sample)."""
+        s = self.state
+        alpha, beta = s.alpha[:, 0], s.beta[:, 0]
+        if s.n_samples == 0:
+            alpha[0] = y
+            s.mean[0] = y
+        s.n_samples += 1
+        arg = s.phase * self._k
+        cos_k, sin_k = np.cos(arg), np.sin(arg)
+        y_hat = float(cos_k @ alpha + sin_k @ beta)
+        err = y - y_hat
+        a = dt / self.tau
+        mean = float(s.mean[0]) + a * (y - float(s.mean[0]))
+        var = float(s.var[0]) + a * ((y - mean) ** 2 - float(s.var[0]))
+        s.mean[0], s.var[0] = mean, var
+        c1, s1 = float(cos_k[1]), float(sin_k[1])
+        if self.detector == "gradient":
+            a1, b1 = float(alpha[1]), float(beta[1])
+            power = 0.5 * (a1 * a1 + b1 * b1) + self.variance_weight * var
+            d = err * (c1 * b1 - s1 * a1) / (power + _TINY)
+        else:
+            d = -err * s1
+        step = dt * self.learning_rate * err
+        alpha += step * cos_k
+        beta += step * sin_k
+        s.phase = (s.phase + dt * (s.omega + self.phase_gain * d)) % TWO_PI
+        s.omega = min(max(s.omega + dt * self.frequency_gain * d, self.omega_min), self.omega_max)
+        return y_hat
+
+    def _step(self, y: Array, dt: float) -> Array:
         s = self.state
         if s.n_samples == 0:
             # Start the series and the running mean at the first sample, not at 0: an offset
             # (a position of 0.5 m) must not look like a huge residual.
             s.alpha[0] = y
-            s.mean = y
+            s.mean[:] = y
         s.n_samples += 1
         arg = s.phase * self._k
         cos_k, sin_k = np.cos(arg), np.sin(arg)
-        y_hat = float(cos_k @ s.alpha + sin_k @ s.beta)
+        y_hat = cos_k @ s.alpha + sin_k @ s.beta
         err = y - y_hat
         a = dt / self.tau
         s.mean += a * (y - s.mean)
         s.var += a * ((y - s.mean) ** 2 - s.var)
+        c1, s1 = float(cos_k[1]), float(sin_k[1])
         if self.detector == "gradient":
-            a1, b1 = float(s.alpha[1]), float(s.beta[1])
-            slope = -a1 * sin_k[1] + b1 * cos_k[1]
-            d = err * slope / (0.5 * (a1 * a1 + b1 * b1) + self.variance_weight * s.var + _TINY)
+            a1, b1 = s.alpha[1], s.beta[1]
+            power = 0.5 * float(a1 @ a1 + b1 @ b1) + self.variance_weight * math.fsum(s.var)
+            d = float(err @ (c1 * b1 - s1 * a1)) / (power + _TINY)
         else:
-            d = -err * sin_k[1]
-        eta_e = dt * self.learning_rate * err
-        s.alpha += eta_e * cos_k
-        s.beta += eta_e * sin_k
+            d = -math.fsum(err) * s1
+        step = (dt * self.learning_rate) * err
+        s.alpha += cos_k[:, None] * step
+        s.beta += sin_k[:, None] * step
         s.phase = (s.phase + dt * (s.omega + self.phase_gain * d)) % TWO_PI
         s.omega = min(max(s.omega + dt * self.frequency_gain * d, self.omega_min), self.omega_max)
         return y_hat
@@ -291,7 +363,7 @@ class AdaptiveOscillator:
 
         Parameters
         ----------
-        y : array_like, shape (T,)
+        y : array_like, shape (T,) for one channel or (T, d)
             Input samples, uniformly spaced by ``dt``.
         dt : float
             Sample interval (s), > 0.
@@ -299,25 +371,37 @@ class AdaptiveOscillator:
         Returns
         -------
         OscillatorRun
-            ``phase``, ``omega``, ``y_hat`` and ``error``, each of shape (T,).
         """
         try:
             arr = np.asarray(y, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"y: expected an array of numbers, got {type(y).__name__}") from exc
-        if arr.ndim != 1:
-            raise ValueError(f"y: expected shape (T,), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
+        d = self.n_channels
+        if d == 1 and arr.ndim == 1:
+            samples = arr[:, None]
+        elif arr.ndim == 2 and arr.shape[1] == d:
+            samples = arr
+        else:
+            want = "(T,) or (T, 1)" if d == 1 else f"(T, {d})"
+            raise ValueError(f"y: expected shape {want}, got {arr.shape}")
+        if not np.isfinite(samples).all():
             raise ValueError("y: contains NaN or infinite values")
         h = _number(dt, "dt")
-        n = arr.shape[0]
-        phase, omega, y_hat = np.empty(n), np.empty(n), np.empty(n)
+        n = samples.shape[0]
+        phase, omega, y_hat = np.empty(n), np.empty(n), np.empty((n, d))
         # A nonlinear recurrence: every sample needs the state left by the previous one.
-        for i, yi in enumerate(arr.tolist()):
-            y_hat[i] = self._step(yi, h)
-            phase[i] = self.state.phase
-            omega[i] = self.state.omega
-        return OscillatorRun(phase=phase, omega=omega, y_hat=y_hat, error=arr - y_hat)
+        if d == 1:
+            for i, yi in enumerate(samples[:, 0].tolist()):
+                y_hat[i, 0] = self._step1(yi, h)
+                phase[i] = self.state.phase
+                omega[i] = self.state.omega
+        else:
+            for i in range(n):
+                y_hat[i] = self._step(samples[i], h)
+                phase[i] = self.state.phase
+                omega[i] = self.state.omega
+        pred = y_hat.reshape(arr.shape)
+        return OscillatorRun(phase=phase, omega=omega, y_hat=pred, error=arr - pred)
 
     # ------------------------------------------------------------------ serialisation
     _GAINS = (
@@ -325,6 +409,7 @@ class AdaptiveOscillator:
         "frequency_gain",
         "learning_rate",
         "n_harmonics",
+        "n_channels",
         "detector",
         "tau",
         "variance_weight",
@@ -334,20 +419,20 @@ class AdaptiveOscillator:
     )
 
     def to_dict(self) -> dict[str, Any]:
-        """Gains and current state as plain JSON types."""
-        d: dict[str, Any] = {"omega0": self.omega0}
-        d.update({k: getattr(self, k) for k in self._GAINS})
+        """Gains and current state as plain JSON types (coefficients as [M + 1][d] lists)."""
+        out: dict[str, Any] = {"omega0": self.omega0}
+        out.update({k: getattr(self, k) for k in self._GAINS})
         s = self.state
-        d["state"] = {
+        out["state"] = {
             "phase": s.phase,
             "omega": s.omega,
             "alpha": s.alpha.tolist(),
             "beta": s.beta.tolist(),
-            "mean": s.mean,
-            "var": s.var,
+            "mean": s.mean.tolist(),
+            "var": s.var.tolist(),
             "n_samples": s.n_samples,
         }
-        return d
+        return out
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> AdaptiveOscillator:
@@ -365,23 +450,28 @@ class AdaptiveOscillator:
             return osc
         if not isinstance(st, dict):
             raise ValueError(f"state: expected an object, got {type(st).__name__}")
-        m = osc.n_harmonics + 1
-        for key in ("alpha", "beta"):
-            arr = np.asarray(st.get(key), dtype=object)
-            if arr.shape != (m,):
-                raise ValueError(f"state.{key}: expected {m} coefficients, got shape {arr.shape}")
-        alpha = np.array([_number(v, "state.alpha", low=None) for v in st["alpha"]])
-        beta = np.array([_number(v, "state.beta", low=None) for v in st["beta"]])
-        n_samples = st.get("n_samples", 0)
-        if isinstance(n_samples, bool) or not isinstance(n_samples, int) or n_samples < 0:
-            raise ValueError(f"state.n_samples: expected an integer >= 0, got {n_samples!r}")
+        m, nc = osc.n_harmonics + 1, osc.n_channels
+
+        def array(key: str, shape: tuple[int, ...], low: float | None) -> Array:
+            try:
+                arr = np.asarray(st.get(key), dtype=float)
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"state.{key}: expected numbers") from exc
+            if arr.shape != shape:
+                raise ValueError(f"state.{key}: expected shape {shape}, got {arr.shape}")
+            if not np.isfinite(arr).all() or (low is not None and (arr < low).any()):
+                raise ValueError(
+                    f"state.{key}: values must be finite" + ("" if low is None else " and >= 0")
+                )
+            return arr
+
         osc.state = OscillatorState(
             phase=_number(st.get("phase"), "state.phase", low=None) % TWO_PI,
             omega=_number(st.get("omega"), "state.omega"),
-            alpha=alpha,
-            beta=beta,
-            mean=_number(st.get("mean", 0.0), "state.mean", low=None),
-            var=_number(st.get("var", 0.0), "state.var", strict=False),
-            n_samples=n_samples,
+            alpha=array("alpha", (m, nc), None),
+            beta=array("beta", (m, nc), None),
+            mean=array("mean", (nc,), None),
+            var=array("var", (nc,), 0.0),
+            n_samples=_int(st.get("n_samples", 0), "state.n_samples", 0),
         )
         return osc

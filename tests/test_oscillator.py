@@ -77,6 +77,38 @@ def test_gradient_detector_ignores_the_unit_and_offset_of_the_input() -> None:
     np.testing.assert_allclose(b.y_hat, 0.4 + 0.03 * a.y_hat, atol=1e-8)
 
 
+def test_several_channels_share_one_phase() -> None:
+    # A 3-D position cycle (different amplitudes, offsets and phases per axis, in metres).
+    n = int(40.0 / DT)
+    y, true_phase = periodic_input(np.full(n, 0.6), noise=0.0, seed=6)
+    rng = np.random.default_rng(6)
+    pos = np.stack(
+        [0.5 + 0.05 * y, -0.1 + 0.02 * np.cos(true_phase), 0.3 + 0.001 * rng.standard_normal(n)],
+        axis=1,
+    )
+    osc = AdaptiveOscillator(2.0 * np.pi * 0.45, n_channels=3)
+    out = osc.run(pos, DT)
+    assert out.y_hat.shape == (n, 3)
+    late = slice(int(30.0 / DT), n)
+    np.testing.assert_allclose(out.omega[late] / (2.0 * np.pi), 0.6, rtol=0.01)
+    assert np.abs(phase_error(out.phase, true_phase, late)[late]).max() < 0.1
+    assert np.abs(out.error[late, :2]).max() < 2e-3  # the series reproduces the x and y motion
+    # step() gives the same trajectory as run(), and the state round-trips.
+    twin = AdaptiveOscillator(2.0 * np.pi * 0.45, n_channels=3)
+    for row in pos[:500]:
+        twin.step(row, DT)
+    ref = AdaptiveOscillator(2.0 * np.pi * 0.45, n_channels=3)
+    assert ref.run(pos[:500], DT).phase[-1] == twin.phase
+    restored = AdaptiveOscillator.from_dict(twin.to_dict())
+    np.testing.assert_array_equal(
+        restored.run(pos[500:600], DT).phase, twin.run(pos[500:600], DT).phase
+    )
+    with pytest.raises(ValueError, match=r"y: expected 3 channel value\(s\), got shape \(2,\)"):
+        twin.step([0.0, 1.0], DT)
+    with pytest.raises(ValueError, match=r"y: expected shape \(T, 3\), got \(10,\)"):
+        twin.run(np.zeros(10), DT)
+
+
 def test_the_papers_sin_coupling_also_locks() -> None:
     n = int(60.0 / DT)
     y, true_phase = periodic_input(np.full(n, 0.6), noise=0.0, seed=4)
@@ -130,7 +162,7 @@ def test_inputs_are_validated() -> None:
         osc.run(np.zeros((3, 2)), DT)
     with pytest.raises(ValueError, match="y: contains NaN"):
         osc.run([0.0, np.inf], DT)
-    with pytest.raises(ValueError, match=r"state\.alpha: expected 6 coefficients"):
+    with pytest.raises(ValueError, match=r"state\.alpha: expected shape \(6, 1\)"):
         AdaptiveOscillator.from_dict(
             {**osc.to_dict(), "state": {**osc.to_dict()["state"], "alpha": [0.0]}}
         )
