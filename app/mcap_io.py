@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, BinaryIO, NoReturn
 
+import msgspec
 import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
@@ -393,12 +394,21 @@ class _Collector:
             tp.data.append(data)
         self.n_messages += 1
 
+    def _kept(self) -> dict[int, tuple[list[int], list[bytes]]]:
+        return {
+            cid: (tp.log_ns, tp.data)
+            for cid, tp in self.topics.items()
+            if tp.schema_name in _WANTED
+        }
+
     def chunk(self, chunk: Chunk) -> None:
         """Split a chunk without building a record object per message (the hot path)."""
         stream, length = get_chunk_data_stream(chunk, validate_crc=True)
         buf = stream.read(length)
         off = 0
         unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+        kept = self._kept()
+        n = 0
         while off < length:
             opcode, size = unpack_record(buf, off)
             off += 9
@@ -407,11 +417,17 @@ class _Collector:
                 raise EndOfFile(f"a record overruns its chunk ({end} > {length} bytes)")
             if opcode == Opcode.MESSAGE:
                 channel_id, _seq, log_time, _pub = unpack_message(buf, off)
-                self.message(channel_id, log_time, buf[off + 22 : end])
+                lists = kept.get(channel_id)
+                if lists is not None:
+                    lists[0].append(log_time)
+                    lists[1].append(buf[off + 22 : end])
+                n += 1
             elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
                 sub = ReadDataStream(io.BytesIO(buf[off:end]))
                 self.record(Channel.read(sub) if opcode == Opcode.CHANNEL else Schema.read(sub))
+                kept = self._kept()
             off = end
+        self.n_messages += n
 
 
 def _read_raw(stream: IO[bytes]) -> _RawFile:
@@ -473,11 +489,107 @@ def _stamp_ns(sec: Any, nsec: Any) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
+def _json_stamps(msgs: list[dict[str, Any]]) -> list[int]:
+    return [_stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs]
+
+
 # Each extractor turns the raw messages of one pose topic into (stamp_ns, xyz, xyzw, frame).
 _Extracted = tuple[list[int], list[list[float]], list[list[float]], list[str]]
 
 
+# Typed JSON decoding with msgspec (a dependency of viser, so of the app) is ~4x faster than
+# json.loads into dicts. A channel that does not fit these shapes (a missing field, NaN, a string
+# for a number) is decoded again with the standard library, which then names the problem.
+
+
+class _Time(msgspec.Struct):
+    sec: int
+    nsec: int
+
+
+class _Vec(msgspec.Struct):
+    x: float
+    y: float
+    z: float
+
+
+class _Quat(msgspec.Struct):
+    x: float
+    y: float
+    z: float
+    w: float
+
+
+class _Pose(msgspec.Struct):
+    position: _Vec
+    orientation: _Quat
+
+
+class _PoseInFrame(msgspec.Struct):
+    timestamp: _Time
+    pose: _Pose
+    frame_id: str = ""
+
+
+class _FrameTransform(msgspec.Struct):
+    timestamp: _Time
+    translation: _Vec
+    rotation: _Quat
+    child_frame_id: str = ""
+
+
+class _Stiffness(msgspec.Struct):
+    timestamp: _Time
+    matrix: list[float]
+
+
+class _JointState(msgspec.Struct):
+    timestamp: _Time
+    position: list[float]
+    velocity: list[float] = msgspec.field(default_factory=list)
+    effort: list[float] = msgspec.field(default_factory=list)
+    name: list[str] = msgspec.field(default_factory=list)
+
+
+def _fast_decoders() -> dict[str, msgspec.json.Decoder[Any]]:
+    return {
+        "foxglove.PoseInFrame": msgspec.json.Decoder(list[_PoseInFrame]),
+        "foxglove.FrameTransform": msgspec.json.Decoder(list[_FrameTransform]),
+        "rpdmp.Stiffness": msgspec.json.Decoder(list[_Stiffness]),
+        "rpdmp.JointState": msgspec.json.Decoder(list[_JointState]),
+    }
+
+
+_FAST = _fast_decoders()
+
+
+def _fast_json(tp: _Topic) -> list[Any] | None:
+    """The channel's messages as typed structs, or None (then use the standard library)."""
+    decoder = _FAST.get(tp.schema_name)
+    if decoder is None:
+        return None
+    try:
+        msgs: list[Any] = decoder.decode(b"[" + b",".join(tp.data) + b"]")
+    except (msgspec.DecodeError, msgspec.ValidationError):
+        return None
+    return msgs
+
+
 def _extract_json(tp: _Topic, kind: str) -> _Extracted:
+    fast = _fast_json(tp)
+    if fast is not None:
+        stamps = [m.timestamp.sec * 1_000_000_000 + m.timestamp.nsec for m in fast]
+        if kind == "pose":
+            vs = [m.pose.position for m in fast]
+            rs = [m.pose.orientation for m in fast]
+            frames = [m.frame_id for m in fast]
+        else:
+            vs = [m.translation for m in fast]
+            rs = [m.rotation for m in fast]
+            frames = [m.child_frame_id for m in fast]
+        pos = [[v.x, v.y, v.z] for v in vs]
+        rot = [[r.x, r.y, r.z, r.w] for r in rs]
+        return stamps, pos, rot, frames
     try:
         msgs = json.loads(b"[" + b",".join(tp.data) + b"]")
         stamps = [_stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs]
@@ -643,12 +755,20 @@ def _read_stiffness(raw: _RawFile, start_ns: int) -> tuple[Array | None, Array |
     for tp in raw.topics.values():
         if tp.flavour == "json" and tp.schema_name == "rpdmp.Stiffness" and tp.data:
             try:
-                msgs = json.loads(b"[" + b",".join(tp.data) + b"]")
-                stamps = [_stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs]
-                k = np.asarray([m["matrix"] for m in msgs], dtype=np.float64)
+                fast = _fast_json(tp)
+                if fast is not None:
+                    stamps = [m.timestamp.sec * 1_000_000_000 + m.timestamp.nsec for m in fast]
+                    rows = [m.matrix for m in fast]
+                else:
+                    msgs = json.loads(b"[" + b",".join(tp.data) + b"]")
+                    stamps = [
+                        _stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs
+                    ]
+                    rows = [m["matrix"] for m in msgs]
+                k = np.asarray(rows, dtype=np.float64)
             except (ValueError, KeyError, TypeError) as exc:
                 raise UnusableDemoError(f"{tp.channel.topic}: malformed rpdmp.Stiffness") from exc
-            if k.shape != (len(msgs), 9):
+            if k.shape != (len(rows), 9):
                 raise UnusableDemoError(
                     f"{tp.channel.topic}: rpdmp.Stiffness matrix must hold 9 numbers"
                 )
@@ -664,14 +784,26 @@ def _read_joints(
 ) -> tuple[Array | None, list[str], Array | None, Array | None, Array | None]:
     for tp in raw.topics.values():
         if tp.flavour == "json" and tp.schema_name == "rpdmp.JointState" and tp.data:
+            keys = ("position", "velocity", "effort")
             try:
-                msgs = json.loads(b"[" + b",".join(tp.data) + b"]")
-                stamps = [_stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs]
-                names = [str(n) for n in msgs[0].get("name", [])]
-                cols = {
-                    key: np.asarray([m.get(key, []) for m in msgs], dtype=np.float64)
-                    for key in ("position", "velocity", "effort")
-                }
+                fast = _fast_json(tp)
+                if fast is not None:
+                    stamps = [m.timestamp.sec * 1_000_000_000 + m.timestamp.nsec for m in fast]
+                    names = list(fast[0].name)
+                    cols = {
+                        key: np.asarray([getattr(m, key) for m in fast], dtype=np.float64)
+                        for key in keys
+                    }
+                else:
+                    msgs = json.loads(b"[" + b",".join(tp.data) + b"]")
+                    stamps = [
+                        _stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs
+                    ]
+                    names = [str(n) for n in msgs[0].get("name", [])]
+                    cols = {
+                        key: np.asarray([m.get(key, []) for m in msgs], dtype=np.float64)
+                        for key in keys
+                    }
             except (ValueError, KeyError, TypeError) as exc:
                 raise UnusableDemoError(f"{tp.channel.topic}: malformed rpdmp.JointState") from exc
             ns = _times(tp.channel.topic, stamps, tp.log_ns, "joint state")
