@@ -473,6 +473,7 @@ def test_step_sequence_equals_rollout(skill5: Skill) -> None:
     np.testing.assert_allclose(np.array(pos), out["position"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(np.array(ori), out["orientation"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(np.array(stiff), out["stiffness"], rtol=1e-10, atol=0)
+    assert_spd(np.array(stiff), rtol=1e-12)
 
 
 def test_initial_state_is_phase_zero_of_the_rollout(skill5: Skill) -> None:
@@ -572,6 +573,31 @@ def test_json_round_trip_is_bit_identical_and_schema_valid(
         assert a["gripper"].shape == (700, 1) and a["force"].shape == (700, 2)
     if params.get("orientation") == "so3":
         assert a["rotation_matrix"].shape == (700, 3, 3)
+
+
+def test_a_loaded_skill_steps_bit_identically(skill5: Skill) -> None:
+    again = Skill.from_dict(json.loads(json.dumps(skill5.to_dict())))
+    a, b = skill5.initial_state(), again.initial_state()
+    for k in range(300):
+        om = skill5.omega_ * (1.0 + 0.2 * math.sin(0.05 * k))
+        a = skill5.step(a, 0.002, omega=om)
+        b = again.step(b, 0.002, omega=om)
+    assert a.phase == b.phase
+    for name in ("position", "orientation", "stiffness"):
+        assert np.array_equal(a.values[name], b.values[name]), name
+
+
+def test_a_skill_with_a_given_period_round_trips(schema: dict[str, Any]) -> None:
+    demo = make_demo(3, seed=22, sample_rate=125.0)
+    skill = Skill(n_basis=15, orientation="so3").fit(
+        demo.t, orientation=demo.orientation, period=demo.true_period
+    )
+    doc = json.loads(json.dumps(skill.to_dict(), allow_nan=False))
+    jsonschema.Draft202012Validator(schema).validate(doc)
+    assert doc["fit_report"]["period_given"] is True
+    a = skill.rollout(400)
+    b = Skill.from_dict(doc).rollout(400)
+    assert all(np.array_equal(a[k], b[k]) for k in a)
 
 
 def test_schema_rejects_documents_that_are_not_skills(
