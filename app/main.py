@@ -94,6 +94,12 @@ async def _on_validation_error(request: Request, exc: Exception) -> JSONResponse
     return JSONResponse({"detail": _validation_detail(exc)}, status_code=422)
 
 
+async def _on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
+    """A bug, not bad input: logged with its traceback, answered as ``{"detail": ...}``."""
+    logger.exception("unhandled error on %s %s", request.method, request.url.path)
+    return JSONResponse({"detail": f"internal error: {type(exc).__name__}"}, status_code=500)
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The studio application; ``settings`` default to :func:`app.settings.get_settings`."""
     app = FastAPI(
@@ -112,6 +118,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     app.add_middleware(BodySizeLimitMiddleware, limit_bytes=limit_bytes)
     app.add_exception_handler(RequestValidationError, _on_validation_error)
+    app.add_exception_handler(Exception, _on_unexpected_error)
 
     app.include_router(health.router)
     for module in (demos, models, collaboration, schema):

@@ -27,7 +27,7 @@ import io
 import json
 import logging
 import struct
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, BinaryIO, NoReturn
@@ -899,15 +899,3 @@ def demo_from_raw(raw: _RawFile, topic: str | None) -> Demonstration:
         start_ns=start_ns,
         metadata=extra,
     )
-
-
-def iter_pose_topics(source: Source) -> Iterator[tuple[str, str, int]]:
-    """Yield ``(topic, schema name, message count)`` for every readable pose channel."""
-    stream, owned = _open_source(source)
-    try:
-        raw = _read_raw(stream)
-    finally:
-        if owned:
-            stream.close()
-    for name, tp in sorted(_pose_topics(raw).items()):
-        yield name, tp.schema_name, len(tp.data)

@@ -7,14 +7,9 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Body, HTTPException, status
 
 from app.api.deps import StoreDep
+from rpdmp.collaboration import CollaborationTable
 
 router = APIRouter(prefix="/api/collaboration", tags=["collaboration"])
-
-
-def _table_class() -> Any:
-    from rpdmp.collaboration import CollaborationTable
-
-    return CollaborationTable
 
 
 @router.get(
@@ -26,7 +21,7 @@ def get_table(store: StoreDep) -> dict[str, Any]:
     stored = store.get_table()
     if stored is not None:
         return stored
-    table: dict[str, Any] = _table_class().default().to_dict()
+    table: dict[str, Any] = CollaborationTable.default().to_dict()
     return table
 
 
@@ -48,13 +43,17 @@ def put_table(
         dict[str, Any],
         Body(
             description="A table as `CollaborationTable.to_dict()` writes it",
-            openapi_examples={"default": {"summary": "the default table", "value": {}}},
+            openapi_examples={
+                "default": {
+                    "summary": "the library's default table",
+                    "value": CollaborationTable.default().to_dict(),
+                }
+            },
         ),
     ],
 ) -> dict[str, Any]:
-    cls = _table_class()
     try:
-        parsed = cls.from_dict(table)
+        parsed = CollaborationTable.from_dict(table)
     except (ValueError, TypeError, KeyError) as exc:
         detail = str(exc.args[0]) if isinstance(exc, KeyError) and exc.args else str(exc)
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=detail) from exc

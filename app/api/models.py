@@ -27,8 +27,8 @@ logger = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/api/models", tags=["models"])
 
-#: longest rollout served (samples), so one request cannot exhaust memory
-MAX_ROLLOUT_STEPS = 200_000
+#: longest rollout served (samples: 100 s at 500 Hz), so one request cannot exhaust memory
+MAX_ROLLOUT_STEPS = 50_000
 
 
 class FitOptions(BaseModel):
