@@ -488,13 +488,15 @@ def test_transport_of_geodesic_velocity(m: Manifold, shape: tuple[int, ...], kin
 @kinds
 def test_single_point_fast_paths_equal_batched_maps(m: Manifold, kind: str) -> None:
     rng = _rng("fast", m, kind)
-    for _ in range(5):
-        base, point = pair(m, rng, (), kind, gap=TRANSPORT_FAR_GAP)
-        fb, fp = m.frame1(base), m.frame1(point)
+    for gap in (FAR_GAP, TRANSPORT_FAR_GAP, FAR_GAP, TRANSPORT_FAR_GAP, 0.1):
         t = 1e-12 if kind != "far" else tol(m, kind)
+        base, point = pair(m, rng, (), kind, gap=gap)
+        fb = m.frame1(base)
         np.testing.assert_allclose(
             m.log1(point, base, fb), m.log_coords(point, base), rtol=t, atol=t
         )
+        base, point = pair(m, rng, (), kind, gap=max(gap, TRANSPORT_FAR_GAP))
+        fb, fp = m.frame1(base), m.frame1(point)
         c = random_coords(m, rng, (), kind)
         assert_points_close(m, m.exp1(c, base, fb), m.exp_coords(c, base), t)
         c = rng.standard_normal(m.dim)
