@@ -121,8 +121,12 @@ def _channel_errors(ref: dict[str, Array], out: dict[str, Array]) -> dict[str, N
     if "position" in ref and "position" in out:
         err["position"] = np.linalg.norm(ref["position"] - out["position"], axis=-1)
     if "orientation" in ref and "orientation" in out:
-        dot = np.abs(np.sum(ref["orientation"] * out["orientation"], axis=-1))
-        err["orientation"] = 2.0 * np.arccos(np.clip(dot, 0.0, 1.0))
+        a, b = ref["orientation"], out["orientation"]
+        sign = np.where(np.sum(a * b, axis=-1) < 0.0, -1.0, 1.0)[..., None]
+        # rotation angle from the chord between the quaternions: accurate near zero (arccos
+        # of the dot product is not)
+        chord = np.linalg.norm(a - sign * b, axis=-1)
+        err["orientation"] = 4.0 * np.arcsin(np.clip(chord / 2.0, 0.0, 1.0))
     if "stiffness" in ref and "stiffness" in out:
         err["stiffness"] = np.linalg.norm(ref["stiffness"] - out["stiffness"], axis=(-2, -1))
     return err
