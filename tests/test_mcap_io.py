@@ -220,3 +220,27 @@ def test_writes_empty_joint_efforts_when_absent() -> None:
     back = read_demo(mcap_bytes(demo))
     assert back.joint_efforts is None and back.joint_velocities is None
     assert back.joint_positions is not None and back.joint_positions.shape == (20, 1)
+
+
+def test_transform_channel_with_several_child_frames_uses_the_most_frequent() -> None:
+    buf = io.BytesIO()
+    w = Writer(buf)
+    w.start()
+    sid = w.register_schema("foxglove.FrameTransform", "jsonschema", b"{}")
+    cid = w.register_channel("/tf", "json", sid)
+    for i in range(60):
+        child = "camera" if i % 3 == 0 else "ee"  # 20 camera, 40 ee transforms
+        ns = START_NS + i * 1_000_000
+        msg = {
+            "timestamp": {"sec": ns // 10**9, "nsec": ns % 10**9},
+            "parent_frame_id": "world",
+            "child_frame_id": child,
+            "translation": {"x": float(i), "y": 0.0, "z": 0.0},
+            "rotation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+        }
+        w.add_message(cid, log_time=ns, data=json.dumps(msg).encode(), publish_time=ns)
+    w.finish()
+    demo = read_demo(buf.getvalue())
+    assert demo.n_samples == 40 and demo.metadata["child_frame_id"] == "ee"
+    assert 0.0 not in demo.position[:, 0] and demo.position[0, 0] == 1.0
+    assert demo.source == "foxglove-json"
