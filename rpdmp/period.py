@@ -27,12 +27,17 @@ logger = logging.getLogger(__name__)
 TWO_PI = 2.0 * math.pi
 #: a dip of the normalised difference function below this counts as a candidate period
 YIN_THRESHOLD = 0.35
+#: a dip at a multiple of the first candidate lag this much deeper wins (octave errors)
+OCTAVE_RATIO = 0.5
 #: minimum number of cycles the estimator needs to see
 MIN_CYCLES = 1.5
 #: harmonics of the mean-cycle template used to refine the phase
 N_HARMONICS = 6
-#: degree of the polynomial phase model (a rate that drifts slowly over the recording)
+#: degree of the phase model (Chebyshev series of time): at least PHASE_DEGREE, growing with
+#: the number of cycles so that a rate that wobbles during the recording is followed
 PHASE_DEGREE = 5
+PHASE_DEGREE_PER_CYCLE = 1.0
+MAX_PHASE_DEGREE = 30
 #: degree of the polynomial drift of the mean modelled alongside the cycle
 DRIFT_DEGREE = 2
 
@@ -118,9 +123,18 @@ def coarse_period(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> tu
             "demonstration: no clear period (best normalised difference "
             f"{best:.2f} >= {YIN_THRESHOLD}); it needs at least {MIN_CYCLES} similar cycles"
         )
-    k = int(below[0])
-    while k + 1 <= max_lag and dn[k + 1] < dn[k]:
-        k += 1
+    k = _local_min(dn, int(below[0]), max_lag)
+    # Octave check: a strong second (or third) harmonic dips early, at a fraction of the true
+    # period; a much deeper dip at a multiple of the lag is the real period.
+    for mult in (2, 3):
+        j = mult * k
+        if j + 1 >= max_lag:
+            break
+        lo, hi = max(2, j - k // 4), min(max_lag, j + k // 4)
+        jm = lo + int(np.argmin(dn[lo : hi + 1]))
+        if dn[jm] < OCTAVE_RATIO * dn[k]:
+            k = _local_min(dn, jm, max_lag)
+            break
     if k >= max_lag:
         raise PeriodError(
             f"demonstration: fewer than {MIN_CYCLES} cycles; cannot estimate the period"
@@ -130,6 +144,14 @@ def coarse_period(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> tu
     den = a - 2.0 * b + c
     off = 0.5 * (a - c) / den if den > 0 else 0.0
     return (k + off) * dt, float(1.0 - dn[k])
+
+
+def _local_min(dn: Array, k: int, max_lag: int) -> int:
+    while k + 1 <= max_lag and dn[k + 1] < dn[k]:
+        k += 1
+    while k - 1 >= 2 and dn[k - 1] < dn[k]:
+        k -= 1
+    return k
 
 
 def _check(t: ArrayLike, x: ArrayLike) -> tuple[Array, Array]:
@@ -173,35 +195,36 @@ def _fourier(phase: Array, n_harmonics: int) -> tuple[Array, Array]:
     return basis, deriv
 
 
-def _refine_phase(z: Array, theta: Array, degree: int = PHASE_DEGREE, iters: int = 8) -> Array:
-    """Refine a phase track by fitting ``z(t) ~ template(phi(t))`` with a smooth phase.
+def _refine_phase(z: Array, theta: Array, degree: int, iters: int = 8) -> Array:
+    """Refine a phase track by fitting ``z(t) ~ template(phi(t)) + drift(t)`` with a smooth phase.
 
-    ``phi`` is a polynomial of time (the rate may drift slowly), the template is a Fourier series
-    of the mean cycle. Alternates a least-squares fit of the template with Gauss-Newton steps on
-    the polynomial coefficients. A global polynomial stays well defined at the ends of the
+    ``phi`` is a Chebyshev series of time (the rate may drift and wobble), the template a Fourier
+    series of the mean cycle. Alternates a least-squares fit of the template with Gauss-Newton
+    steps on the phase coefficients. A global smooth phase stays well defined at the ends of the
     recording, where filter-based phase estimates are biased.
     """
     n = theta.size
     s = np.linspace(-1.0, 1.0, n)
-    vander = np.vander(s, max(degree, DRIFT_DEGREE) + 1, increasing=True)[:, : degree + 1]
-    coef_phi, *_ = np.linalg.lstsq(vander, theta, rcond=None)
+    cheb = np.polynomial.chebyshev.chebvander(s, max(degree, DRIFT_DEGREE))
+    phase_basis = cheb[:, : degree + 1]
+    coef_phi, *_ = np.linalg.lstsq(phase_basis, theta, rcond=None)
     # slow drift of the mean is part of the model (not removed beforehand: detrending a
     # periodic signal over a fractional number of cycles would bias the phase)
-    drift = vander[:, 1 : DRIFT_DEGREE + 1]
+    drift = cheb[:, 1 : DRIFT_DEGREE + 1]
     for _ in range(iters):
-        phi = vander @ coef_phi
+        phi = phase_basis @ coef_phi
         basis, deriv = _fourier(phi, N_HARMONICS)
         basis = np.concatenate([basis, drift], axis=1)
         deriv = np.concatenate([deriv, np.zeros_like(drift)], axis=1)
         coef, *_ = np.linalg.lstsq(basis, z, rcond=None)
         r = (z - basis @ coef).ravel()
         g = deriv @ coef  # d template / d phi, [n, d]
-        jac = (g[:, :, None] * vander[:, None, :]).reshape(-1, degree + 1)
+        jac = (g[:, :, None] * phase_basis[:, None, :]).reshape(-1, degree + 1)
         step, *_ = np.linalg.lstsq(jac, r, rcond=None)
         coef_phi = coef_phi + step
-        if float(np.max(np.abs(vander @ step))) < 1e-6:
+        if float(np.max(np.abs(phase_basis @ step))) < 1e-6:
             break
-    return vander @ coef_phi
+    return phase_basis @ coef_phi
 
 
 def estimate_phase(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> PhaseEstimate:
@@ -227,7 +250,9 @@ def estimate_phase(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> P
     raw = xu - xu.mean(axis=0)
     sd = raw.std(axis=0)
     raw = raw[:, sd > 0] / (sd[sd > 0] if standardize else float(np.sqrt(np.mean(sd**2))))
-    theta_u = _refine_phase(raw, theta_u - theta_u[0])
+    n_est = (tu[-1] - tu[0]) / p0
+    degree = int(np.clip(round(PHASE_DEGREE_PER_CYCLE * n_est) + 3, PHASE_DEGREE, MAX_PHASE_DEGREE))
+    theta_u = _refine_phase(raw, theta_u - theta_u[0], degree)
     theta_u = theta_u - theta_u[0]
     theta = np.interp(tt, tu, theta_u)
     total = float(theta[-1])

@@ -44,6 +44,10 @@ ORIENTATIONS = ("quaternion", "so3")
 GRID_DT = 0.002
 #: bounds on the number of grid samples per cycle
 MIN_GRID, MAX_GRID = 200, 2000
+#: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
+REST_FRACTION = 0.2
+#: spread (chart units: m, rad, whitened) below which a channel counts as constant
+STILL = 1e-9
 #: degree of the slow drift of the mean modelled while fitting the mean cycle
 DRIFT_DEGREE = 2
 
@@ -97,6 +101,32 @@ def _drift_design(s: Array, degree: int) -> Array:
     # centred powers of s in [-1, 1] (zero mean over a uniform window)
     cols = [s**d - (0.0 if d % 2 else 1.0 / (d + 1)) for d in range(1, degree + 1)]
     return np.stack(cols, axis=1) if cols else np.zeros((s.size, 0))
+
+
+def _active_range(t: Array, x: Array) -> tuple[int, int]:
+    """Indices [a, b) between the rest at the start and at the end of a recording.
+
+    Taught demonstrations usually begin and end still; rest is not part of the cycle and would
+    hide the period. Motion is measured as the spread of the signal in a moving window (5 % of
+    the recording), which sensor noise at rest does not reach: an end counts as rest while the
+    spread stays below REST_FRACTION of its 90th percentile.
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    w = max(5, t.size // 20)
+    mean = uniform_filter1d(x, w, axis=0, mode="nearest")
+    var = uniform_filter1d(x * x, w, axis=0, mode="nearest") - mean * mean
+    spread = np.sqrt(np.maximum(var.sum(axis=1), 0.0))
+    moving = np.flatnonzero(spread > REST_FRACTION * np.percentile(spread, 90))
+    if moving.size == 0 or moving[-1] + 1 - moving[0] < 8:
+        return 0, t.size
+    # a window sees the motion half a window before its centre reaches it: move inwards (a
+    # little motion cut off at the ends is harmless, rest left in is not)
+    a = int(moving[0]) + w // 2
+    b = int(moving[-1]) + 1 - w // 2
+    if b - a < 8:
+        return 0, t.size
+    return a, b
 
 
 class Skill:
@@ -275,14 +305,17 @@ class Skill:
             feats = []
             for c in coords.values():
                 sd = float(np.sqrt(np.mean(np.var(c, axis=0))))
-                if sd > 0:
+                if sd > STILL:  # a constant channel carries no phase (and only rounding noise)
                     feats.append(c / sd)
             if not feats:
                 raise PeriodError("demonstration: every channel is constant; there is no cycle")
-            est = estimate_phase(tt, np.concatenate(feats, axis=1), standardize=False)
-            per, phase, start, stop, n_cycles = (
-                est.period, est.phase, est.start, est.stop, est.n_cycles
-            )  # fmt: skip
+            x = np.concatenate(feats, axis=1)
+            a, b = _active_range(tt, x)
+            est = estimate_phase(tt[a:b], x[a:b], standardize=False)
+            per, n_cycles = est.period, est.n_cycles
+            start, stop = a + est.start, a + est.stop
+            # samples outside the active range get phases outside the used cycles
+            phase = np.interp(tt, tt[a:b], est.phase, left=-1.0, right=math.inf)
         else:
             per = check_positive(period, "period")
             n_cycles = int(math.floor((tt[-1] - tt[0]) / per + 1e-9))

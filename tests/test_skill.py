@@ -472,8 +472,12 @@ def test_step_sequence_equals_rollout(skill5: Skill) -> None:
         state = skill5.step(state, dt)
     np.testing.assert_allclose(np.array(pos), out["position"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(np.array(ori), out["orientation"], rtol=0, atol=1e-10)
-    np.testing.assert_allclose(np.array(stiff), out["stiffness"], rtol=1e-10, atol=0)
-    assert_spd(np.array(stiff), rtol=1e-12)
+    # step() accumulates the phase by addition, rollout() computes it in one batch: rounding
+    # differs, so compare relative to each matrix's size (off-diagonals can be near zero)
+    stiff_arr = np.array(stiff)
+    scale = np.linalg.norm(out["stiffness"], axis=(1, 2))[:, None, None]
+    assert np.all(np.abs(stiff_arr - out["stiffness"]) <= 1e-10 * scale)
+    assert_spd(stiff_arr, rtol=1e-12)
 
 
 def test_initial_state_is_phase_zero_of_the_rollout(skill5: Skill) -> None:
