@@ -330,6 +330,16 @@ class Skill:
             stop = max(stop, min(tt.size, 8))
         sl = slice(start, stop)
         ph_used = phase[sl]
+        if "orientation" in data and self.orientation == "quaternion":
+            q = data["orientation"][1]
+            end = int(np.searchsorted(phase, TWO_PI)) if n_cycles >= 1 else stop - 1
+            end = min(max(end, start + 1), tt.size - 1)
+            if float(q[start] @ q[end]) < 0.0:
+                raise ValueError(
+                    "orientation: the hand turns a full revolution per cycle (the "
+                    "sign-continuous quaternions end a cycle near -q0); use "
+                    "Skill(orientation='so3') for this demonstration"
+                )
         if ph_used.size < max(2 * self.n_basis, 8):
             raise ValueError(
                 f"t: only {ph_used.size} samples in the full cycles; need at least "

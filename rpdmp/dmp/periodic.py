@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..manifolds import Manifold, UnitQuaternion, manifold_from_dict
+from ..manifolds import SO3, Manifold, UnitQuaternion, manifold_from_dict
 from ..manifolds.base import Array
 from . import basis
 from .regression import RecursiveLeastSquares, check_method, fit_lstsq, fit_lwr
@@ -41,6 +41,12 @@ logger = logging.getLogger(__name__)
 FORMAT = "rpdmp.periodic_dmp"
 VERSION = 1
 TWO_PI = 2.0 * math.pi
+#: an SO(3) cycle reaching this far from its mean crosses the cut locus (log flips sign)
+FULL_TURN_REACH = 0.98 * math.pi
+FULL_TURN_HINT = (
+    "a periodic DMP attracts to the mean orientation, which a full turn does not have: encode "
+    "the turning angle as an extra Euclidean channel and the residual orientation separately"
+)
 #: Karcher-mean tolerance for the goal (step norm in coordinates)
 GOAL_TOL = 1e-9
 
@@ -209,7 +215,13 @@ class PeriodicDMP:
                 f"{name}: {y.shape[0]} samples are too few (need at least n_basis = "
                 f"{self.n_basis} and at least 4)"
             )
-        return self.manifold.make_continuous(y)
+        y = self.manifold.make_continuous(y)
+        if isinstance(self.manifold, UnitQuaternion) and float(y[-1] @ y[0]) < 0.0:
+            raise ValueError(
+                f"{name}: the orientation turns a full revolution per period (the sign-continuous "
+                f"quaternion cycle ends near -q0); {FULL_TURN_HINT}"
+            )
+        return y
 
     def fit(self, samples: ArrayLike, dt: float, *, goal: ArrayLike | None = None) -> PeriodicDMP:
         """Learn from one period of samples ``[T, *point_shape]`` spaced by ``dt`` seconds.
@@ -228,6 +240,13 @@ class PeriodicDMP:
             if goal is None
             else self.manifold.check_point(goal, "goal")
         )
+        if isinstance(self.manifold, SO3) and goal is None:
+            reach = float(np.max(self.manifold.dist(y, np.broadcast_to(g, y.shape))))
+            if reach > FULL_TURN_REACH:
+                raise ValueError(
+                    f"samples: the rotation reaches {reach:.3f} rad from its mean, next to the "
+                    f"cut locus at pi (a full revolution per period?); {FULL_TURN_HINT}"
+                )
         f, z_in = demo_forcing(
             self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport
         )
