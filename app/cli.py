@@ -118,8 +118,11 @@ def cmd_serve(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    logger.info(
-        "serving on http://%s:%d (data in %s)", settings.host, settings.port, settings.data_dir
+    auth = "token required" if settings.token else "no token"
+    print(
+        f"rpdmp studio on http://{settings.host}:{settings.port} (data in {settings.data_dir}, "
+        f"{auth})",
+        file=sys.stderr,
     )
     uvicorn.run(
         create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
