@@ -58,7 +58,7 @@ def test_scripted_drill_teaching_records_a_demo_that_fits(drill_demo: Demonstrat
     skill = fit(d)
     # the scripted teacher turns the wheel once per ~2.3-2.7 s (rate wobble of about 10%)
     assert 2.0 < skill.period_ < 3.1
-    assert skill.fit_report_["n_cycles"] >= 2
+    assert int(skill.fit_report_["n_cycles"]) >= 2
 
 
 def test_drill_replay_tracks_and_turns_the_wheel(drill_skill: Skill) -> None:
@@ -175,6 +175,7 @@ def test_sawing_with_the_table_is_a_steady_stroke_with_spd_stiffness(
 
 def test_replaying_the_learned_stiffness_keeps_the_stroke(saw_demo: Demonstration) -> None:
     d = saw_demo
+    assert d.stiffness is not None
     rep_table = saw_report(saw_positions(d), np.zeros(1), float(d.t[1] - d.t[0]), d.stiffness)
     skill = fit(d)
     _, rep = replay_skill(skill, "saw", 5)  # the first stroke is a start-up transient

@@ -50,7 +50,7 @@ def _call(fn: Any, *args: Any, **kwargs: Any) -> Any:
     except SimError as exc:
         raise HTTPException(exc.status_code, detail=str(exc)) from None
     except ValueError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_ENTITY, detail=str(exc)) from None
+        raise HTTPException(422, detail=str(exc)) from None
 
 
 class ReplayRequest(BaseModel):
