@@ -58,7 +58,7 @@ def test_scripted_drill_teaching_records_a_demo_that_fits(drill_demo: Demonstrat
     skill = fit(d)
     # the scripted teacher turns the wheel once per ~2.3-2.7 s (rate wobble of about 10%)
     assert 2.0 < skill.period_ < 3.1
-    assert int(skill.fit_report_["n_cycles"]) >= 2
+    assert skill.fit_report_["n_cycles"] in range(2, 10)
 
 
 def test_drill_replay_tracks_and_turns_the_wheel(drill_skill: Skill) -> None:
