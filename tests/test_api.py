@@ -27,6 +27,11 @@ def store_files(settings: Settings) -> list[str]:
     return sorted(str(p.relative_to(root)) for p in root.rglob("*") if p.is_file())
 
 
+def store_files_under(client: TestClient, sub: str) -> list[str]:
+    root = client.app.state.store.root / sub  # type: ignore[attr-defined]
+    return sorted(p.name for p in root.iterdir())
+
+
 @pytest.fixture
 def demo_id(client: TestClient, demo_file: bytes) -> str:
     r = upload(client, demo_file)
@@ -228,9 +233,11 @@ def test_fit_of_an_aperiodic_demo_is_422(client: TestClient) -> None:
     demo.orientation = np.tile([1.0, 0.0, 0.0, 0.0], (demo.n_samples, 1))
     r = upload(client, mcap_bytes(demo))
     assert r.status_code == 201 and r.json()["period_s"] is None
+    models_before = store_files_under(client, "models")
     r = client.post("/api/models", json={"demo_id": r.json()["id"]})
     assert r.status_code == 422
     assert r.json()["detail"].startswith("the demonstration cannot be fitted: ")
+    assert store_files_under(client, "models") == models_before == []
 
 
 def test_rollout_json_and_mcap(client: TestClient, model: dict[str, Any]) -> None:
