@@ -41,6 +41,26 @@ send `Authorization: Bearer <token>` (all of /api except /api/health).
 """
 
 
+TAGS = [
+    {"name": "health", "description": "Liveness; open even when a token is required."},
+    {
+        "name": "demos",
+        "description": "Demonstrations stored as MCAP files (upload, list, download, delete).",
+    },
+    {
+        "name": "models",
+        "description": "Skills fitted to demonstrations: fit with metrics, "
+        "download the model JSON (`Skill.to_dict()`), roll out.",
+    },
+    {
+        "name": "collaboration",
+        "description": "The state-to-action table of the collaborative "
+        "(sawing) stiffness controller.",
+    },
+    {"name": "schemas", "description": "JSON Schemas of the model and table documents."},
+]
+
+
 def _missing(exc: ModuleNotFoundError, *names: str) -> bool:
     """Whether ``exc`` says that one of ``names`` (not something they import) is missing."""
     return exc.name in names
@@ -108,6 +128,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description=DESCRIPTION,
         lifespan=lifespan,
         docs_url="/docs",
+        openapi_tags=TAGS,
     )
     app.state.settings_override = settings
 
