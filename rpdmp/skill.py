@@ -302,8 +302,11 @@ class Skill:
 
         if period is None:
             # every channel counts equally; within a channel the axes keep their scale
+            # The motion defines the cycle: kinematic channels set the phase when there are any
+            # (a stiffness profile may repeat at a fraction of the period, or drift).
+            kinematic = [n for n in coords if n != "stiffness"] or list(coords)
             feats = []
-            for c in coords.values():
+            for c in (coords[n] for n in kinematic):
                 sd = float(np.sqrt(np.mean(np.var(c, axis=0))))
                 if sd > STILL:  # a constant channel carries no phase (and only rounding noise)
                     feats.append(c / sd)
