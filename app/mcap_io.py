@@ -358,7 +358,8 @@ def _size_of(stream: IO[bytes]) -> int | None:
 
 
 #: Schemas whose messages are kept while reading (everything else is skipped unparsed).
-_WANTED = {*_POSE_SCHEMAS, "rpdmp.Stiffness", "rpdmp.JointState"}
+_ROS_JOINT_STATES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
+_WANTED = {*_POSE_SCHEMAS, "rpdmp.Stiffness", "rpdmp.JointState", *_ROS_JOINT_STATES}
 _RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")
 
@@ -806,9 +807,23 @@ def _read_joints(
                     }
             except (ValueError, KeyError, TypeError) as exc:
                 raise UnusableDemoError(f"{tp.channel.topic}: malformed rpdmp.JointState") from exc
-            ns = _times(tp.channel.topic, stamps, tp.log_ns, "joint state")
-            arrays = [a if a.ndim == 2 and a.shape[1] else None for a in cols.values()]
-            return (ns - start_ns) / 1e9, names, arrays[0], arrays[1], arrays[2]
+        elif tp.flavour == "ros2" and tp.schema_name in _ROS_JOINT_STATES and tp.data:
+            decode = _decoder(tp)
+            try:
+                msgs = [decode(d) for d in tp.data]
+                stamps = [_stamp_ns(m.header.stamp.sec, m.header.stamp.nanosec) for m in msgs]
+                names = [str(n) for n in msgs[0].name]
+                cols = {
+                    key: np.asarray([list(getattr(m, key)) for m in msgs], dtype=np.float64)
+                    for key in ("position", "velocity", "effort")
+                }
+            except (McapError, AttributeError, ValueError, TypeError, struct.error) as exc:
+                raise UnusableDemoError(f"{tp.channel.topic}: malformed JointState") from exc
+        else:
+            continue
+        ns = _times(tp.channel.topic, stamps, tp.log_ns, "joint state")
+        arrays = [a if a.ndim == 2 and a.shape[1] else None for a in cols.values()]
+        return (ns - start_ns) / 1e9, names, arrays[0], arrays[1], arrays[2]
     return None, [], None, None, None
 
 

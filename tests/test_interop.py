@@ -152,3 +152,58 @@ def test_external_file_uploads_and_fits(
     assert r.status_code == 201, r.text
     assert r.json()["period_s"] == pytest.approx(0.8, rel=2e-3)
     assert r.json()["metrics"]["errors"]["position"]["max"] < 2e-3
+
+
+JOINT_STATE = (
+    "std_msgs/Header header\nstring[] name\nfloat64[] position\nfloat64[] velocity\n"
+    "float64[] effort\n" + HEADER
+)
+
+
+def test_ros2_bag_with_joint_states(tmp_path: Path) -> None:
+    demo = periodic_demo(stiffness=False, n_cycles=2)
+    path = tmp_path / "bag.mcap"
+    # poses plus sensor_msgs/JointState at every pose time, as `ros2 bag record` writes them
+    joints = np.random.default_rng(3).normal(size=(demo.n_samples, 7))
+    with open(path, "wb") as f:
+        writer = Ros2Writer(f)
+        pose = writer.register_msgdef("geometry_msgs/msg/PoseStamped", POSE_STAMPED)
+        js = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        ns_all = (START_NS + np.round(demo.t * 1e9).astype(np.int64)).tolist()
+        xyzw = xyzw_from_wxyz(demo.orientation).tolist()
+        names = [f"panda_joint{i}" for i in range(1, 8)]
+        for k, (ns, p, q) in enumerate(zip(ns_all, demo.position.tolist(), xyzw, strict=True)):
+            sec, nsec = _stamp(ns)
+            header = {"stamp": {"sec": sec, "nanosec": nsec}, "frame_id": "base_link"}
+            writer.write_message(
+                "/ee",
+                pose,
+                {
+                    "header": header,
+                    "pose": {
+                        "position": dict(zip("xyz", p, strict=True)),
+                        "orientation": dict(zip("xyzw", q, strict=True)),
+                    },
+                },
+                log_time=ns,
+            )
+            writer.write_message(
+                "/joint_states",
+                js,
+                {
+                    "header": header,
+                    "name": names,
+                    "position": joints[k].tolist(),
+                    "velocity": [],
+                    "effort": [],
+                },
+                log_time=ns,
+            )
+        writer.finish()
+    back = read_demo(path)
+    assert back.channels == ["position", "orientation", "joint_states"]
+    assert back.joint_names == names and back.joint_velocities is None
+    assert back.joint_positions is not None
+    np.testing.assert_array_equal(back.joint_positions, joints)
+    assert back.joint_t is not None
+    np.testing.assert_allclose(back.joint_t, back.t, atol=1e-9)
