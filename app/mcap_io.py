@@ -15,7 +15,12 @@ Read flavours, detected per channel from ``(message_encoding, schema.encoding)``
 
 - ``json``/``jsonschema``: ``foxglove.PoseInFrame`` or ``foxglove.FrameTransform`` (the studio);
 - ``protobuf``/``protobuf``: the same Foxglove schemas as foxglove-sdk writes them;
-- ``cdr``/``ros2msg``: ``geometry_msgs/msg/PoseStamped`` or ``TransformStamped`` (ROS 2 bags).
+- ``cdr``/``ros2msg``: ``geometry_msgs/msg/PoseStamped`` or ``TransformStamped`` (ROS 2 bags),
+  with ``sensor_msgs/msg/JointState`` read as the joint-state channel.
+
+Sample times are the messages' own stamps (log times when the stamps are zero). The reader
+walks the file once in file order, so it sees timestamps that go backwards, and validates
+chunk CRCs; it does not need the summary section, so it names how far a truncated file reads.
 
 Quaternions are x, y, z, w in every file and w, x, y, z in :class:`~app.demo.Demonstration`;
 :func:`wxyz_from_xyzw` and :func:`xyzw_from_wxyz` are the only places that reorder them.
