@@ -23,7 +23,7 @@ walks the file once in file order, so it sees timestamps that go backwards, and 
 chunk CRCs; it does not need the summary section, so it names how far a truncated file reads.
 
 Quaternions are x, y, z, w in every file and w, x, y, z in :class:`~app.demo.Demonstration`;
-:func:`wxyz_from_xyzw` and :func:`xyzw_from_wxyz` are the only places that reorder them.
+:func:`wxyz_from_xyzw` and :func:`xyzw_from_wxyz` reorder them at the file boundary.
 """
 
 from __future__ import annotations
