@@ -28,7 +28,7 @@ TWO_PI = 2.0 * math.pi
 #: a dip of the normalised difference function below this counts as a candidate period
 YIN_THRESHOLD = 0.35
 #: a dip at a multiple of the first candidate lag this much deeper wins (octave errors)
-OCTAVE_RATIO = 0.25
+OCTAVE_RATIO = 0.1
 #: minimum number of cycles the estimator needs to see
 MIN_CYCLES = 1.5
 #: harmonics of the mean-cycle template used to refine the phase

@@ -32,7 +32,7 @@ from .dmp.periodic import check_positive
 from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
 from .manifolds._rotation import matrix_from_quaternion, quaternion_from_matrix
 from .manifolds.base import Array
-from .period import PeriodError, estimate_phase
+from .period import PeriodError, coarse_period, estimate_phase
 
 logger = logging.getLogger(__name__)
 
@@ -46,6 +46,8 @@ GRID_DT = 0.002
 MIN_GRID, MAX_GRID = 200, 2000
 #: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
 REST_FRACTION = 0.2
+#: channels whose periodicity score is at least this fraction of the best one set the phase
+PERIODIC_FRACTION = 0.8
 #: spread (chart units: m, rad, whitened) below which a channel counts as constant
 STILL = 1e-9
 #: degree of the slow drift of the mean modelled while fitting the mean cycle
@@ -305,15 +307,30 @@ class Skill:
             # The motion defines the cycle: kinematic channels set the phase when there are any
             # (a stiffness profile may repeat at a fraction of the period, or drift).
             kinematic = [n for n in coords if n != "stiffness"] or list(coords)
-            feats = []
-            for c in (coords[n] for n in kinematic):
-                sd = float(np.sqrt(np.mean(np.var(c, axis=0))))
+            feats: dict[str, Array] = {}
+            for n in kinematic:
+                sd = float(np.sqrt(np.mean(np.var(coords[n], axis=0))))
                 if sd > STILL:  # a constant channel carries no phase (and only rounding noise)
-                    feats.append(c / sd)
+                    feats[n] = coords[n] / sd
             if not feats:
                 raise PeriodError("demonstration: every channel is constant; there is no cycle")
-            x = np.concatenate(feats, axis=1)
-            a, b = _active_range(tt, x)
+            a, b = _active_range(tt, np.concatenate(list(feats.values()), axis=1))
+            # A channel that barely moves (a hand held level while sawing) is mostly noise at
+            # unit weight: only channels about as periodic as the best one set the phase.
+            scores, periods = {}, {}
+            for n, c in feats.items():
+                try:
+                    periods[n], scores[n] = coarse_period(tt[a:b], c[a:b], standardize=False)
+                except PeriodError:
+                    periods[n], scores[n] = math.nan, 0.0
+            lead = max(scores, key=lambda n: scores[n])
+            chosen = [
+                n
+                for n in feats
+                if scores[n] >= PERIODIC_FRACTION * scores[lead]
+                and abs(periods[n] - periods[lead]) <= 0.1 * periods[lead]
+            ] or list(feats)
+            x = np.concatenate([feats[n] for n in chosen], axis=1)
             est = estimate_phase(tt[a:b], x[a:b], standardize=False)
             per, n_cycles = est.period, est.n_cycles
             start, stop = a + est.start, a + est.stop
