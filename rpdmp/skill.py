@@ -144,7 +144,8 @@ class Skill:
 
     Learned attributes: ``period_`` (s), ``omega_`` (rad/s), ``channels_`` (name ->
     PeriodicDMP), ``n_cycles_``, ``fit_report_`` (dict: period, cycles used, spread per
-    channel, reproduction error of the mean cycle per channel).
+    channel, reproduction error of the mean cycle per channel), ``demo_phase_`` (phase of each
+    demonstrated sample, NaN outside the cycles used; not serialised).
     """
 
     def __init__(
@@ -417,6 +418,12 @@ class Skill:
             }
 
         self.channels_ = channels
+        # phase of every demonstrated sample (rad, unwrapped; phase 0 = the learned cycle's
+        # start), NaN outside the full cycles used: compares a demo with the skill sample by
+        # sample even when its rate wavers
+        demo_phase = np.full(tt.size, np.nan)
+        demo_phase[sl] = ph_used
+        self.demo_phase_ = demo_phase
         self.period_ = float(per)
         self.omega_ = TWO_PI / self.period_
         self.n_cycles_ = int(n_cycles)
