@@ -18,6 +18,7 @@ Fitting from a real demonstration (several noisy cycles at a wavering rate):
 
 from __future__ import annotations
 
+import copy
 import logging
 import math
 from collections.abc import Mapping
@@ -32,6 +33,7 @@ from .dmp.periodic import check_positive
 from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
 from .manifolds._rotation import matrix_from_quaternion, quaternion_from_matrix
 from .manifolds.base import Array
+from .oscillator import AdaptiveOscillator
 from .period import PeriodError, coarse_period, estimate_phase
 
 logger = logging.getLogger(__name__)
@@ -72,6 +74,10 @@ class SkillState:
     phase: float
     channels: dict[str, DMPState]
     orientation: str = "quaternion"
+    #: adaptive oscillator that follows a partner's periodic signal (see :meth:`Skill.step`)
+    oscillator: AdaptiveOscillator | None = None
+    #: skill phase minus oscillator phase, captured at the first synchronised step
+    phase_offset: float | None = None
 
     @property
     def values(self) -> dict[str, Array]:
@@ -89,7 +95,11 @@ class SkillState:
 
     def copy(self) -> SkillState:
         return SkillState(
-            self.phase, {k: v.copy() for k, v in self.channels.items()}, self.orientation
+            self.phase,
+            {k: v.copy() for k, v in self.channels.items()},
+            self.orientation,
+            copy.deepcopy(self.oscillator),
+            self.phase_offset,
         )
 
 
@@ -451,11 +461,18 @@ class Skill:
         self._require_fit()
         return list(self.channels_)
 
-    def initial_state(self) -> SkillState:
-        """The state at phase 0 of the learned cycle."""
+    def initial_state(self, *, oscillator: AdaptiveOscillator | None = None) -> SkillState:
+        """The state at phase 0 of the learned cycle.
+
+        ``oscillator`` (an :class:`~rpdmp.oscillator.AdaptiveOscillator`) lets :meth:`step`
+        follow a partner: pass the partner's signal as ``partner=`` at every step.
+        """
         self._require_fit()
         return SkillState(
-            0.0, {k: d.initial_state() for k, d in self.channels_.items()}, self.orientation
+            0.0,
+            {k: d.initial_state() for k, d in self.channels_.items()},
+            self.orientation,
+            oscillator,
         )
 
     def step(
@@ -466,20 +483,41 @@ class Skill:
         frequency_scale: float = 1.0,
         amplitude: float = 1.0,
         omega: float | None = None,
+        partner: float | ArrayLike | None = None,
+        phase_gain: float = 0.0,
     ) -> SkillState:
         """Advance every channel by ``dt`` with one shared phase and frequency.
 
-        ``omega`` (rad/s) overrides the learned frequency (e.g. from
-        :class:`rpdmp.oscillator.AdaptiveOscillator`).
+        ``omega`` (rad/s) overrides the learned frequency. ``partner`` is one sample of a
+        partner's periodic signal: the state's adaptive oscillator estimates the partner's
+        frequency from it and the skill runs at that frequency; with ``phase_gain`` > 0 (1/s)
+        the skill's phase is also pulled toward the oscillator's, keeping the phase relation
+        it had at the first synchronised step.
         """
         self._require_fit()
         om = self.omega_ * frequency_scale if omega is None else float(omega)
+        offset = state.phase_offset
+        if partner is not None:
+            osc = state.oscillator
+            if osc is None:
+                raise ValueError(
+                    "partner: this state has no oscillator; use "
+                    "skill.initial_state(oscillator=AdaptiveOscillator(...))"
+                )
+            osc_phase, om = osc.step(partner, dt)
+            if offset is None:
+                offset = state.phase - osc_phase
+            if phase_gain:
+                err = (osc_phase + offset - state.phase + math.pi) % TWO_PI - math.pi
+                om = om + phase_gain * err
         new: dict[str, DMPState] = {}
         for name, dmp in self.channels_.items():
             st = state.channels[name]
             st.phase = state.phase
             new[name] = dmp.step(st, dt, amplitude=amplitude, omega=om)
-        return SkillState((state.phase + dt * om) % TWO_PI, new, self.orientation)
+        return SkillState(
+            (state.phase + dt * om) % TWO_PI, new, self.orientation, state.oscillator, offset
+        )
 
     def rollout(
         self,
