@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .robot import HOME_Q, TORQUE_LIMITS, Array, RobotState
+from .robot import HOME_Q, TORQUE_LIMITS, VELOCITY_LIMITS, Array, RobotState
 from .rotations import orientation_error_single
 
 
@@ -57,6 +57,14 @@ class ImpedanceGains:
     #: Saturation of the Cartesian errors fed to the springs (m, rad).
     max_position_error: float = 0.1
     max_orientation_error: float = 0.5
+    #: Bound on the commanded wrench (N, N m): a reference moving too fast for the arm is
+    #: followed with bounded force (and then stops with a status) instead of maximal torques.
+    max_force: float = 150.0
+    max_torque: float = 20.0
+    #: Beyond this fraction of a joint's velocity limit, extra joint damping (N m s/rad, the
+    #: wrist joints get a fifth) brakes it: the controller respects the Panda's speed limits.
+    velocity_limit_fraction: float = 0.8
+    velocity_limit_damping: float = 40.0
 
 
 @dataclass
@@ -88,6 +96,10 @@ class CartesianImpedanceController:
         self.last_wrench = np.zeros(6)
         self._eye7 = np.eye(7)
         self._reg = 1e-4 * np.eye(6)
+        self._qd_soft = g.velocity_limit_fraction * VELOCITY_LIMITS
+        self._limit_damping = np.array(
+            [g.velocity_limit_damping] * 4 + [0.2 * g.velocity_limit_damping] * 3
+        )
         self._cache_k: Array | None = None
         self._cache_d = np.zeros((3, 3))
 
@@ -126,6 +138,12 @@ class CartesianImpedanceController:
             cmd.linear_velocity - state.linear_velocity
         )
         wrench[3:] = self.k_o * e_o + self.d_o * (cmd.angular_velocity - state.angular_velocity)
+        f_n = math.sqrt(float(wrench[:3] @ wrench[:3]))
+        if f_n > g.max_force:
+            wrench[:3] *= g.max_force / f_n
+        m_n = math.sqrt(float(wrench[3:] @ wrench[3:]))
+        if m_n > g.max_torque:
+            wrench[3:] *= g.max_torque / m_n
         self.last_wrench = wrench
         q, qd = state.q[:7], state.qd[:7]
         jt = jacobian.T
@@ -135,6 +153,9 @@ class CartesianImpedanceController:
         posture = g.nullspace_stiffness * (self.rest - q) - g.nullspace_damping * qd
         tau += posture - jt @ (j_pinv.T @ posture)
         tau -= g.joint_damping * qd
+        # Soft joint-speed limit: extra damping on any joint beyond a fraction of its limit.
+        excess = qd - np.clip(qd, -self._qd_soft, self._qd_soft)
+        tau -= self._limit_damping * excess
         out = np.empty(9)
         out[:7] = np.clip(tau + bias[:7], -TORQUE_LIMITS, TORQUE_LIMITS)
         out[7:] = bias[7:9] + finger(state.q, state.qd)

@@ -56,6 +56,8 @@ class GripSpring:
     damping: float = 40.0
     #: Force limit (N): a grip that is pulled harder than this slips instead of exploding.
     max_force: float = 200.0
+    #: The hand lets go of the object when the grip is stretched farther than this (m).
+    release_distance: float = 0.04
 
     def force(self, p_grip: Array, v_grip: Array, p_ee: Array, v_ee: Array) -> Array:
         """Force on the end-effector (N); the grip receives the opposite."""
@@ -80,10 +82,19 @@ class Scene(ABC):
         self.grip = GripSpring()
         self.grip_force = np.zeros(3)  # last force on the end-effector (N)
         self.attached = True
+        self.released_at: Array | None = None  # where the hand let go, if it did
 
     @abstractmethod
     def grip_state(self) -> tuple[Array, Array]:
         """World position (3,) and velocity (3,) of the grip point."""
+
+    def grasp(self, position: Array) -> bool:
+        """Move the object under the hand at ``position`` and hold it if it is within reach."""
+        self.align_to(position)
+        p_g, _ = self.grip_state()
+        self.attached = float(np.linalg.norm(p_g - position)) <= self.grip.release_distance
+        self.released_at = None if self.attached else np.asarray(position, dtype=float).copy()
+        return self.attached
 
     @abstractmethod
     def align_to(self, position: Array) -> None:
@@ -103,6 +114,12 @@ class Scene(ABC):
             self.grip_force = np.zeros(3)
             return
         p_g, v_g = self.grip_state()
+        d = p_g - robot.position
+        if float(d @ d) > self.grip.release_distance**2:
+            self.attached = False
+            self.released_at = robot.position.copy()
+            self.grip_force = np.zeros(3)
+            return
         f = self.grip.force(p_g, v_g, robot.position, robot.linear_velocity)
         self.grip_force = f
         self.pb.applyExternalForce(

@@ -514,6 +514,7 @@ def _replay(
     )
     report["n_samples"] = m
     report["duration_s"] = m * REPLAY_DT
+    report["grip_held"] = bool(scene.attached)
     report["stiffness_source"] = (
         "skill" if ref.has_stiffness else ("table" if table_ctl else "constant")
     )

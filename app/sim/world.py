@@ -64,7 +64,7 @@ class World:
             position, orientation, rest=self.scene.rest_posture
         )
         self.robot.reset(q)
-        self.scene.align_to(self.robot.read().position)
+        self.scene.grasp(self.robot.read().position)
         return residual
 
     def step(self, robot_state: RobotState, tau: Array) -> None:
