@@ -35,7 +35,7 @@ from app.sim.scenes import SawScene
 from app.sim.service import SimService
 from app.sim.tasks import replay_skill, saw_report, teach_scripted
 from app.sim.world import World
-from rpdmp import Skill
+from rpdmp import Skill, estimate_period
 
 
 def fit(demo: Demonstration, *, period_from_position: bool = False) -> Skill:
