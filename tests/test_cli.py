@@ -113,3 +113,21 @@ def test_serve_refuses_a_public_address_without_token(
     assert one_line_error(capsys).startswith(
         "rpdmp serve: error: refusing to bind 0.0.0.0 without an access token: set RPDMP_TOKEN"
     )
+
+
+def test_teach_fit_replay_in_the_simulator(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    demo, model, executed = tmp_path / "t.mcap", tmp_path / "m.json", tmp_path / "x.mcap"
+    assert main(["teach", "--scene", "drill", "--scripted", "--periods", "2", "-o", str(demo)]) == 0
+    taught = read_demo(demo)
+    assert taught.source == "simulator" and "stiffness" in taught.channels
+    assert main(["fit", str(demo), "-o", str(model)]) == 0
+    assert (
+        main(["replay", str(model), "--scene", "drill", "--periods", "1", "-o", str(executed)]) == 0
+    )
+    out = capsys.readouterr().out
+    assert f"wrote {executed}" in out and "max_position_error_m" in out
+    skill = Skill.from_dict(json.loads(model.read_text()))
+    run = read_demo(executed)
+    assert run.duration_s == pytest.approx(skill.period_, abs=0.01)
