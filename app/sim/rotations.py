@@ -111,3 +111,25 @@ def orientation_error_single(q_desired: Array, q_actual: Array) -> Array:
     s = math.sqrt(x * x + y * y + z * z)
     k = 2.0 * math.atan2(s, w) / s if s > 1e-12 else 2.0
     return np.array([x * k, y * k, z * k])
+
+
+def quat_multiply_single(a: Array, b: Array) -> Array:
+    """:func:`quat_multiply` for one pair (4,), in scalar arithmetic (per-step use)."""
+    aw, ax, ay, az = (float(v) for v in a)
+    bw, bx, by, bz = (float(v) for v in b)
+    return np.array(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ]
+    )
+
+
+def quat_from_rotvec_single(r: Array) -> Array:
+    """:func:`quat_from_rotvec` for one rotation vector (3,), in scalar arithmetic."""
+    x, y, z = (float(v) for v in r)
+    a = math.sqrt(x * x + y * y + z * z)
+    k = math.sin(0.5 * a) / a if a > 1e-12 else 0.5
+    return np.array([math.cos(0.5 * a), x * k, y * k, z * k])

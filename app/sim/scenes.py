@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .robot import EE_LINK, Array, RobotState, quaternion_xyzw_from_wxyz
-from .rotations import quat_from_rotvec, quat_multiply
+from .rotations import quat_from_rotvec_single, quat_multiply_single
 
 SCENES: tuple[str, ...] = ("drill", "saw")
 
@@ -107,6 +107,10 @@ class Scene(ABC):
     @abstractmethod
     def metrics(self) -> dict[str, float]:
         """Scene-specific numbers for the run report and the snapshot."""
+
+    @abstractmethod
+    def describe(self) -> dict[str, Any]:
+        """Static geometry (JSON types, SI units, world frame) for viewers."""
 
     def apply_grip(self, robot: RobotState) -> None:
         """Spring-couple the end-effector to the grip point for the next physics step."""
@@ -234,6 +238,12 @@ class DrillScene(Scene):
         # Hand orientation at angle theta = 0 of the knob's own frame: tool z along the wheel
         # axis (pointing into the wheel), tool x along the tangent.
         self.start_angle = -0.5 * math.pi
+        self._tangent0 = (
+            -math.sin(self.start_angle) * self.e1 + math.cos(self.start_angle) * self.e2
+        )
+        self._hand0 = quaternion_from_matrix(
+            np.stack([self._tangent0, np.cross(self.axis, self._tangent0), self.axis], axis=1)
+        )
         self.angle0 = 0.0  # joint angle when a run started
         self.rest_posture = np.array([0.0, -0.2, 0.0, -2.2, 0.0, 2.8, -0.785])
 
@@ -248,12 +258,13 @@ class DrillScene(Scene):
         )
 
     def hand_orientation(self, theta: float, wobble: float = 0.0, tilt: float = 0.0) -> Array:
-        """Hand orientation (w, x, y, z) at wheel angle ``theta``, wobbling about the axis."""
-        tangent = -math.sin(self.start_angle) * self.e1 + math.cos(self.start_angle) * self.e2
-        y_axis = np.cross(self.axis, tangent)
-        base = quaternion_from_matrix(np.stack([tangent, y_axis, self.axis], axis=1))
-        dq = quat_from_rotvec(wobble * self.axis + tilt * tangent)
-        return quat_multiply(dq, base)
+        """Hand orientation (w, x, y, z), tool z into the wheel, wobbling about the axis.
+
+        ``theta`` is accepted for symmetry with :meth:`grip_at`: the knob turns freely in the
+        hand, so the hand need not turn with the wheel.
+        """
+        dq = quat_from_rotvec_single(wobble * self.axis + tilt * self._tangent0)
+        return quat_multiply_single(dq, self._hand0)
 
     def wheel_angle(self) -> float:
         """Wheel angle (rad) about its axis, with the knob at ``grip_at(angle)``."""
@@ -295,6 +306,19 @@ class DrillScene(Scene):
             self.pb.WORLD_FRAME,
             physicsClientId=self.client,
         )
+
+    def describe(self) -> dict[str, Any]:
+        p = self.params
+        return {
+            "type": "drill",
+            "center": self.center.tolist(),
+            "axis": self.axis.tolist(),
+            "radius": p.radius,
+            "handle_offset": p.handle_offset,
+            "start_angle": self.start_angle,
+            "e1": self.e1.tolist(),
+            "e2": self.e2.tolist(),
+        }
 
     def metrics(self) -> dict[str, float]:
         return {
@@ -430,6 +454,17 @@ class SawScene(Scene):
             self.pb.WORLD_FRAME,
             physicsClientId=self.client,
         )
+
+    def describe(self) -> dict[str, Any]:
+        p = self.params
+        return {
+            "type": "saw",
+            "origin": self.origin.tolist(),
+            "axis": self.axis.tolist(),
+            "length": p.length,
+            "travel": p.travel,
+            "stroke_center": p.stroke_center,
+        }
 
     def metrics(self) -> dict[str, float]:
         s, v = self.slide()

@@ -107,6 +107,7 @@ def snapshot_of(world: World, stiffness: Array | None, status: str, mode: str) -
         "ee_orientation": st.orientation.tolist(),
         "stiffness": None if stiffness is None else np.asarray(stiffness).tolist(),
         "scene_state": world.scene.metrics(),
+        "scene_geometry": world.scene.describe(),
         "grip_force": world.scene.grip_force.tolist(),
     }
 
@@ -353,15 +354,28 @@ class Reference:
 
 
 def skill_reference(
-    skill: Any, n: int, dt: float, controller: CartesianImpedanceController
+    skill: Any,
+    n: int,
+    dt: float,
+    controller: CartesianImpedanceController,
+    default_orientation: Array | None = None,
 ) -> Reference:
-    """The skill's rollout (``n`` samples at ``dt`` from phase 0) with its twist and gains."""
+    """The skill's rollout (``n`` samples at ``dt`` from phase 0) with its twist and gains.
+
+    A skill without orientation holds ``default_orientation``; a task-plane stiffness
+    (2, 2) acts in base x-y, with the controller's constant stiffness along z.
+    """
     with np.errstate(all="ignore"):  # a diverging model is reported below, not warned about
         out = skill.rollout(n, dt=dt)
-    if "position" not in out or "orientation" not in out:
-        raise ValueError("skill: replay needs a skill with position and orientation channels")
+    if "position" not in out:
+        raise ValueError("skill: replay needs a skill with a position channel")
     pos = np.asarray(out["position"], dtype=float)
-    ori = np.asarray(out["orientation"], dtype=float)
+    if "orientation" in out:
+        ori = np.asarray(out["orientation"], dtype=float)
+    else:
+        if default_orientation is None:
+            raise ValueError("skill: no orientation channel and no default orientation")
+        ori = np.broadcast_to(np.asarray(default_orientation, dtype=float), (len(pos), 4)).copy()
     if pos.shape != (n, 3) or ori.shape != (n, 4):
         raise ValueError(f"skill: unexpected rollout shapes {pos.shape}, {ori.shape}")
     if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(ori))):
@@ -370,6 +384,11 @@ def skill_reference(
     has_k = "stiffness" in out and out["stiffness"] is not None
     if has_k:
         k = np.asarray(out["stiffness"], dtype=float)
+        if k.shape == (n, 2, 2):
+            k2 = k
+            k = np.zeros((n, 3, 3))
+            k[:, :2, :2] = k2
+            k[:, 2, 2] = controller.gains.translational_stiffness
         if k.shape != (n, 3, 3) or not np.all(np.isfinite(k)):
             raise FloatingPointError(
                 "the skill's stiffness rollout is not a finite (n, 3, 3) array"
@@ -421,16 +440,23 @@ def replay_skill(
         "status": "running",
         "reason": "",
     }
-    try:
-        ref = skill_reference(skill, n, REPLAY_DT, ctl)
-    except FloatingPointError as exc:
-        report.update(status="invalid_reference", reason=str(exc))
-        empty = Demonstration(
-            t=np.zeros(0), position=np.zeros((0, 3)), orientation=np.zeros((0, 4))
-        )
-        return empty, report
     with World(scene) as world:
+        try:
+            ref = skill_reference(skill, n, REPLAY_DT, ctl, nominal_orientation(world.scene))
+        except (FloatingPointError, np.linalg.LinAlgError) as exc:
+            report.update(status="invalid_reference", reason=f"{type(exc).__name__}: {exc}")
+            empty = Demonstration(
+                t=np.zeros(0), position=np.zeros((0, 3)), orientation=np.zeros((0, 4))
+            )
+            return empty, report
         return _replay(world, ref, periods, period, ctl, hooks, report, table)
+
+
+def nominal_orientation(scene: Any) -> Array:
+    """The hand's usual orientation in a scene (w, x, y, z)."""
+    if isinstance(scene, DrillScene):
+        return scene.hand_orientation(scene.start_angle)
+    return np.asarray(scene.orientation, dtype=float)
 
 
 def _replay(

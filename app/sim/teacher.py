@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .robot import TORQUE_LIMITS, Array, RobotState
-from .rotations import orientation_error, quat_from_rotvec, quat_multiply
+from .rotations import orientation_error_single, quat_from_rotvec_single, quat_multiply_single
 from .scenes import DrillScene
 
 
@@ -34,7 +34,7 @@ class VirtualHand:
     def wrench(self, state: RobotState, position: Array, orientation: Array) -> Array:
         """Wrench (6,) [force; torque] the hand applies to the end-effector, world frame."""
         f = self.stiffness * (position - state.position) - self.damping * state.linear_velocity
-        m = self.rot_stiffness * orientation_error(orientation, state.orientation)
+        m = self.rot_stiffness * orientation_error_single(orientation, state.orientation)
         m -= self.rot_damping * state.angular_velocity
         nf, nm = float(np.linalg.norm(f)), float(np.linalg.norm(m))
         if nf > self.max_force:
@@ -131,5 +131,5 @@ class ScriptedDrillTeacher:
         orient = self.scene.hand_orientation(
             th, wobble=self.wobble * math.sin(rel), tilt=0.08 * math.sin(2.0 * rel)
         )
-        orient = quat_multiply(quat_from_rotvec(self.rot_noise.step()), orient)
+        orient = quat_multiply_single(quat_from_rotvec_single(self.rot_noise.step()), orient)
         return pos, orient
