@@ -33,6 +33,8 @@ OCTAVE_RATIO = 0.1
 MIN_CYCLES = 1.5
 #: harmonics of the mean-cycle template used to refine the phase
 N_HARMONICS = 6
+#: samples used to fit the phase model (longer recordings are thinned for that fit)
+REFINE_SAMPLES = 4000
 #: degree of the phase model (Chebyshev series of time): at least PHASE_DEGREE, growing with
 #: the number of cycles so that a rate that wobbles during the recording is followed
 PHASE_DEGREE = 5
@@ -204,7 +206,11 @@ def _refine_phase(z: Array, theta: Array, degree: int, iters: int = 8) -> Array:
     recording, where filter-based phase estimates are biased.
     """
     n = theta.size
-    s = np.linspace(-1.0, 1.0, n)
+    s_all = np.linspace(-1.0, 1.0, n)
+    # The phase is smooth and the template has a few harmonics: a few thousand samples
+    # determine both; long recordings are thinned for the fit and the phase evaluated on all.
+    stride = max(1, math.ceil(n / REFINE_SAMPLES))
+    z, theta, s = z[::stride], theta[::stride], s_all[::stride]
     cheb = np.polynomial.chebyshev.chebvander(s, max(degree, DRIFT_DEGREE))
     phase_basis = cheb[:, : degree + 1]
     coef_phi, *_ = np.linalg.lstsq(phase_basis, theta, rcond=None)
@@ -224,7 +230,7 @@ def _refine_phase(z: Array, theta: Array, degree: int, iters: int = 8) -> Array:
         coef_phi = coef_phi + step
         if float(np.max(np.abs(phase_basis @ step))) < 1e-6:
             break
-    return phase_basis @ coef_phi
+    return np.polynomial.chebyshev.chebval(s_all, coef_phi)
 
 
 def estimate_phase(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> PhaseEstimate:

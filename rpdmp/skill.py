@@ -48,6 +48,8 @@ GRID_DT = 0.002
 MIN_GRID, MAX_GRID = 200, 2000
 #: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
 REST_FRACTION = 0.2
+#: samples used to place each channel's chart centre (its Frechet mean)
+CHART_SAMPLES = 4000
 #: channels whose periodicity score is at least this fraction of the best one set the phase
 PERIODIC_FRACTION = 0.8
 #: spread (chart units: m, rad, whitened) below which a channel counts as constant
@@ -309,7 +311,8 @@ class Skill:
         coords: dict[str, Array] = {}
         means: dict[str, Array] = {}
         for name, (m, y) in data.items():
-            g = m.mean(y)
+            # the chart centre needs no more than a few thousand samples to be well placed
+            g = m.mean(y[:: max(1, y.shape[0] // CHART_SAMPLES)], tol=1e-9)
             means[name] = g
             coords[name] = m.log_coords(y, g)
 
@@ -393,9 +396,19 @@ class Skill:
         report_channels: dict[str, dict[str, Any]] = {}
         cycle_id = np.floor(ph_used / TWO_PI + 1e-9).astype(int)
         cycle_id = np.clip(cycle_id, 0, max(n_cycles - 1, 0))
+        # One factorisation of the normal equations serves every channel (the Fourier and drift
+        # columns are near-orthogonal, so they are well conditioned).
+        gram = full.T @ full
+        gram[np.diag_indices_from(gram)] += 1e-12 * np.trace(gram) / gram.shape[0]
+        chol = np.linalg.cholesky(gram)
+
+        def solve(rhs: Array) -> Array:
+            y1 = np.linalg.solve(chol, full.T @ rhs)
+            return np.asarray(np.linalg.solve(chol.T, y1))
+
         for name, (m, y) in data.items():
             c = coords[name][sl]
-            coef, *_ = np.linalg.lstsq(full, c, rcond=None)
+            coef = solve(c)
             fourier_coef = coef[: design.shape[1]]
             cycle = m.exp_coords(grid_design @ fourier_coef, means[name])
             # spread: distance of each sample to the mean cycle at its phase (drift removed)
