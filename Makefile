@@ -2,6 +2,9 @@
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
+# Small linear-algebra problems run 10-100x slower with OpenBLAS threads on a busy 2-core
+# machine; the library and the service use one thread each.
+export OPENBLAS_NUM_THREADS ?= 1
 HOST ?= 127.0.0.1
 PORT ?= 8000
 
@@ -9,7 +12,7 @@ PORT ?= 8000
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q --upgrade pip 'setuptools>=77'
 	$(BIN)/python -m pip install -q -e '.[app,test,bench]'
 	touch $@
 
