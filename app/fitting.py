@@ -229,6 +229,9 @@ def reproduction_metrics(
     dt = float(np.median(np.diff(t)))
     period = float(skill.period_)
     n_period = max(1, round(period / dt))
+    demo_phase = getattr(skill, "demo_phase_", None)
+    if demo_phase is not None and len(demo_phase) == len(t):
+        return phase_aligned_errors(skill, demo, demo_phase, dt, ref)
     t0 = phase0_time(skill)
     n_steps = n_period + 2 if t0 is not None else round((t[-1] - t[0]) / dt) + n_period + 2
     roll = rollout_arrays(skill, n_steps, dt)
@@ -236,6 +239,35 @@ def reproduction_metrics(
     if out is None:  # pragma: no cover - the rollout spans the demo plus one period
         raise FitError("rollout too short to compare with the demonstration")
     return out
+
+
+def phase_aligned_errors(
+    skill: Skill,
+    demo: Demonstration,
+    demo_phase: NDArray[Any],
+    dt: float,
+    ref: dict[str, Array] | None = None,
+) -> dict[str, Any]:
+    """Errors of the learned cycle against every sample of the cycles the fit used, each
+    compared with the rollout at the phase the fit estimated for it (so a demonstrator's
+    wavering rate does not count as error; cycle-to-cycle variation does)."""
+    ref = demo_arrays(demo) if ref is None else ref
+    n_period = max(2, round(float(skill.period_) / dt))
+    roll = rollout_arrays(skill, n_period + 1, float(skill.period_) / n_period)
+    used = np.isfinite(demo_phase)
+    wrapped = np.mod(demo_phase[used], 2.0 * np.pi)
+    idx = np.minimum(np.round(wrapped / (2.0 * np.pi) * n_period).astype(np.int64), n_period)
+    aligned = {k: v[idx] for k, v in roll.items()}
+    errors = _channel_errors({k: v[used] for k, v in ref.items()}, aligned)
+    return {
+        "dt_s": float(skill.period_) / n_period,
+        "alignment": "phase",
+        "n_compared": int(used.sum()),
+        "errors": {
+            name: {"mean": float(np.mean(e)), "max": float(np.max(e)), "unit": _UNITS[name]}
+            for name, e in errors.items()
+        },
+    }
 
 
 _UNITS = {"position": "m", "orientation": "rad", "stiffness": "N/m"}
