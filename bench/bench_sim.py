@@ -241,8 +241,10 @@ def bench_robustness(n_models: int, n_targets: int, seed: int = 7) -> list[list[
                 for k in ("joint_positions", "ee_position", "ee_orientation")
             )
             t_nan += int(not finite)
+            status = str(snap.get("status", ""))
             summary = sim.teach_stop()
-            t_statuses["saved" if summary.get("n_samples", 0) > 0 else "empty"] += 1
+            saved = "saved" if summary.get("n_samples", 0) > 0 else "empty"
+            t_statuses[f"{saved}, {status.split(':')[0]}"] += 1
         except Exception as exc:
             escaped.append(repr(exc))
     target_wall = time.perf_counter() - wall0

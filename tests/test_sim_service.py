@@ -202,3 +202,22 @@ def test_shutdown_frees_the_thread_and_interrupts_a_run(skill: Skill) -> None:
         sim.teach_start("drill")
     with pytest.raises(SimStateError, match="no teaching session"):
         sim.teach_stop()
+
+
+def test_unreachable_hand_targets_leave_the_arm_finite_and_the_thread_alive(
+    client: TestClient,
+) -> None:
+    rng = np.random.default_rng(11)
+    assert client.post("/api/teach/start", json={"scene": "saw"}).status_code == 200
+    for target in ([3.0, -2.0, 2.5], [0.0, 0.0, -1.0], [0.2, 0.1, 0.05]):
+        q = rng.normal(size=4)
+        body = {"position": target, "orientation": (q / np.linalg.norm(q)).tolist()}
+        assert client.post("/api/teach/target", json=body).status_code == 200
+        time.sleep(0.25)
+        state = client.get("/api/sim/state").json()
+        assert state["mode"] == "teach"
+        for key in ("joint_positions", "ee_position", "ee_orientation"):
+            assert np.all(np.isfinite(state[key]))
+    r = client.post("/api/teach/stop")
+    assert r.status_code == 200 and r.json()["n_samples"] > 0
+    assert client.get("/api/sim/state").json()["mode"] == "idle"

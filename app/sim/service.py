@@ -15,7 +15,6 @@ runs, or replaying while someone teaches, is refused with :class:`SimBusyError`.
 from __future__ import annotations
 
 import logging
-import math
 import queue
 import threading
 import time
@@ -123,6 +122,7 @@ class SimService:
         self._session: TeachSession | None = None
         self._target: tuple[np.ndarray, np.ndarray] | None = None
         self._teach_t0 = 0.0
+        self._teach_frozen = False
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -309,7 +309,12 @@ class SimService:
             if cmd is not None:
                 self._execute(cmd)
             if self._session is not None:
-                self._advance_teaching()
+                try:
+                    self._advance_teaching()
+                except Exception as exc:  # never let a teaching step kill the thread
+                    logger.exception("teaching step failed")
+                    self._teach_frozen = True
+                    self._publish({"mode": "teach", "status": f"stopped: error: {exc}"})
         self._close_teaching()
         # Fail whatever is still queued so no caller waits forever.
         while True:
@@ -370,6 +375,7 @@ class SimService:
         st = world.robot.read()
         self._target = (st.position.copy(), st.orientation.copy())
         self._teach_t0 = time.perf_counter()
+        self._teach_frozen = False
         snap = snapshot_of(world, None, "teaching", "teach")
         snap["hand_target"] = {
             "position": st.position.tolist(),
@@ -387,7 +393,7 @@ class SimService:
     def _advance_teaching(self) -> None:
         """Step the teaching session up to wall-clock time (at most 50 ms per call)."""
         session, world, target = self._session, self._world, self._target
-        if session is None or world is None or target is None:
+        if session is None or world is None or target is None or self._teach_frozen:
             return
         due = int((time.perf_counter() - self._teach_t0) / DT) - session.k
         if world.time >= MAX_TEACH_SECONDS:
@@ -395,7 +401,7 @@ class SimService:
         for _ in range(min(max(due, 0), 50)):
             if not session.step(*target):
                 self._publish({"mode": "teach", "status": f"stopped: {session.guard.reason}"})
-                self._teach_t0 = -math.inf  # freeze: no further steps, stop() saves what exists
+                self._teach_frozen = True  # no further steps; teach_stop saves what exists
                 return
         if due > 0:
             snap = snapshot_of(world, session.stiffness, "teaching", "teach")

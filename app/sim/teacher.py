@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .robot import TORQUE_LIMITS, Array, RobotState
+from .robot import TORQUE_LIMITS, VELOCITY_LIMITS, Array, RobotState
 from .rotations import orientation_error_single, quat_from_rotvec_single, quat_multiply_single
 from .scenes import DrillScene
 
@@ -51,6 +51,9 @@ class TeachingArm:
     joint_damping: float = 2.0
     wrist_damping: float = 0.5
     posture_stiffness: float = 2.0
+    #: beyond this fraction of a joint's speed limit, extra damping (N m s/rad) brakes it
+    velocity_limit_fraction: float = 0.8
+    velocity_limit_damping: float = 20.0
 
     def torques(
         self, state: RobotState, jacobian: Array, bias: Array, rest: Array, fingers: Array
@@ -61,6 +64,8 @@ class TeachingArm:
         jjt = jacobian @ jacobian.T + 1e-4 * np.eye(6)
         null = np.eye(7) - jacobian.T @ np.linalg.solve(jjt, jacobian)
         tau = bias[:7] - damp * qd + null @ (self.posture_stiffness * (rest - q))
+        soft = self.velocity_limit_fraction * VELOCITY_LIMITS
+        tau -= self.velocity_limit_damping * (qd - np.clip(qd, -soft, soft))
         out = np.empty(9)
         out[:7] = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
         out[7:] = bias[7:9] + fingers
