@@ -35,19 +35,13 @@ from app.sim.scenes import SawScene
 from app.sim.service import SimService
 from app.sim.tasks import replay_skill, saw_report, teach_scripted
 from app.sim.world import World
-from rpdmp import Skill, estimate_period
+from rpdmp import Skill
 
 
-def fit(demo: Demonstration, *, period_from_position: bool = False) -> Skill:
-    """Skill fit as the studio does it; the saw's period is estimated from its positions
-    (the nearly constant orientation misleads the all-channel estimate, see the notes)."""
-    period = estimate_period(demo.t, demo.position) if period_from_position else None
+def fit(demo: Demonstration) -> Skill:
+    """The skill as the studio fits it (period estimated from all channels)."""
     return Skill(n_basis=30).fit(
-        demo.t,
-        position=demo.position,
-        orientation=demo.orientation,
-        stiffness=demo.stiffness,
-        period=period,
+        demo.t, position=demo.position, orientation=demo.orientation, stiffness=demo.stiffness
     )
 
 
@@ -141,7 +135,7 @@ def bench_saw(seeds: list[int], periods: int) -> list[list[Any]]:
         assert demo.stiffness is not None
         s = (demo.position - origin) @ axis
         taught = saw_report(s, np.zeros(1), float(demo.t[1] - demo.t[0]), demo.stiffness)
-        skill = fit(demo, period_from_position=True)
+        skill = fit(demo)
         _, rep = replay_skill(skill, "saw", periods)
         ratio = rep["stroke_amplitude_m"] / taught["stroke_amplitude_m"]
         rows.append(

@@ -11,19 +11,13 @@ from app.demo import Demonstration
 from app.sim.scenes import DrillScene, SawScene
 from app.sim.tasks import REPLAY_DT, replay_skill, saw_report, teach_scripted
 from app.sim.world import World
-from rpdmp import Skill, estimate_period
+from rpdmp import Skill
 
 
-def fit(demo: Demonstration, n_basis: int = 30, *, period_from_position: bool = False) -> Skill:
-    # On the saw the orientation barely moves (wrist jitter at the stroke ends): its period
-    # estimate is taken from the position alone (see the closing note of the simulation work).
-    period = estimate_period(demo.t, demo.position) if period_from_position else None
+def fit(demo: Demonstration, n_basis: int = 30) -> Skill:
+    """The skill as the studio fits it (period estimated from all channels)."""
     return Skill(n_basis=n_basis).fit(
-        demo.t,
-        position=demo.position,
-        orientation=demo.orientation,
-        stiffness=demo.stiffness,
-        period=period,
+        demo.t, position=demo.position, orientation=demo.orientation, stiffness=demo.stiffness
     )
 
 
@@ -184,7 +178,7 @@ def test_replaying_the_learned_stiffness_keeps_the_stroke(saw_demo: Demonstratio
     d = saw_demo
     assert d.stiffness is not None
     rep_table = saw_report(saw_positions(d), np.zeros(1), float(d.t[1] - d.t[0]), d.stiffness)
-    skill = fit(d, period_from_position=True)
+    skill = fit(d)
     assert skill.period_ == pytest.approx(2.0, rel=0.1)
     _, rep = replay_skill(skill, "saw", 5)  # the first stroke is a start-up transient
     assert rep["status"] == "completed", rep["reason"]

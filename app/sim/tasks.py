@@ -33,7 +33,12 @@ from app.demo import Demonstration
 from .controller import CartesianImpedanceController, Command, ImpedanceGains, damping_batch
 from .recorder import Recorder
 from .robot import Array
-from .rotations import angular_velocity_from_quats, orientation_error
+from .rotations import (
+    angular_velocity_from_quats,
+    orientation_error,
+    quat_from_rotvec_single,
+    quat_multiply_single,
+)
 from .scenes import DrillScene, SawScene, check_scene
 from .teacher import ScriptedDrillTeacher, SmoothNoise, TeachingArm, VirtualHand
 from .world import DT, RunGuard, World
@@ -53,6 +58,8 @@ DRILL_K_MAX = 3000.0
 DRILL_K_MIN = 300.0
 #: Sawing: where the robot's impedance pulls the saw (m along the task axis from its grip).
 SAW_HOME = -0.06
+#: Sawing: wrist pitch (rad) per 0.1 m of stroke while sawing with the table.
+SAW_WRIST_PITCH = 0.08
 
 
 @dataclass
@@ -287,6 +294,7 @@ def _saw_with_table(
     wobble = SmoothNoise(rng, 1, 0.05, 0.3)
     force_noise = SmoothNoise(rng, 1, 0.05, 2.0)
     zero = np.zeros(3)
+    lateral = np.cross([0.0, 0.0, 1.0], scene.axis)
     n = int(periods / rate / DT)
     hooks.start()
     k_now = np.eye(3)
@@ -294,7 +302,12 @@ def _saw_with_table(
         st = world.robot.read()
         k_now = table_stiffness(table_ctl, scene, DT)
         d_now = ctl.damping(k_now)
-        cmd = Command(home, scene.orientation, zero, zero, k_now, d_now)
+        # The wrist pitches a little with the stroke (the blade follows the cut).
+        s_now, v_now = scene.slide()
+        pitch = SAW_WRIST_PITCH * (s_now - scene.params.stroke_center) / 0.1
+        orient = quat_multiply_single(quat_from_rotvec_single(pitch * lateral), scene.orientation)
+        w_now = SAW_WRIST_PITCH * v_now / 0.1 * lateral
+        cmd = Command(home, orient, zero, w_now, k_now, d_now)
         jac = world.robot.jacobian(st.q)
         bias = world.robot.bias_torques(st.q, st.qd)
         tau = ctl.torques(st, jac, bias, cmd, world.robot.finger_torques)
