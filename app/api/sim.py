@@ -81,6 +81,9 @@ class ScriptedRequest(BaseModel):
     scene: str = Field(examples=["drill"], description="drill or saw")
     periods: int = Field(default=3, ge=1, le=MAX_PERIODS)
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
+    partner_rate: float = Field(
+        default=0.5, ge=0.1, le=2.0, description="sawing partner's rate (Hz, saw only)"
+    )
 
 
 @router.get("/api/sim/state", summary="Latest simulation snapshot")
@@ -126,5 +129,11 @@ def teach_stop(sim: SimDep, body: TeachStopRequest | None = None) -> dict[str, A
 def teach_scripted(body: ScriptedRequest, sim: SimDep) -> dict[str, Any]:
     """A scripted teacher turns the handwheel (drill) or saws with the partner (saw) for
     ``periods`` cycles; the demo is stored and its summary returned."""
-    out: dict[str, Any] = _call(sim.teach_scripted, body.scene, body.periods, seed=body.seed)
+    out: dict[str, Any] = _call(
+        sim.teach_scripted,
+        body.scene,
+        body.periods,
+        seed=body.seed,
+        partner_rate=body.partner_rate,
+    )
     return out

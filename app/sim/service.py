@@ -30,6 +30,7 @@ from .tasks import (
     MAX_PERIODS,
     RunHooks,
     TeachSession,
+    check_partner_rate,
     check_periods,
     replay_skill,
     snapshot_of,
@@ -195,11 +196,21 @@ class SimService:
         return dict(self._call("teach_stop", {"name": name}, timeout))
 
     def teach_scripted(
-        self, scene: str, periods: int, *, seed: int = 0, timeout: float = COMMAND_TIMEOUT
+        self,
+        scene: str,
+        periods: int,
+        *,
+        seed: int = 0,
+        partner_rate: float = 0.5,
+        timeout: float = COMMAND_TIMEOUT,
     ) -> dict[str, Any]:
-        """A scripted teacher performs ``periods`` cycles; the demo is saved, summary returned."""
+        """A scripted teacher performs ``periods`` cycles; the demo is saved, summary returned.
+
+        ``partner_rate`` (Hz, 0.1 to 2) is the sawing partner's rate (saw only).
+        """
         check_scene(scene)
         check_periods(periods)
+        check_partner_rate(partner_rate)
         self._claim(
             "scripted",
             refuse={
@@ -207,7 +218,12 @@ class SimService:
                 "teach": "a teaching session is running; stop it first",
             },
         )
-        args = {"scene": scene, "periods": periods, "seed": int(seed)}
+        args = {
+            "scene": scene,
+            "periods": periods,
+            "seed": int(seed),
+            "partner_rate": float(partner_rate),
+        }
         return dict(self._call("scripted", args, timeout, release_on_error=True))
 
     def replay(
@@ -444,6 +460,7 @@ class SimService:
                 args["periods"],
                 seed=args["seed"],
                 table=table,
+                partner_rate=args["partner_rate"],
                 hooks=self._hooks(paced=False),
             )
             summary = self._save(demo) or demo.summary()

@@ -101,6 +101,17 @@ def check_periods(periods: object, name: str = "periods") -> int:
     return int(periods)
 
 
+def check_partner_rate(rate: object) -> float:
+    """The sawing partner's rate in Hz (0.1 to 2), else ``ValueError``."""
+    try:
+        r = float(rate)  # type: ignore[arg-type]
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"partner_rate: expected a number of Hz, got {rate!r}") from exc
+    if not (math.isfinite(r) and 0.1 <= r <= 2.0):
+        raise ValueError(f"partner_rate: expected 0.1 to 2 Hz, got {rate!r}")
+    return r
+
+
 def snapshot_of(world: World, stiffness: Array | None, status: str, mode: str) -> dict[str, Any]:
     """A JSON-ready snapshot of the world for viewers."""
     st = world.robot.read()
@@ -174,6 +185,8 @@ class TeachSession:
             return False
         if self.table_ctl is not None:
             self.stiffness = table_stiffness(self.table_ctl, w.scene, DT)
+            if isinstance(w.scene, SawScene):
+                w.scene.partner.advance(DT)  # the partner saws along on its own clock
         if self.k % self.every == 0:
             self.recorder.add(st, tau, self.stiffness)
         w.step(st, tau)
@@ -234,6 +247,7 @@ def teach_scripted(
     """
     check_scene(scene)
     periods = check_periods(periods)
+    check_partner_rate(partner_rate)
     rng = np.random.default_rng(seed)
     hooks = hooks or RunHooks()
     with World(scene) as world:
@@ -279,9 +293,7 @@ def _saw_with_table(
 ) -> Demonstration:
     scene = world.scene
     assert isinstance(scene, SawScene)
-    rate = float(partner_rate)
-    if not (math.isfinite(rate) and 0.1 <= rate <= 2.0):
-        raise ValueError(f"partner_rate: expected 0.1 to 2 Hz, got {partner_rate!r}")
+    rate = check_partner_rate(partner_rate)
     scene.partner.rate = rate
     scene.partner.phase = 0.0
     home = scene.origin + SAW_HOME * scene.axis
@@ -647,18 +659,14 @@ def stroke_cycles(s: Array, dt: float) -> tuple[Array, Array]:
     if len(s) < 8:
         return np.zeros(0), np.zeros(0)
     x = s - np.mean(s)
-    # zero crossings going up (away from the robot) mark cycles, with hysteresis on noise
+    # Upward zero crossings (away from the robot) mark cycles, with hysteresis against noise:
+    # the state is -1 below -band, +1 above 0 and holds its last value in between.
     band = 0.1 * float(np.std(x))
-    up = []
-    armed = False
-    for i in range(1, len(x)):  # runs once per report, not per control step
-        if x[i] < -band:
-            armed = True
-        elif armed and x[i] > 0.0:
-            up.append(i)
-            armed = False
-    if len(up) < 2:
+    state = np.where(x < -band, -1, np.where(x > 0.0, 1, 0))
+    last = np.maximum.accumulate(np.where(state != 0, np.arange(len(x)), 0))
+    held = state[last]
+    idx = np.flatnonzero((held[1:] == 1) & (held[:-1] == -1)) + 1
+    if len(idx) < 2:
         return np.zeros(0), np.zeros(0)
-    idx = np.asarray(up)
     strokes = np.array([np.ptp(s[a:b]) for a, b in itertools.pairwise(idx)])
     return strokes, np.diff(idx) * dt
