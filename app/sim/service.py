@@ -44,6 +44,12 @@ logger = logging.getLogger(__name__)
 MAX_TEACH_SECONDS = 600.0
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
+#: Why a command that needs the idle simulation is refused, by the mode it is in.
+BUSY_REASONS = {
+    "teach": "a teaching session is running; stop it first",
+    "replay": "a replay is running; wait for it to finish",
+    "scripted": "a scripted teaching run is in progress; wait for it to finish",
+}
 
 
 class SimError(Exception):
@@ -173,7 +179,7 @@ class SimService:
     def teach_start(self, scene: str, *, timeout: float = 60.0) -> dict[str, Any]:
         """Begin an interactive teaching session in ``scene``; returns the first snapshot."""
         check_scene(scene)
-        self._claim("teach", refuse={"replay": "a replay is running; wait for it to finish"})
+        self._claim("teach")
         return self._call("teach_start", {"scene": scene}, timeout, release_on_error=True)
 
     def set_hand_target(self, position: Any, orientation: Any) -> dict[str, Any]:
@@ -211,13 +217,7 @@ class SimService:
         check_scene(scene)
         check_periods(periods)
         check_partner_rate(partner_rate)
-        self._claim(
-            "scripted",
-            refuse={
-                "replay": "a replay is running; wait for it to finish",
-                "teach": "a teaching session is running; stop it first",
-            },
-        )
+        self._claim("scripted")
         args = {
             "scene": scene,
             "periods": periods,
@@ -239,27 +239,26 @@ class SimService:
         check_scene(scene)
         if periods is not None:
             check_periods(periods)
-        skill = self._load_skill(model_id)
-        self._claim(
-            "replay",
-            refuse={
-                "teach": "a teaching session is running; stop it before replaying",
-                "scripted": "a scripted teaching run is in progress",
-            },
+        return self.replay_skill(
+            self._load_skill(model_id), scene, periods, paced=paced, timeout=timeout
         )
-        args = {"skill": skill, "scene": scene, "periods": periods, "paced": bool(paced)}
-        return dict(self._call("replay", args, timeout, release_on_error=True))
 
     def replay_skill(
-        self, skill: Any, scene: str, periods: int | None = None, *, paced: bool = False
+        self,
+        skill: Any,
+        scene: str,
+        periods: int | None = None,
+        *,
+        paced: bool = False,
+        timeout: float = COMMAND_TIMEOUT,
     ) -> dict[str, Any]:
         """Replay an in-memory :class:`rpdmp.Skill` (same result as :meth:`replay`)."""
         check_scene(scene)
         if periods is not None:
             check_periods(periods)
-        self._claim("replay", refuse={"teach": "a teaching session is running"})
+        self._claim("replay")
         args = {"skill": skill, "scene": scene, "periods": periods, "paced": bool(paced)}
-        return dict(self._call("replay", args, COMMAND_TIMEOUT, release_on_error=True))
+        return dict(self._call("replay", args, timeout, release_on_error=True))
 
     # ------------------------------------------------------------------ helpers (caller side)
     def _load_skill(self, model_id: str) -> Any:
@@ -276,18 +275,15 @@ class SimService:
         except ValueError as exc:
             raise ValueError(f"model: {exc}") from exc
 
-    def _claim(self, mode: str, refuse: dict[str, str]) -> None:
+    def _claim(self, mode: str) -> None:
+        """Enter ``mode`` (teach, scripted, replay) from idle, or refuse with the reason."""
         if not self.running:
             raise SimUnavailableError("the simulation is not running")
         with self._lock:
-            if self._mode in refuse:
-                raise SimBusyError(refuse[self._mode])
-            if self._mode == mode == "teach":
-                raise SimBusyError("a teaching session is already running; stop it first")
-            if self._mode not in ("idle", mode):
-                raise SimBusyError(f"the simulation is busy ({self._mode})")
-            if self._mode == mode and mode in ("replay", "scripted"):
-                raise SimBusyError(f"a {mode} run is already in progress")
+            if self._mode != "idle":
+                raise SimBusyError(
+                    BUSY_REASONS.get(self._mode, f"the simulation is busy ({self._mode})")
+                )
             self._mode = mode
 
     def _release(self) -> None:
@@ -347,8 +343,9 @@ class SimService:
             result = handler(cmd.args)
         except Exception as exc:  # the thread must survive any failed command
             logger.warning("simulation command %s failed: %s", cmd.kind, exc)
+            if cmd.kind == "teach_start":
+                self._close_teaching()
             if cmd.kind in ("teach_start", "scripted", "replay"):
-                self._close_teaching() if cmd.kind == "teach_start" else None
                 self._release()
             self._publish({"mode": self._mode, "status": f"error: {exc}"})
             cmd.future.set_exception(exc)
