@@ -419,7 +419,10 @@ def skill_reference(
                 "the skill's stiffness rollout is not a finite (n, 3, 3) array"
             )
         k = 0.5 * (k + np.swapaxes(k, 1, 2))
-        d = damping_batch(k, controller.gains.mass)
+        try:
+            d = damping_batch(k, controller.gains.mass)
+        except ValueError as exc:  # not SPD: the model cannot be run
+            raise FloatingPointError(f"the skill's stiffness is unusable: {exc}") from exc
     else:
         k0, d0 = controller.constant_stiffness()
         k = np.broadcast_to(k0, (n, 3, 3)).copy()
