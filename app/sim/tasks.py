@@ -567,7 +567,7 @@ def _replay(
         else ("stopped on request" if status == "stopped" else "")
     )
     report["n_samples"] = m
-    report["duration_s"] = m * REPLAY_DT
+    report["duration_s"] = max(m - 1, 0) * REPLAY_DT  # as Demonstration.duration_s
     report["grip_held"] = bool(scene.attached)
     report["stiffness_source"] = (
         "skill" if ref.has_stiffness else ("table" if table_ctl else "constant")
