@@ -67,6 +67,11 @@ class Recorder:
     def orientations(self) -> Array:
         return self._q[: self.n]
 
+    @property
+    def stiffness(self) -> Array:
+        """The recorded stiffness samples (n, 3, 3) (zeros when none were given)."""
+        return self._k[: self.n]
+
     def demonstration(
         self, *, name: str, scene: str, source: str, stiffness: Array | None = None
     ) -> Demonstration:

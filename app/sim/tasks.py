@@ -17,7 +17,6 @@ thread, tests and the CLI call them directly (headless, unpaced).
 
 from __future__ import annotations
 
-import itertools
 import logging
 import math
 import time
@@ -30,11 +29,12 @@ import numpy as np
 
 from app.demo import Demonstration
 
-from .controller import CartesianImpedanceController, Command, ImpedanceGains, damping_batch
+from .controller import CartesianImpedanceController, Command, ImpedanceGains
+from .metrics import saw_report
 from .recorder import Recorder
+from .reference import Reference, skill_reference
 from .robot import Array
 from .rotations import (
-    angular_velocity_from_quats,
     orientation_error,
     quat_from_rotvec_single,
     quat_multiply_single,
@@ -339,98 +339,6 @@ def _saw_with_table(
 
 
 # ---------------------------------------------------------------------- replay
-@dataclass
-class Reference:
-    """A sampled reference at REPLAY_DT: pose, twist, stiffness and damping per sample."""
-
-    position: Array
-    orientation: Array
-    velocity: Array
-    angular_velocity: Array
-    stiffness: Array
-    damping: Array
-    has_stiffness: bool
-    #: equilibrium the controller pulls to, when it is not the skill's position (saw)
-    setpoint: Array | None = None
-    setpoint_velocity: Array | None = None
-
-    def __len__(self) -> int:
-        return len(self.position)
-
-    def position_at(self, i: int, frac: float) -> Array:
-        j = min(i + 1, len(self) - 1)
-        return (1.0 - frac) * self.position[i] + frac * self.position[j]
-
-    def command(self, i: int, frac: float) -> Command:
-        """Linear interpolation between samples ``i`` and ``i + 1`` (``frac`` in [0, 1))."""
-        j = min(i + 1, len(self) - 1)
-        a, b = 1.0 - frac, frac
-        q = a * self.orientation[i] + b * self.orientation[j]
-        p = self.position if self.setpoint is None else self.setpoint
-        v = self.velocity if self.setpoint_velocity is None else self.setpoint_velocity
-        return Command(
-            a * p[i] + b * p[j],
-            q / np.linalg.norm(q),
-            a * v[i] + b * v[j],
-            a * self.angular_velocity[i] + b * self.angular_velocity[j],
-            a * self.stiffness[i] + b * self.stiffness[j],
-            a * self.damping[i] + b * self.damping[j],
-        )
-
-
-def skill_reference(
-    skill: Any,
-    n: int,
-    dt: float,
-    controller: CartesianImpedanceController,
-    default_orientation: Array | None = None,
-) -> Reference:
-    """The skill's rollout (``n`` samples at ``dt`` from phase 0) with its twist and gains.
-
-    A skill without orientation holds ``default_orientation``; a task-plane stiffness
-    (2, 2) acts in base x-y, with the controller's constant stiffness along z.
-    """
-    with np.errstate(all="ignore"):  # a diverging model is reported below, not warned about
-        out = skill.rollout(n, dt=dt)
-    if "position" not in out:
-        raise ValueError("skill: replay needs a skill with a position channel")
-    pos = np.asarray(out["position"], dtype=float)
-    if "orientation" in out:
-        ori = np.asarray(out["orientation"], dtype=float)
-    else:
-        if default_orientation is None:
-            raise ValueError("skill: no orientation channel and no default orientation")
-        ori = np.broadcast_to(np.asarray(default_orientation, dtype=float), (len(pos), 4)).copy()
-    if pos.shape != (n, 3) or ori.shape != (n, 4):
-        raise ValueError(f"skill: unexpected rollout shapes {pos.shape}, {ori.shape}")
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(ori))):
-        raise FloatingPointError("the skill's rollout contains NaN or infinite values")
-    ori = ori / np.linalg.norm(ori, axis=1, keepdims=True)
-    has_k = "stiffness" in out and out["stiffness"] is not None
-    if has_k:
-        k = np.asarray(out["stiffness"], dtype=float)
-        if k.shape == (n, 2, 2):
-            k2 = k
-            k = np.zeros((n, 3, 3))
-            k[:, :2, :2] = k2
-            k[:, 2, 2] = controller.gains.translational_stiffness
-        if k.shape != (n, 3, 3) or not np.all(np.isfinite(k)):
-            raise FloatingPointError(
-                "the skill's stiffness rollout is not a finite (n, 3, 3) array"
-            )
-        k = 0.5 * (k + np.swapaxes(k, 1, 2))
-        try:
-            d = damping_batch(k, controller.gains.mass)
-        except ValueError as exc:  # not SPD: the model cannot be run
-            raise FloatingPointError(f"the skill's stiffness is unusable: {exc}") from exc
-    else:
-        k0, d0 = controller.constant_stiffness()
-        k = np.broadcast_to(k0, (n, 3, 3)).copy()
-        d = np.broadcast_to(d0, (n, 3, 3)).copy()
-    vel = np.gradient(pos, dt, axis=0) if n > 1 else np.zeros((n, 3))
-    return Reference(pos, ori, vel, angular_velocity_from_quats(ori, dt), k, d, has_k)
-
-
 def replay_skill(
     skill: Any,
     scene: str,
@@ -588,15 +496,11 @@ def _replay(
     if isinstance(scene, DrillScene):
         report.update(_drill_report(scene, ref, m))
     elif isinstance(scene, SawScene) and m:
-        report.update(saw_report(saw_s[:m], partner_f[:m], REPLAY_DT, rec_stiffness(rec)))
+        report.update(saw_report(saw_s[:m], partner_f[:m], REPLAY_DT, rec.stiffness))
     demo = rec.demonstration(name="replay", scene=scene.name, source="simulator")
     demo.metadata.update(scene_metrics(scene))
     demo.metadata.update({"replay_status": status, "periods": str(periods), "dt": f"{REPLAY_DT:g}"})
     return demo, report
-
-
-def rec_stiffness(rec: Recorder) -> Array:
-    return rec._k[: rec.n]
 
 
 def _sync_partner(scene: SawScene, ref: Reference, period: float) -> None:
@@ -628,48 +532,18 @@ def _drill_report(scene: DrillScene, ref: Reference, m: int) -> dict[str, Any]:
     }
 
 
-def saw_report(s: Array, partner_force: Array, dt: float, stiffness: Array) -> dict[str, Any]:
-    """Stroke per cycle (peak to peak of the saw position), period, forces, all-SPD flag.
-
-    Cycles are cut at the saw's turning points nearest the robot (local minima of the
-    position, at least half a mean period apart).
-    """
-    out: dict[str, Any] = {}
-    eig = np.linalg.eigvalsh(stiffness) if len(stiffness) else np.zeros((0, 3))
-    out["all_stiffness_spd"] = bool(len(eig) and np.all(eig[:, 0] > 0.0))
-    out["min_stiffness_eigenvalue"] = float(eig[:, 0].min()) if len(eig) else float("nan")
-    out["max_partner_force_n"] = float(np.max(np.abs(partner_force))) if len(partner_force) else 0.0
-    strokes, periods = stroke_cycles(s, dt)
-    out["strokes_m"] = strokes.tolist()
-    out["cycle_periods_s"] = periods.tolist()
-    if len(strokes):
-        last = strokes[-min(3, len(strokes)) :]
-        out["stroke_amplitude_m"] = float(np.mean(last))
-        out["period_measured_s"] = float(np.mean(periods[-min(3, len(periods)) :]))
-        ok = np.abs(strokes - out["stroke_amplitude_m"]) <= 0.1 * out["stroke_amplitude_m"]
-        # first cycle from which every stroke stays within 10% of the steady one
-        steady = next((i for i in range(len(ok)) if ok[i:].all()), len(ok))
-        out["steady_from_cycle"] = int(steady + 1)
-    else:
-        out["stroke_amplitude_m"] = float(np.ptp(s)) if len(s) else 0.0
-        out["period_measured_s"] = float("nan")
-        out["steady_from_cycle"] = -1
-    return out
-
-
-def stroke_cycles(s: Array, dt: float) -> tuple[Array, Array]:
-    """Peak-to-peak stroke (m) and duration (s) of each full cycle of a saw position trace."""
-    if len(s) < 8:
-        return np.zeros(0), np.zeros(0)
-    x = s - np.mean(s)
-    # Upward zero crossings (away from the robot) mark cycles, with hysteresis against noise:
-    # the state is -1 below -band, +1 above 0 and holds its last value in between.
-    band = 0.1 * float(np.std(x))
-    state = np.where(x < -band, -1, np.where(x > 0.0, 1, 0))
-    last = np.maximum.accumulate(np.where(state != 0, np.arange(len(x)), 0))
-    held = state[last]
-    idx = np.flatnonzero((held[1:] == 1) & (held[:-1] == -1)) + 1
-    if len(idx) < 2:
-        return np.zeros(0), np.zeros(0)
-    strokes = np.array([np.ptp(s[a:b]) for a, b in itertools.pairwise(idx)])
-    return strokes, np.diff(idx) * dt
+__all__ = [
+    "DEFAULT_REPLAY_PERIODS",
+    "MAX_PERIODS",
+    "REPLAY_DT",
+    "TEACH_DT",
+    "Reference",
+    "RunHooks",
+    "TeachSession",
+    "check_partner_rate",
+    "check_periods",
+    "replay_skill",
+    "saw_report",
+    "skill_reference",
+    "teach_scripted",
+]
