@@ -130,6 +130,10 @@ def test_unknown_scene_and_bad_periods_raise_value_errors(drill_skill: Skill) ->
         replay_skill(drill_skill, "drill", 2.5)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="scene: unknown scene"):
         replay_skill(drill_skill, "Drill", 1)
+    slow = Skill.from_dict({**drill_skill.to_dict()})
+    slow.period_ = 1000.0
+    with pytest.raises(ValueError, match="exceed the 600 s limit"):
+        replay_skill(slow, "drill", 3)
 
 
 def test_quaternion_order_conversions_round_trip() -> None:

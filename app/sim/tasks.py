@@ -51,6 +51,8 @@ TEACH_DT = 0.004
 REPLAY_DT = 0.002
 #: Most periods a single run may ask for.
 MAX_PERIODS = 50
+#: Longest replay (s of simulated time).
+MAX_REPLAY_SECONDS = 600.0
 #: Default number of periods of a replay when none is given.
 DEFAULT_REPLAY_PERIODS = 3
 #: Drilling: stiffness range of the generated profile (N/m), METHOD.md section 4.
@@ -363,6 +365,11 @@ def replay_skill(
     period = float(getattr(skill, "period_", float("nan")))
     if not (math.isfinite(period) and period > 0):
         raise ValueError(f"skill: expected a fitted skill with a positive period_, got {period!r}")
+    if periods * period > MAX_REPLAY_SECONDS:
+        raise ValueError(
+            f"periods: {periods} periods of {period:.4g} s exceed the {MAX_REPLAY_SECONDS:g} s "
+            "limit of one replay"
+        )
     hooks = hooks or RunHooks(paced=paced)
     hooks.paced = hooks.paced or paced
     ctl = CartesianImpedanceController(gains)
