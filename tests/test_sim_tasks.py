@@ -190,3 +190,38 @@ def test_replaying_the_learned_stiffness_keeps_the_stroke(saw_demo: Demonstratio
     assert rep["all_stiffness_spd"]
     assert rep["stroke_amplitude_m"] == pytest.approx(rep_table["stroke_amplitude_m"], rel=0.1)
     assert rep["max_partner_force_n"] > 0.0
+
+
+def test_stroke_cycles_measure_a_noisy_stroke() -> None:
+    from app.sim.metrics import stroke_cycles
+
+    rng = np.random.default_rng(5)
+    dt = 0.004
+    t = np.arange(0.0, 9.0, dt)
+    s = 0.12 * np.sin(2.0 * math.pi * t / 1.8) + 0.002 * rng.standard_normal(len(t))
+    strokes, periods = stroke_cycles(s, dt)
+    assert len(strokes) == 4
+    assert np.allclose(strokes, 0.24, atol=0.01)
+    assert np.allclose(periods, 1.8, atol=0.02)
+
+
+def test_run_guard_names_what_went_wrong() -> None:
+    from app.sim.robot import RobotState
+    from app.sim.world import RunGuard
+
+    def state(qd: float) -> RobotState:
+        z = np.zeros(3)
+        return RobotState(np.zeros(9), np.full(9, qd), z, np.array([1.0, 0, 0, 0]), z, z)
+
+    guard = RunGuard()
+    assert guard.check(state(0.1), np.zeros(9), 0.01, 1e-3)
+    assert not guard.check(state(float("nan")), np.zeros(9), 0.0, 1e-3)
+    assert guard.status == "nan" and "NaN" in guard.reason
+    guard = RunGuard()
+    assert not guard.check(state(9.0), np.zeros(9), 0.0, 1e-3)
+    assert guard.status == "runaway" and "joint 1" in guard.reason
+    guard = RunGuard(lost_error=0.3, lost_time=0.5)
+    for _ in range(499):
+        assert guard.check(state(0.0), np.zeros(9), 0.5, 1e-3)
+    assert not guard.check(state(0.0), np.zeros(9), 0.5, 1e-3)
+    assert guard.status == "tracking_lost"
