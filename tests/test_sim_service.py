@@ -107,6 +107,8 @@ def test_interactive_teaching_records_and_saves_a_demo(
     )
     assert bad.status_code == 422 and "orientation" in bad.json()["detail"]
     target = start + np.array([0.0, 0.03, 0.0])
+    sim: SimService = client.app.state.sim  # type: ignore[attr-defined]
+    sim.set_hand_target(start.tolist(), quat, wait=False)  # a streaming viewer does this
     r = client.post("/api/teach/target", json={"position": target.tolist(), "orientation": quat})
     assert r.status_code == 200, r.text
     deadline = time.monotonic() + 10.0

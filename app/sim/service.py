@@ -182,8 +182,14 @@ class SimService:
         self._claim("teach")
         return self._call("teach_start", {"scene": scene}, timeout, release_on_error=True)
 
-    def set_hand_target(self, position: Any, orientation: Any) -> dict[str, Any]:
-        """Move the virtual hand's target: position (3,) m, orientation (4,) w, x, y, z."""
+    def set_hand_target(
+        self, position: Any, orientation: Any, *, wait: bool = True
+    ) -> dict[str, Any]:
+        """Move the virtual hand's target: position (3,) m, orientation (4,) w, x, y, z.
+
+        ``wait=False`` queues the target and returns at once (for a viewer's gizmo that
+        streams targets); the result is then the target as given.
+        """
         p = _check_vector(position, 3, "position")
         q = _check_vector(orientation, 4, "orientation")
         nq = float(np.linalg.norm(q))
@@ -193,7 +199,11 @@ class SimService:
             )
         if self._mode != "teach":
             raise SimStateError("no teaching session: start one with /api/teach/start")
-        return dict(self._call("teach_target", {"position": p, "orientation": q / nq}, 10.0))
+        args = {"position": p, "orientation": q / nq}
+        if not wait:
+            self._queue.put(_Command("teach_target", args))
+            return {"position": p.tolist(), "orientation": (q / nq).tolist()}
+        return dict(self._call("teach_target", args, 10.0))
 
     def teach_stop(self, *, name: str | None = None, timeout: float = 60.0) -> dict[str, Any]:
         """End the session; the recording is saved as a demo and its summary returned."""
