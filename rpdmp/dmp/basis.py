@@ -11,6 +11,8 @@ from ..manifolds.base import Array
 #: squares, wider bases (neighbours overlapping at 1/e) fit smooth cycles 10-100x better at
 #: N = 20 (bench/bench_library.py prints the comparison).
 WIDTH_FACTOR = 1.0
+#: LWR takes a per-basis weighted mean, which needs narrow bases: the paper's h = 2.5 N
+WIDTH_FACTOR_LWR = 2.5
 
 
 def centers(n_basis: int) -> Array:
@@ -18,8 +20,9 @@ def centers(n_basis: int) -> Array:
     return 2.0 * np.pi * np.arange(n_basis) / n_basis
 
 
-def default_width(n_basis: int) -> float:
-    return WIDTH_FACTOR * n_basis
+def default_width(n_basis: int, regression: str = "lstsq") -> float:
+    """Default width h for ``n_basis`` functions and the given regression method."""
+    return (WIDTH_FACTOR_LWR if regression == "lwr" else WIDTH_FACTOR) * n_basis
 
 
 def activations(phase: ArrayLike, c: Array, h: float) -> Array:

@@ -151,7 +151,8 @@ class PeriodicDMP:
     manifold : Manifold, default ``Euclidean(1)``
     n_basis : number of von Mises basis functions N
     alpha_z, beta_z : gains; ``beta_z`` defaults to ``alpha_z / 4`` (critical damping)
-    width : basis width h; default ``1.0 * n_basis`` (see :mod:`rpdmp.dmp.basis`)
+    width : basis width h; default ``1.0 * n_basis``, ``2.5 * n_basis`` for LWR (see
+        :mod:`rpdmp.dmp.basis`)
     regression : ``"lstsq"`` (global least squares, default), ``"lwr"`` (the paper's locally
         weighted regression) or ``"rls"`` (recursive least squares)
     transport : use parallel transport for the covariant derivative of z
@@ -183,10 +184,12 @@ class PeriodicDMP:
         self.n_basis = int(n_basis)
         self.alpha_z = check_positive(alpha_z, "alpha_z")
         self.beta_z = self.alpha_z / 4.0 if beta_z is None else check_positive(beta_z, "beta_z")
-        self.width = (
-            basis.default_width(self.n_basis) if width is None else check_positive(width, "width")
-        )
         self.regression = check_method(regression)
+        self.width = (
+            basis.default_width(self.n_basis, self.regression)
+            if width is None
+            else check_positive(width, "width")
+        )
         self.transport = bool(transport)
         if not 0.0 < float(forgetting) <= 1.0:
             raise ValueError(f"forgetting: expected 0 < forgetting <= 1, got {forgetting!r}")
