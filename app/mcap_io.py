@@ -48,6 +48,7 @@ from mcap.writer import CompressionType, Writer
 from numpy.typing import ArrayLike, NDArray
 
 from app.demo import Demonstration
+from app.quaternions import wxyz_from_xyzw, xyzw_from_wxyz
 
 logger = logging.getLogger(__name__)
 
@@ -90,22 +91,6 @@ class UnusableDemoError(DemoFormatError):
 
 # --------------------------------------------------------------------------------------------
 # Quaternion order at the file boundary
-
-
-def wxyz_from_xyzw(q: ArrayLike) -> Array:
-    """Reorder quaternions ``(..., 4)`` from x, y, z, w (ROS, Foxglove) to w, x, y, z."""
-    a = np.asarray(q, dtype=np.float64)
-    if a.shape[-1:] != (4,):
-        raise ValueError(f"q: expected shape (..., 4) in x, y, z, w order, got {a.shape}")
-    return np.concatenate([a[..., 3:], a[..., :3]], axis=-1)
-
-
-def xyzw_from_wxyz(q: ArrayLike) -> Array:
-    """Reorder quaternions ``(..., 4)`` from w, x, y, z (the studio) to x, y, z, w."""
-    a = np.asarray(q, dtype=np.float64)
-    if a.shape[-1:] != (4,):
-        raise ValueError(f"q: expected shape (..., 4) in w, x, y, z order, got {a.shape}")
-    return np.concatenate([a[..., 1:], a[..., :1]], axis=-1)
 
 
 # --------------------------------------------------------------------------------------------

@@ -137,12 +137,12 @@ def test_unknown_scene_and_bad_periods_raise_value_errors(drill_skill: Skill) ->
 
 
 def test_quaternion_order_conversions_round_trip() -> None:
-    from app.sim.robot import quaternion_wxyz_from_xyzw, quaternion_xyzw_from_wxyz
+    from app.quaternions import wxyz_from_xyzw, xyzw_from_wxyz
 
     q = np.array([math.cos(0.3), math.sin(0.3), 0.0, 0.0])  # w first: rotation about x
-    xyzw = quaternion_xyzw_from_wxyz(q)
+    xyzw = xyzw_from_wxyz(q)
     assert np.allclose(xyzw, [math.sin(0.3), 0.0, 0.0, math.cos(0.3)])
-    assert np.allclose(quaternion_wxyz_from_xyzw(xyzw), q)
+    assert np.allclose(wxyz_from_xyzw(xyzw), q)
 
 
 # ---------------------------------------------------------------------- sawing

@@ -4,7 +4,7 @@ Modules, bottom up:
 
 - :mod:`~app.sim.robot`: the Panda (pybullet_data ``franka_panda/panda.urdf``): state,
   Jacobian, gravity/Coriolis torques, IK; the only place quaternions change order
-  (``quaternion_xyzw_from_wxyz``, ``quaternion_wxyz_from_xyzw``);
+  (``xyzw_from_wxyz``, ``wxyz_from_xyzw``);
 - :mod:`~app.sim.rotations`: small-array quaternion maths (w, x, y, z) for the 1 kHz loop;
 - :mod:`~app.sim.controller`: Cartesian impedance control (METHOD.md section 4);
 - :mod:`~app.sim.scenes`: the drilling machine's handwheel and the two-person saw;

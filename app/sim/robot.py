@@ -1,7 +1,7 @@
 """The simulated Franka Emika Panda: loading, state, kinematics and dynamics through PyBullet.
 
 PyBullet orders quaternions x, y, z, w; the studio uses w, x, y, z. The conversion happens here,
-in :func:`quaternion_xyzw_from_wxyz` and :func:`quaternion_wxyz_from_xyzw`, and nowhere else.
+in :func:`app.quaternions.xyzw_from_wxyz` and :func:`app.quaternions.wxyz_from_xyzw`.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+
+from app.quaternions import wxyz_from_xyzw
 
 logger = logging.getLogger(__name__)
 
@@ -36,18 +38,6 @@ JOINT_NAMES: list[str] = [f"panda_joint{i + 1}" for i in range(7)] + [
     "panda_finger_joint2",
 ]
 FINGER_OPEN = 0.02
-
-
-def quaternion_xyzw_from_wxyz(q: ArrayLike) -> Array:
-    """Reorder unit quaternion(s) ``[..., 4]`` from w, x, y, z (studio) to x, y, z, w (PyBullet)."""
-    a = np.asarray(q, dtype=float)
-    return np.concatenate([a[..., 1:4], a[..., :1]], axis=-1)
-
-
-def quaternion_wxyz_from_xyzw(q: ArrayLike) -> Array:
-    """Reorder unit quaternion(s) ``[..., 4]`` from x, y, z, w (PyBullet) to w, x, y, z (studio)."""
-    a = np.asarray(q, dtype=float)
-    return np.concatenate([a[..., 3:4], a[..., :3]], axis=-1)
 
 
 @dataclass
@@ -122,7 +112,7 @@ class Panda:
             q=q,
             qd=qd,
             position=np.array(ls[4]),
-            orientation=quaternion_wxyz_from_xyzw(ls[5]),
+            orientation=wxyz_from_xyzw(ls[5]),
             linear_velocity=np.array(ls[6]),
             angular_velocity=np.array(ls[7]),
         )
@@ -191,7 +181,7 @@ class Panda:
             e = np.concatenate(
                 [
                     target_p - np.asarray(ls[4]),
-                    orientation_error(target_q, quaternion_wxyz_from_xyzw(ls[5])),
+                    orientation_error(target_q, wxyz_from_xyzw(ls[5])),
                 ]
             )
             residual = float(np.linalg.norm(e[:3]))

@@ -16,7 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from .robot import EE_LINK, Array, RobotState, quaternion_xyzw_from_wxyz
+from app.quaternions import xyzw_from_wxyz
+
+from .robot import EE_LINK, Array, RobotState
 from .rotations import quat_from_rotvec_single, quat_multiply_single
 
 SCENES: tuple[str, ...] = ("drill", "saw")
@@ -149,7 +151,7 @@ class Scene(ABC):
                 baseMass=0.0,
                 baseCollisionShapeIndex=-1,
                 basePosition=base_position.tolist(),
-                baseOrientation=quaternion_xyzw_from_wxyz(base_wxyz).tolist(),
+                baseOrientation=xyzw_from_wxyz(base_wxyz).tolist(),
                 linkMasses=[mass],
                 linkCollisionShapeIndices=[shape],
                 linkVisualShapeIndices=[-1],
