@@ -224,10 +224,23 @@ def cmd_replay(args: argparse.Namespace) -> int:
         demo, report = replay_skill(skill, args.scene, args.periods)
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
-    _write_bytes(args.output, _demo_bytes(demo))
-    print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
+    if demo.n_samples:
+        _write_bytes(args.output, _demo_bytes(demo))
+        print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
     for key, value in report.items():
         print(f"  {key:<24} {value:.4g}" if isinstance(value, float) else f"  {key:<24} {value}")
+    status = report.get("status", "completed")
+    if status != "completed":
+        kept = (
+            f"; the {demo.n_samples} samples recorded are in {args.output}"
+            if demo.n_samples
+            else ""
+        )
+        print(
+            f"rpdmp replay: the run stopped ({status}): {report.get('reason', '')}{kept}",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
