@@ -1,7 +1,9 @@
 """Small-array rotation maths on unit quaternions ``[..., 4]`` ordered w, x, y, z.
 
 Plain numpy, cheap enough to call every control step (scipy's Rotation costs 70-100 us per
-call). Conversions to PyBullet's x, y, z, w order live in :mod:`app.sim.robot`.
+call). The batched kernels are the library's (:mod:`rpdmp.rotations`); the single-point versions
+below are the control loop's fast paths. Conversions to PyBullet's x, y, z, w order live in
+:mod:`app.quaternions`.
 """
 
 from __future__ import annotations
@@ -11,68 +13,28 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
+from rpdmp.rotations import (
+    matrix_from_quaternion,
+    qconj,
+    qmul,
+    quaternion_from_rotvec,
+    rotvec_from_quaternion,
+)
+
 Array = NDArray[np.float64]
 
 
-def quat_multiply(a: Array, b: Array) -> Array:
-    """Hamilton product ``a b`` of quaternions ``[..., 4]`` (w, x, y, z)."""
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_conjugate(q: Array) -> Array:
-    """Conjugate (the inverse of a unit quaternion) ``[..., 4]``."""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def rotvec_from_quat(q: Array) -> Array:
-    """Rotation vector ``[..., 3]`` (axis times angle in [0, pi]) of unit quaternions ``[..., 4]``.
-
-    Takes the short way round (q and -q give the same vector), as a controller error must.
-    """
-    q = np.where(q[..., :1] < 0.0, -q, q)
-    v = q[..., 1:]
-    s = np.linalg.norm(v, axis=-1, keepdims=True)
-    w = np.clip(q[..., :1], -1.0, 1.0)
-    angle = 2.0 * np.arctan2(s, w)
-    # angle / s -> 2 as s -> 0 (first-order Taylor term of 2 atan(s / w) / s with w -> 1)
-    scale = np.where(s > 1e-12, angle / np.maximum(s, 1e-300), 2.0)
-    return v * scale
-
-
-def quat_from_rotvec(r: Array) -> Array:
-    """Unit quaternions ``[..., 4]`` of rotation vectors ``[..., 3]``."""
-    a = np.linalg.norm(r, axis=-1, keepdims=True)
-    half = 0.5 * a
-    k = np.where(a > 1e-12, np.sin(half) / np.maximum(a, 1e-300), 0.5)
-    return np.concatenate([np.cos(half), r * k], axis=-1)
+# Batched kernels come from the library (one implementation, one set of tests).
+quat_multiply = qmul
+quat_conjugate = qconj
+rotvec_from_quat = rotvec_from_quaternion
+quat_from_rotvec = quaternion_from_rotvec
+matrix_from_quat = matrix_from_quaternion
 
 
 def orientation_error(q_desired: Array, q_actual: Array) -> Array:
     """World-frame rotation ``Log(Q_d Q_a^-1)`` ``[..., 3]`` (rad) from actual to desired."""
-    return rotvec_from_quat(quat_multiply(q_desired, quat_conjugate(q_actual)))
-
-
-def matrix_from_quat(q: Array) -> Array:
-    """Rotation matrices ``[..., 3, 3]`` of unit quaternions ``[..., 4]`` (w, x, y, z)."""
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    return np.stack(
-        [
-            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
-        ],
-        axis=-2,
-    )
+    return rotvec_from_quaternion(qmul(q_desired, qconj(q_actual)))
 
 
 def angular_velocity_from_quats(q: Array, dt: float) -> Array:
