@@ -252,8 +252,19 @@ def phase_aligned_errors(
     compared with the rollout at the phase the fit estimated for it (so a demonstrator's
     wavering rate does not count as error; cycle-to-cycle variation does)."""
     ref = demo_arrays(demo) if ref is None else ref
-    n_period = max(2, round(float(skill.period_) / dt))
-    roll = rollout_arrays(skill, n_period + 1, float(skill.period_) / n_period)
+    cycle = getattr(skill, "cycle_", None)
+    if cycle:
+        # the fit already rolled one period out on its phase grid
+        roll = {k: np.asarray(v, dtype=np.float64) for k, v in cycle.items()}
+        if skill.orientation == "so3" and "orientation" in roll:
+            from rpdmp.rotations import quaternion_from_matrix
+
+            roll["orientation"] = quaternion_from_matrix(roll["orientation"])
+        n_period = len(next(iter(roll.values())))
+        roll = {k: np.concatenate([v, v[:1]]) for k, v in roll.items()}  # phase 2 pi = 0
+    else:
+        n_period = max(2, round(float(skill.period_) / dt))
+        roll = rollout_arrays(skill, n_period + 1, float(skill.period_) / n_period)
     used = np.isfinite(demo_phase)
     wrapped = np.mod(demo_phase[used], 2.0 * np.pi)
     idx = np.minimum(np.round(wrapped / (2.0 * np.pi) * n_period).astype(np.int64), n_period)

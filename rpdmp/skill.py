@@ -48,6 +48,8 @@ GRID_DT = 0.002
 MIN_GRID, MAX_GRID = 200, 2000
 #: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
 REST_FRACTION = 0.2
+#: samples a fit works on at most (longer recordings are thinned evenly)
+MAX_FIT_SAMPLES = 10000
 #: samples used to place each channel's chart centre (its Frechet mean)
 CHART_SAMPLES = 4000
 #: channels whose periodicity score is at least this fraction of the best one set the phase
@@ -157,7 +159,9 @@ class Skill:
     Learned attributes: ``period_`` (s), ``omega_`` (rad/s), ``channels_`` (name ->
     PeriodicDMP), ``n_cycles_``, ``fit_report_`` (dict: period, cycles used, spread per
     channel, reproduction error of the mean cycle per channel), ``demo_phase_`` (phase of each
-    demonstrated sample, NaN outside the cycles used; not serialised).
+    demonstrated sample, NaN outside the cycles used) and ``cycle_`` (one period of each
+    channel's rollout on the fit's phase grid, ``samples_per_cycle`` points); neither is
+    serialised.
     """
 
     def __init__(
@@ -306,6 +310,13 @@ class Skill:
         if not given:
             raise ValueError("channels: give at least one of position, orientation, stiffness")
         data = {name: self._check_channel(name, v, tt.size) for name, v in given.items()}
+        # Long, fast recordings (a minute at 500 Hz) hold far more samples than the mean cycle
+        # needs: thin them evenly (validation and sign continuity used every sample).
+        t_full = tt
+        stride = max(1, math.ceil(tt.size / MAX_FIT_SAMPLES))
+        if stride > 1:
+            tt = tt[::stride]
+            data = {name: (m, y[::stride]) for name, (m, y) in data.items()}
 
         # Chart coordinates at each channel's Frechet mean: for the phase estimate and the fit.
         coords: dict[str, Array] = {}
@@ -393,6 +404,7 @@ class Skill:
         dt_grid = per / grid_n
 
         channels: dict[str, PeriodicDMP] = {}
+        cycles: dict[str, Array] = {}
         report_channels: dict[str, dict[str, Any]] = {}
         cycle_id = np.floor(ph_used / TWO_PI + 1e-9).astype(int)
         cycle_id = np.clip(cycle_id, 0, max(n_cycles - 1, 0))
@@ -432,6 +444,7 @@ class Skill:
             rep = dmp.rollout(grid_n)
             err = m.dist(rep, cycle)
             channels[name] = dmp
+            cycles[name] = rep
             report_channels[name] = {
                 "manifold": m.to_dict(),
                 "spread_mean": float(np.sqrt(np.mean(dist**2))),
@@ -444,9 +457,11 @@ class Skill:
         # phase of every demonstrated sample (rad, unwrapped; phase 0 = the learned cycle's
         # start), NaN outside the full cycles used: compares a demo with the skill sample by
         # sample even when its rate wavers
-        demo_phase = np.full(tt.size, np.nan)
-        demo_phase[sl] = ph_used
+        inside = (t_full >= tt[start]) & (t_full <= tt[stop - 1])
+        demo_phase = np.full(t_full.size, np.nan)
+        demo_phase[inside] = np.interp(t_full[inside], tt[sl], ph_used)
         self.demo_phase_ = demo_phase
+        self.cycle_ = cycles
         self.period_ = float(per)
         self.omega_ = TWO_PI / self.period_
         self.n_cycles_ = int(n_cycles)
@@ -456,6 +471,7 @@ class Skill:
             "n_cycles": self.n_cycles_,
             "period_given": period is not None,
             "t_phase0_s": float(tt[start] - tt[0]),
+            "samples_thinned_by": int(stride),
             "samples_used": int(ph_used.size),
             "samples_per_cycle": int(grid_n),
             "harmonics": int(n_harm),
