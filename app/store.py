@@ -35,8 +35,6 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from app.demo import Demonstration
 from app.mcap_io import read_demo, write_demo
 
@@ -101,21 +99,19 @@ def atomic_write_json(path: Path, obj: Any) -> None:
 
 
 def estimate_demo_period(demo: Demonstration) -> float | None:
-    """The demo's period (s) from positions and sign-continuous quaternions, or None."""
-    try:
-        from rpdmp.period import estimate_period
-    except ImportError:  # pragma: no cover - the library ships it
-        return None
-    q = np.asarray(demo.orientation, dtype=np.float64)
-    # q and -q are the same rotation: make neighbours agree so the signal is continuous.
-    flips = np.concatenate([[1.0], np.sign(np.sum(q[1:] * q[:-1], axis=1))])
-    flips[flips == 0] = 1.0
-    q = q * np.cumprod(flips)[:, None]
-    x = np.hstack([np.asarray(demo.position, dtype=np.float64), q])
+    """The demo's period (s) as a fit would find it (same channels and rules), or None."""
+    from rpdmp import Skill
+
     # The listing needs a period to a few per mille, not the fit's precision: thin the samples.
-    stride = max(1, len(x) // PERIOD_SAMPLES)
+    stride = max(1, len(demo.t) // PERIOD_SAMPLES)
     try:
-        return float(estimate_period(demo.t[::stride], x[::stride]))
+        return float(
+            Skill().estimate_period(
+                demo.t[::stride],
+                position=demo.position[::stride],
+                orientation=demo.orientation[::stride],
+            )
+        )
     except ValueError as exc:
         logger.info("demo %r: no period estimated (%s)", demo.name, exc)
         return None
