@@ -258,7 +258,7 @@ def main() -> None:
     args = ap.parse_args()
     logging.basicConfig(level=logging.WARNING)
     seeds = [0, 1] if args.quick else [0, 1, 2, 3]
-    n_rand = 20 if args.quick else 50
+    n_rand = 20 if args.quick else 100
 
     table(
         "Headless speed (1 kHz physics + control + recorder)",
