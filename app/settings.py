@@ -4,8 +4,9 @@ Environment variables: ``RPDMP_DATA_DIR`` (demo store folder, default ``recordin
 ``RPDMP_HOST`` (default ``127.0.0.1``), ``RPDMP_PORT`` (default 8000), ``RPDMP_TOKEN`` (access
 token; required to bind anything but a loopback address), ``RPDMP_MAX_UPLOAD_MB`` (default 256),
 ``RPDMP_VISER_PORT`` (3D viewer, default 8080), ``RPDMP_SIM`` (``0`` disables the simulation
-service, e.g. for tests of the store and the API) and ``RPDMP_STATIC_DIR`` (the browser pages,
-default ``static/`` beside the ``app`` package).
+service, e.g. for tests of the store and the API), ``RPDMP_VIEWER`` (``1`` starts the 3D viewer,
+``0`` keeps it off; unset, it runs when the simulation does) and ``RPDMP_STATIC_DIR`` (the
+browser pages, default ``static/`` beside the ``app`` package).
 """
 
 from __future__ import annotations
@@ -51,6 +52,13 @@ class Settings:
     viser_port: int = DEFAULT_VISER_PORT
     simulation: bool = True
     static_dir: Path = DEFAULT_STATIC_DIR
+    #: the 3D viewer: True on, False off, None (default) on exactly when the simulation is
+    viewer: bool | None = None
+
+    @property
+    def viewer_enabled(self) -> bool:
+        """Whether the lifespan starts the 3D viewer (``viewer``, else ``simulation``)."""
+        return self.simulation if self.viewer is None else self.viewer
 
     @property
     def max_upload_bytes(self) -> int:
@@ -75,7 +83,9 @@ class Settings:
         if "RPDMP_VISER_PORT" in env:
             values["viser_port"] = _int(env["RPDMP_VISER_PORT"], "RPDMP_VISER_PORT")
         if "RPDMP_SIM" in env:
-            values["simulation"] = env["RPDMP_SIM"].strip().lower() not in ("0", "false", "no")
+            values["simulation"] = _flag(env["RPDMP_SIM"])
+        if env.get("RPDMP_VIEWER", "").strip():
+            values["viewer"] = _flag(env["RPDMP_VIEWER"])
         if "RPDMP_STATIC_DIR" in env:
             values["static_dir"] = Path(env["RPDMP_STATIC_DIR"])
         names = {f.name for f in fields(cls)}
@@ -104,6 +114,11 @@ class Settings:
 
     def with_(self, **changes: Any) -> Settings:
         return replace(self, **changes).validated()
+
+
+def _flag(text: str) -> bool:
+    """An on/off variable: ``0``, ``false`` and ``no`` are off, anything else on."""
+    return text.strip().lower() not in ("0", "false", "no")
 
 
 def _int(text: str, name: str) -> int:

@@ -1,0 +1,111 @@
+"""Pure numpy helpers that turn trajectories into what the 3D viewer draws (no viser here).
+
+Everything is in the world frame, SI units; quaternions are w, x, y, z.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rpdmp.impedance import stiffness_ellipsoid
+
+Array = NDArray[np.float64]
+
+#: Most trail points drawn per demonstration or rollout (the browser stays fluid).
+MAX_TRAIL_POINTS = 3000
+#: Metres of ellipsoid semi-axis per N/m of stiffness (2000 N/m -> 0.1 m).
+STIFFNESS_SCALE = 1.0 / 20000.0
+#: Smallest semi-axis drawn (m): a zero-stiffness direction stays visible as a flat disc.
+MIN_RADIUS = 0.002
+
+
+def thin_indices(n: int, max_points: int = MAX_TRAIL_POINTS) -> NDArray[np.intp]:
+    """At most ``max_points`` evenly spread indices into ``n`` samples, first and last kept."""
+    if n <= 0:
+        return np.zeros(0, dtype=np.intp)
+    if n <= max_points:
+        return np.arange(n, dtype=np.intp)
+    return np.unique(np.linspace(0, n - 1, max(max_points, 2)).round().astype(np.intp))
+
+
+def trail_segments(points: ArrayLike, max_points: int = MAX_TRAIL_POINTS) -> Array:
+    """A polyline through ``points`` (N, 3), thinned, as line segments (M, 2, 3)."""
+    p = np.asarray(points, dtype=float)
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise ValueError(f"points: expected shape (N, 3), got {p.shape}")
+    p = p[thin_indices(len(p), max_points)]
+    if len(p) < 2:
+        return np.zeros((0, 2, 3))
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+def sample_times(t: ArrayLike, count: int, period: float | None = None) -> Array:
+    """``count`` times spread over one ``period`` from ``t[0]`` (the whole span without one)."""
+    tt = np.asarray(t, dtype=float)
+    if tt.size == 0 or count <= 0:
+        return np.zeros(0)
+    span = float(tt[-1] - tt[0])
+    if period is not None and 0.0 < period < span:
+        span = period
+        return tt[0] + span * np.arange(count) / count  # one cycle: the end repeats the start
+    return np.linspace(tt[0], tt[0] + span, count)
+
+
+def nearest_indices(t: ArrayLike, times: ArrayLike) -> NDArray[np.intp]:
+    """Index of the sample of the increasing ``t`` nearest to each of ``times``."""
+    tt = np.asarray(t, dtype=float)
+    q = np.asarray(times, dtype=float)
+    right = np.clip(np.searchsorted(tt, q), 1, len(tt) - 1)
+    left = right - 1
+    pick_left = (q - tt[left]) <= (tt[right] - q)
+    return np.where(pick_left, left, right).astype(np.intp)
+
+
+class Ellipsoids(NamedTuple):
+    """Icosphere parameters: ``scale (..., 3)`` semi-axes in m and ``wxyz (..., 4)``."""
+
+    scale: Array
+    wxyz: Array
+
+
+def ellipsoids(stiffness: ArrayLike, scale: float = STIFFNESS_SCALE) -> Ellipsoids:
+    """Ellipsoid radii (``l * scale`` m, at least :data:`MIN_RADIUS`) and orientations of
+    translational stiffness matrices ``(..., 3, 3)`` N/m (principal axes from
+    :func:`rpdmp.impedance.stiffness_ellipsoid`, a proper rotation)."""
+    k = np.asarray(stiffness, dtype=float)
+    if k.shape[-2:] != (3, 3):
+        raise ValueError(f"stiffness: expected shape (..., 3, 3), got {k.shape}")
+    ell = stiffness_ellipsoid(k)
+    return Ellipsoids(np.maximum(ell.radii * scale, MIN_RADIUS), ell.quaternion)
+
+
+def circle_points(
+    center: ArrayLike, e1: ArrayLike, e2: ArrayLike, radius: float, n: int = 64
+) -> Array:
+    """Closed polyline (n + 1, 3) of a circle spanned by unit vectors ``e1``, ``e2``."""
+    a = np.linspace(0.0, 2.0 * np.pi, n + 1)
+    c, u, v = (np.asarray(x, dtype=float) for x in (center, e1, e2))
+    return c + radius * (np.cos(a)[:, None] * u + np.sin(a)[:, None] * v)
+
+
+def scene_polyline(geometry: dict[str, Any]) -> Array | None:
+    """The outline of a scene from its ``describe()`` dict: the drill's handwheel circle or the
+    saw's guide (its travel either way of the robot's grip); None for anything else."""
+    kind = geometry.get("type")
+    try:
+        if kind == "drill":
+            return circle_points(
+                geometry["center"], geometry["e1"], geometry["e2"], float(geometry["radius"])
+            )
+        if kind == "saw":
+            origin = np.asarray(geometry["origin"], dtype=float)
+            axis = np.asarray(geometry["axis"], dtype=float)
+            travel = float(geometry["travel"])
+            length = float(geometry.get("length", 0.0))
+            return origin + np.outer([-travel, travel + length], axis)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return None

@@ -1,0 +1,140 @@
+"""The viewer's side panel: pick a stored demo or model and show it; teach from the browser.
+
+Callbacks run in viser's thread pool; they call the same :class:`~app.viewer.server.ViewerService`
+and ``SimService`` methods as the HTTP API and report errors in the panel, never raise.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from .server import ViewerService
+
+logger = logging.getLogger(__name__)
+
+#: Seconds between refreshes of the demo and model list.
+LIST_REFRESH_S = 3.0
+NOTHING = "(nothing stored)"
+SCENES = ("drill", "saw")
+
+
+def _label(kind: str, summary: dict[str, Any]) -> str:
+    return f"{kind}: {summary.get('name') or '?'} [{summary['id']}]"
+
+
+class ViewerGui:
+    """The GUI handles of one viewer (built in ``ViewerService.start``)."""
+
+    def __init__(self, service: ViewerService) -> None:
+        self.service = service
+        gui = service.server.gui
+        self._items: dict[str, tuple[str, str]] = {}
+        self._last_refresh = 0.0
+        self._status_text = ""
+        with gui.add_folder("Demos and models"):
+            self.item = gui.add_dropdown("Item", (NOTHING,))
+            self.periods = gui.add_number("Periods", 1.0, min=0.1, max=20.0, step=0.1)
+            self.show = gui.add_button("Show", icon="eye")
+            self.clear = gui.add_button("Clear", icon="trash")
+            self.message = gui.add_markdown("")
+        with gui.add_folder("Teaching"):
+            self.scene = gui.add_dropdown("Scene", SCENES)
+            self.name = gui.add_text("Name", "")
+            self.teach_start = gui.add_button("Start teaching", icon="player-play")
+            self.teach_stop = gui.add_button("Stop and save", icon="device-floppy")
+            self.status = gui.add_markdown("")
+            hint = "Drag the gizmo at the hand: the arm follows it compliantly."
+            gui.add_markdown(hint)
+        self.show.on_click(lambda _: self._on_show())
+        self.clear.on_click(lambda _: self._on_clear())
+        self.teach_start.on_click(lambda _: self._on_teach_start())
+        self.teach_stop.on_click(lambda _: self._on_teach_stop())
+        if service.sim is None:
+            for handle in (self.scene, self.name, self.teach_start, self.teach_stop):
+                handle.disabled = True
+            self.status.content = "Simulation off: teaching is unavailable."
+        self.refresh()
+
+    # ------------------------------------------------------------------ list
+    def refresh(self) -> None:
+        """Reload the demo and model list from the store (keeps the current choice)."""
+        store = self.service.store
+        items: dict[str, tuple[str, str]] = {}
+        for s in store.list_demos():
+            items[_label("demo", s)] = ("demo", s["id"])
+        for s in store.list_models():
+            items[_label("model", s)] = ("model", s["id"])
+        self._last_refresh = time.monotonic()
+        if items == self._items:
+            return
+        self._items = items
+        options = tuple(items) or (NOTHING,)
+        current = self.item.value
+        self.item.options = options
+        self.item.value = current if current in options else options[-1]
+
+    def tick(self) -> None:
+        """Called by the polling thread: refresh the list now and then."""
+        if time.monotonic() - self._last_refresh >= LIST_REFRESH_S:
+            self.refresh()
+
+    def show_status(self, mode: str, status: str, scene: Any) -> None:
+        where = f" ({scene})" if scene else ""
+        text = f"**{mode}**{where}: {status}" if status else f"**{mode}**{where}"
+        if text != self._status_text:
+            self._status_text = text
+            self.status.content = text
+            teaching = mode == "teach"
+            self.teach_stop.disabled = not teaching
+            self.teach_start.disabled = mode != "idle"
+
+    # ------------------------------------------------------------------ callbacks
+    def _on_show(self) -> None:
+        choice = self._items.get(self.item.value)
+        if choice is None:
+            self.message.content = "Nothing to show: upload or teach a demo first."
+            return
+        kind, item_id = choice
+        try:
+            if kind == "demo":
+                self.service.show_demo(item_id)
+            else:
+                self.service.show_model(item_id, periods=float(self.periods.value))
+        except (LookupError, ValueError) as exc:
+            self.message.content = f"Cannot show {kind} {item_id}: {exc}"
+            return
+        except Exception as exc:
+            logger.exception("3D viewer: show %s %s failed", kind, item_id)
+            self.message.content = f"Cannot show {kind} {item_id}: {type(exc).__name__}"
+            return
+        self.message.content = f"Showing {kind} {item_id}."
+
+    def _on_clear(self) -> None:
+        self.service.clear()
+        self.message.content = ""
+
+    def _on_teach_start(self) -> None:
+        sim = self.service.sim
+        if sim is None:
+            return
+        try:
+            sim.teach_start(str(self.scene.value))
+        except Exception as exc:  # busy, stopped: say why in the panel
+            self.status.content = f"Cannot start teaching: {exc}"
+            self._status_text = ""
+
+    def _on_teach_stop(self) -> None:
+        sim = self.service.sim
+        if sim is None:
+            return
+        try:
+            summary = sim.teach_stop(name=str(self.name.value).strip() or None)
+        except Exception as exc:
+            self.status.content = f"Cannot stop teaching: {exc}"
+            self._status_text = ""
+            return
+        self.message.content = f"Saved demo {summary.get('id', '')} ({summary.get('name', '')})."
+        self.refresh()
