@@ -1,0 +1,305 @@
+"""The browser page (static/): a real uvicorn server driven by headless Debian Chromium.
+
+Chromium comes from Debian (`apt-get install chromium`, /usr/bin/chromium); the tests fail,
+not skip, when it is missing, so CI cannot pass without running them.
+"""
+
+from __future__ import annotations
+
+import io
+import re
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pytest
+import uvicorn
+from playwright.sync_api import Browser, ConsoleMessage, Page, expect, sync_playwright
+
+from app.demo import Demonstration
+from app.main import create_app
+from app.mcap_io import write_demo
+from app.settings import DEFAULT_STATIC_DIR, Settings
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+TOKEN = "page-test-token"
+#: every wait on the page (ms); fits of a few hundred samples take well under a second
+WAIT_MS = 15_000
+START_NS = 1_765_000_000_000_000_000
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@dataclass
+class Server:
+    url: str
+    data_dir: Path
+    server: uvicorn.Server
+    thread: threading.Thread
+
+
+def _start_server(data_dir: Path, token: str | None = None) -> Server:
+    port = _free_port()
+    settings = Settings(
+        data_dir=data_dir,
+        port=port,
+        token=token,
+        simulation=False,
+        static_dir=DEFAULT_STATIC_DIR,
+    ).validated()
+    config = uvicorn.Config(
+        create_app(settings), host="127.0.0.1", port=port, log_level="warning", lifespan="on"
+    )
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, name=f"uvicorn-{port}", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20.0
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError(f"uvicorn did not start on port {port}")
+        time.sleep(0.05)
+    return Server(f"http://127.0.0.1:{port}", data_dir, server, thread)
+
+
+def _stop_server(srv: Server) -> None:
+    srv.server.should_exit = True
+    srv.thread.join(timeout=10.0)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory, monkeypatch_module: None) -> Iterator[Server]:
+    srv = _start_server(tmp_path_factory.mktemp("pages-data"))
+    yield srv
+    _stop_server(srv)
+
+
+@pytest.fixture(scope="module")
+def monkeypatch_module() -> Iterator[None]:
+    """RPDMP_SIM=0 for the whole module: the page must work without the simulation."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("RPDMP_SIM", "0")
+    yield
+    mp.undo()
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Browser]:
+    if not CHROMIUM.is_file():
+        pytest.fail(
+            f"{CHROMIUM} is missing: the page tests need Debian's chromium "
+            "(`apt-get install -y chromium`, or `make browser`); never `playwright install`",
+            pytrace=False,
+        )
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()
+
+
+@dataclass
+class Console:
+    """Console errors and uncaught exceptions of a page, minus the expected HTTP answers."""
+
+    allowed: list[tuple[str, int]] = field(default_factory=list)  # (url path, status)
+    errors: list[str] = field(default_factory=list)
+
+    def on_console(self, msg: ConsoleMessage) -> None:
+        if msg.type != "error":
+            return
+        url = str(msg.location.get("url", ""))
+        m = re.search(r"status of (\d{3})", msg.text)
+        if m and any(url.endswith(path) and int(m.group(1)) == st for path, st in self.allowed):
+            return
+        self.errors.append(f"{msg.text} ({url})")
+
+
+def _open(browser: Browser, url: str, allowed: list[tuple[str, int]]) -> tuple[Page, Console]:
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    page: Page = context.new_page()
+    console = Console(allowed=allowed)
+    page.on("console", console.on_console)
+    page.on("pageerror", lambda exc: console.errors.append(f"uncaught: {exc}"))
+    page.set_default_timeout(WAIT_MS)
+    page.goto(url)
+    expect(page.locator("body[data-ready='true']")).to_be_attached()
+    return page, console
+
+
+#: the 3D viewer route is optional: a 404 from it is an expected answer, not a page error
+VIEWER_404 = [("/api/viewer", 404)]
+
+
+def _demo_mcap(n_cycles: float = 4.0, period: float = 1.25, rate: float = 100.0) -> bytes:
+    """A hand circling with a rocking wrist and a breathing stiffness."""
+    t = np.arange(round(n_cycles * period * rate)) / rate
+    w = 2 * np.pi / period
+    p = np.c_[0.5 + 0.1 * np.cos(w * t), 0.1 * np.sin(w * t), 0.4 + 0.03 * np.sin(2 * w * t)]
+    a = 0.3 * np.sin(w * t)
+    q = np.c_[np.cos(a / 2), np.zeros_like(t), 0.6 * np.sin(a / 2), 0.8 * np.sin(a / 2)]
+    kt = t[::4]
+    k = np.zeros((len(kt), 3, 3))
+    k[:, 0, 0] = 400 + 100 * np.sin(w * kt)
+    k[:, 1, 1] = 600.0
+    k[:, 2, 2] = 800 + 50 * np.cos(w * kt)
+    demo = Demonstration(
+        t=t,
+        position=p,
+        orientation=q,
+        stiffness_t=kt,
+        stiffness=k,
+        name="circle",
+        scene="test",
+        start_ns=START_NS,
+    )
+    buf = io.BytesIO()
+    write_demo(demo, buf)
+    return buf.getvalue()
+
+
+def test_page_loads_without_console_errors(browser: Browser, server: Server) -> None:
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    expect(page).to_have_title("rpdmp studio")
+    expect(page.get_by_role("heading", name="Demonstrations")).to_be_visible()
+    expect(page.locator("#demos-table")).to_contain_text("No demonstrations yet.")
+    expect(page.locator("#viewer-status")).to_contain_text("3D viewer")
+    # every button says what it does
+    for button in page.locator("button:visible").all():
+        assert (button.text_content() or "").strip(), "a visible button has no text"
+    assert console.errors == []
+    page.context.close()
+
+
+def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) -> None:
+    page, console = _open(browser, server.url + "/", [*VIEWER_404, ("/api/demos", 415)])
+    good = tmp_path / "circle.mcap"
+    good.write_bytes(_demo_mcap())
+    bad = tmp_path / "notes.mcap"
+    bad.write_bytes(b"hello, this is not an MCAP file")
+
+    page.get_by_label("MCAP file").set_input_files(str(bad))
+    page.get_by_role("button", name="Upload").click()
+    expect(page.locator("#upload-error")).to_contain_text("not an MCAP file")
+
+    page.get_by_label("MCAP file").set_input_files(str(good))
+    page.get_by_label("Name (optional)").fill("four circles")
+    page.get_by_role("button", name="Upload").click()
+    row = page.locator("#demos-table tbody tr", has_text="four circles")
+    expect(row).to_have_count(1)
+    expect(page.locator("#upload-error")).to_be_empty()
+    # the store estimates the 1.25 s period of the synthetic circle
+    expect(row.locator("td.period")).to_have_text(re.compile(r"^1\.2[45]\d* s$"))
+    expect(row).to_contain_text("position, orientation, stiffness")
+    expect(row.get_by_role("link", name="MCAP")).to_have_attribute("href", re.compile(r"/mcap$"))
+
+    row.get_by_role("button", name="Fit four circles").click()
+    page.get_by_label("Basis functions").fill("15")
+    page.get_by_label("Orientation").select_option("so3")
+    page.get_by_role("button", name="Fit model").click()
+    result = page.locator("#fit-result")
+    expect(result.locator("table.errors")).to_be_visible()
+    for channel, unit in (("position", " m"), ("orientation", " rad"), ("stiffness", " N/m")):
+        cells = result.locator("tr", has_text=channel).locator("td")
+        expect(cells.nth(0)).to_contain_text(unit)
+        mean = float((cells.nth(0).text_content() or "").split()[0])
+        assert 0.0 <= mean < {"position": 0.01, "orientation": 0.05, "stiffness": 20.0}[channel]
+    expect(result).to_contain_text(re.compile(r"Period\s*1\.2[45]"))
+
+    model_row = page.locator("#models-table tbody tr", has_text="four circles")
+    expect(model_row).to_have_count(1)
+    expect(model_row.get_by_role("link", name="JSON")).to_be_visible()
+
+    model_row.get_by_role("button", name="Roll out four circles").click()
+    page.get_by_label("Periods to roll out").fill("2")
+    page.get_by_role("button", name="Run rollout").click()
+    roll = page.locator("#rollout-result")
+    expect(roll.locator("table.errors")).to_contain_text("position")
+    # the plot draws the demo's cycle and the rollout's for x, y and z
+    expect(roll.locator("svg polyline.demo")).to_have_count(3)
+    expect(roll.locator("svg polyline.rollout")).to_have_count(3)
+    n_points = len((roll.locator("svg polyline.demo").first.get_attribute("points") or "").split())
+    assert n_points >= 100  # one 1.25 s cycle at 100 Hz
+    page.screenshot(path="/tmp/studio.png", animations="disabled", full_page=True)
+
+    # the simulation is disabled on this server: its 503 detail is shown, not a crash
+    console.allowed.append(("/api/teach/scripted", 503))
+    page.get_by_role("button", name="Record scripted demo").click()
+    expect(page.locator("#teach-error")).to_have_text("the simulation is disabled")
+    assert console.errors == []
+    page.context.close()
+
+
+def test_collaboration_table_editor(browser: Browser, server: Server) -> None:
+    allowed = [*VIEWER_404, ("/api/collaboration/table", 422)]
+    page, console = _open(browser, server.url + "/", allowed)
+    field = page.get_by_label("Lateral stiffness (N/m)")
+    expect(field).to_have_value("1000")
+    field.fill("-5")
+    page.get_by_role("button", name="Save table").click()
+    error = page.locator("#collab-error")
+    expect(error).to_contain_text("lateral_stiffness")
+    expect(field).to_have_attribute("aria-invalid", "true")
+    expect(field).to_have_value("-5")  # the user's edit is kept
+
+    page.get_by_label("Rule 2 rate (N/m/s)").fill("0")
+    field.fill("1234.5")
+    page.get_by_role("button", name="Save table").click()
+    expect(error).to_contain_text("rules[1].rate")
+    expect(page.get_by_label("Rule 2 rate (N/m/s)")).to_have_attribute("aria-invalid", "true")
+
+    page.get_by_label("Rule 2 rate (N/m/s)").fill("6000")
+    page.get_by_role("button", name="Save table").click()
+    expect(page.locator("#collab-status")).to_have_text("Saved.")
+    expect(error).to_be_empty()
+
+    page.reload()
+    expect(page.locator("body[data-ready='true']")).to_be_attached()
+    expect(page.get_by_label("Lateral stiffness (N/m)")).to_have_value("1234.5")
+    expect(page.get_by_label("Rule 2 rate (N/m/s)")).to_have_value("6000")
+
+    # the schema's defaults restore the library's table once saved
+    page.get_by_role("button", name="Reset to default").click()
+    expect(page.get_by_label("Lateral stiffness (N/m)")).to_have_value("1000")
+    page.get_by_role("button", name="Save table").click()
+    expect(page.locator("#collab-status")).to_have_text("Saved.")
+    page.reload()
+    expect(page.locator("body[data-ready='true']")).to_be_attached()
+    expect(page.get_by_label("Rule 2 rate (N/m/s)")).to_have_value("8000")
+    assert console.errors == []
+    page.context.close()
+
+
+def test_token_prompt(browser: Browser, tmp_path: Path) -> None:
+    srv = _start_server(tmp_path / "data", token=TOKEN)
+    try:
+        allowed = [(path, 401) for path in ("/api/demos", "/api/models", "/api/viewer")]
+        allowed += [("/api/collaboration/table", 401), ("/api/schemas/collaboration_table", 401)]
+        page, console = _open(browser, srv.url + "/", allowed + VIEWER_404)
+        expect(page.get_by_role("heading", name="Access token")).to_be_visible()
+        page.get_by_label("Token", exact=True).fill(TOKEN)
+        page.get_by_role("button", name="Use token").click()
+        expect(page.get_by_role("heading", name="Access token")).to_be_hidden()
+        expect(page.locator("#demos-table")).to_contain_text("No demonstrations yet.")
+        expect(page.get_by_label("Lateral stiffness (N/m)")).to_have_value("1000")
+        assert page.evaluate("sessionStorage.getItem('rpdmp-token')") == TOKEN
+        expect(page.locator("#demos-error")).to_be_empty()
+        assert console.errors == []
+        page.context.close()
+    finally:
+        _stop_server(srv)
