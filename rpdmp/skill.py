@@ -145,6 +145,46 @@ def _active_range(t: Array, x: Array) -> tuple[int, int]:
     return a, b
 
 
+def _motion_phase(tt: Array, coords: Mapping[str, Array]) -> tuple[float, Array, int, int, int]:
+    """Period, per-sample phase, full-cycle range and cycle count of a demonstration.
+
+    ``coords`` holds each channel's chart coordinates. The motion defines the cycle: the
+    kinematic channels set the phase when there are any (a stiffness profile may repeat at a
+    fraction of the period, or drift); the rest at either end of the recording is left out.
+    """
+    kinematic = [n for n in coords if n != "stiffness"] or list(coords)
+    feats: dict[str, Array] = {}
+    for n in kinematic:
+        sd = float(np.sqrt(np.mean(np.var(coords[n], axis=0))))
+        if sd > STILL:  # a constant channel carries no phase (and only rounding noise)
+            feats[n] = coords[n] / sd
+    if not feats:
+        raise PeriodError("demonstration: every channel is constant; there is no cycle")
+    a, b = _active_range(tt, np.concatenate(list(feats.values()), axis=1))
+    # A channel that barely moves (a hand held level while sawing) is mostly noise at
+    # unit weight: only channels about as periodic as the best one set the phase.
+    scores, periods = {}, {}
+    for n, c in feats.items():
+        try:
+            periods[n], scores[n] = coarse_period(tt[a:b], c[a:b], standardize=False)
+        except PeriodError:
+            periods[n], scores[n] = math.nan, 0.0
+    lead = max(scores, key=lambda n: scores[n])
+    chosen = [
+        n
+        for n in feats
+        if scores[n] >= PERIODIC_FRACTION * scores[lead]
+        and abs(periods[n] - periods[lead]) <= 0.1 * periods[lead]
+    ] or list(feats)
+    x = np.concatenate([feats[n] for n in chosen], axis=1)
+    est = estimate_phase(tt[a:b], x[a:b], standardize=False)
+    per, n_cycles = est.period, est.n_cycles
+    start, stop = a + est.start, a + est.stop
+    # samples outside the active range get phases outside the used cycles
+    phase = np.interp(tt, tt[a:b], est.phase, left=-1.0, right=math.inf)
+    return per, phase, start, stop, n_cycles
+
+
 class Skill:
     """Position, orientation and stiffness periodic DMPs sharing one phase.
 
@@ -267,27 +307,17 @@ class Skill:
         arr = m.check_point(arr, name)
         return m, m.make_continuous(arr)
 
-    def fit(
+    def _prepare(
         self,
         t: ArrayLike,
-        *,
-        position: ArrayLike | None = None,
-        orientation: ArrayLike | None = None,
-        stiffness: ArrayLike | None = None,
-        extra: Mapping[str, ArrayLike] | None = None,
-        period: float | None = None,
-    ) -> Skill:
-        """Fit the skill to a demonstration of one or more cycles.
-
-        Parameters
-        ----------
-        t : (T,) sample times in seconds, strictly increasing
-        position : (T, 3) metres
-        orientation : (T, 4) unit quaternions w, x, y, z, or (T, 3, 3) rotation matrices
-        stiffness : (T, m, m) SPD matrices, m = 3 or 2 (a task plane), N/m
-        extra : more Euclidean channels, name -> (T,) or (T, n)
-        period : the period in seconds, if known; otherwise estimated (needs 1.5+ cycles)
-        """
+        position: ArrayLike | None,
+        orientation: ArrayLike | None,
+        stiffness: ArrayLike | None,
+        extra: Mapping[str, ArrayLike] | None,
+    ) -> tuple[
+        Array, Array, int, dict[str, tuple[Manifold, Array]], dict[str, Array], dict[str, Array]
+    ]:
+        """Validate, thin and chart the channels: (t_full, t, stride, data, coords, means)."""
         tt = np.asarray(t, dtype=float)
         if tt.ndim != 1 or tt.size < 8:
             raise ValueError(f"t: expected a 1-D array of at least 8 times, got shape {tt.shape}")
@@ -327,40 +357,47 @@ class Skill:
             means[name] = g
             coords[name] = m.log_coords(y, g)
 
+        return t_full, tt, stride, data, coords, means
+
+    def estimate_period(
+        self,
+        t: ArrayLike,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+        extra: Mapping[str, ArrayLike] | None = None,
+    ) -> float:
+        """The period (s) :meth:`fit` would find for this demonstration, without fitting."""
+        _, tt, _, _, coords, _ = self._prepare(t, position, orientation, stiffness, extra)
+        return _motion_phase(tt, coords)[0]
+
+    def fit(
+        self,
+        t: ArrayLike,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+        extra: Mapping[str, ArrayLike] | None = None,
+        period: float | None = None,
+    ) -> Skill:
+        """Fit the skill to a demonstration of one or more cycles.
+
+        Parameters
+        ----------
+        t : (T,) sample times in seconds, strictly increasing
+        position : (T, 3) metres
+        orientation : (T, 4) unit quaternions w, x, y, z, or (T, 3, 3) rotation matrices
+        stiffness : (T, m, m) SPD matrices, m = 3 or 2 (a task plane), N/m
+        extra : more Euclidean channels, name -> (T,) or (T, n)
+        period : the period in seconds, if known; otherwise estimated (needs 1.5+ cycles)
+        """
+        t_full, tt, stride, data, coords, means = self._prepare(
+            t, position, orientation, stiffness, extra
+        )
         if period is None:
-            # every channel counts equally; within a channel the axes keep their scale
-            # The motion defines the cycle: kinematic channels set the phase when there are any
-            # (a stiffness profile may repeat at a fraction of the period, or drift).
-            kinematic = [n for n in coords if n != "stiffness"] or list(coords)
-            feats: dict[str, Array] = {}
-            for n in kinematic:
-                sd = float(np.sqrt(np.mean(np.var(coords[n], axis=0))))
-                if sd > STILL:  # a constant channel carries no phase (and only rounding noise)
-                    feats[n] = coords[n] / sd
-            if not feats:
-                raise PeriodError("demonstration: every channel is constant; there is no cycle")
-            a, b = _active_range(tt, np.concatenate(list(feats.values()), axis=1))
-            # A channel that barely moves (a hand held level while sawing) is mostly noise at
-            # unit weight: only channels about as periodic as the best one set the phase.
-            scores, periods = {}, {}
-            for n, c in feats.items():
-                try:
-                    periods[n], scores[n] = coarse_period(tt[a:b], c[a:b], standardize=False)
-                except PeriodError:
-                    periods[n], scores[n] = math.nan, 0.0
-            lead = max(scores, key=lambda n: scores[n])
-            chosen = [
-                n
-                for n in feats
-                if scores[n] >= PERIODIC_FRACTION * scores[lead]
-                and abs(periods[n] - periods[lead]) <= 0.1 * periods[lead]
-            ] or list(feats)
-            x = np.concatenate([feats[n] for n in chosen], axis=1)
-            est = estimate_phase(tt[a:b], x[a:b], standardize=False)
-            per, n_cycles = est.period, est.n_cycles
-            start, stop = a + est.start, a + est.stop
-            # samples outside the active range get phases outside the used cycles
-            phase = np.interp(tt, tt[a:b], est.phase, left=-1.0, right=math.inf)
+            per, phase, start, stop, n_cycles = _motion_phase(tt, coords)
         else:
             per = check_positive(period, "period")
             n_cycles = int(math.floor((tt[-1] - tt[0]) / per + 1e-9))

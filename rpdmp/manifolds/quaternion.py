@@ -132,7 +132,8 @@ class UnitQuaternion(Manifold):
         vx, vy, vz = (0.5 * coords).tolist()
         n = math.sqrt(vx * vx + vy * vy + vz * vz)
         c = math.cos(n)
-        sc = 1.0 - n * n / 6.0 if n < SMALL_ANGLE else math.sin(n) / n
+        n2 = n * n
+        sc = 1.0 - n2 / 6.0 + n2 * n2 / 120.0 if n < SMALL_ANGLE else math.sin(n) / n
         aw, ax, ay, az = c, sc * vx, sc * vy, sc * vz
         out = np.array(
             [

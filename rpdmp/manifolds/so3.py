@@ -112,7 +112,8 @@ class SO3(Manifold):
         t2 = x * x + y * y + z * z
         t = math.sqrt(t2)
         if t < SMALL_ANGLE:
-            a, b = 1.0 - t2 / 6.0, 0.5 - t2 / 24.0
+            a = 1.0 - t2 / 6.0 + t2 * t2 / 120.0
+            b = 0.5 - t2 / 24.0 + t2 * t2 / 720.0
         else:
             a, b = math.sin(t) / t, (1.0 - math.cos(t)) / t2
         rot = np.array(
@@ -156,9 +157,12 @@ class SO3(Manifold):
         return matrix_from_quaternion(q / np.linalg.norm(q, axis=-1, keepdims=True))
 
     def _initial_mean(self, pts: Array, w: Array) -> Array:
-        # The chordal mean (projected average matrix) is a poor start when rotations swing
-        # close to pi: it can land on the far side. Averaging sign-continuous quaternions
-        # keeps the start in the right hemisphere for sequences such as demonstrations.
+        # The mean returned is the Karcher mean nearest the average of sign-continuous
+        # quaternions: for a demonstration that is the one a DMP needs (on cycles swinging past
+        # about 0.65 pi a rotation by pi can have a lower sum of squares, yet it would put the
+        # samples next to the cut locus). The chordal mean (projected average matrix) is a
+        # poor start when rotations swing close to pi: it can land on the far side. Averaging
+        # sign-continuous quaternions keeps the start in the right hemisphere.
         q = quaternion_from_matrix(pts)
         dots = np.einsum("ni,ni->n", q[1:], q[:-1])
         q = q * np.cumprod(np.concatenate([[1.0], np.where(dots < 0, -1.0, 1.0)]))[:, None]
