@@ -676,7 +676,20 @@ class Skill:
             skill.fit_report_ = dict(d.get("fit_report", {}))
         except KeyError as exc:
             raise ValueError(f"{exc.args[0]}: missing from the skill document") from exc
+        expected: dict[str, tuple[type[Manifold], ...]] = {
+            "position": (Euclidean,),
+            "orientation": (UnitQuaternion,) if skill.orientation == "quaternion" else (SO3,),
+            "stiffness": (SPD,),
+        }
         for name, dmp in skill.channels_.items():
+            kinds = expected.get(name, (Euclidean,))
+            if not isinstance(dmp.manifold, kinds) or (
+                name == "position" and dmp.manifold.point_shape != (3,)
+            ):
+                raise ValueError(
+                    f"channels.{name}.manifold: {dmp.manifold!r} does not fit the {name} "
+                    f"channel (expected {' or '.join(k.__name__ for k in kinds)})"
+                )
             if not math.isclose(dmp.omega_, skill.omega_, rel_tol=1e-12):
                 raise ValueError(
                     f"channels.{name}.omega: {dmp.omega_} differs from the skill's "

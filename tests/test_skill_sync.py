@@ -39,3 +39,12 @@ def test_skill_runs_at_the_partners_frequency_after_a_step_change(skill: Skill) 
 def test_partner_without_an_oscillator_is_refused(skill: Skill) -> None:
     with pytest.raises(ValueError, match=r"^partner: this state has no oscillator"):
         skill.step(skill.initial_state(), 0.002, partner=0.3)
+
+
+def test_from_dict_refuses_a_channel_on_the_wrong_manifold(skill: Skill) -> None:
+    import json
+
+    doc = json.loads(json.dumps(skill.to_dict()))
+    doc["channels"]["orientation"] = doc["channels"]["position"]
+    with pytest.raises(ValueError, match=r"^channels\.orientation\.manifold: Euclidean\(3\)"):
+        Skill.from_dict(doc)
