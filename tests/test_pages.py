@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
 import uvicorn
@@ -55,13 +56,15 @@ class Server:
     thread: threading.Thread
 
 
-def _start_server(data_dir: Path, token: str | None = None) -> Server:
+def _start_server(data_dir: Path, token: str | None = None, viewer: bool = False) -> Server:
     port = _free_port()
     settings = Settings(
         data_dir=data_dir,
         port=port,
         token=token,
         simulation=False,
+        viewer=viewer,
+        viser_port=_free_port(),
         static_dir=DEFAULT_STATIC_DIR,
     ).validated()
     config = uvicorn.Config(
@@ -119,6 +122,7 @@ class Console:
 
     allowed: list[tuple[str, int]] = field(default_factory=list)  # (url path, status)
     errors: list[str] = field(default_factory=list)
+    origin: str = ""  # when set, only messages from this origin count
 
     def on_console(self, msg: ConsoleMessage) -> None:
         if msg.type != "error":
@@ -127,13 +131,15 @@ class Console:
         m = re.search(r"status of (\d{3})", msg.text)
         if m and any(url.endswith(path) and int(m.group(1)) == st for path, st in self.allowed):
             return
+        if self.origin and not url.startswith(self.origin):
+            return  # another frame's page (the viser client in the 3D view iframe)
         self.errors.append(f"{msg.text} ({url})")
 
 
 def _open(browser: Browser, url: str, allowed: list[tuple[str, int]]) -> tuple[Page, Console]:
     context = browser.new_context(viewport={"width": 1280, "height": 800})
     page: Page = context.new_page()
-    console = Console(allowed=allowed)
+    console = Console(allowed=allowed, origin="/".join(url.split("/")[:3]))
     page.on("console", console.on_console)
     page.on("pageerror", lambda exc: console.errors.append(f"uncaught: {exc}"))
     page.set_default_timeout(WAIT_MS)
@@ -235,6 +241,8 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
     expect(roll.locator("svg polyline.rollout")).to_have_count(3)
     n_points = len((roll.locator("svg polyline.demo").first.get_attribute("points") or "").split())
     assert n_points >= 100  # one 1.25 s cycle at 100 Hz
+    # readable at 1280x800: nothing wider than the window
+    assert page.evaluate("document.documentElement.scrollWidth") <= 1280
     page.screenshot(path="/tmp/studio.png", animations="disabled", full_page=True)
 
     # the simulation is disabled on this server: its 503 detail is shown, not a crash
@@ -299,6 +307,55 @@ def test_token_prompt(browser: Browser, tmp_path: Path) -> None:
         expect(page.get_by_label("Lateral stiffness (N/m)")).to_have_value("1000")
         assert page.evaluate("sessionStorage.getItem('rpdmp-token')") == TOKEN
         expect(page.locator("#demos-error")).to_be_empty()
+        assert console.errors == []
+        page.context.close()
+    finally:
+        _stop_server(srv)
+
+
+def test_viewer_missing(browser: Browser, server: Server) -> None:
+    """A server without the 3D viewer routes (404): the page says so and works without it."""
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
+    context.route(
+        "**/api/viewer",
+        lambda route: route.fulfill(
+            status=404, content_type="application/json", body='{"detail": "Not Found"}'
+        ),
+    )
+    page = context.new_page()
+    console = Console(allowed=VIEWER_404, origin=server.url)
+    page.on("console", console.on_console)
+    page.on("pageerror", lambda exc: console.errors.append(f"uncaught: {exc}"))
+    page.set_default_timeout(WAIT_MS)
+    page.goto(server.url + "/")
+    expect(page.locator("body[data-ready='true']")).to_be_attached()
+    expect(page.locator("#viewer-status")).to_have_text("3D viewer not available")
+    expect(page.locator("#viewer iframe")).to_have_count(0)
+    expect(page.locator("#viewer-error")).to_be_empty()
+    expect(page.get_by_role("button", name="Show in 3D")).to_have_count(0)
+    expect(page.get_by_label("Lateral stiffness (N/m)")).to_be_visible()
+    assert console.errors == []
+    context.close()
+
+
+def test_viewer_enabled(browser: Browser, tmp_path: Path) -> None:
+    srv = _start_server(tmp_path / "data", viewer=True)
+    try:
+        upload = httpx.post(
+            srv.url + "/api/demos",
+            files={"file": ("circle.mcap", _demo_mcap(), "application/octet-stream")},
+            data={"name": "viewer circle"},
+            timeout=30.0,
+        )
+        assert upload.status_code == 201, upload.text
+        info = httpx.get(srv.url + "/api/viewer", timeout=10.0).json()
+        assert info["enabled"] is True
+        page, console = _open(browser, srv.url + "/", [])
+        expect(page.locator("#viewer iframe")).to_have_attribute("src", info["url"])
+        expect(page.locator("#viewer iframe")).to_have_attribute("title", "3D viewer")
+        page.get_by_role("button", name="Show viewer circle in 3D").click()
+        expect(page.locator("#viewer-status")).to_have_text("Showing viewer circle in the 3D view")
+        expect(page.locator("#viewer-error")).to_be_empty()
         assert console.errors == []
         page.context.close()
     finally:
