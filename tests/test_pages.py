@@ -7,6 +7,7 @@ not skip, when it is missing, so CI cannot pass without running them.
 from __future__ import annotations
 
 import io
+import json
 import re
 import socket
 import threading
@@ -229,7 +230,10 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
 
     model_row = page.locator("#models-table tbody tr", has_text="four circles")
     expect(model_row).to_have_count(1)
-    expect(model_row.get_by_role("link", name="JSON")).to_be_visible()
+    with page.expect_download() as download:
+        model_row.get_by_role("link", name="JSON").click()
+    model = json.loads(Path(download.value.path()).read_text())
+    assert model["format"] == "rpdmp.skill"
 
     model_row.get_by_role("button", name="Roll out four circles").click()
     page.get_by_label("Periods to roll out").fill("2")
@@ -249,6 +253,17 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
     console.allowed.append(("/api/teach/scripted", 503))
     page.get_by_role("button", name="Record scripted demo").click()
     expect(page.locator("#teach-error")).to_have_text("the simulation is disabled")
+    console.allowed.append(("/api/sim/replay", 503))
+    page.get_by_role("button", name="Replay", exact=True).click()
+    expect(page.locator("#replay-error")).to_have_text("the simulation is disabled")
+
+    page.on("dialog", lambda dialog: dialog.accept())
+    model_row.get_by_role("button", name="Delete four circles").click()
+    expect(page.locator("#models-table")).to_contain_text("No models yet.")
+    expect(page.locator("#rollout-form")).to_be_hidden()
+    row.get_by_role("button", name="Delete four circles").click()
+    expect(page.locator("#demos-table")).to_contain_text("No demonstrations yet.")
+    expect(page.locator("#fit-form")).to_be_hidden()
     assert console.errors == []
     page.context.close()
 
@@ -296,6 +311,13 @@ def test_collaboration_table_editor(browser: Browser, server: Server) -> None:
 def test_token_prompt(browser: Browser, tmp_path: Path) -> None:
     srv = _start_server(tmp_path / "data", token=TOKEN)
     try:
+        upload = httpx.post(
+            srv.url + "/api/demos",
+            files={"file": ("circle.mcap", _demo_mcap(), "application/octet-stream")},
+            headers={"Authorization": f"Bearer {TOKEN}"},
+            timeout=30.0,
+        )
+        assert upload.status_code == 201, upload.text
         allowed = [(path, 401) for path in ("/api/demos", "/api/models", "/api/viewer")]
         allowed += [("/api/collaboration/table", 401), ("/api/schemas/collaboration_table", 401)]
         page, console = _open(browser, srv.url + "/", allowed + VIEWER_404)
@@ -303,9 +325,14 @@ def test_token_prompt(browser: Browser, tmp_path: Path) -> None:
         page.get_by_label("Token", exact=True).fill(TOKEN)
         page.get_by_role("button", name="Use token").click()
         expect(page.get_by_role("heading", name="Access token")).to_be_hidden()
-        expect(page.locator("#demos-table")).to_contain_text("No demonstrations yet.")
+        row = page.locator("#demos-table tbody tr", has_text="circle")
+        expect(row.locator("td.period")).to_contain_text("1.25 s")
         expect(page.get_by_label("Lateral stiffness (N/m)")).to_have_value("1000")
         assert page.evaluate("sessionStorage.getItem('rpdmp-token')") == TOKEN
+        # a plain link cannot carry the token: the page fetches the file with it
+        with page.expect_download() as download:
+            row.get_by_role("link", name="MCAP").click()
+        assert Path(download.value.path()).read_bytes()[:5] == b"\x89MCAP"
         expect(page.locator("#demos-error")).to_be_empty()
         assert console.errors == []
         page.context.close()
