@@ -3,7 +3,9 @@
 The lifespan builds ``app.state.settings``, ``app.state.store`` (:class:`~app.store.DemoStore`)
 and ``app.state.sim`` (``app.sim.service.SimService``: PyBullet and the viser viewer, each in
 its own thread), and stops the simulation on shutdown. The simulation's routes
-(``app.api.sim``) are included when that module exists.
+(``app.api.sim``) are included when that module exists. ``app.state.viewer``
+(:class:`app.viewer.ViewerService`, the viser 3D viewer, routes in ``app.api.viewer``) starts
+when ``settings.viewer_enabled`` (RPDMP_VIEWER, else with the simulation), else is None.
 
 With a token configured, every route under /api except /api/health needs
 ``Authorization: Bearer <token>``; /api/health stays open so probes work (it reveals no data).
@@ -23,7 +25,7 @@ from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 
 import rpdmp
-from app.api import collaboration, demos, health, models, schema
+from app.api import collaboration, demos, health, models, schema, viewer
 from app.api.deps import AuthDep, ensure_state, resolve_settings
 from app.api.limits import BodySizeLimitMiddleware
 from app.settings import Settings
@@ -58,6 +60,7 @@ TAGS = [
         "(sawing) stiffness controller.",
     },
     {"name": "schemas", "description": "JSON Schemas of the model and table documents."},
+    {"name": "viewer", "description": "The viser 3D viewer: where it runs, what it shows."},
 ]
 
 
@@ -83,6 +86,22 @@ def _start_simulation(app: FastAPI, settings: Settings, store: DemoStore) -> Non
     app.state.sim = sim
 
 
+def _start_viewer(app: FastAPI, settings: Settings, store: DemoStore) -> None:
+    app.state.viewer = None
+    if not settings.viewer_enabled:
+        return
+    from app.viewer import ViewerService
+
+    service = ViewerService(settings, store, getattr(app.state, "sim", None))
+    try:
+        service.start()
+    except (OSError, ImportError) as exc:  # the API works without its 3D view
+        logger.error("3D viewer could not start: %s", exc)
+        service.stop()
+        return
+    app.state.viewer = service
+
+
 @asynccontextmanager
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings = resolve_settings(app)
@@ -90,10 +109,15 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     store = DemoStore(settings.data_dir)
     app.state.store = store
     _start_simulation(app, settings, store)
+    _start_viewer(app, settings, store)
     logger.info("rpdmp studio: data in %s, %d demos", settings.data_dir, len(store.list_demos()))
     try:
         yield
     finally:
+        viewer_service = getattr(app.state, "viewer", None)
+        if viewer_service is not None:
+            viewer_service.stop()
+            app.state.viewer = None
         sim = getattr(app.state, "sim", None)
         if sim is not None:
             sim.stop()
@@ -146,7 +170,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router, dependencies=[AuthDep])
     _include_sim_router(app)
 
-    static_dir = (settings or Settings.from_env()).static_dir
+    configured = settings or Settings.from_env()
+    app.include_router(
+        viewer.build_router(document_actions=configured.viewer_enabled), dependencies=[AuthDep]
+    )
+    static_dir = configured.static_dir
     if (static_dir / "index.html").is_file():
         app.mount("/", StaticFiles(directory=static_dir, html=True), name="static")
     return app
