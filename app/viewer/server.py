@@ -354,11 +354,19 @@ class ViewerService:
         self._mode = mode
 
     def _on_gizmo(self, event: Any) -> None:
-        """A drag of the hand-target gizmo: stream the pose to the teaching session."""
-        sim, gizmo = self.sim, event.target
-        if sim is None or getattr(sim, "mode", None) != "teach":
-            return
-        # The pose is read from the handle, so a late callback still sends the latest pose.
+        """A drag of the hand-target gizmo (any phase): stream the pose to the session."""
+        self.stream_hand_target()
+
+    def stream_hand_target(self) -> bool:
+        """Send the gizmo's pose as the hand target of the running teaching session, without
+        waiting; False (nothing sent) when no session runs or the target was refused.
+
+        The pose is read from the handle, not the event, so a drag callback that runs late in
+        viser's thread pool still sends the latest pose.
+        """
+        sim, gizmo = self.sim, self.gizmo
+        if sim is None or gizmo is None or getattr(sim, "mode", None) != "teach":
+            return False
         try:
             sim.set_hand_target(
                 np.asarray(gizmo.position, dtype=float),
@@ -367,6 +375,8 @@ class ViewerService:
             )
         except Exception as exc:  # a session that just ended, a malformed pose
             logger.info("3D viewer: hand target refused: %s", exc)
+            return False
+        return True
 
     # ------------------------------------------------------------------ data
     def show_demo(self, demo_id: str) -> list[str]:
@@ -395,6 +405,7 @@ class ViewerService:
             np.asarray(demo.orientation)[frames_at],
             stiff,
             DEMO_COLOR,
+            "trail",
         )
 
     def show_model(self, model_id: str, periods: float = 1.0) -> list[str]:
@@ -432,6 +443,7 @@ class ViewerService:
             np.asarray(orientation, dtype=float)[frames_at],
             stiff,
             MODEL_COLOR,
+            "rollout",
         )
 
     def clear(self) -> list[str]:
@@ -454,6 +466,7 @@ class ViewerService:
         frame_wxyz: Array,
         stiff: tuple[Array, Array] | None,
         color: tuple[int, int, int],
+        line: str,
     ) -> list[str]:
         segments = trail_segments(trail)
         ell = None if stiff is None else ellipsoids(stiff[1])
@@ -461,8 +474,8 @@ class ViewerService:
             scene = self._require_server().scene
             self._remove_group(group)
             added: dict[str, Any] = {}
-            added[f"{group}/trail"] = scene.add_line_segments(
-                f"{group}/trail", segments, color, thickness=3.0, thickness_units="screen"
+            added[f"{group}/{line}"] = scene.add_line_segments(
+                f"{group}/{line}", segments, color, thickness=3.0, thickness_units="screen"
             )
             added[f"{group}/frames"] = scene.add_batched_axes(
                 f"{group}/frames",

@@ -1,0 +1,316 @@
+"""The 3D viewer: a real viser server on a free loopback port, fed by a fake simulation.
+
+Every server binds 127.0.0.1 with port 0 (the OS picks a free one), so no test needs a fixed port.
+"""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+import urllib.request
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from app.fitting import fit_skill
+from app.main import create_app
+from app.settings import Settings
+from app.sim.robot import JOINT_NAMES
+from app.store import DemoStore
+from app.viewer import ViewerService, ViewerUnavailableError
+from app.viewer.geometry import MAX_TRAIL_POINTS, STIFFNESS_SCALE, ellipsoids, trail_segments
+from app.viewer.robot import joint_index
+from app.viewer.server import N_ELLIPSOIDS
+from tests.conftest import mcap_bytes, periodic_demo
+
+pytestmark = pytest.mark.timeout(60)
+
+
+def wait_until(condition: Callable[[], bool], timeout: float = 15.0) -> bool:
+    """Poll ``condition`` until it holds (True) or ``timeout`` seconds pass (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if condition():
+            return True
+        time.sleep(0.02)
+    return condition()
+
+
+def viewer_settings(tmp_path: Path, **changes: Any) -> Settings:
+    base = {"data_dir": tmp_path / "recordings", "simulation": False, "viser_port": 0}
+    return Settings(**{**base, **changes})
+
+
+class FakeSim:
+    """Stands in for SimService: a settable snapshot, recorded hand targets."""
+
+    def __init__(self, snapshot: dict[str, Any], fail_first: int = 0) -> None:
+        self.snap = snapshot
+        self.fail_left = fail_first
+        self.targets: list[tuple[np.ndarray, np.ndarray, bool]] = []
+        self.lock = threading.Lock()
+
+    @property
+    def mode(self) -> str:
+        return str(self.snap["mode"])
+
+    def snapshot(self) -> dict[str, Any]:
+        with self.lock:
+            if self.fail_left > 0:
+                self.fail_left -= 1
+                raise RuntimeError("snapshot broke")
+            return dict(self.snap)
+
+    def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = True) -> None:
+        self.targets.append((np.asarray(position), np.asarray(orientation), wait))
+
+
+def teach_snapshot(t: float = 1.0) -> dict[str, Any]:
+    joints = [0.1, -0.4, 0.2, -2.0, 0.3, 1.9, 0.7, 0.015, 0.015]
+    return {
+        "mode": "teach",
+        "scene": "drill",
+        "status": "teaching",
+        "time": t,
+        "joint_positions": joints,
+        "ee_position": [0.45, 0.05, 0.35],
+        "ee_orientation": [0.0, 1.0, 0.0, 0.0],
+        "stiffness": np.diag([300.0, 900.0, 1500.0]).tolist(),
+        "hand_target": {"position": [0.46, 0.05, 0.35], "orientation": [0.0, 1.0, 0.0, 0.0]},
+        "scene_geometry": {
+            "type": "drill",
+            "center": [0.5, 0.0, 0.3],
+            "axis": [0.0, 0.0, 1.0],
+            "e1": [1.0, 0.0, 0.0],
+            "e2": [0.0, 1.0, 0.0],
+            "radius": 0.12,
+        },
+    }
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> DemoStore:
+    return DemoStore(tmp_path / "recordings")
+
+
+@pytest.fixture
+def viewer(tmp_path: Path, store: DemoStore) -> Iterator[ViewerService]:
+    service = ViewerService(viewer_settings(tmp_path), store, None, load_robot=False)
+    service.start()
+    yield service
+    service.stop()
+
+
+# ---------------------------------------------------------------------- settings and helpers
+def test_viewer_setting_follows_the_simulation_unless_set() -> None:
+    assert Settings.from_env({}).viewer_enabled
+    assert not Settings.from_env({"RPDMP_SIM": "0"}).viewer_enabled
+    assert Settings.from_env({"RPDMP_SIM": "0", "RPDMP_VIEWER": "1"}).viewer_enabled
+    assert not Settings.from_env({"RPDMP_VIEWER": "0"}).viewer_enabled
+    assert Settings.from_env({"RPDMP_VIEWER": ""}).viewer is None
+
+
+def test_urdf_joints_map_onto_the_simulation_joint_vector() -> None:
+    actuated = [*JOINT_NAMES[:7], "panda_finger_joint1"]
+    assert joint_index(actuated).tolist() == list(range(8))
+    with pytest.raises(ValueError, match="actuated: joints unknown"):
+        joint_index(["panda_joint1", "elbow"])
+
+
+def test_trail_is_thinned_but_keeps_both_ends() -> None:
+    p = np.c_[np.linspace(0, 1, 20001), np.zeros(20001), np.zeros(20001)]
+    seg = trail_segments(p)
+    assert seg.shape[1:] == (2, 3) and len(seg) + 1 <= MAX_TRAIL_POINTS
+    np.testing.assert_array_equal(seg[0, 0], p[0])
+    np.testing.assert_array_equal(seg[-1, 1], p[-1])
+    np.testing.assert_array_equal(seg[1:, 0], seg[:-1, 1])  # one connected polyline
+
+
+# ---------------------------------------------------------------------- the server
+def _outward_address() -> str | None:
+    """This machine's address on its default route (sends nothing), or None."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        try:
+            s.connect(("10.255.255.255", 1))
+        except OSError:
+            return None
+        address: str = s.getsockname()[0]
+    return None if address.startswith("127.") or address == "0.0.0.0" else address
+
+
+def test_server_binds_loopback_and_serves_the_client_page(viewer: ViewerService) -> None:
+    port = viewer.port
+    assert port is not None and port > 0
+    assert viewer.url == f"http://127.0.0.1:{port}/"
+    with urllib.request.urlopen(viewer.url, timeout=10) as r:
+        assert r.status == 200
+        assert b"<title>Viser</title>" in r.read()
+    outward = _outward_address()
+    if outward is not None:  # not reachable from another interface
+        with pytest.raises(OSError):
+            socket.create_connection((outward, port), timeout=2).close()
+
+
+def test_show_demo_draws_trail_frames_and_stiffness(
+    viewer: ViewerService, store: DemoStore
+) -> None:
+    demo = periodic_demo()
+    demo_id = store.add_demo(demo)["id"]
+    names = viewer.show_demo(demo_id)
+    group = f"/demos/{demo_id}"
+    assert f"{group}/trail" in names and f"{group}/frames" in names
+    stiff = [n for n in names if n.startswith(f"{group}/stiffness/")]
+    assert len(stiff) == N_ELLIPSOIDS
+    assert viewer.node_names() == sorted(names)
+    trail = np.asarray(viewer.node(f"{group}/trail").points)
+    np.testing.assert_allclose(trail[0, 0], demo.position[0], atol=1e-6)
+    np.testing.assert_allclose(trail[-1, 1], demo.position[-1], atol=1e-6)
+    # the first ellipsoid is the stiffness at t = 0, axes largest first, k * STIFFNESS_SCALE m
+    first = viewer.node(f"{group}/stiffness/00")
+    assert demo.stiffness is not None
+    expected = np.sort(np.linalg.eigvalsh(demo.stiffness[0]))[::-1] * STIFFNESS_SCALE
+    np.testing.assert_allclose(first.scale, expected, rtol=1e-6)
+    np.testing.assert_allclose(first.position, demo.position[0], atol=1e-6)
+
+
+def test_demo_without_stiffness_has_no_ellipsoids(viewer: ViewerService, store: DemoStore) -> None:
+    demo_id = store.add_demo(periodic_demo(stiffness=False))["id"]
+    names = viewer.show_demo(demo_id)
+    assert not [n for n in names if "/stiffness/" in n]
+
+
+def test_show_model_draws_its_rollout_and_clear_removes_everything(
+    viewer: ViewerService, store: DemoStore
+) -> None:
+    demo = periodic_demo()
+    demo_id = store.add_demo(demo)["id"]
+    skill = fit_skill(demo, {"n_basis": 15}).skill
+    model_id = store.add_model(skill.to_dict(), {"name": "circle", "demo_id": demo_id})["id"]
+    viewer.show_demo(demo_id)
+    names = viewer.show_model(model_id, periods=2)
+    assert f"/models/{model_id}/rollout" in names
+    rollout = np.asarray(viewer.node(f"/models/{model_id}/rollout").points)
+    start = skill.rollout(1)["position"][0]
+    np.testing.assert_allclose(rollout[0, 0], start, atol=1e-6)
+    # two periods of a closed cycle come back to the start
+    np.testing.assert_allclose(rollout[-1, 1], start, atol=0.01)
+    # showing again replaces the nodes instead of adding more
+    again = viewer.show_model(model_id, periods=1)
+    assert again == names
+    assert len(viewer.node_names()) == len(set(viewer.node_names()))
+    removed = viewer.clear()
+    assert f"/demos/{demo_id}/trail" in removed and f"/models/{model_id}/rollout" in removed
+    assert viewer.node_names() == []
+
+
+def test_show_refuses_missing_ids_and_bad_periods(viewer: ViewerService) -> None:
+    with pytest.raises(LookupError, match="not found"):
+        viewer.show_demo("nope")
+    with pytest.raises(LookupError, match="not found"):
+        viewer.show_model("nope")
+    with pytest.raises(ValueError, match="periods"):
+        viewer.show_model("nope", periods=0)
+
+
+def test_stop_frees_the_port_and_the_thread(tmp_path: Path, store: DemoStore) -> None:
+    service = ViewerService(viewer_settings(tmp_path), store, None, load_robot=False)
+    service.start()
+    port = service.port
+    assert port is not None and service.thread_alive
+    service.stop()
+    assert not service.thread_alive and not service.running and service.port is None
+    again = ViewerService(viewer_settings(tmp_path, viser_port=port), store, None, load_robot=False)
+    again.start()
+    try:
+        assert again.port == port  # viser would have moved on to port + 1 if it were busy
+    finally:
+        again.stop()
+    with pytest.raises(ViewerUnavailableError):
+        service.show_demo("anything")
+    service.stop()  # twice is fine
+
+
+# ---------------------------------------------------------------------- the polling thread
+def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: DemoStore) -> None:
+    snap = teach_snapshot()
+    sim = FakeSim(snap, fail_first=3)
+    service = ViewerService(viewer_settings(tmp_path), store, sim, poll_hz=50.0)
+    service.start()
+    try:
+        assert wait_until(lambda: service.robot is not None and service.updates > 0)
+        assert service.errors >= 3 and service.thread_alive  # failures were survived
+        joints = np.asarray(snap["joint_positions"])
+        assert service.robot_cfg is not None
+        np.testing.assert_allclose(service.robot_cfg, joints[:8])
+        assert service.ee_frame is not None and service.stiffness is not None
+        np.testing.assert_allclose(service.ee_frame.position, snap["ee_position"])
+        np.testing.assert_allclose(service.ee_frame.wxyz, snap["ee_orientation"])
+        expected = ellipsoids(np.asarray(snap["stiffness"]))
+        assert service.stiffness.visible
+        np.testing.assert_allclose(service.stiffness.scale, expected.scale)
+        np.testing.assert_allclose(service.stiffness.scale, [0.075, 0.045, 0.015])
+        assert service.outline is not None  # the drill's handwheel
+        # a teaching session: the gizmo appears at the hand target and streams drags
+        gizmo = service.gizmo
+        assert gizmo is not None and gizmo.visible
+        np.testing.assert_allclose(gizmo.position, snap["hand_target"]["position"])
+        gizmo.position = (0.5, 0.1, 0.4)
+        assert service.stream_hand_target()
+        position, orientation, wait = sim.targets[-1]
+        np.testing.assert_allclose(position, [0.5, 0.1, 0.4])
+        np.testing.assert_allclose(orientation, snap["hand_target"]["orientation"])
+        assert wait is False
+        # the session ends: the gizmo hides, the joints follow the next snapshot
+        moved = teach_snapshot(t=2.0)
+        moved["mode"], moved["stiffness"] = "idle", None
+        moved["joint_positions"] = [0.0] * 9
+        with sim.lock:
+            sim.snap = moved
+        assert wait_until(lambda: not gizmo.visible and not service.stiffness.visible)
+        assert wait_until(lambda: bool(np.allclose(np.asarray(service.robot_cfg), 0.0)))
+        assert not service.stream_hand_target()  # no session: nothing is sent
+    finally:
+        service.stop()
+    assert not service.thread_alive
+
+
+# ---------------------------------------------------------------------- the routes
+def test_routes_show_and_clear_with_the_viewer_on(tmp_path: Path) -> None:
+    settings = viewer_settings(tmp_path, viewer=True)
+    with TestClient(create_app(settings)) as client:
+        info = client.get("/api/viewer").json()
+        viewer = client.app.state.viewer  # type: ignore[attr-defined]
+        assert info == {"enabled": True, "url": viewer.url, "port": viewer.port}
+        assert info["url"] == f"http://127.0.0.1:{info['port']}/"
+        with urllib.request.urlopen(info["url"], timeout=10) as r:
+            assert r.status == 200
+        up = client.post("/api/demos", files={"file": ("d.mcap", mcap_bytes(periodic_demo()))})
+        demo_id = up.json()["id"]
+        r = client.post("/api/viewer/show", json={"demo_id": demo_id})
+        assert r.status_code == 200 and f"/demos/{demo_id}/trail" in r.json()["shown"]
+        r = client.post("/api/viewer/show", json={"demo_id": "missing"})
+        assert r.status_code == 404 and r.json() == {"detail": "demo 'missing' not found"}
+        r = client.post("/api/viewer/show", json={"model_id": "missing"})
+        assert r.status_code == 404 and "not found" in r.json()["detail"]
+        r = client.post("/api/viewer/show", json={})
+        assert r.status_code == 422 and "demo_id" in r.json()["detail"]
+        r = client.post("/api/viewer/show", json={"model_id": "m", "periods": 0})
+        assert r.status_code == 422 and "periods" in r.json()["detail"]
+        r = client.post("/api/viewer/clear")
+        assert r.status_code == 200 and f"/demos/{demo_id}/trail" in r.json()["cleared"]
+        port = info["port"]
+    # the lifespan stopped the viewer: its port is free again
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", port))
+
+
+def test_routes_with_the_viewer_off(client: TestClient) -> None:
+    assert client.get("/api/viewer").json() == {"enabled": False, "url": None, "port": None}
+    r = client.post("/api/viewer/show", json={"demo_id": "x"})
+    assert r.status_code == 503 and r.json() == {"detail": "the 3D viewer is disabled"}
+    assert client.post("/api/viewer/clear").status_code == 503
