@@ -314,3 +314,57 @@ def test_routes_with_the_viewer_off(client: TestClient) -> None:
     r = client.post("/api/viewer/show", json={"demo_id": "x"})
     assert r.status_code == 503 and r.json() == {"detail": "the 3D viewer is disabled"}
     assert client.post("/api/viewer/clear").status_code == 503
+
+
+# ---------------------------------------------------------------------- the panel
+def test_panel_lists_stored_items_and_shows_the_chosen_one(
+    viewer: ViewerService, store: DemoStore
+) -> None:
+    demo_id = store.add_demo(periodic_demo(name="circle"))["id"]
+    gui = viewer.gui
+    assert gui is not None
+    gui.refresh()
+    label = f"demo: circle [{demo_id}]"
+    assert label in gui.item.options
+    gui.item.value = label
+    gui.show_selected()
+    assert f"/demos/{demo_id}/trail" in viewer.node_names()
+    assert demo_id in gui.message.content
+    gui.clear_all()
+    assert viewer.node_names() == []
+    assert gui.teach_start.disabled  # no simulation: no teaching
+
+
+def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store: DemoStore) -> None:
+    from app.sim.service import SimService
+
+    settings = viewer_settings(tmp_path, simulation=True)
+    sim = SimService(store=store, settings=settings)
+    sim.start()
+    service = ViewerService(settings, store, sim, load_robot=False, poll_hz=50.0)
+    service.start()
+    try:
+        gui, gizmo, frame = service.gui, service.gizmo, service.ee_frame
+        assert gui is not None and gizmo is not None and frame is not None
+        gui.scene.value = "saw"
+        gui.start_teaching()
+        assert sim.mode == "teach"
+        assert wait_until(lambda: bool(gizmo.visible))
+        start = np.array(gizmo.position, dtype=float)
+        axis = np.array([np.sqrt(0.5), np.sqrt(0.5), 0.0])  # the saw's stroke direction
+        for step in range(1, 11):  # a 5 cm drag along the saw, streamed as it goes
+            gizmo.position = start + 0.005 * step * axis
+            assert service.stream_hand_target()
+            time.sleep(0.02)
+        assert wait_until(
+            lambda: float((np.asarray(frame.position) - start) @ axis) > 0.02, timeout=10.0
+        )
+        gui.name.value = "dragged"
+        gui.stop_teaching()
+        assert sim.mode == "idle"
+        saved = [d for d in store.list_demos() if d["name"] == "dragged"]
+        assert len(saved) == 1 and saved[0]["n_samples"] > 2
+        assert wait_until(lambda: not gizmo.visible)
+    finally:
+        service.stop()
+        sim.stop()

@@ -10,6 +10,8 @@ import logging
 import time
 from typing import TYPE_CHECKING, Any
 
+from app.sim.scenes import SCENES
+
 if TYPE_CHECKING:
     from .server import ViewerService
 
@@ -18,7 +20,6 @@ logger = logging.getLogger(__name__)
 #: Seconds between refreshes of the demo and model list.
 LIST_REFRESH_S = 3.0
 NOTHING = "(nothing stored)"
-SCENES = ("drill", "saw")
 
 
 def _label(kind: str, summary: dict[str, Any]) -> str:
@@ -46,16 +47,16 @@ class ViewerGui:
             self.teach_start = gui.add_button("Start teaching", icon="player-play")
             self.teach_stop = gui.add_button("Stop and save", icon="device-floppy")
             self.status = gui.add_markdown("")
-            hint = "Drag the gizmo at the hand: the arm follows it compliantly."
-            gui.add_markdown(hint)
-        self.show.on_click(lambda _: self._on_show())
-        self.clear.on_click(lambda _: self._on_clear())
-        self.teach_start.on_click(lambda _: self._on_teach_start())
-        self.teach_stop.on_click(lambda _: self._on_teach_stop())
+            self.teach_message = gui.add_markdown("")
+            gui.add_markdown("Drag the gizmo at the hand: the arm follows it compliantly.")
+        self.show.on_click(lambda _: self.show_selected())
+        self.clear.on_click(lambda _: self.clear_all())
+        self.teach_start.on_click(lambda _: self.start_teaching())
+        self.teach_stop.on_click(lambda _: self.stop_teaching())
         if service.sim is None:
             for handle in (self.scene, self.name, self.teach_start, self.teach_stop):
                 handle.disabled = True
-            self.status.content = "Simulation off: teaching is unavailable."
+            self.teach_message.content = "Simulation off: teaching is unavailable."
         self.refresh()
 
     # ------------------------------------------------------------------ list
@@ -92,7 +93,8 @@ class ViewerGui:
             self.teach_start.disabled = mode != "idle"
 
     # ------------------------------------------------------------------ callbacks
-    def _on_show(self) -> None:
+    def show_selected(self) -> None:
+        """Show the demo or model chosen in the dropdown (the "Show" button)."""
         choice = self._items.get(self.item.value)
         if choice is None:
             self.message.content = "Nothing to show: upload or teach a demo first."
@@ -112,29 +114,32 @@ class ViewerGui:
             return
         self.message.content = f"Showing {kind} {item_id}."
 
-    def _on_clear(self) -> None:
+    def clear_all(self) -> None:
         self.service.clear()
         self.message.content = ""
 
-    def _on_teach_start(self) -> None:
+    def start_teaching(self) -> None:
+        """Start a teaching session in the chosen scene ("Start teaching")."""
         sim = self.service.sim
         if sim is None:
             return
         try:
             sim.teach_start(str(self.scene.value))
         except Exception as exc:  # busy, stopped: say why in the panel
-            self.status.content = f"Cannot start teaching: {exc}"
-            self._status_text = ""
+            self.teach_message.content = f"Cannot start teaching: {exc}"
+            return
+        self.teach_message.content = "Teaching: drag the gizmo, then stop and save."
 
-    def _on_teach_stop(self) -> None:
+    def stop_teaching(self) -> None:
+        """End the session and save the demo under the typed name ("Stop and save")."""
         sim = self.service.sim
         if sim is None:
             return
         try:
             summary = sim.teach_stop(name=str(self.name.value).strip() or None)
         except Exception as exc:
-            self.status.content = f"Cannot stop teaching: {exc}"
-            self._status_text = ""
+            self.teach_message.content = f"Cannot stop teaching: {exc}"
             return
-        self.message.content = f"Saved demo {summary.get('id', '')} ({summary.get('name', '')})."
+        saved = f"Saved demo {summary.get('id', '')} ({summary.get('name', '')})."
+        self.teach_message.content = saved
         self.refresh()
