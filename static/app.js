@@ -537,25 +537,54 @@ function setupRollout() {
 
 // ------------------------------------------------------------------ simulation
 
-function reportList(report) {
-  const items = [];
-  for (const [key, value] of Object.entries(report || {})) {
-    let text;
-    if (Array.isArray(value)) {
-      if (!value.length || typeof value[0] !== "number") continue;
-      text = value.length > 8 ? `${value.slice(0, 8).map((v) => fmt(v)).join(", ")}, …`
-        : value.map((v) => fmt(v)).join(", ");
-    } else if (value !== null && typeof value === "object") {
-      continue;
-    } else if (typeof value === "boolean") {
-      text = value ? "yes" : "no";
-    } else {
-      text = fmt(value);
-    }
-    if (key === "reason" && !value) continue;
-    items.push(h("dt", {}, key.replaceAll("_", " ")), h("dd", {}, text));
+const TRACKING = /^(mean|max)_(.+)_error_([a-z]+)$/;
+const UNITS = { m: "m", rad: "rad", deg: "°", n: "N" };
+
+function factText(value) {
+  if (Array.isArray(value)) {
+    const shown = value.slice(0, 6).map((v) => fmt(v)).join(", ");
+    return value.length > 6 ? `${shown}, … (${value.length})` : shown;
   }
-  return h("dl", { class: "facts report" }, items);
+  if (typeof value === "boolean") return value ? "yes" : "no";
+  return fmt(value);
+}
+
+/** A replay report: status, the tracking errors as a table, the task's figures as a list. */
+export function reportView(report) {
+  const tracking = new Map();
+  const facts = [];
+  for (const [key, value] of Object.entries(report || {})) {
+    if (key === "status" || key === "reason") continue;
+    const m = TRACKING.exec(key);
+    if (m && typeof value === "number") {
+      const rowKey = `${m[2]} (${UNITS[m[3]] || m[3]})`;
+      if (!tracking.has(rowKey)) tracking.set(rowKey, {});
+      tracking.get(rowKey)[m[1]] = value;
+      continue;
+    }
+    if (value !== null && typeof value === "object" && !Array.isArray(value)) continue;
+    if (Array.isArray(value) && (!value.length || typeof value[0] !== "number")) continue;
+    facts.push(h("dt", {}, key.replaceAll("_", " ")), h("dd", {}, factText(value)));
+  }
+  const status = report && report.status ? report.status : "unknown";
+  const parts = [
+    h("p", { class: status === "completed" ? "ok" : "warn" },
+      h("strong", {}, "Status: "), status, report && report.reason ? ` (${report.reason})` : ""),
+  ];
+  if (tracking.size) {
+    parts.push(h("table", { class: "errors" },
+      h("caption", {}, "Tracking error"),
+      h("thead", {}, h("tr", {},
+        h("th", { scope: "col" }, "Quantity"),
+        h("th", { scope: "col" }, "Mean"),
+        h("th", { scope: "col" }, "Max"))),
+      h("tbody", {}, [...tracking].map(([name, e]) => h("tr", {},
+        h("th", { scope: "row" }, name.replaceAll("_", " ")),
+        h("td", { class: "num" }, fmt(e.mean)),
+        h("td", { class: "num" }, fmt(e.max)))))));
+  }
+  parts.push(h("dl", { class: "facts report" }, facts));
+  return h("div", { class: "report" }, parts);
 }
 
 function setupSim() {
@@ -579,8 +608,10 @@ function setupSim() {
       return;
     }
     const report = out.report || {};
-    say("replay-status", `Replay ${report.status || "done"}.`);
-    $("replay-result").append(reportList(report));
+    say("replay-status", out.demo
+      ? `The executed run is stored as the demonstration "${out.demo.name || out.demo_id}".`
+      : "No executed run was stored.");
+    $("replay-result").append(reportView(report));
     await loadDemos();
   });
   $("teach-form").addEventListener("submit", async (ev) => {
