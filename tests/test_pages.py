@@ -153,18 +153,25 @@ def _open(browser: Browser, url: str, allowed: list[tuple[str, int]]) -> tuple[P
 VIEWER_404 = [("/api/viewer", 404)]
 
 
+def _polyline(points: str | None) -> np.ndarray:
+    """An SVG polyline's ``points`` as an (n, 2) array of pixel coordinates."""
+    assert points, "empty polyline"
+    return np.array([[float(v) for v in pair.split(",")] for pair in points.split()])
+
+
 def _demo_mcap(n_cycles: float = 4.0, period: float = 1.25, rate: float = 100.0) -> bytes:
     """A hand circling with a rocking wrist and a breathing stiffness."""
     t = np.arange(round(n_cycles * period * rate)) / rate
     w = 2 * np.pi / period
-    p = np.c_[0.5 + 0.1 * np.cos(w * t), 0.1 * np.sin(w * t), 0.4 + 0.03 * np.sin(2 * w * t)]
-    a = 0.3 * np.sin(w * t)
+    ph = w * t + 1.0  # the recording starts mid-cycle
+    p = np.c_[0.5 + 0.1 * np.cos(ph), 0.1 * np.sin(ph), 0.4 + 0.03 * np.sin(2 * ph)]
+    a = 0.3 * np.sin(ph)
     q = np.c_[np.cos(a / 2), np.zeros_like(t), 0.6 * np.sin(a / 2), 0.8 * np.sin(a / 2)]
     kt = t[::4]
     k = np.zeros((len(kt), 3, 3))
-    k[:, 0, 0] = 400 + 100 * np.sin(w * kt)
+    k[:, 0, 0] = 400 + 100 * np.sin(w * kt + 1.0)
     k[:, 1, 1] = 600.0
-    k[:, 2, 2] = 800 + 50 * np.cos(w * kt)
+    k[:, 2, 2] = 800 + 50 * np.cos(w * kt + 1.0)
     demo = Demonstration(
         t=t,
         position=p,
@@ -243,8 +250,13 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
     # the plot draws the demo's cycle and the rollout's for x, y and z
     expect(roll.locator("svg polyline.demo")).to_have_count(3)
     expect(roll.locator("svg polyline.rollout")).to_have_count(3)
-    n_points = len((roll.locator("svg polyline.demo").first.get_attribute("points") or "").split())
-    assert n_points >= 100  # one 1.25 s cycle at 100 Hz
+    for k in range(3):  # x, y, z panels: the demo's cycle lies on the rollout's
+        demo_xy = _polyline(roll.locator("svg polyline.demo").nth(k).get_attribute("points"))
+        roll_xy = _polyline(roll.locator("svg polyline.rollout").nth(k).get_attribute("points"))
+        assert len(demo_xy) >= 100  # one 1.25 s cycle at 100 Hz
+        on_rollout = np.interp(demo_xy[:, 0], roll_xy[:, 0], roll_xy[:, 1])
+        # 1e-4 m of fit error is < 0.1 px; a phase error of 1/8 period would be > 10 px
+        assert np.max(np.abs(on_rollout - demo_xy[:, 1])) < 1.5
     # readable at 1280x800: nothing wider than the window
     assert page.evaluate("document.documentElement.scrollWidth") <= 1280
     page.screenshot(path="/tmp/studio.png", animations="disabled", full_page=True)
