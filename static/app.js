@@ -131,11 +131,12 @@ function setupToken() {
 }
 
 /** Downloads through a link cannot carry the header: with a token, fetch a blob instead. */
-function downloadLink(href, filename, text) {
+function downloadLink(href, filename, text, label) {
   return h("a", {
     href,
     download: filename,
     class: "button-link",
+    "aria-label": label,
     onclick: async (ev) => {
       if (!token()) return;
       ev.preventDefault();
@@ -220,11 +221,13 @@ function renderDemos() {
         h("td", { class: "num" }, `${fmt(d.duration_s)} s`),
         h("td", { class: "num" }, d.n_samples),
         h("td", {}, (d.channels || []).join(", ")),
-        h("td", { class: "num period" }, d.period_s == null ? "–" : `${fmt(d.period_s)} s`),
+        h("td", { class: "num period", title: d.period_s == null ? "no period found" : null },
+          d.period_s == null ? "–" : `${fmt(d.period_s)} s`),
         h("td", { class: "actions" },
           h("button", { type: "button", onclick: () => openFit(d) , "aria-label": `Fit ${name}` },
             "Fit"),
-          downloadLink(`/api/demos/${encodeURIComponent(d.id)}/mcap`, `${d.id}.mcap`, "MCAP"),
+          downloadLink(`/api/demos/${encodeURIComponent(d.id)}/mcap`, `${d.id}.mcap`, "MCAP",
+            `Download the MCAP file of ${name}`),
           showIn3dButton("demo_id", d.id, name),
           h("button", {
             type: "button",
@@ -370,7 +373,8 @@ function renderModels() {
         h("td", { class: "actions" },
           h("button", { type: "button", onclick: () => openRollout(m), "aria-label": `Roll out ${name}` },
             "Rollout"),
-          downloadLink(`/api/models/${encodeURIComponent(m.id)}`, `${m.id}.json`, "JSON"),
+          downloadLink(`/api/models/${encodeURIComponent(m.id)}`, `${m.id}.json`, "JSON",
+            `Download the model JSON of ${name}`),
           showIn3dButton("model_id", m.id, name),
           h("button", {
             type: "button",
