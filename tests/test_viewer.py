@@ -25,7 +25,7 @@ from app.store import DemoStore
 from app.viewer import ViewerService, ViewerUnavailableError
 from app.viewer.geometry import MAX_TRAIL_POINTS, STIFFNESS_SCALE, ellipsoids, trail_segments
 from app.viewer.robot import joint_index
-from app.viewer.server import N_ELLIPSOIDS
+from app.viewer.server import LIVE_POINTS, N_ELLIPSOIDS, live_segments
 from tests.conftest import mcap_bytes, periodic_demo
 
 pytestmark = pytest.mark.timeout(60)
@@ -129,6 +129,17 @@ def test_trail_is_thinned_but_keeps_both_ends() -> None:
     np.testing.assert_array_equal(seg[0, 0], p[0])
     np.testing.assert_array_equal(seg[-1, 1], p[-1])
     np.testing.assert_array_equal(seg[1:, 0], seg[:-1, 1])  # one connected polyline
+
+
+def test_live_trail_keeps_its_segment_count_and_ends_at_the_last_point() -> None:
+    points = [np.array([0.01 * i, 0.0, 0.0]) for i in range(10)]
+    seg = live_segments(points)
+    assert seg.shape == (LIVE_POINTS - 1, 2, 3)
+    np.testing.assert_allclose(seg[0, 0], points[0])
+    np.testing.assert_allclose(seg[-1, 1], points[-1])
+    many = [np.array([float(i), 0.0, 0.0]) for i in range(LIVE_POINTS + 7)]
+    seg = live_segments(many)
+    assert seg.shape == (LIVE_POINTS - 1, 2, 3) and seg[0, 0, 0] == 7.0  # the newest kept
 
 
 # ---------------------------------------------------------------------- the server
@@ -253,7 +264,9 @@ def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: Dem
         expected = ellipsoids(np.asarray(snap["stiffness"]))
         assert service.stiffness.visible
         np.testing.assert_allclose(service.stiffness.scale, expected.scale)
-        np.testing.assert_allclose(service.stiffness.scale, [0.075, 0.045, 0.015])
+        np.testing.assert_allclose(
+            service.stiffness.scale, np.array([1500, 900, 300]) * STIFFNESS_SCALE
+        )
         assert service.outline is not None  # the drill's handwheel
         # a teaching session: the gizmo appears at the hand target and streams drags
         gizmo = service.gizmo
@@ -359,6 +372,11 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
         assert wait_until(
             lambda: float((np.asarray(frame.position) - start) @ axis) > 0.02, timeout=10.0
         )
+        # the run's live trail follows the hand
+        assert wait_until(lambda: service.live_trail is not None)
+        trail = np.asarray(service.live_trail.points)
+        assert trail.shape == (LIVE_POINTS - 1, 2, 3)
+        assert float(((trail[:, 1] - start) @ axis).max()) > 0.01
         gui.name.value = "dragged"
         gui.stop_teaching()
         assert sim.mode == "idle"

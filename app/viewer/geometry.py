@@ -16,8 +16,9 @@ Array = NDArray[np.float64]
 
 #: Most trail points drawn per demonstration or rollout (the browser stays fluid).
 MAX_TRAIL_POINTS = 3000
-#: Metres of ellipsoid semi-axis per N/m of stiffness (2000 N/m -> 0.1 m).
-STIFFNESS_SCALE = 1.0 / 20000.0
+#: Metres of ellipsoid semi-axis per N/m of stiffness: 3000 N/m (the scripted tasks' stiffest
+#: direction) -> 5 cm, so twenty ellipsoids along a 20 cm cycle stay apart.
+STIFFNESS_SCALE = 1.0 / 60000.0
 #: Smallest semi-axis drawn (m): a zero-stiffness direction stays visible as a flat disc.
 MIN_RADIUS = 0.002
 

@@ -10,6 +10,7 @@ Scene tree::
     /robot                     the Panda (ViserUrdf), joints from the snapshot
     /ee                        end-effector frame
     /stiffness/current         stiffness in use (ellipsoid, semi-axes k * STIFFNESS_SCALE m)
+    /live/trail                the hand's path in the current (or last) run
     /scene/outline             the drill's handwheel or the saw's guide
     /teach/target              the hand-target gizmo (visible while a teaching session runs)
     /demos/<id>/trail|frames|stiffness/<k>
@@ -55,6 +56,10 @@ ROLLOUT_DT = 0.002
 N_ELLIPSOIDS = 20
 #: Pose frames drawn over one cycle of a demo or model.
 N_FRAMES = 12
+#: Hand positions kept in the live trail of a run (60 s at the polling rate).
+LIVE_POINTS = 1500
+#: The live trail is redrawn every this many snapshots.
+LIVE_EVERY = 5
 
 DEMO_COLOR = (40, 110, 230)
 MODEL_COLOR = (240, 120, 20)
@@ -80,6 +85,14 @@ def rollout_grid(horizon: float) -> tuple[float, int]:
     """Step and number of samples covering ``horizon`` seconds (at most MAX_ROLLOUT_STEPS)."""
     dt = max(ROLLOUT_DT, horizon / MAX_ROLLOUT_STEPS)
     return dt, int(math.ceil(horizon / dt)) + 1
+
+
+def live_segments(points: list[Array]) -> Array:
+    """The live trail as a fixed number (LIVE_POINTS - 1) of segments: the path so far, then
+    zero-length segments at its end (viser keeps one colour per segment, so the count stays)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)[-LIVE_POINTS:]
+    p = np.concatenate([p, np.repeat(p[-1:], LIVE_POINTS - len(p), axis=0)])
+    return np.stack([p[:-1], p[1:]], axis=1)
 
 
 def url_for(host: str, port: int) -> str:
@@ -129,6 +142,7 @@ class ViewerService:
         self.stiffness: Any = None
         self.gizmo: Any = None
         self.outline: Any = None
+        self.live_trail: Any = None
         self.gui: Any = None
         self._joint_index: Any = None
         self.robot_cfg: Array | None = None
@@ -138,6 +152,8 @@ class ViewerService:
         self._last_geometry: Any = None
         self._mode = "idle"
         self._gizmo_placed = False
+        self._live: list[Array] = []
+        self._live_count = 0
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -176,6 +192,7 @@ class ViewerService:
             self._thread = None
             self._nodes.clear()
             self.robot = self.ee_frame = self.stiffness = self.gizmo = self.outline = None
+            self.live_trail = None
             self.gui = None
         if server is not None:
             server.stop()
@@ -226,8 +243,8 @@ class ViewerService:
         scene.set_up_direction("+z")
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
         cam = self.server.initial_camera
-        cam.position = (1.6, 1.1, 1.0)
-        cam.look_at = (0.35, 0.0, 0.3)
+        cam.position = (1.0, 0.8, 0.7)
+        cam.look_at = (0.45, 0.0, 0.3)
         self.ee_frame = scene.add_frame("/ee", axes_length=0.08, axes_radius=0.004)
         self.stiffness = scene.add_icosphere(
             "/stiffness/current", radius=1.0, color=LIVE_COLOR, opacity=0.35, visible=False
@@ -279,6 +296,8 @@ class ViewerService:
     def apply_snapshot(self, snap: dict[str, Any]) -> None:
         """Move the live nodes to a simulation snapshot (keys as ``SimService.snapshot()``)."""
         mode = str(snap.get("mode", "idle"))
+        if mode != "idle" and self._mode == "idle":
+            self._live = []  # a new run starts a new live trail
         self._update_teaching(mode, snap)
         if self.gui is not None:
             self.gui.show_status(mode, str(snap.get("status", "")), snap.get("scene"))
@@ -297,6 +316,8 @@ class ViewerService:
         if frame is not None:
             frame.position = position
             frame.wxyz = np.asarray(snap["ee_orientation"], dtype=float)
+        if mode != "idle":
+            self._extend_live(position)
         k = snap.get("stiffness")
         if ell is not None:
             if k is None:
@@ -308,6 +329,28 @@ class ViewerService:
                 ell.position = position
                 ell.visible = True
         self.updates += 1
+
+    def _extend_live(self, position: Array) -> None:
+        live = self._live
+        live.append(position)
+        if len(live) > LIVE_POINTS:
+            del live[: len(live) - LIVE_POINTS]
+        self._live_count += 1
+        if self._live_count % LIVE_EVERY:
+            return
+        segments = live_segments(live)
+        server = self.server
+        with self._lock:
+            if self.live_trail is not None:
+                self.live_trail.points = segments
+            elif server is not None:
+                self.live_trail = server.scene.add_line_segments(
+                    "/live/trail",
+                    segments,
+                    LIVE_COLOR,
+                    thickness=2.0,
+                    thickness_units="screen",
+                )
 
     def _set_joints(self, q: Array) -> None:
         robot, index = self.robot, self._joint_index
