@@ -25,7 +25,7 @@ from app.store import DemoStore
 from app.viewer import ViewerService, ViewerUnavailableError
 from app.viewer.geometry import MAX_TRAIL_POINTS, STIFFNESS_SCALE, ellipsoids, trail_segments
 from app.viewer.robot import joint_index
-from app.viewer.server import LIVE_POINTS, N_ELLIPSOIDS, live_segments
+from app.viewer.server import LIVE_POINTS, N_ELLIPSOIDS, live_segments, url_for
 from tests.conftest import mcap_bytes, periodic_demo
 
 pytestmark = pytest.mark.timeout(60)
@@ -140,6 +140,14 @@ def test_live_trail_keeps_its_segment_count_and_ends_at_the_last_point() -> None
     many = [np.array([float(i), 0.0, 0.0]) for i in range(LIVE_POINTS + 7)]
     seg = live_segments(many)
     assert seg.shape == (LIVE_POINTS - 1, 2, 3) and seg[0, 0, 0] == 7.0  # the newest kept
+
+
+def test_viewer_url_names_a_reachable_host() -> None:
+    assert url_for("127.0.0.1", 8080) == "http://127.0.0.1:8080/"
+    assert url_for("::1", 8080) == "http://[::1]:8080/"
+    # a wildcard bind is reached under the name the client used for the API
+    assert url_for("0.0.0.0", 8081, "studio.lan") == "http://studio.lan:8081/"
+    assert url_for("0.0.0.0", 8081) == "http://127.0.0.1:8081/"
 
 
 # ---------------------------------------------------------------------- the server

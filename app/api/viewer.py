@@ -56,11 +56,13 @@ ViewerDep = Annotated[ViewerService, Depends(get_viewer)]
 
 
 def viewer_info(request: Request) -> dict[str, Any]:
-    """Whether the viewer runs, and where (``url`` uses the studio's host)."""
+    """Whether the viewer runs, and where: ``url`` has the studio's host, or for a wildcard
+    bind (0.0.0.0) the host name this request came in on."""
     viewer: ViewerService | None = getattr(request.app.state, "viewer", None)
     if viewer is None or not viewer.running:
         return {"enabled": False, "url": None, "port": None}
-    return {"enabled": True, "url": viewer.url, "port": viewer.port}
+    url = viewer.url_for_client(request.url.hostname)
+    return {"enabled": True, "url": url, "port": viewer.port}
 
 
 def show(body: ShowRequest, viewer: ViewerDep) -> dict[str, Any]:

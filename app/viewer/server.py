@@ -95,9 +95,16 @@ def live_segments(points: list[Array]) -> Array:
     return np.stack([p[:-1], p[1:]], axis=1)
 
 
-def url_for(host: str, port: int) -> str:
-    """``http://host:port/`` (IPv6 literals in brackets)."""
-    shown = f"[{host}]" if ":" in host else host
+#: Bind addresses that mean "every interface": no browser can be sent there.
+WILDCARD_HOSTS = ("0.0.0.0", "::", "")
+
+
+def url_for(host: str, port: int, client_host: str | None = None) -> str:
+    """``http://host:port/`` (IPv6 literals in brackets). For a wildcard bind (0.0.0.0) the
+    host is ``client_host``, the name the client used to reach the API, else 127.0.0.1."""
+    if host in WILDCARD_HOSTS:
+        host = client_host or "127.0.0.1"
+    shown = f"[{host}]" if ":" in host and not host.startswith("[") else host
     return f"http://{shown}:{port}/"
 
 
@@ -213,8 +220,13 @@ class ViewerService:
 
     @property
     def url(self) -> str | None:
+        return self.url_for_client(None)
+
+    def url_for_client(self, client_host: str | None) -> str | None:
+        """The viewer page's address as seen by a client that reached the API at
+        ``client_host`` (matters only for a wildcard bind); None when the viewer is off."""
         port = self.port
-        return None if port is None else url_for(self.host, port)
+        return None if port is None else url_for(self.host, port, client_host)
 
     @property
     def thread_alive(self) -> bool:
