@@ -69,6 +69,12 @@ class FakeSim:
     def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = True) -> None:
         self.targets.append((np.asarray(position), np.asarray(orientation), wait))
 
+    def teach_start(self, scene: str) -> dict[str, Any]:
+        raise NotImplementedError
+
+    def teach_stop(self, *, name: str | None = None) -> dict[str, Any]:
+        raise NotImplementedError
+
 
 def teach_snapshot(t: float = 1.0) -> dict[str, Any]:
     joints = [0.1, -0.4, 0.2, -2.0, 0.3, 1.9, 0.7, 0.015, 0.015]
@@ -292,7 +298,8 @@ def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: Dem
         moved["joint_positions"] = [0.0] * 9
         with sim.lock:
             sim.snap = moved
-        assert wait_until(lambda: not gizmo.visible and not service.stiffness.visible)
+        ell = service.stiffness
+        assert wait_until(lambda: not gizmo.visible and not ell.visible)
         assert wait_until(lambda: bool(np.allclose(np.asarray(service.robot_cfg), 0.0)))
         assert not service.stream_hand_target()  # no session: nothing is sent
     finally:
@@ -347,7 +354,7 @@ def test_panel_lists_stored_items_and_shows_the_chosen_one(
     gui.refresh()
     label = f"demo: circle [{demo_id}]"
     assert label in gui.item.options
-    gui.item.value = label
+    gui.item.value = label  # type: ignore[misc]
     gui.show_selected()
     assert f"/demos/{demo_id}/trail" in viewer.node_names()
     assert demo_id in gui.message.content
@@ -367,7 +374,7 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
     try:
         gui, gizmo, frame = service.gui, service.gizmo, service.ee_frame
         assert gui is not None and gizmo is not None and frame is not None
-        gui.scene.value = "saw"
+        gui.scene.value = "saw"  # type: ignore[misc]
         gui.start_teaching()
         assert sim.mode == "teach"
         assert wait_until(lambda: bool(gizmo.visible))
@@ -382,10 +389,11 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
         )
         # the run's live trail follows the hand
         assert wait_until(lambda: service.live_trail is not None)
+        assert service.live_trail is not None
         trail = np.asarray(service.live_trail.points)
         assert trail.shape == (LIVE_POINTS - 1, 2, 3)
         assert float(((trail[:, 1] - start) @ axis).max()) > 0.01
-        gui.name.value = "dragged"
+        gui.name.value = "dragged"  # type: ignore[misc]
         gui.stop_teaching()
         assert sim.mode == "idle"
         saved = [d for d in store.list_demos() if d["name"] == "dragged"]

@@ -10,9 +10,13 @@ import logging
 import time
 from typing import TYPE_CHECKING, Any
 
+from viser import Icon
+
 from app.sim.scenes import SCENES
 
 if TYPE_CHECKING:
+    from viser import ViserServer
+
     from .server import ViewerService
 
 logger = logging.getLogger(__name__)
@@ -29,23 +33,23 @@ def _label(kind: str, summary: dict[str, Any]) -> str:
 class ViewerGui:
     """The GUI handles of one viewer (built in ``ViewerService.start``)."""
 
-    def __init__(self, service: ViewerService) -> None:
+    def __init__(self, service: ViewerService, server: ViserServer) -> None:
         self.service = service
-        gui = service.server.gui
+        gui = server.gui
         self._items: dict[str, tuple[str, str]] = {}
         self._last_refresh = 0.0
         self._status_text = ""
         with gui.add_folder("Demos and models"):
             self.item = gui.add_dropdown("Item", (NOTHING,))
             self.periods = gui.add_number("Periods", 1.0, min=0.1, max=20.0, step=0.1)
-            self.show = gui.add_button("Show", icon="eye")
-            self.clear = gui.add_button("Clear", icon="trash")
+            self.show = gui.add_button("Show", icon=Icon.EYE)
+            self.clear = gui.add_button("Clear", icon=Icon.TRASH)
             self.message = gui.add_markdown("")
         with gui.add_folder("Teaching"):
             self.scene = gui.add_dropdown("Scene", SCENES)
             self.name = gui.add_text("Name", "")
-            self.teach_start = gui.add_button("Start teaching", icon="player-play")
-            self.teach_stop = gui.add_button("Stop and save", icon="device-floppy")
+            self.teach_start = gui.add_button("Start teaching", icon=Icon.PLAYER_PLAY)
+            self.teach_stop = gui.add_button("Stop and save", icon=Icon.DEVICE_FLOPPY)
             self.status = gui.add_markdown("")
             self.teach_message = gui.add_markdown("")
             gui.add_markdown("Drag the gizmo at the hand: the arm follows it compliantly.")
@@ -75,7 +79,8 @@ class ViewerGui:
         options = tuple(items) or (NOTHING,)
         current = self.item.value
         self.item.options = options
-        self.item.value = current if current in options else options[-1]
+        # viser types the setter wider than the getter, which mypy reads as read-only
+        self.item.value = current if current in options else options[-1]  # type: ignore[misc]
 
     def tick(self) -> None:
         """Called by the polling thread: refresh the list now and then."""

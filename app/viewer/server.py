@@ -26,9 +26,12 @@ from __future__ import annotations
 import logging
 import math
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
+from numpy.typing import NDArray
+
+from app.settings import is_loopback
 
 from .geometry import (
     Array,
@@ -39,6 +42,23 @@ from .geometry import (
     thin_indices,
     trail_segments,
 )
+
+if TYPE_CHECKING:
+    from viser import (
+        FrameHandle,
+        IcosphereHandle,
+        LineSegmentsHandle,
+        SceneNodeHandle,
+        TransformControlsEvent,
+        TransformControlsHandle,
+        ViserServer,
+    )
+    from viser.extras import ViserUrdf
+
+    from app.settings import Settings
+    from app.store import DemoStore
+
+    from .gui import ViewerGui
 
 logger = logging.getLogger(__name__)
 
@@ -66,6 +86,21 @@ MODEL_COLOR = (240, 120, 20)
 LIVE_COLOR = (200, 40, 160)
 
 
+class Simulation(Protocol):
+    """What the viewer uses of :class:`app.sim.service.SimService`."""
+
+    @property
+    def mode(self) -> str: ...
+
+    def snapshot(self) -> dict[str, Any]: ...
+
+    def teach_start(self, scene: str) -> dict[str, Any]: ...
+
+    def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = ...) -> Any: ...
+
+    def teach_stop(self, *, name: str | None = ...) -> dict[str, Any]: ...
+
+
 class ViewerUnavailableError(RuntimeError):
     """The viewer is not running (the API answers 503)."""
 
@@ -85,6 +120,12 @@ def rollout_grid(horizon: float) -> tuple[float, int]:
     """Step and number of samples covering ``horizon`` seconds (at most MAX_ROLLOUT_STEPS)."""
     dt = max(ROLLOUT_DT, horizon / MAX_ROLLOUT_STEPS)
     return dt, int(math.ceil(horizon / dt)) + 1
+
+
+def scale3(radii: Array) -> tuple[float, float, float]:
+    """Three semi-axes as the plain tuple viser's ``scale`` takes."""
+    a, b, c = (float(x) for x in radii)
+    return a, b, c
 
 
 def live_segments(points: list[Array]) -> Array:
@@ -124,9 +165,9 @@ class ViewerService:
 
     def __init__(
         self,
-        settings: Any,
-        store: Any,
-        sim: Any = None,
+        settings: Settings,
+        store: DemoStore,
+        sim: Simulation | None = None,
         *,
         poll_hz: float = POLL_HZ,
         load_robot: bool = True,
@@ -138,25 +179,28 @@ class ViewerService:
         self.sim = sim
         self.poll_hz = float(poll_hz)
         self.load_robot = load_robot
-        self.server: Any = None
+        self.server: ViserServer | None = None
         self._lock = threading.RLock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._nodes: dict[str, Any] = {}  # shown data: name -> scene handle
+        self._nodes: dict[str, SceneNodeHandle] = {}  # shown data: name -> scene handle
         # live nodes (created in start, updated by the polling thread)
-        self.robot: Any = None
-        self.ee_frame: Any = None
-        self.stiffness: Any = None
-        self.gizmo: Any = None
-        self.outline: Any = None
-        self.live_trail: Any = None
-        self.gui: Any = None
-        self._joint_index: Any = None
+        self.robot: ViserUrdf | None = None
+        self.ee_frame: FrameHandle | None = None
+        self.stiffness: IcosphereHandle | None = None
+        self.gizmo: TransformControlsHandle | None = None
+        self.outline: LineSegmentsHandle | None = None
+        self.live_trail: LineSegmentsHandle | None = None
+        self.gui: ViewerGui | None = None
+        self._joint_index: NDArray[np.intp] | None = None
         self.robot_cfg: Array | None = None
         self.updates = 0  # snapshots applied
         self.errors = 0  # polling iterations that failed
-        self._last_time: Any = None
-        self._last_geometry: Any = None
+        self._reset_live_state()
+
+    def _reset_live_state(self) -> None:
+        self._last_time: tuple[Any, str] | None = None
+        self._last_geometry: dict[str, Any] | None = None
         self._mode = "idle"
         self._gizmo_placed = False
         self._live: list[Array] = []
@@ -177,11 +221,19 @@ class ViewerService:
             port = server.get_port()
             if requested and port != requested:
                 logger.warning("3D viewer: port %d was busy, using %d", requested, port)
+            if host in WILDCARD_HOSTS or not is_loopback(host):
+                logger.warning("3D viewer on %s: viser has no access control", host)
             logger.info("3D viewer at %s", url_for(host, port))
-            self._build_scene()
-            from .gui import ViewerGui
+            self._reset_live_state()
+            try:
+                self._build_scene(server)
+                from .gui import ViewerGui
 
-            self.gui = ViewerGui(self)
+                self.gui = ViewerGui(self, server)
+            except BaseException:
+                self.server = None
+                server.stop()
+                raise
             self._stop.clear()
             self._thread = threading.Thread(target=self._run, name="viewer-poll", daemon=True)
             self._thread.start()
@@ -243,18 +295,18 @@ class ViewerService:
         with self._lock:
             return self._nodes[name]
 
-    def _require_server(self) -> Any:
+    def _require_server(self) -> ViserServer:
         server = self.server
         if server is None:
             raise ViewerUnavailableError("the 3D viewer is not running")
         return server
 
     # ------------------------------------------------------------------ static scene
-    def _build_scene(self) -> None:
-        scene = self.server.scene
+    def _build_scene(self, server: ViserServer) -> None:
+        scene = server.scene
         scene.set_up_direction("+z")
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
-        cam = self.server.initial_camera
+        cam = server.initial_camera
         cam.position = (1.0, 0.8, 0.7)
         cam.look_at = (0.45, 0.0, 0.3)
         self.ee_frame = scene.add_frame("/ee", axes_length=0.08, axes_radius=0.004)
@@ -336,7 +388,7 @@ class ViewerService:
                 ell.visible = False
             else:
                 e = ellipsoids(np.asarray(k, dtype=float))
-                ell.scale = tuple(float(x) for x in e.scale)
+                ell.scale = scale3(e.scale)
                 ell.wxyz = e.wxyz
                 ell.position = position
                 ell.visible = True
@@ -354,7 +406,7 @@ class ViewerService:
         server = self.server
         with self._lock:
             if self.live_trail is not None:
-                self.live_trail.points = segments
+                self.live_trail.points = segments.astype(np.float32)
             elif server is not None:
                 self.live_trail = server.scene.add_line_segments(
                     "/live/trail",
@@ -408,7 +460,7 @@ class ViewerService:
             self._gizmo_placed = True
         self._mode = mode
 
-    def _on_gizmo(self, event: Any) -> None:
+    def _on_gizmo(self, event: TransformControlsEvent) -> None:
         """A drag of the hand-target gizmo (any phase): stream the pose to the session."""
         self.stream_hand_target()
 
@@ -547,7 +599,7 @@ class ViewerService:
                         radius=1.0,
                         color=color,
                         subdivisions=2,
-                        scale=tuple(float(x) for x in ell.scale[i]),
+                        scale=scale3(ell.scale[i]),
                         wxyz=ell.wxyz[i],
                         position=stiff[0][i],
                         opacity=0.25,
