@@ -23,7 +23,14 @@ from app.settings import Settings
 from app.sim.robot import JOINT_NAMES
 from app.store import DemoStore
 from app.viewer import ViewerService, ViewerUnavailableError
-from app.viewer.geometry import MAX_TRAIL_POINTS, STIFFNESS_SCALE, ellipsoids, trail_segments
+from app.viewer.geometry import (
+    MAX_TRAIL_POINTS,
+    STIFFNESS_SCALE,
+    ellipsoids,
+    scene_polyline,
+    scene_tool,
+    trail_segments,
+)
 from app.viewer.robot import joint_index
 from app.viewer.server import LIVE_POINTS, N_ELLIPSOIDS, live_segments, url_for
 from tests.conftest import mcap_bytes, periodic_demo
@@ -95,7 +102,9 @@ def teach_snapshot(t: float = 1.0) -> dict[str, Any]:
             "e1": [1.0, 0.0, 0.0],
             "e2": [0.0, 1.0, 0.0],
             "radius": 0.12,
+            "handle_offset": 0.05,
         },
+        "scene_state": {"wheel_angle": 0.0},
     }
 
 
@@ -154,6 +163,30 @@ def test_viewer_url_names_a_reachable_host() -> None:
     # a wildcard bind is reached under the name the client used for the API
     assert url_for("0.0.0.0", 8081, "studio.lan") == "http://studio.lan:8081/"
     assert url_for("0.0.0.0", 8081) == "http://127.0.0.1:8081/"
+
+
+@pytest.mark.parametrize("scene", ["drill", "saw"])
+def test_scene_outline_and_tool_match_the_simulated_task(scene: str) -> None:
+    from app.sim.scenes import DrillScene, SawScene
+    from app.sim.world import World
+
+    world = World(scene)
+    try:
+        task = world.scene
+        tool = scene_tool(task.describe(), task.metrics())
+        outline = scene_polyline(task.describe())
+        assert tool is not None and outline is not None
+        if isinstance(task, DrillScene):
+            knob = task.grip_at(task.wheel_angle())
+            np.testing.assert_allclose(tool[1], knob, atol=1e-9)
+            # the knob runs on the drawn circle
+            assert np.min(np.linalg.norm(outline - knob, axis=1)) < 0.02
+        else:
+            assert isinstance(task, SawScene)
+            np.testing.assert_allclose(tool[0], task.grip_state()[0], atol=1e-9)
+            np.testing.assert_allclose(np.linalg.norm(tool[1] - tool[0]), task.params.length)
+    finally:
+        world.close()
 
 
 # ---------------------------------------------------------------------- the server
@@ -282,6 +315,10 @@ def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: Dem
             service.stiffness.scale, np.array([1500, 900, 300]) * STIFFNESS_SCALE
         )
         assert service.outline is not None  # the drill's handwheel
+        assert service.tool is not None  # the spoke from the hub to the knob at angle 0
+        np.testing.assert_allclose(
+            service.tool.points[0], [[0.5, 0.0, 0.25], [0.62, 0.0, 0.25]], atol=1e-6
+        )
         # a teaching session: the gizmo appears at the hand target and streams drags
         gizmo = service.gizmo
         assert gizmo is not None and gizmo.visible

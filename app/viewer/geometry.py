@@ -97,16 +97,42 @@ def scene_polyline(geometry: dict[str, Any]) -> Array | None:
     saw's guide (its travel either way of the robot's grip); None for anything else."""
     kind = geometry.get("type")
     try:
-        if kind == "drill":
-            return circle_points(
-                geometry["center"], geometry["e1"], geometry["e2"], float(geometry["radius"])
-            )
+        if kind == "drill":  # the knob's circle: the wheel's, offset along its axis
+            center = np.asarray(geometry["center"], dtype=float) - float(
+                geometry.get("handle_offset", 0.0)
+            ) * np.asarray(geometry["axis"], dtype=float)
+            return circle_points(center, geometry["e1"], geometry["e2"], float(geometry["radius"]))
         if kind == "saw":
             origin = np.asarray(geometry["origin"], dtype=float)
             axis = np.asarray(geometry["axis"], dtype=float)
             travel = float(geometry["travel"])
             length = float(geometry.get("length", 0.0))
             return origin + np.outer([-travel, travel + length], axis)
+    except (KeyError, TypeError, ValueError):
+        return None
+    return None
+
+
+def scene_tool(geometry: dict[str, Any], state: dict[str, Any]) -> Array | None:
+    """The task's moving part as a bar (2, 3), from ``describe()`` and ``metrics()``: the
+    drill's spoke from the hub to the knob at ``wheel_angle``, or the saw from the robot's
+    handle at ``saw_position`` to the partner's; None when the dicts do not say."""
+    kind = geometry.get("type")
+    try:
+        if kind == "drill":
+            a = float(state["wheel_angle"])
+            axis = np.asarray(geometry["axis"], dtype=float)
+            e1 = np.asarray(geometry["e1"], dtype=float)
+            e2 = np.asarray(geometry["e2"], dtype=float)
+            offset = float(geometry.get("handle_offset", 0.0))
+            hub = np.asarray(geometry["center"], dtype=float) - offset * axis
+            knob = hub + float(geometry["radius"]) * (np.cos(a) * e1 + np.sin(a) * e2)
+            return np.stack([hub, knob])
+        if kind == "saw":
+            s = float(state["saw_position"])
+            origin = np.asarray(geometry["origin"], dtype=float)
+            axis = np.asarray(geometry["axis"], dtype=float)
+            return origin + np.outer([s, s + float(geometry["length"])], axis)
     except (KeyError, TypeError, ValueError):
         return None
     return None

@@ -11,7 +11,8 @@ Scene tree::
     /ee                        end-effector frame
     /stiffness/current         stiffness in use (ellipsoid, semi-axes k * STIFFNESS_SCALE m)
     /live/trail                the hand's path in the current (or last) run
-    /scene/outline             the drill's handwheel or the saw's guide
+    /scene/outline             the path of the drill's knob or the saw's guide
+    /scene/tool                the drill's spoke to its knob or the saw, as they move
     /teach/target              the hand-target gizmo (visible while a teaching session runs)
     /demos/<id>/trail|frames|stiffness/<k>
     /models/<id>/rollout|frames|stiffness/<k>
@@ -39,6 +40,7 @@ from .geometry import (
     nearest_indices,
     sample_times,
     scene_polyline,
+    scene_tool,
     thin_indices,
     trail_segments,
 )
@@ -190,6 +192,7 @@ class ViewerService:
         self.stiffness: IcosphereHandle | None = None
         self.gizmo: TransformControlsHandle | None = None
         self.outline: LineSegmentsHandle | None = None
+        self.tool: LineSegmentsHandle | None = None
         self.live_trail: LineSegmentsHandle | None = None
         self.gui: ViewerGui | None = None
         self._joint_index: NDArray[np.intp] | None = None
@@ -251,6 +254,7 @@ class ViewerService:
             self._thread = None
             self._nodes.clear()
             self.robot = self.ee_frame = self.stiffness = self.gizmo = self.outline = None
+            self.tool = None
             self.live_trail = None
             self.gui = None
         if server is not None:
@@ -372,6 +376,9 @@ class ViewerService:
         if stamp == self._last_time or "ee_position" not in snap:
             return  # nothing moved since the last poll
         self._last_time = stamp
+        state = snap.get("scene_state")
+        if geometry is not None and state is not None:
+            self._move_tool(geometry, state)
         joints = snap.get("joint_positions")
         if joints is not None:
             self._set_joints(np.asarray(joints, dtype=float))
@@ -431,9 +438,10 @@ class ViewerService:
             return
         line = scene_polyline(geometry)
         with self._lock:
-            if self.outline is not None:
-                self.outline.remove()
-                self.outline = None
+            for handle in (self.outline, self.tool):
+                if handle is not None:
+                    handle.remove()
+            self.outline = self.tool = None
             if line is not None:
                 self.outline = server.scene.add_line_segments(
                     "/scene/outline",
@@ -441,6 +449,20 @@ class ViewerService:
                     (90, 90, 90),
                     thickness=2.0,
                     thickness_units="screen",
+                )
+
+    def _move_tool(self, geometry: dict[str, Any], state: dict[str, Any]) -> None:
+        points = scene_tool(geometry, state)
+        server = self.server
+        if points is None or server is None:
+            return
+        segment = points[None].astype(np.float32)  # one segment (1, 2, 3)
+        with self._lock:
+            if self.tool is not None:
+                self.tool.points = segment
+            else:
+                self.tool = server.scene.add_line_segments(
+                    "/scene/tool", segment, (90, 90, 90), thickness=0.015
                 )
 
     # ------------------------------------------------------------------ teaching
