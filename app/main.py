@@ -1,11 +1,12 @@
 """The FastAPI application: ``create_app(settings)``; heavy resources start in the lifespan.
 
 The lifespan builds ``app.state.settings``, ``app.state.store`` (:class:`~app.store.DemoStore`)
-and ``app.state.sim`` (``app.sim.service.SimService``: PyBullet and the viser viewer, each in
-its own thread), and stops the simulation on shutdown. The simulation's routes
-(``app.api.sim``) are included when that module exists. ``app.state.viewer``
-(:class:`app.viewer.ViewerService`, the viser 3D viewer, routes in ``app.api.viewer``) starts
-when ``settings.viewer_enabled`` (RPDMP_VIEWER, else with the simulation), else is None.
+and ``app.state.sim`` (``app.sim.service.SimService``: PyBullet in its own thread), and stops
+the simulation on shutdown. The simulation's routes (``app.api.sim``) are included when that
+module exists. ``app.state.viewer`` (:class:`app.viewer.ViewerService`: the viser 3D viewer and
+its polling thread; routes in ``app.api.viewer``) starts after the simulation when
+``settings.viewer_enabled`` (RPDMP_VIEWER, else with the simulation) and stops before it;
+otherwise it is None.
 
 With a token configured, every route under /api except /api/health needs
 ``Authorization: Bearer <token>``; /api/health stays open so probes work (it reveals no data).
