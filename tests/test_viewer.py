@@ -439,3 +439,12 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
     finally:
         service.stop()
         sim.stop()
+
+
+def test_routes_need_the_token_when_one_is_set(tmp_path: Path) -> None:
+    settings = viewer_settings(tmp_path, token="s3cret")
+    with TestClient(create_app(settings)) as client:
+        assert client.get("/api/viewer").status_code == 401
+        assert client.post("/api/viewer/show", json={"demo_id": "x"}).status_code == 401
+        ok = client.get("/api/viewer", headers={"Authorization": "Bearer s3cret"})
+        assert ok.status_code == 200 and ok.json()["enabled"] is False
