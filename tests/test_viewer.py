@@ -190,15 +190,27 @@ def test_scene_outline_and_tool_match_the_simulated_task(scene: str) -> None:
 
 
 # ---------------------------------------------------------------------- the server
-def _outward_address() -> str | None:
-    """This machine's address on its default route (sends nothing), or None."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+def _listening_addresses(port: int) -> set[str]:
+    """Local IPv4 addresses with a socket listening on ``port``, from /proc/net/tcp.
+
+    Reads the kernel's table instead of probing other interfaces: no traffic leaves loopback.
+    """
+    found: set[str] = set()
+    for table, family in (("/proc/net/tcp", socket.AF_INET), ("/proc/net/tcp6", socket.AF_INET6)):
         try:
-            s.connect(("10.255.255.255", 1))
+            with open(table, encoding="ascii") as f:
+                lines = f.readlines()[1:]
         except OSError:
-            return None
-        address: str = s.getsockname()[0]
-    return None if address.startswith("127.") or address == "0.0.0.0" else address
+            continue
+        for line in lines:
+            fields = line.split()
+            addr_hex, port_hex = fields[1].split(":")
+            if fields[3] == "0A" and int(port_hex, 16) == port:  # 0A = LISTEN
+                raw = bytes.fromhex(addr_hex)
+                # the kernel prints each 32-bit word in host (little-endian) order
+                raw = b"".join(raw[k : k + 4][::-1] for k in range(0, len(raw), 4))
+                found.add(socket.inet_ntop(family, raw))
+    return found
 
 
 def test_server_binds_loopback_and_serves_the_client_page(viewer: ViewerService) -> None:
@@ -208,10 +220,8 @@ def test_server_binds_loopback_and_serves_the_client_page(viewer: ViewerService)
     with urllib.request.urlopen(viewer.url, timeout=10) as r:
         assert r.status == 200
         assert b"<title>Viser</title>" in r.read()
-    outward = _outward_address()
-    if outward is not None:  # not reachable from another interface
-        with pytest.raises(OSError):
-            socket.create_connection((outward, port), timeout=2).close()
+    # bound to loopback only, not to every interface (viser's own default)
+    assert _listening_addresses(port) == {"127.0.0.1"}
 
 
 def test_show_demo_draws_trail_frames_and_stiffness(
