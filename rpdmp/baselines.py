@@ -23,6 +23,7 @@ from typing import Any, ClassVar, TypeVar
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._document import check_header
 from .dmp import DMPState, NotFittedError, PeriodicDMP
 from .manifolds import SPD, Euclidean, Manifold, UnitQuaternion
 from .manifolds.base import Array
@@ -234,14 +235,7 @@ class _EmbeddedDMP(ABC):
 
     @classmethod
     def from_dict(cls: type[_T], d: dict[str, Any]) -> _T:
-        if not isinstance(d, dict):
-            raise ValueError(f"d: expected a dict, got {type(d).__name__}")
-        if d.get("format") != cls.FORMAT:
-            raise ValueError(f"format: expected {cls.FORMAT!r}, got {d.get('format')!r}")
-        if d.get("version") != VERSION:
-            raise ValueError(
-                f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})"
-            )
+        check_header(d, cls.FORMAT, VERSION)
         if "dmp" not in d:
             raise ValueError("dmp: missing from the model description")
         obj = cls._make(d)

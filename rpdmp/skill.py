@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._document import check_header
 from .dmp import DMPState, NotFittedError, PeriodicDMP
 from .dmp.periodic import check_positive
 from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
@@ -644,14 +645,7 @@ class Skill:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Skill:
         """Rebuild a skill from :meth:`to_dict` (rollouts are bit-identical)."""
-        if not isinstance(d, Mapping):
-            raise ValueError(f"d: expected a dict, got {type(d).__name__}")
-        if d.get("format") != FORMAT:
-            raise ValueError(f"format: expected {FORMAT!r}, got {d.get('format')!r}")
-        if d.get("version") != VERSION:
-            raise ValueError(
-                f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})"
-            )
+        check_header(d, FORMAT, VERSION)
         try:
             p = d["params"]
             skill = cls(

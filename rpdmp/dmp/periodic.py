@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._document import check_header
 from ..manifolds import SO3, Manifold, UnitQuaternion, manifold_from_dict
 from ..manifolds.base import Array
 from . import basis
@@ -453,14 +454,7 @@ class PeriodicDMP:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> PeriodicDMP:
-        if not isinstance(d, dict):
-            raise ValueError(f"d: expected a dict, got {type(d).__name__}")
-        if d.get("format") != FORMAT:
-            raise ValueError(f"format: expected {FORMAT!r}, got {d.get('format')!r}")
-        if d.get("version") != VERSION:
-            raise ValueError(
-                f"version: unsupported version {d.get('version')!r} (this library reads {VERSION})"
-            )
+        check_header(d, FORMAT, VERSION)
         try:
             m = manifold_from_dict(d["manifold"])
             dmp = cls(
