@@ -29,6 +29,8 @@ TWO_PI = 2.0 * math.pi
 YIN_THRESHOLD = 0.35
 #: a dip at a multiple of the first candidate lag this much deeper wins (octave errors)
 OCTAVE_RATIO = 0.1
+#: a first dip deeper than this is the period itself (a clean signal repeats at every multiple)
+OCTAVE_MIN_DIP = 0.05
 #: minimum number of cycles the estimator needs to see
 MIN_CYCLES = 1.5
 #: harmonics of the mean-cycle template used to refine the phase
@@ -134,7 +136,7 @@ def coarse_period(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> tu
             break
         lo, hi = max(2, j - k // 4), min(max_lag, j + k // 4)
         jm = lo + int(np.argmin(dn[lo : hi + 1]))
-        if dn[jm] < OCTAVE_RATIO * dn[k]:
+        if dn[k] > OCTAVE_MIN_DIP and dn[jm] < OCTAVE_RATIO * dn[k]:
             k = _local_min(dn, jm, max_lag)
             break
     if k >= max_lag:
