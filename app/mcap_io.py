@@ -485,56 +485,59 @@ def _json_stamps(msgs: list[dict[str, Any]]) -> list[int]:
 
 
 # Each extractor turns the raw messages of one pose topic into (stamp_ns, xyz, xyzw, frame).
-_Extracted = tuple[list[int], list[list[float]], list[list[float]], list[str]]
+_Extracted = tuple[list[int], Any, Any, list[str]]  # stamps, positions (n, 3), xyzw (n, 4), frames
 
 
 # Typed JSON decoding with msgspec (a dependency of viser, so of the app) is ~4x faster than
 # json.loads into dicts. A channel that does not fit these shapes (a missing field, NaN, a string
 # for a number) is decoded again with the standard library, which then names the problem.
+# The structs hold numbers, strings and other such structs only, never a reference cycle, so
+# they stay out of the garbage collector (gc=False): tens of thousands of them per file
+# otherwise trigger collections that cost more than the decoding itself.
 
 
-class _Time(msgspec.Struct):
+class _Time(msgspec.Struct, gc=False):
     sec: int
     nsec: int
 
 
-class _Vec(msgspec.Struct):
+class _Vec(msgspec.Struct, gc=False):
     x: float
     y: float
     z: float
 
 
-class _Quat(msgspec.Struct):
+class _Quat(msgspec.Struct, gc=False):
     x: float
     y: float
     z: float
     w: float
 
 
-class _Pose(msgspec.Struct):
+class _Pose(msgspec.Struct, gc=False):
     position: _Vec
     orientation: _Quat
 
 
-class _PoseInFrame(msgspec.Struct):
+class _PoseInFrame(msgspec.Struct, gc=False):
     timestamp: _Time
     pose: _Pose
     frame_id: str = ""
 
 
-class _FrameTransform(msgspec.Struct):
+class _FrameTransform(msgspec.Struct, gc=False):
     timestamp: _Time
     translation: _Vec
     rotation: _Quat
     child_frame_id: str = ""
 
 
-class _Stiffness(msgspec.Struct):
+class _Stiffness(msgspec.Struct, gc=False):
     timestamp: _Time
     matrix: list[float]
 
 
-class _JointState(msgspec.Struct):
+class _JointState(msgspec.Struct, gc=False):
     timestamp: _Time
     position: list[float]
     velocity: list[float] = msgspec.field(default_factory=list)
@@ -578,9 +581,12 @@ def _extract_json(tp: _Topic, kind: str) -> _Extracted:
             vs = [m.translation for m in fast]
             rs = [m.rotation for m in fast]
             frames = [m.child_frame_id for m in fast]
-        pos = [[v.x, v.y, v.z] for v in vs]
-        rot = [[r.x, r.y, r.z, r.w] for r in rs]
-        return stamps, pos, rot, frames
+        # one flat list per component: no per-message list objects to allocate and collect
+        pos_fast = np.array([[v.x for v in vs], [v.y for v in vs], [v.z for v in vs]]).T
+        rot_fast = np.array(
+            [[r.x for r in rs], [r.y for r in rs], [r.z for r in rs], [r.w for r in rs]]
+        ).T
+        return stamps, pos_fast, rot_fast, frames
     try:
         msgs = json.loads(b"[" + b",".join(tp.data) + b"]")
         stamps = [_stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"]) for m in msgs]
