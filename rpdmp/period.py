@@ -199,6 +199,18 @@ def _fourier(phase: Array, n_harmonics: int) -> tuple[Array, Array]:
     return basis, deriv
 
 
+def _lsq(a: Array, b: Array) -> Array:
+    """Least squares through the normal equations (a few well-conditioned columns, many rows:
+    several times faster than an SVD); falls back to ``lstsq`` if they are not positive."""
+    gram = a.T @ a
+    gram[np.diag_indices_from(gram)] += 1e-12 * float(np.trace(gram)) / gram.shape[0]
+    try:
+        chol = np.linalg.cholesky(gram)
+    except np.linalg.LinAlgError:
+        return np.asarray(np.linalg.lstsq(a, b, rcond=None)[0])
+    return np.asarray(np.linalg.solve(chol.T, np.linalg.solve(chol, a.T @ b)))
+
+
 def _refine_phase(z: Array, theta: Array, degree: int, iters: int = 8) -> Array:
     """Refine a phase track by fitting ``z(t) ~ template(phi(t)) + drift(t)`` with a smooth phase.
 
@@ -224,11 +236,11 @@ def _refine_phase(z: Array, theta: Array, degree: int, iters: int = 8) -> Array:
         basis, deriv = _fourier(phi, N_HARMONICS)
         basis = np.concatenate([basis, drift], axis=1)
         deriv = np.concatenate([deriv, np.zeros_like(drift)], axis=1)
-        coef, *_ = np.linalg.lstsq(basis, z, rcond=None)
+        coef = _lsq(basis, z)
         r = (z - basis @ coef).ravel()
         g = deriv @ coef  # d template / d phi, [n, d]
         jac = (g[:, :, None] * phase_basis[:, None, :]).reshape(-1, degree + 1)
-        step, *_ = np.linalg.lstsq(jac, r, rcond=None)
+        step = _lsq(jac, r)
         coef_phi = coef_phi + step
         if float(np.max(np.abs(phase_basis @ step))) < 1e-6:
             break
