@@ -162,6 +162,7 @@ def test_replay_runs_a_stored_model_and_teaching_meanwhile_is_refused(
     assert rep["commanded_turns"] == pytest.approx(1.0, abs=0.02)
     assert rep["all_turns_completed"]
     assert body["demo_id"] in {d["id"] for d in store.list_demos()}
+    assert store.get_demo(body["demo_id"])["name"] == "replay of crank (drill)"
     # paced: about real time
     assert rep["duration_s"] == pytest.approx(skill.period_, abs=0.01)
 

@@ -249,8 +249,19 @@ class SimService:
         check_scene(scene)
         if periods is not None:
             check_periods(periods)
+        label = model_id
+        if self.store is not None:
+            try:
+                label = str(self.store.get_model_summary(model_id).get("name") or model_id)
+            except (KeyError, LookupError, AttributeError, OSError, ValueError):
+                label = model_id
         return self.replay_skill(
-            self._load_skill(model_id), scene, periods, paced=paced, timeout=timeout
+            self._load_skill(model_id),
+            scene,
+            periods,
+            paced=paced,
+            timeout=timeout,
+            name=f"replay of {label} ({scene})",
         )
 
     def replay_skill(
@@ -261,13 +272,21 @@ class SimService:
         *,
         paced: bool = False,
         timeout: float = COMMAND_TIMEOUT,
+        name: str | None = None,
     ) -> dict[str, Any]:
-        """Replay an in-memory :class:`rpdmp.Skill` (same result as :meth:`replay`)."""
+        """Replay an in-memory :class:`rpdmp.Skill` (same result as :meth:`replay`); the
+        executed run is stored under ``name`` (default ``"replay (<scene>)"``)."""
         check_scene(scene)
         if periods is not None:
             check_periods(periods)
         self._claim("replay")
-        args = {"skill": skill, "scene": scene, "periods": periods, "paced": bool(paced)}
+        args = {
+            "skill": skill,
+            "scene": scene,
+            "periods": periods,
+            "paced": bool(paced),
+            "name": name or f"replay ({scene})",
+        }
         return dict(self._call("replay", args, timeout, release_on_error=True))
 
     # ------------------------------------------------------------------ helpers (caller side)
@@ -486,6 +505,7 @@ class SimService:
                 table=table,
                 hooks=self._hooks(paced=args["paced"]),
             )
+            demo.name = str(args["name"])
             summary = self._save(demo) if demo.n_samples >= 2 else None
         finally:
             self._release()
