@@ -13,23 +13,9 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from rpdmp.rotations import (
-    matrix_from_quaternion,
-    qconj,
-    qmul,
-    quaternion_from_rotvec,
-    rotvec_from_quaternion,
-)
+from rpdmp.rotations import qconj, qmul, rotvec_from_quaternion
 
 Array = NDArray[np.float64]
-
-
-# Batched kernels come from the library (one implementation, one set of tests).
-quat_multiply = qmul
-quat_conjugate = qconj
-rotvec_from_quat = rotvec_from_quaternion
-quat_from_rotvec = quaternion_from_rotvec
-matrix_from_quat = matrix_from_quaternion
 
 
 def orientation_error(q_desired: Array, q_actual: Array) -> Array:
@@ -76,7 +62,8 @@ def orientation_error_single(q_desired: Array, q_actual: Array) -> Array:
 
 
 def quat_multiply_single(a: Array, b: Array) -> Array:
-    """:func:`quat_multiply` for one pair (4,), in scalar arithmetic (per-step use)."""
+    """Hamilton product of one pair (4,) in scalar arithmetic (per-step use; batched:
+    :func:`rpdmp.rotations.qmul`)."""
     aw, ax, ay, az = (float(v) for v in a)
     bw, bx, by, bz = (float(v) for v in b)
     return np.array(
@@ -90,7 +77,8 @@ def quat_multiply_single(a: Array, b: Array) -> Array:
 
 
 def quat_from_rotvec_single(r: Array) -> Array:
-    """:func:`quat_from_rotvec` for one rotation vector (3,), in scalar arithmetic."""
+    """Quaternion of one rotation vector (3,) in scalar arithmetic (batched:
+    :func:`rpdmp.rotations.quaternion_from_rotvec`)."""
     x, y, z = (float(v) for v in r)
     a = math.sqrt(x * x + y * y + z * z)
     k = math.sin(0.5 * a) / a if a > 1e-12 else 0.5

@@ -74,6 +74,8 @@ class Scene(ABC):
     """A task object coupled to the robot's hand. Built into an existing PyBullet client."""
 
     name: str = ""
+    #: PyBullet body id of the task object (set by the subclass with :meth:`_joint_body`)
+    uid: int
     #: Nullspace rest posture of the arm for this scene (7,)
     rest_posture: Array
 
@@ -138,8 +140,16 @@ class Scene(ABC):
         )
         self._apply_grip_reaction(-f, p_g)
 
-    @abstractmethod
-    def _apply_grip_reaction(self, force: Array, point: Array) -> None: ...
+    def _apply_grip_reaction(self, force: Array, point: Array) -> None:
+        # the grip point sits on the scene body's one moving link (see _joint_body)
+        self.pb.applyExternalForce(
+            self.uid,
+            0,
+            force.tolist(),
+            point.tolist(),
+            self.pb.WORLD_FRAME,
+            physicsClientId=self.client,
+        )
 
     def _joint_body(
         self, base_position: Array, base_wxyz: Array, joint_type: int, mass: float, shape: int
@@ -299,16 +309,6 @@ class DrillScene(Scene):
     def pre_step(self, dt: float) -> None:
         self._set_friction(self.uid, self.load_torque())
 
-    def _apply_grip_reaction(self, force: Array, point: Array) -> None:
-        self.pb.applyExternalForce(
-            self.uid,
-            0,
-            force.tolist(),
-            point.tolist(),
-            self.pb.WORLD_FRAME,
-            physicsClientId=self.client,
-        )
-
     def describe(self) -> dict[str, Any]:
         p = self.params
         return {
@@ -443,16 +443,6 @@ class SawScene(Scene):
             0,
             (f * self.axis).tolist(),
             p_far.tolist(),
-            self.pb.WORLD_FRAME,
-            physicsClientId=self.client,
-        )
-
-    def _apply_grip_reaction(self, force: Array, point: Array) -> None:
-        self.pb.applyExternalForce(
-            self.uid,
-            0,
-            force.tolist(),
-            point.tolist(),
             self.pb.WORLD_FRAME,
             physicsClientId=self.client,
         )

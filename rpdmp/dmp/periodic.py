@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .._document import check_header
-from ..manifolds import SO3, Manifold, UnitQuaternion, manifold_from_dict
+from ..manifolds import Manifold, manifold_from_dict
 from ..manifolds.base import Array
 from . import basis
 from .regression import RecursiveLeastSquares, check_method, fit_lstsq, fit_lwr
@@ -42,12 +42,6 @@ logger = logging.getLogger(__name__)
 FORMAT = "rpdmp.periodic_dmp"
 VERSION = 1
 TWO_PI = 2.0 * math.pi
-#: an SO(3) cycle reaching this far from its mean crosses the cut locus (log flips sign)
-FULL_TURN_REACH = 0.98 * math.pi
-FULL_TURN_HINT = (
-    "a periodic DMP attracts to the mean orientation, which a full turn does not have: encode "
-    "the turning angle as an extra Euclidean channel and the residual orientation separately"
-)
 #: Karcher-mean tolerance for the goal (step norm in coordinates)
 GOAL_TOL = 1e-9
 
@@ -219,13 +213,7 @@ class PeriodicDMP:
                 f"{name}: {y.shape[0]} samples are too few (need at least n_basis = "
                 f"{self.n_basis} and at least 4)"
             )
-        y = self.manifold.make_continuous(y)
-        if isinstance(self.manifold, UnitQuaternion) and float(y[-1] @ y[0]) < 0.0:
-            raise ValueError(
-                f"{name}: the orientation turns a full revolution per period (the sign-continuous "
-                f"quaternion cycle ends near -q0); {FULL_TURN_HINT}"
-            )
-        return y
+        return self.manifold.make_continuous(y)
 
     def fit(self, samples: ArrayLike, dt: float, *, goal: ArrayLike | None = None) -> PeriodicDMP:
         """Learn from one period of samples ``[T, *point_shape]`` spaced by ``dt`` seconds.
@@ -244,13 +232,8 @@ class PeriodicDMP:
             if goal is None
             else self.manifold.check_point(goal, "goal")
         )
-        if isinstance(self.manifold, SO3) and goal is None:
-            reach = float(np.max(self.manifold.dist(y, np.broadcast_to(g, y.shape))))
-            if reach > FULL_TURN_REACH:
-                raise ValueError(
-                    f"samples: the rotation reaches {reach:.3f} rad from its mean, next to the "
-                    f"cut locus at pi (a full revolution per period?); {FULL_TURN_HINT}"
-                )
+        # a cycle the goal attractor cannot encode (e.g. a full turn) is refused here
+        self.manifold.check_cycle(y, g, "samples")
         f, z_in = demo_forcing(
             self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport
         )
@@ -499,7 +482,3 @@ def _array_field(d: dict[str, Any], name: str, shape: tuple[int, ...]) -> Array:
     if arr.shape != shape:
         raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
     return arr
-
-
-def is_quaternion(manifold: Manifold) -> bool:
-    return isinstance(manifold, UnitQuaternion)

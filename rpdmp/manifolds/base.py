@@ -29,6 +29,12 @@ logger = logging.getLogger(__name__)
 #: float arrays; kept loose (NDArray[Any]) because numpy's own stubs widen dtypes freely
 Array = NDArray[Any]
 
+#: why a cycle that turns a full revolution is refused (S^3 and SO(3))
+FULL_TURN_HINT = (
+    "a periodic DMP attracts to the mean orientation, which a full turn does not have: encode "
+    "the turning angle as an extra Euclidean channel and the residual orientation separately"
+)
+
 #: a Karcher step this small that no longer shrinks is rounding noise, not progress
 NOISE_FLOOR = 1e-8
 
@@ -76,6 +82,10 @@ class Manifold(ABC):
     def _clean(self, arr: Array) -> Array:
         """Project points that passed validation exactly onto the manifold."""
         return arr
+
+    def check_cycle(self, points: Array, goal: Array, name: str = "samples") -> None:  # noqa: B027
+        """Raise ValueError if one period of ``points`` cannot be encoded by a periodic DMP
+        attracted to ``goal`` (default: every cycle can)."""
 
     def make_continuous(self, points: Array) -> Array:
         """Return a sequence of points without artificial jumps (identity except for S^3)."""

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._rotation import SMALL_ANGLE, qconj, qmul, quat_exp, quat_log, rotate, sinc
-from .base import Array, Manifold
+from .base import FULL_TURN_HINT, Array, Manifold
 
 #: accepted deviation of |q| from 1 on input
 UNIT_TOL = 1e-6
@@ -42,6 +42,14 @@ class UnitQuaternion(Manifold):
 
     def _clean(self, arr: Array) -> Array:
         return arr / np.linalg.norm(arr, axis=-1, keepdims=True)
+
+    def check_cycle(self, points: Array, goal: Array, name: str = "samples") -> None:
+        # A full turn per period ends the sign-continuous cycle near -q0: another point of S^3.
+        if float(points[-1] @ points[0]) < 0.0:
+            raise ValueError(
+                f"{name}: the orientation turns a full revolution per period (the sign-continuous "
+                f"quaternion cycle ends near -q0); {FULL_TURN_HINT}"
+            )
 
     def make_continuous(self, points: Array) -> Array:
         """Flip signs so that consecutive quaternions have a non-negative dot product."""

@@ -22,8 +22,10 @@ from ._rotation import (
     rotvec_from_matrix,
     vee,
 )
-from .base import Array, Manifold
+from .base import FULL_TURN_HINT, Array, Manifold
 
+#: a cycle reaching this far from its mean crosses the cut locus (the log flips sign)
+FULL_TURN_REACH = 0.98 * math.pi
 #: accepted deviation of R^T R from the identity (max abs entry) on input
 ORTHO_TOL = 1e-6
 
@@ -51,6 +53,15 @@ class SO3(Manifold):
         det = np.linalg.det(arr)
         if np.any(det <= 0):
             raise ValueError(f"{name}: matrix has determinant <= 0 (a reflection, not a rotation)")
+
+    def check_cycle(self, points: Array, goal: Array, name: str = "samples") -> None:
+        # Next to the cut locus at pi the logarithm flips sign and the attractor with it.
+        reach = float(np.max(self.dist(points, np.broadcast_to(goal, points.shape))))
+        if reach > FULL_TURN_REACH:
+            raise ValueError(
+                f"{name}: the rotation reaches {reach:.3f} rad from its mean, next to the cut "
+                f"locus at pi (a full revolution per period?); {FULL_TURN_HINT}"
+            )
 
     def _clean(self, arr: Array) -> Array:
         # Nearest rotation (polar decomposition) removes the accepted rounding error.
