@@ -41,7 +41,7 @@ from common import (
 from rpdmp import PeriodicDMP
 from rpdmp.baselines import CholeskySPDDMP, NormalizedQuaternionDMP
 from rpdmp.manifolds import SPD, UnitQuaternion
-from rpdmp.manifolds._rotation import matrix_from_quaternion
+from rpdmp.rotations import matrix_from_quaternion
 
 ALPHA_Z = 48.0
 BETA_Z = 12.0

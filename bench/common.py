@@ -31,7 +31,7 @@ import scipy.io as sio
 from numpy.typing import NDArray
 
 from rpdmp.manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
-from rpdmp.manifolds._rotation import matrix_from_quaternion, qmul, quat_exp
+from rpdmp.rotations import matrix_from_quaternion, quaternion_exp, quaternion_multiply
 
 Array = NDArray[np.float64]
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -115,7 +115,7 @@ def cycle_errors(model: Any, cycle: Cycle, n_cycles: int = 1) -> Array:
 
 # ------------------------------------------------------------------------------ synthetic
 def _rotvec_quat(rotvec: Array) -> Array:
-    return np.asarray(quat_exp(0.5 * rotvec))
+    return np.asarray(quaternion_exp(0.5 * rotvec))
 
 
 def _mean_orientation() -> Array:
@@ -130,7 +130,7 @@ def smooth_orientation_cycle(n: int = 1000, period: float = 2.0) -> Cycle:
         [0.5 * np.sin(t) + 0.1 * np.sin(2 * t + 0.4), 0.4 * np.cos(t), 0.25 * np.sin(3 * t + 1.0)],
         axis=-1,
     )
-    q = qmul(_rotvec_quat(rv), _mean_orientation())
+    q = quaternion_multiply(_rotvec_quat(rv), _mean_orientation())
     return Cycle("smooth orientation (S^3)", UnitQuaternion(), q, period / n, "rad")
 
 

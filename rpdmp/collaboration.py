@@ -58,6 +58,7 @@ from typing import Any, Final, Literal, NamedTuple, cast
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._checks import check_number, is_number
 from .manifolds.base import Array
 
 __all__ = [
@@ -153,21 +154,6 @@ def _default_rules() -> tuple[Rule, ...]:
 
 
 # ---------------------------------------------------------------------- parsing helpers
-def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
-
-
-def _check_number(x: Any, path: str, *, low: float | None = None, strict: bool = False) -> float:
-    if not _is_number(x):
-        raise ValueError(f"{path}: expected a number, got {type(x).__name__} {x!r}")
-    v = float(x)
-    if not math.isfinite(v):
-        raise ValueError(f"{path}: expected a finite number, got {x!r}")
-    if low is not None and (v < low or (strict and v == low)):
-        raise ValueError(f"{path}: must be {'>' if strict else '>='} {low:g}, got {x!r}")
-    return v
-
-
 def _check_choice(x: Any, path: str, what: str, choices: tuple[str, ...]) -> str:
     if not isinstance(x, str):
         raise ValueError(f"{path}: expected a string, got {type(x).__name__} {x!r}")
@@ -238,25 +224,25 @@ class CollaborationTable:
         if not isinstance(self.rules, (tuple, list)):
             raise ValueError(f"rules: expected a list of rules, got {type(self.rules).__name__}")
         object.__setattr__(self, "rules", tuple(self.rules))
-        _check_number(self.axis_angle_deg, "axis_angle_deg")
+        check_number(self.axis_angle_deg, "axis_angle_deg")
         if not isinstance(self.origin, (tuple, list, np.ndarray)) or len(self.origin) != 3:
             raise ValueError(f"origin: expected 3 numbers [x, y, z], got {self.origin!r}")
-        origin = tuple(_check_number(v, f"origin[{i}]") for i, v in enumerate(self.origin))
+        origin = tuple(check_number(v, f"origin[{i}]") for i, v in enumerate(self.origin))
         object.__setattr__(self, "origin", origin)
-        _check_number(self.zone_threshold, "zone_threshold")
-        _check_number(self.velocity_dead_band, "velocity_dead_band", low=0.0)
-        k_lo = _check_number(self.min_stiffness, "min_stiffness", low=0.0, strict=True)
-        k_hi = _check_number(self.max_stiffness, "max_stiffness", low=0.0, strict=True)
+        check_number(self.zone_threshold, "zone_threshold")
+        check_number(self.velocity_dead_band, "velocity_dead_band", low=0.0)
+        k_lo = check_number(self.min_stiffness, "min_stiffness", low=0.0, strict=True)
+        k_hi = check_number(self.max_stiffness, "max_stiffness", low=0.0, strict=True)
         if k_hi < k_lo:
             raise ValueError(f"max_stiffness: must be >= min_stiffness ({k_hi:g} < {k_lo:g})")
-        k0 = _check_number(self.initial_stiffness, "initial_stiffness", low=0.0, strict=True)
+        k0 = check_number(self.initial_stiffness, "initial_stiffness", low=0.0, strict=True)
         if not k_lo <= k0 <= k_hi:
             raise ValueError(
                 f"initial_stiffness: {k0:g} N/m is outside [min_stiffness, max_stiffness] = "
                 f"[{k_lo:g}, {k_hi:g}]"
             )
-        _check_number(self.lateral_stiffness, "lateral_stiffness", low=0.0, strict=True)
-        _check_number(self.normal_stiffness, "normal_stiffness", low=0.0, strict=True)
+        check_number(self.lateral_stiffness, "lateral_stiffness", low=0.0, strict=True)
+        check_number(self.normal_stiffness, "normal_stiffness", low=0.0, strict=True)
         if not self.rules:
             raise ValueError("rules: expected at least one rule")
         for i, rule in enumerate(self.rules):
@@ -288,14 +274,14 @@ class CollaborationTable:
                     raise ValueError(f"{path}.{name}: must be null for action 'hold'")
             return
         if rule.target is not None:
-            target = _check_number(rule.target, f"{path}.target", low=0.0, strict=True)
+            target = check_number(rule.target, f"{path}.target", low=0.0, strict=True)
             if not k_lo <= target <= k_hi:
                 raise ValueError(
                     f"{path}.target: {target:g} N/m is outside [min_stiffness, max_stiffness] = "
                     f"[{k_lo:g}, {k_hi:g}]"
                 )
         if rule.rate is not None:
-            _check_number(rule.rate, f"{path}.rate", low=0.0, strict=True)
+            check_number(rule.rate, f"{path}.rate", low=0.0, strict=True)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -335,7 +321,7 @@ class CollaborationTable:
         _check_keys(d, "", _TABLE_FIELDS, optional=("format", "version"))
         if "format" in d and d["format"] != FORMAT:
             raise ValueError(f"format: expected {FORMAT!r}, got {d['format']!r}")
-        if "version" in d and (not _is_number(d["version"]) or d["version"] != VERSION):
+        if "version" in d and (not is_number(d["version"]) or d["version"] != VERSION):
             raise ValueError(f"version: unsupported version {d['version']!r}; expected {VERSION}")
         origin = d["origin"]
         if not isinstance(origin, list) or len(origin) != 3:
@@ -353,7 +339,7 @@ class CollaborationTable:
                         f"{path}.{name}: expected a string, got {type(row[name]).__name__}"
                     )
             for name in ("target", "rate"):
-                if row[name] is not None and not _is_number(row[name]):
+                if row[name] is not None and not is_number(row[name]):
                     raise ValueError(
                         f"{path}.{name}: expected a number or null, got {type(row[name]).__name__}"
                     )
@@ -370,7 +356,7 @@ class CollaborationTable:
         for name in _TABLE_FIELDS:
             if name in ("origin", "rules"):
                 continue
-            numbers[name] = _check_number(d[name], name)
+            numbers[name] = check_number(d[name], name)
         return cls(
             rules=tuple(rules),
             origin=(origin[0], origin[1], origin[2]),
@@ -631,7 +617,7 @@ class StiffnessController:
         return self.level * self._uu + self._base
 
     def _project(self, x: Any, name: str, offset: float) -> float:
-        if _is_number(x):
+        if is_number(x):
             v = float(x)
         else:
             try:
@@ -668,7 +654,7 @@ class StiffnessController:
         """
         s = self._project(position, "position", self._offset)
         vs = self._project(velocity, "velocity", 0.0)
-        h = _check_number(dt, "dt", low=0.0)
+        h = check_number(dt, "dt", low=0.0)
         tab = self.table
         db = tab.velocity_dead_band
         if vs > db:

@@ -25,8 +25,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dsyev as _dsyev
 
-from .manifolds._rotation import matrix_from_quaternion, quaternion_from_matrix
+from ._checks import EPS, PSD_TOL, SYM_TOL, TINY, UNIT_TOL
 from .manifolds.base import Array
+from .rotations import matrix_from_quaternion, quaternion_from_matrix
 
 __all__ = [
     "CircleFit",
@@ -39,15 +40,6 @@ __all__ = [
 ]
 
 logger = logging.getLogger(__name__)
-
-_EPS = float(np.finfo(np.float64).eps)
-_TINY = float(np.finfo(np.float64).tiny)
-#: relative tolerance on asymmetry of input matrices, |A - A^T| <= SYM_TOL |A|
-SYM_TOL = 1e-8
-#: relative tolerance on negative eigenvalues of a positive semi-definite stiffness
-PSD_TOL = 1e-10
-#: accepted deviation of |q| from 1 for orientations
-UNIT_TOL = 1e-6
 
 
 def _mT(a: Array) -> Array:
@@ -65,11 +57,11 @@ def _as_square(x: ArrayLike, name: str) -> Array:
         raise ValueError(f"{name}: contains NaN or infinite values")
     arr_t = _mT(arr)
     if arr.ndim == 2:  # one matrix: plain reductions and floats are several times cheaper
-        bad = float(np.abs(arr - arr_t).max()) > SYM_TOL * max(float(np.abs(arr).max()), _TINY)
+        bad = float(np.abs(arr - arr_t).max()) > SYM_TOL * max(float(np.abs(arr).max()), TINY)
     else:
         asym = np.abs(arr - arr_t).max(axis=(-1, -2), initial=0.0)
         size = np.abs(arr).max(axis=(-1, -2), initial=0.0)
-        bad = bool((asym > SYM_TOL * np.maximum(size, _TINY)).any())
+        bad = bool((asym > SYM_TOL * np.maximum(size, TINY)).any())
     if bad:
         raise ValueError(f"{name}: matrix is not symmetric (relative asymmetry > {SYM_TOL:g})")
     return 0.5 * (arr + arr_t)
@@ -87,12 +79,12 @@ def _eigh(a: Array) -> tuple[Array, Array]:
 def _eigh_checked(a: Array, name: str, *, strict: bool) -> tuple[Array, Array]:
     """Eigen-decomposition of symmetric ``a``; refuse negative (or, if strict, zero) eigenvalues."""
     lam, vec = _eigh(a)
-    rel = a.shape[-1] * _EPS if strict else PSD_TOL
+    rel = a.shape[-1] * EPS if strict else PSD_TOL
     if lam.ndim == 1:  # eigenvalues ascending: lam[0] smallest, lam[-1] largest
-        tol = rel * max(abs(float(lam[0])), abs(float(lam[-1])), _TINY)
+        tol = rel * max(abs(float(lam[0])), abs(float(lam[-1])), TINY)
         bad = float(lam[0]) <= tol if strict else float(lam[0]) < -tol
     else:
-        scale = np.maximum(np.abs(lam).max(axis=-1, initial=0.0), _TINY)
+        scale = np.maximum(np.abs(lam).max(axis=-1, initial=0.0), TINY)
         low = lam[..., 0]
         bad = bool((low <= rel * scale).any() if strict else (low < -rel * scale).any())
     if bad:

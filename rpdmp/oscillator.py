@@ -52,14 +52,13 @@ from typing import Any, Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._checks import TINY, TWO_PI, check_int, check_number
 from .manifolds.base import Array
 
 __all__ = ["AdaptiveOscillator", "OscillatorRun", "OscillatorState"]
 
 logger = logging.getLogger(__name__)
 
-TWO_PI = 2.0 * math.pi
-_TINY = float(np.finfo(np.float64).tiny)
 DETECTORS = ("gradient", "sin")
 
 
@@ -114,25 +113,6 @@ class OscillatorRun(NamedTuple):
     omega: Array
     y_hat: Array
     error: Array
-
-
-def _number(value: Any, name: str, *, low: float | None = 0.0, strict: bool = True) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: expected a number, got {type(value).__name__}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{name}: expected a finite number, got {value!r}")
-    if low is not None and (v < low or (strict and v == low)):
-        raise ValueError(
-            f"{name}: expected a number {'>' if strict else '>='} {low:g}, got {value!r}"
-        )
-    return v
-
-
-def _int(value: Any, name: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
-    return int(value)
 
 
 class AdaptiveOscillator:
@@ -192,21 +172,27 @@ class AdaptiveOscillator:
         omega_max: float = 200.0,
         phase0: float = 0.0,
     ) -> None:
-        self.omega0 = _number(omega0, "omega0")
-        self.phase_gain = _number(phase_gain, "phase_gain", strict=False)
-        self.frequency_gain = _number(frequency_gain, "frequency_gain", strict=False)
-        self.learning_rate = _number(learning_rate, "learning_rate", strict=False)
-        self.n_harmonics = _int(n_harmonics, "n_harmonics", 1)
-        self.n_channels = _int(n_channels, "n_channels", 1)
+        self.omega0 = check_number(omega0, "omega0", low=0.0, strict=True)
+        self.phase_gain = check_number(phase_gain, "phase_gain", low=0.0)
+        self.frequency_gain = check_number(frequency_gain, "frequency_gain", low=0.0)
+        self.learning_rate = check_number(learning_rate, "learning_rate", low=0.0)
+        self.n_harmonics = check_int(n_harmonics, "n_harmonics", 1)
+        self.n_channels = check_int(n_channels, "n_channels", 1)
         if detector not in DETECTORS:
             raise ValueError(
                 f"detector: unknown detector {detector!r}; expected one of {DETECTORS}"
             )
         self.detector: Literal["gradient", "sin"] = detector
-        self.tau = 2.0 * TWO_PI / self.omega0 if tau is None else _number(tau, "tau")
-        self.variance_weight = _number(variance_weight, "variance_weight")
-        self.omega_min = _number(omega_min, "omega_min")
-        self.omega_max = _number(omega_max, "omega_max")
+        self.tau = (
+            2.0 * TWO_PI / self.omega0
+            if tau is None
+            else check_number(tau, "tau", low=0.0, strict=True)
+        )
+        self.variance_weight = check_number(
+            variance_weight, "variance_weight", low=0.0, strict=True
+        )
+        self.omega_min = check_number(omega_min, "omega_min", low=0.0, strict=True)
+        self.omega_max = check_number(omega_max, "omega_max", low=0.0, strict=True)
         if self.omega_min >= self.omega_max:
             raise ValueError(f"omega_min: must be below omega_max ({omega_min!r} >= {omega_max!r})")
         if not self.omega_min <= self.omega0 <= self.omega_max:
@@ -214,7 +200,7 @@ class AdaptiveOscillator:
                 f"omega0: {omega0!r} is outside [omega_min, omega_max] = "
                 f"[{self.omega_min:g}, {self.omega_max:g}]"
             )
-        self.phase0 = _number(phase0, "phase0", low=None) % TWO_PI
+        self.phase0 = check_number(phase0, "phase0") % TWO_PI
         self._k = np.arange(self.n_harmonics + 1, dtype=float)
         self.state = self.initial_state()
 
@@ -257,7 +243,7 @@ class AdaptiveOscillator:
     # ------------------------------------------------------------------ dynamics
     def _sample(self, y: Any) -> Array:
         if self.n_channels == 1 and isinstance(y, (int, float, np.integer, np.floating)):
-            arr = np.array([_number(y, "y", low=None)])
+            arr = np.array([check_number(y, "y")])
         else:
             try:
                 arr = np.asarray(y, dtype=float).reshape(-1)
@@ -286,7 +272,7 @@ class AdaptiveOscillator:
         phase, omega : float
             The new phase (rad, ``[0, 2 pi)``) and frequency (rad/s).
         """
-        h = _number(dt, "dt")
+        h = check_number(dt, "dt", low=0.0, strict=True)
         if self.n_channels == 1:
             if isinstance(y, (float, int, np.floating, np.integer)) and not isinstance(y, bool):
                 yv = float(y)
@@ -319,7 +305,7 @@ class AdaptiveOscillator:
         if self.detector == "gradient":
             a1, b1 = float(alpha[1]), float(beta[1])
             power = 0.5 * (a1 * a1 + b1 * b1) + self.variance_weight * var
-            d = err * (c1 * b1 - s1 * a1) / (power + _TINY)
+            d = err * (c1 * b1 - s1 * a1) / (power + TINY)
         else:
             d = -err * s1
         step = dt * self.learning_rate * err
@@ -348,7 +334,7 @@ class AdaptiveOscillator:
         if self.detector == "gradient":
             a1, b1 = s.alpha[1], s.beta[1]
             power = 0.5 * float(a1 @ a1 + b1 @ b1) + self.variance_weight * math.fsum(s.var)
-            d = float(err @ (c1 * b1 - s1 * a1)) / (power + _TINY)
+            d = float(err @ (c1 * b1 - s1 * a1)) / (power + TINY)
         else:
             d = -math.fsum(err) * s1
         step = (dt * self.learning_rate) * err
@@ -386,7 +372,7 @@ class AdaptiveOscillator:
             raise ValueError(f"y: expected shape {want}, got {arr.shape}")
         if not np.isfinite(samples).all():
             raise ValueError("y: contains NaN or infinite values")
-        h = _number(dt, "dt")
+        h = check_number(dt, "dt", low=0.0, strict=True)
         n = samples.shape[0]
         phase, omega, y_hat = np.empty(n), np.empty(n), np.empty((n, d))
         # A nonlinear recurrence: every sample needs the state left by the previous one.
@@ -466,12 +452,12 @@ class AdaptiveOscillator:
             return arr
 
         osc.state = OscillatorState(
-            phase=_number(st.get("phase"), "state.phase", low=None) % TWO_PI,
-            omega=_number(st.get("omega"), "state.omega"),
+            phase=check_number(st.get("phase"), "state.phase") % TWO_PI,
+            omega=check_number(st.get("omega"), "state.omega", low=0.0, strict=True),
             alpha=array("alpha", (m, nc), None),
             beta=array("beta", (m, nc), None),
             mean=array("mean", (nc,), None),
             var=array("var", (nc,), 0.0),
-            n_samples=_int(st.get("n_samples", 0), "state.n_samples", 0),
+            n_samples=check_int(st.get("n_samples", 0), "state.n_samples", 0),
         )
         return osc

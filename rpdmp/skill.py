@@ -28,35 +28,30 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ._checks import TWO_PI, check_positive
 from ._document import check_header
+from .cycle import CycleRegression
 from .dmp import DMPState, NotFittedError, PeriodicDMP
-from .dmp.periodic import check_positive
 from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
-from .manifolds._rotation import matrix_from_quaternion, quaternion_from_matrix
 from .manifolds.base import Array
 from .oscillator import AdaptiveOscillator
-from .period import PeriodError, coarse_period, estimate_phase
+from .period import PeriodError
+from .rotations import matrix_from_quaternion, quaternion_from_matrix
+from .span import motion_phase
 
 logger = logging.getLogger(__name__)
 
 FORMAT = "rpdmp.skill"
 VERSION = 1
-TWO_PI = 2.0 * math.pi
 ORIENTATIONS = ("quaternion", "so3")
 #: default grid spacing of the fitted mean cycle (s): the studio's control period
 GRID_DT = 0.002
 #: bounds on the number of grid samples per cycle
 MIN_GRID, MAX_GRID = 200, 2000
-#: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
-REST_FRACTION = 0.2
 #: samples a fit works on at most (longer recordings are thinned evenly)
 MAX_FIT_SAMPLES = 10000
 #: samples used to place each channel's chart centre (its Frechet mean)
 CHART_SAMPLES = 4000
-#: channels whose periodicity score is at least this fraction of the best one set the phase
-PERIODIC_FRACTION = 0.8
-#: spread (chart units: m, rad, whitened) below which a channel counts as constant
-STILL = 1e-9
 #: degree of the slow drift of the mean modelled while fitting the mean cycle
 DRIFT_DEGREE = 2
 
@@ -106,84 +101,6 @@ class SkillState:
             copy.deepcopy(self.oscillator),
             self.phase_offset,
         )
-
-
-def _fourier_design(phase: Array, n_harmonics: int) -> Array:
-    k = np.arange(1, n_harmonics + 1)
-    a = np.outer(phase, k)
-    return np.concatenate([np.ones((phase.size, 1)), np.cos(a), np.sin(a)], axis=1)
-
-
-def _drift_design(s: Array, degree: int) -> Array:
-    # centred powers of s in [-1, 1] (zero mean over a uniform window)
-    cols = [s**d - (0.0 if d % 2 else 1.0 / (d + 1)) for d in range(1, degree + 1)]
-    return np.stack(cols, axis=1) if cols else np.zeros((s.size, 0))
-
-
-def _active_range(t: Array, x: Array) -> tuple[int, int]:
-    """Indices [a, b) between the rest at the start and at the end of a recording.
-
-    Taught demonstrations usually begin and end still; rest is not part of the cycle and would
-    hide the period. Motion is measured as the spread of the signal in a moving window (5 % of
-    the recording), which sensor noise at rest does not reach: an end counts as rest while the
-    spread stays below REST_FRACTION of its 90th percentile.
-    """
-    from scipy.ndimage import uniform_filter1d
-
-    w = max(5, t.size // 20)
-    mean = uniform_filter1d(x, w, axis=0, mode="nearest")
-    var = uniform_filter1d(x * x, w, axis=0, mode="nearest") - mean * mean
-    spread = np.sqrt(np.maximum(var.sum(axis=1), 0.0))
-    moving = np.flatnonzero(spread > REST_FRACTION * np.percentile(spread, 90))
-    if moving.size == 0 or moving[-1] + 1 - moving[0] < 8:
-        return 0, t.size
-    # a window sees the motion half a window before its centre reaches it: move inwards (a
-    # little motion cut off at the ends is harmless, rest left in is not)
-    a = int(moving[0]) + w // 2
-    b = int(moving[-1]) + 1 - w // 2
-    if b - a < 8:
-        return 0, t.size
-    return a, b
-
-
-def _motion_phase(tt: Array, coords: Mapping[str, Array]) -> tuple[float, Array, int, int, int]:
-    """Period, per-sample phase, full-cycle range and cycle count of a demonstration.
-
-    ``coords`` holds each channel's chart coordinates. The motion defines the cycle: the
-    kinematic channels set the phase when there are any (a stiffness profile may repeat at a
-    fraction of the period, or drift); the rest at either end of the recording is left out.
-    """
-    kinematic = [n for n in coords if n != "stiffness"] or list(coords)
-    feats: dict[str, Array] = {}
-    for n in kinematic:
-        sd = float(np.sqrt(np.mean(np.var(coords[n], axis=0))))
-        if sd > STILL:  # a constant channel carries no phase (and only rounding noise)
-            feats[n] = coords[n] / sd
-    if not feats:
-        raise PeriodError("demonstration: every channel is constant; there is no cycle")
-    a, b = _active_range(tt, np.concatenate(list(feats.values()), axis=1))
-    # A channel that barely moves (a hand held level while sawing) is mostly noise at
-    # unit weight: only channels about as periodic as the best one set the phase.
-    scores, periods = {}, {}
-    for n, c in feats.items():
-        try:
-            periods[n], scores[n] = coarse_period(tt[a:b], c[a:b], standardize=False)
-        except PeriodError:
-            periods[n], scores[n] = math.nan, 0.0
-    lead = max(scores, key=lambda n: scores[n])
-    chosen = [
-        n
-        for n in feats
-        if scores[n] >= PERIODIC_FRACTION * scores[lead]
-        and abs(periods[n] - periods[lead]) <= 0.1 * periods[lead]
-    ] or list(feats)
-    x = np.concatenate([feats[n] for n in chosen], axis=1)
-    est = estimate_phase(tt[a:b], x[a:b], standardize=False)
-    per, n_cycles = est.period, est.n_cycles
-    start, stop = a + est.start, a + est.stop
-    # samples outside the active range get phases outside the used cycles
-    phase = np.interp(tt, tt[a:b], est.phase, left=-1.0, right=math.inf)
-    return per, phase, start, stop, n_cycles
 
 
 class Skill:
@@ -371,7 +288,7 @@ class Skill:
     ) -> float:
         """The period (s) :meth:`fit` would find for this demonstration, without fitting."""
         _, tt, _, _, coords, _ = self._prepare(t, position, orientation, stiffness, extra)
-        return _motion_phase(tt, coords)[0]
+        return motion_phase(tt, coords)[0]
 
     def fit(
         self,
@@ -398,7 +315,7 @@ class Skill:
             t, position, orientation, stiffness, extra
         )
         if period is None:
-            per, phase, start, stop, n_cycles = _motion_phase(tt, coords)
+            per, phase, start, stop, n_cycles = motion_phase(tt, coords)
         else:
             per = check_positive(period, "period")
             n_cycles = int(math.floor((tt[-1] - tt[0]) / per + 1e-9))
@@ -431,45 +348,19 @@ class Skill:
 
         grid_n = self.samples_per_cycle or int(np.clip(round(per / GRID_DT), MIN_GRID, MAX_GRID))
         grid_n = max(grid_n, 2 * self.n_basis)
-        grid_phase = TWO_PI * np.arange(grid_n) / grid_n
         n_harm = self.harmonics or max(5, self.n_basis // 2)
         n_harm = min(n_harm, max(1, (ph_used.size - 1) // 4))
-        design = _fourier_design(ph_used, n_harm)
-        s_used = np.linspace(-1.0, 1.0, ph_used.size)
-        drift = _drift_design(s_used, DRIFT_DEGREE if n_cycles >= 2 else 0)
-        full = np.concatenate([design, drift], axis=1)
-        grid_design = _fourier_design(grid_phase, n_harm)
+        regression = CycleRegression(
+            ph_used, n_cycles, grid_n, n_harm, DRIFT_DEGREE if n_cycles >= 2 else 0
+        )
         dt_grid = per / grid_n
 
         channels: dict[str, PeriodicDMP] = {}
         cycles: dict[str, Array] = {}
         report_channels: dict[str, dict[str, Any]] = {}
-        cycle_id = np.floor(ph_used / TWO_PI + 1e-9).astype(int)
-        cycle_id = np.clip(cycle_id, 0, max(n_cycles - 1, 0))
-        # One factorisation of the normal equations serves every channel (the Fourier and drift
-        # columns are near-orthogonal, so they are well conditioned).
-        gram = full.T @ full
-        gram[np.diag_indices_from(gram)] += 1e-12 * np.trace(gram) / gram.shape[0]
-        chol = np.linalg.cholesky(gram)
-
-        def solve(rhs: Array) -> Array:
-            y1 = np.linalg.solve(chol, full.T @ rhs)
-            return np.asarray(np.linalg.solve(chol.T, y1))
-
         for name, (m, y) in data.items():
-            c = coords[name][sl]
-            coef = solve(c)
-            fourier_coef = coef[: design.shape[1]]
-            cycle = m.exp_coords(grid_design @ fourier_coef, means[name])
-            # spread: distance of each sample to the mean cycle at its phase (drift removed)
-            at_phase = m.exp_coords(
-                design @ fourier_coef + drift @ coef[design.shape[1] :], means[name]
-            )
-            dist = m.dist(y[sl], at_phase)
-            per_cycle = np.sqrt(
-                np.bincount(cycle_id, weights=dist**2, minlength=n_cycles)
-                / np.maximum(np.bincount(cycle_id, minlength=n_cycles), 1)
-            )
+            mc = regression.fit(m, y[sl], coords[name][sl], means[name])
+            cycle, dist, per_cycle = mc.grid, mc.dist, mc.per_cycle
             dmp = PeriodicDMP(
                 m,
                 self.n_basis,

@@ -10,7 +10,7 @@ import pytest
 from rpdmp import PeriodicDMP
 from rpdmp.baselines import CholeskySPDDMP, NormalizedQuaternionDMP
 from rpdmp.manifolds import SPD, Euclidean, UnitQuaternion
-from rpdmp.manifolds._rotation import qmul, quat_exp
+from rpdmp.rotations import quaternion_exp, quaternion_multiply
 
 N_SAMPLES = 400
 DT = 0.005
@@ -27,8 +27,8 @@ def quat_error(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def quat_cycle() -> np.ndarray:
     t = 2 * np.pi * np.arange(N_SAMPLES) / N_SAMPLES
     rv = np.stack([0.5 * np.sin(t), 0.4 * np.cos(t), 0.2 * np.sin(2 * t + 0.3)], axis=-1)
-    base = quat_exp(np.array([0.2, -0.3, 0.4]))
-    return np.asarray(qmul(quat_exp(0.5 * rv), base))
+    base = quaternion_exp(np.array([0.2, -0.3, 0.4]))
+    return np.asarray(quaternion_multiply(quaternion_exp(0.5 * rv), base))
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,7 @@ from rpdmp.impedance import (
     wheel_angle,
 )
 from rpdmp.manifolds import SPD
-from rpdmp.manifolds._rotation import matrix_from_quaternion
+from rpdmp.rotations import matrix_from_quaternion
 
 #: relative spread of a repeated (defective) eigenvalue computed by LAPACK, ~ sqrt(eps)
 DEFECTIVE_EIG_TOL = 1e-6

@@ -139,7 +139,7 @@ def test_step_matches_run_and_state_round_trips() -> None:
 @pytest.mark.parametrize(
     ("kwargs", "match"),
     [
-        ({"omega0": -1.0}, "omega0: expected a number > 0"),
+        ({"omega0": -1.0}, "omega0: must be > 0"),
         ({"omega0": 1.0, "n_harmonics": 0}, "n_harmonics: expected an integer >= 1"),
         ({"omega0": 1.0, "detector": "pll"}, "detector: unknown detector 'pll'"),
         ({"omega0": 1.0, "phase_gain": float("nan")}, "phase_gain: expected a finite number"),
@@ -156,7 +156,7 @@ def test_inputs_are_validated() -> None:
     osc = AdaptiveOscillator(1.0)
     with pytest.raises(ValueError, match="y: expected a finite number"):
         osc.step(float("nan"), DT)
-    with pytest.raises(ValueError, match="dt: expected a number > 0"):
+    with pytest.raises(ValueError, match="dt: must be > 0"):
         osc.step(0.0, 0.0)
     with pytest.raises(ValueError, match=r"y: expected shape \(T,\)"):
         osc.run(np.zeros((3, 2)), DT)

@@ -56,7 +56,7 @@ POSITION_TARGET = 2e-3
 ORIENTATION_TARGET = 0.01
 
 
-def qmul(a: Array, b: Array) -> Array:
+def quaternion_multiply(a: Array, b: Array) -> Array:
     """Hamilton product of quaternions ``[..., 4]`` (w, x, y, z)."""
     aw, ax, ay, az = np.moveaxis(a, -1, 0)
     bw, bx, by, bz = np.moveaxis(b, -1, 0)
@@ -105,7 +105,7 @@ def orientation_at(phase: Array, offset: Array | None = None) -> Array:
     how the drift of the mean is generated.
     """
     r = rotvec_at(phase) + (0.0 if offset is None else offset)
-    return qmul(quaternion_from_rotvec(r), ORIENTATION_CENTER)
+    return quaternion_multiply(quaternion_from_rotvec(r), ORIENTATION_CENTER)
 
 
 def _rot_z(a: Array) -> Array:
@@ -201,9 +201,9 @@ def make_demo(
 
     position = position_at(phase, p_drift) + noise * POSITION_NOISE * rng.standard_normal((n, 3))
     r = rotvec_at(phase) + o_drift
-    q = qmul(quaternion_from_rotvec(r), ORIENTATION_CENTER)
+    q = quaternion_multiply(quaternion_from_rotvec(r), ORIENTATION_CENTER)
     q_noise = quaternion_from_rotvec(noise * ORIENTATION_NOISE * rng.standard_normal((n, 3)))
-    orientation = qmul(q_noise, q)
+    orientation = quaternion_multiply(q_noise, q)
     k = stiffness_at(phase, k_drift)
     g = rng.standard_normal((n, 3, 3)) * (noise * STIFFNESS_NOISE / math.sqrt(2.0))
     sym = 0.5 * (g + np.swapaxes(g, -1, -2))

@@ -13,14 +13,14 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from rpdmp.rotations import qconj, qmul, rotvec_from_quaternion
+from rpdmp.rotations import quaternion_conjugate, quaternion_multiply, rotvec_from_quaternion
 
 Array = NDArray[np.float64]
 
 
 def orientation_error(q_desired: Array, q_actual: Array) -> Array:
     """World-frame rotation ``Log(Q_d Q_a^-1)`` ``[..., 3]`` (rad) from actual to desired."""
-    return rotvec_from_quaternion(qmul(q_desired, qconj(q_actual)))
+    return rotvec_from_quaternion(quaternion_multiply(q_desired, quaternion_conjugate(q_actual)))
 
 
 def angular_velocity_from_quats(q: Array, dt: float) -> Array:
@@ -63,7 +63,7 @@ def orientation_error_single(q_desired: Array, q_actual: Array) -> Array:
 
 def quat_multiply_single(a: Array, b: Array) -> Array:
     """Hamilton product of one pair (4,) in scalar arithmetic (per-step use; batched:
-    :func:`rpdmp.rotations.qmul`)."""
+    :func:`rpdmp.rotations.quaternion_multiply`)."""
     aw, ax, ay, az = (float(v) for v in a)
     bw, bx, by, bz = (float(v) for v in b)
     return np.array(

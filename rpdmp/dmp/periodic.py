@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from .._checks import TWO_PI, check_positive
 from .._document import check_header
 from ..manifolds import Manifold, manifold_from_dict
 from ..manifolds.base import Array
@@ -41,7 +42,6 @@ logger = logging.getLogger(__name__)
 
 FORMAT = "rpdmp.periodic_dmp"
 VERSION = 1
-TWO_PI = 2.0 * math.pi
 #: Karcher-mean tolerance for the goal (step norm in coordinates)
 GOAL_TOL = 1e-9
 
@@ -68,16 +68,6 @@ class DMPState:
 
 
 # ---------------------------------------------------------------------- pure functions
-def check_positive(value: Any, name: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected a positive number, got {value!r}") from exc
-    if not math.isfinite(v) or v <= 0:
-        raise ValueError(f"{name}: expected a positive finite number, got {value!r}")
-    return v
-
-
 def demo_forcing(
     manifold: Manifold,
     samples: Array,

@@ -15,11 +15,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._rotation import SMALL_ANGLE, qconj, qmul, quat_exp, quat_log, rotate, sinc
+from .._checks import UNIT_TOL
+from ..rotations import (
+    SMALL_ANGLE,
+    quaternion_conjugate,
+    quaternion_exp,
+    quaternion_log,
+    quaternion_multiply,
+    rotate_vector,
+    sinc,
+)
 from .base import FULL_TURN_HINT, Array, Manifold
-
-#: accepted deviation of |q| from 1 on input
-UNIT_TOL = 1e-6
 
 
 class UnitQuaternion(Manifold):
@@ -86,30 +92,30 @@ class UnitQuaternion(Manifold):
         out = factor * u
         if np.any(tiny & (d <= 0)):
             # exactly antipodal: a deterministic unit tangent direction, scaled by pi
-            perp = qmul(np.broadcast_to(np.array([0.0, 1.0, 0.0, 0.0]), q.shape), q)
+            perp = quaternion_multiply(np.broadcast_to(np.array([0.0, 1.0, 0.0, 0.0]), q.shape), q)
             out = np.where(tiny & (d <= 0), np.pi * perp, out)
         return out
 
     def to_coords(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
         v = np.asarray(tangent_vec, dtype=float)
         q = np.asarray(base_point, dtype=float)
-        return 2.0 * qmul(v, qconj(q))[..., 1:]
+        return 2.0 * quaternion_multiply(v, quaternion_conjugate(q))[..., 1:]
 
     def from_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         w = np.asarray(coords, dtype=float)
         q = np.asarray(base_point, dtype=float)
         pure = np.concatenate([np.zeros((*w.shape[:-1], 1)), 0.5 * w], axis=-1)
-        return qmul(pure, q)
+        return quaternion_multiply(pure, q)
 
     def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
         p = np.asarray(point, dtype=float)
         q = np.asarray(base_point, dtype=float)
-        return 2.0 * quat_log(qmul(p, qconj(q)))
+        return 2.0 * quaternion_log(quaternion_multiply(p, quaternion_conjugate(q)))
 
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         w = np.asarray(coords, dtype=float)
         q = np.asarray(base_point, dtype=float)
-        out = qmul(quat_exp(0.5 * w), q)
+        out = quaternion_multiply(quaternion_exp(0.5 * w), q)
         return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
     # ---------------------------------------------------------------- fast paths (one point)
@@ -180,8 +186,8 @@ class UnitQuaternion(Manifold):
         # In angular-velocity coordinates the transport along Q -> P rotates omega by half
         # of the relative rotation P Q^*.
         w = np.asarray(coords, dtype=float)
-        half = quat_exp(0.25 * self.log_coords(end_point, base_point))
-        return rotate(half, w)
+        half = quaternion_exp(0.25 * self.log_coords(end_point, base_point))
+        return rotate_vector(half, w)
 
     def _initial_mean(self, pts: Array, w: Array) -> Array:
         m = np.einsum("n,ni->i", w, pts)

@@ -13,21 +13,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._rotation import (
+from .._checks import ORTHO_TOL
+from ..rotations import (
     SMALL_ANGLE,
-    hat,
     matrix_from_quaternion,
     matrix_from_rotvec,
     quaternion_from_matrix,
     rotvec_from_matrix,
-    vee,
+    skew_from_vector,
+    vector_from_skew,
 )
 from .base import FULL_TURN_HINT, Array, Manifold
 
 #: a cycle reaching this far from its mean crosses the cut locus (the log flips sign)
 FULL_TURN_REACH = 0.98 * math.pi
-#: accepted deviation of R^T R from the identity (max abs entry) on input
-ORTHO_TOL = 1e-6
 
 
 def _mT(a: Array) -> Array:
@@ -77,10 +76,10 @@ class SO3(Manifold):
         return self.from_coords(self.log_coords(point, r), r)
 
     def to_coords(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
-        return vee(np.asarray(tangent_vec, float) @ _mT(np.asarray(base_point, float)))
+        return vector_from_skew(np.asarray(tangent_vec, float) @ _mT(np.asarray(base_point, float)))
 
     def from_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
-        return hat(np.asarray(coords, float)) @ np.asarray(base_point, float)
+        return skew_from_vector(np.asarray(coords, float)) @ np.asarray(base_point, float)
 
     def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
         return rotvec_from_matrix(np.asarray(point, float) @ _mT(np.asarray(base_point, float)))

@@ -15,10 +15,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dsyev as _dsyev
 
+from .._checks import SYM_TOL
 from .base import Array, Manifold
-
-#: accepted relative asymmetry |S - S^T| / |S| on input
-SYM_TOL = 1e-8
 
 
 def _mT(a: Array) -> Array:
