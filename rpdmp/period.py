@@ -47,7 +47,23 @@ DRIFT_DEGREE = 2
 
 
 class PeriodError(ValueError):
-    """The demonstration has no clear period or too few cycles."""
+    """The demonstration has no clear period or too few cycles.
+
+    ``best_period`` (s) and ``best_difference`` (normalised difference between the recording
+    and itself shifted by that period: 0 repeats exactly, about 1 does not repeat) describe the
+    best candidate found, when there was one.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        best_period: float | None = None,
+        best_difference: float | None = None,
+    ) -> None:
+        super().__init__(message)
+        self.best_period = best_period
+        self.best_difference = best_difference
 
 
 @dataclass
@@ -122,10 +138,14 @@ def coarse_period(t: ArrayLike, x: ArrayLike, *, standardize: bool = True) -> tu
     dn[1:] = d[1:] / np.maximum(cm, 1e-300)
     below = np.flatnonzero(dn[2:] < YIN_THRESHOLD) + 2
     if below.size == 0:
-        best = float(dn[2:].min()) if max_lag > 2 else 1.0
+        lag = int(np.argmin(dn[2:])) + 2 if max_lag > 2 else 0
+        best = float(dn[lag]) if lag else 1.0
         raise PeriodError(
-            "demonstration: no clear period (best normalised difference "
-            f"{best:.2f} >= {YIN_THRESHOLD}); it needs at least {MIN_CYCLES} similar cycles"
+            "demonstration: no clear period (best candidate "
+            f"{lag * dt:.3g} s, normalised difference {best:.2f} >= {YIN_THRESHOLD}); it "
+            f"needs at least {MIN_CYCLES} similar cycles",
+            best_period=lag * dt if lag else None,
+            best_difference=best,
         )
     k = _local_min(dn, int(below[0]), max_lag)
     # Octave check: a strong second (or third) harmonic dips early, at a fraction of the true

@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._checks import TWO_PI, check_positive
+from . import errors as fit_errors
+from ._checks import TWO_PI, check_int, check_number, check_positive
 from ._document import check_header
 from .cycle import CycleRegression
 from .dmp import DMPState, NotFittedError, PeriodicDMP
@@ -37,7 +38,7 @@ from .manifolds.base import Array
 from .oscillator import AdaptiveOscillator
 from .period import PeriodError
 from .rotations import matrix_from_quaternion, quaternion_from_matrix
-from .span import motion_phase
+from .span import Span, find_span
 
 logger = logging.getLogger(__name__)
 
@@ -52,6 +53,9 @@ MIN_GRID, MAX_GRID = 200, 2000
 MAX_FIT_SAMPLES = 10000
 #: samples used to place each channel's chart centre (its Frechet mean)
 CHART_SAMPLES = 4000
+#: largest grid of the mean cycle and most Fourier harmonics a skill accepts
+MAX_SAMPLES_PER_CYCLE = 100_000
+MAX_HARMONICS = 500
 #: degree of the slow drift of the mean modelled while fitting the mean cycle
 DRIFT_DEGREE = 2
 
@@ -156,22 +160,19 @@ class Skill:
                 f"orientation: expected one of {list(ORIENTATIONS)}, got {orientation!r}"
             )
         self.orientation = orientation
-        if samples_per_cycle is not None and (
-            isinstance(samples_per_cycle, bool)
-            or not isinstance(samples_per_cycle, (int, np.integer))
-            or samples_per_cycle < max(2 * self.n_basis, 8)
-        ):
-            raise ValueError(
-                f"samples_per_cycle: expected an integer >= {max(2 * self.n_basis, 8)}, "
-                f"got {samples_per_cycle!r}"
+        if samples_per_cycle is not None:
+            samples_per_cycle = check_int(
+                samples_per_cycle, "samples_per_cycle", max(2 * self.n_basis, 8)
             )
+            if samples_per_cycle > MAX_SAMPLES_PER_CYCLE:
+                raise ValueError(
+                    f"samples_per_cycle: at most {MAX_SAMPLES_PER_CYCLE}, got {samples_per_cycle}"
+                )
         self.samples_per_cycle = samples_per_cycle
-        if harmonics is not None and (
-            isinstance(harmonics, bool)
-            or not isinstance(harmonics, (int, np.integer))
-            or harmonics < 1
-        ):
-            raise ValueError(f"harmonics: expected a positive integer, got {harmonics!r}")
+        if harmonics is not None:
+            harmonics = check_int(harmonics, "harmonics", 1)
+            if harmonics > MAX_HARMONICS:
+                raise ValueError(f"harmonics: at most {MAX_HARMONICS}, got {harmonics}")
         self.harmonics = harmonics
 
     def __repr__(self) -> str:
@@ -277,6 +278,42 @@ class Skill:
 
         return t_full, tt, stride, data, coords, means
 
+    def find_span(
+        self,
+        t: ArrayLike,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+        extra: Mapping[str, ArrayLike] | None = None,
+        period: float | None = None,
+        start: float | None = None,
+        end: float | None = None,
+        one_period: bool = False,
+    ) -> Span:
+        """The periodic part :meth:`fit` would use (see :class:`rpdmp.span.Span`), without
+        fitting. Its ``start``/``stop`` index the samples of ``t`` (thinned recordings are
+        mapped back)."""
+        t_full, tt, stride, _, coords, _ = self._prepare(t, position, orientation, stiffness, extra)
+        span = self._span(tt, coords, period, start, end, one_period)
+        if stride == 1:
+            return span
+        lo = int(np.searchsorted(t_full, tt[span.start]))
+        hi = int(np.searchsorted(t_full, tt[span.stop - 1])) + 1
+        phase = np.interp(t_full, tt, np.where(np.isfinite(span.phase), span.phase, np.nan))
+        phase[t_full < tt[0]] = -1.0
+        return Span(
+            span.period,
+            phase,
+            lo,
+            hi,
+            span.n_cycles,
+            span.verified,
+            span.source,
+            span.repeat_error,
+            span.warnings,
+        )
+
     def estimate_period(
         self,
         t: ArrayLike,
@@ -288,7 +325,28 @@ class Skill:
     ) -> float:
         """The period (s) :meth:`fit` would find for this demonstration, without fitting."""
         _, tt, _, _, coords, _ = self._prepare(t, position, orientation, stiffness, extra)
-        return motion_phase(tt, coords)[0]
+        return self._span(tt, coords, None, None, None, False).period
+
+    @staticmethod
+    def _span(
+        tt: Array,
+        coords: Mapping[str, Array],
+        period: float | None,
+        start: float | None,
+        end: float | None,
+        one_period: bool,
+    ) -> Span:
+        per = None if period is None else check_positive(period, "period")
+        if not isinstance(one_period, (bool, np.bool_)):
+            raise ValueError(f"one_period: expected true or false, got {one_period!r}")
+        t0 = float(tt[0])
+        start_s = None if start is None else check_number(start, "start") - t0
+        end_s = None if end is None else check_number(end, "end") - t0
+        if start_s is not None and end_s is not None and end_s <= start_s:
+            raise ValueError(f"start, end: end ({end}) must be after start ({start})")
+        return find_span(
+            tt, coords, period=per, start_s=start_s, end_s=end_s, one_period=bool(one_period)
+        )
 
     def fit(
         self,
@@ -299,6 +357,9 @@ class Skill:
         stiffness: ArrayLike | None = None,
         extra: Mapping[str, ArrayLike] | None = None,
         period: float | None = None,
+        start: float | None = None,
+        end: float | None = None,
+        one_period: bool = False,
     ) -> Skill:
         """Fit the skill to a demonstration of one or more cycles.
 
@@ -309,37 +370,31 @@ class Skill:
         orientation : (T, 4) unit quaternions w, x, y, z, or (T, 3, 3) rotation matrices
         stiffness : (T, m, m) SPD matrices, m = 3 or 2 (a task plane), N/m
         extra : more Euclidean channels, name -> (T,) or (T, n)
-        period : the period in seconds, if known; otherwise estimated (needs 1.5+ cycles)
+        period : the period in seconds, if known; otherwise estimated from the motion
+            repeating (two whole cycles at least)
+        start, end : the window to use, in the time of ``t``; by default the periodic part
+            is found (rest, approach and retreat are left out)
+        one_period : the window (the whole recording by default) is exactly one period:
+            its first sample follows its last (period = samples x sample interval)
+
+        ``fit_report_`` says what was used and how well it fits: the kept span
+        (``span``: ``start_s``, ``end_s`` from ``t[0]``, ``n_cycles``), ``period_verified``,
+        the ``shape``, ``timing`` and ``spread`` errors per channel (see :mod:`rpdmp.errors`)
+        and ``warnings``.
         """
         t_full, tt, stride, data, coords, means = self._prepare(
             t, position, orientation, stiffness, extra
         )
-        if period is None:
-            per, phase, start, stop, n_cycles = motion_phase(tt, coords)
-        else:
-            per = check_positive(period, "period")
-            n_cycles = int(math.floor((tt[-1] - tt[0]) / per + 1e-9))
-            if n_cycles < 1:
-                raise PeriodError(
-                    f"demonstration: {tt[-1] - tt[0]:.3g} s is shorter than one period "
-                    f"({per:.3g} s)"
-                )
-            phase = TWO_PI * (tt - tt[0]) / per
-            start = 0
-            stop = int(np.searchsorted(phase, n_cycles * TWO_PI - 1e-9)) if n_cycles else tt.size
-            stop = max(stop, min(tt.size, 8))
+        span = self._span(tt, coords, period, start, end, one_period)
+        per, phase, start_i, stop = span.period, span.phase, span.start, span.stop
+        n_cycles = span.n_cycles
+        for name, (m, y) in data.items():
+            # a cycle the goal attractor cannot encode (a full turn) is refused before any work
+            first = min(int(np.searchsorted(phase, TWO_PI)), stop) if n_cycles > 1 else stop
+            m.check_cycle(y[start_i:first], means[name], name)
+        start = start_i
         sl = slice(start, stop)
         ph_used = phase[sl]
-        if "orientation" in data and self.orientation == "quaternion":
-            q = data["orientation"][1]
-            end = int(np.searchsorted(phase, TWO_PI)) if n_cycles >= 1 else stop - 1
-            end = min(max(end, start + 1), tt.size - 1)
-            if float(q[start] @ q[end]) < 0.0:
-                raise ValueError(
-                    "orientation: the hand turns a full revolution per cycle (the "
-                    "sign-continuous quaternions end a cycle near -q0); use "
-                    "Skill(orientation='so3') for this demonstration"
-                )
         if ph_used.size < max(2 * self.n_basis, 8):
             raise ValueError(
                 f"t: only {ph_used.size} samples in the full cycles; need at least "
@@ -358,6 +413,11 @@ class Skill:
         channels: dict[str, PeriodicDMP] = {}
         cycles: dict[str, Array] = {}
         report_channels: dict[str, dict[str, Any]] = {}
+        errors: dict[str, dict[str, dict[str, Any]]] = {k: {} for k in fit_errors.NAMES}
+        scale: dict[str, float] = {}
+        # the model run forward in time from the span's start, at the learned period (its
+        # rollout from phase 0 repeats every period, so one period of it serves every cycle)
+        time_phase = TWO_PI * (tt[sl] - tt[start]) / per
         for name, (m, y) in data.items():
             mc = regression.fit(m, y[sl], coords[name][sl], means[name])
             cycle, dist, per_cycle = mc.grid, mc.dist, mc.per_cycle
@@ -369,11 +429,21 @@ class Skill:
                 width=self.width,
                 regression=self.regression,
                 transport=self.transport,
-            ).fit(cycle, dt_grid)
+            ).fit(cycle, dt_grid, name=name)
             rep = dmp.rollout(grid_n)
             err = m.dist(rep, cycle)
             channels[name] = dmp
             cycles[name] = rep
+            kept = y[sl]
+            for kind, model in (
+                ("shape", fit_errors.interpolate_cycle(name, rep, ph_used)),
+                ("timing", fit_errors.interpolate_cycle(name, rep, time_phase)),
+                ("spread", mc.at_phase),
+            ):
+                errors[kind][name] = fit_errors.summary(
+                    name, fit_errors.channel_distance(name, kept, model)
+                )
+            scale[name] = float(np.sqrt(np.mean(np.sum(coords[name][sl] ** 2, axis=-1))))
             report_channels[name] = {
                 "manifold": m.to_dict(),
                 "spread_mean": float(np.sqrt(np.mean(dist**2))),
@@ -395,15 +465,32 @@ class Skill:
         self.omega_ = TWO_PI / self.period_
         self.n_cycles_ = int(n_cycles)
         self.dt_ = dt_grid
+        self.span_ = span
+        warnings = list(span.warnings) + fit_errors.flag_shape(errors, scale)
+        if span.source == "one_period":
+            warnings.append(
+                "the period is the declared single period; it is not verified by repetition"
+            )
+        t_start = float(tt[start] - tt[0])
         self.fit_report_ = {
             "period_s": self.period_,
             "n_cycles": self.n_cycles_,
             "period_given": period is not None,
-            "t_phase0_s": float(tt[start] - tt[0]),
+            "period_source": span.source,
+            "period_verified": bool(span.verified),
+            "repeat_error": float(span.repeat_error) if np.isfinite(span.repeat_error) else None,
+            "span": {
+                "start_s": t_start,
+                "end_s": t_start + self.n_cycles_ * self.period_,
+                "n_cycles": self.n_cycles_,
+            },
+            "t_phase0_s": t_start,
             "samples_thinned_by": int(stride),
             "samples_used": int(ph_used.size),
             "samples_per_cycle": int(grid_n),
             "harmonics": int(n_harm),
+            "errors": errors,
+            "warnings": warnings,
             "channels": report_channels,
         }
         logger.debug("fitted skill: %s", self.fit_report_)

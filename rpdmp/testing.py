@@ -14,7 +14,9 @@ matrices ``[..., m, m]``. These helpers are implemented independently of
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -22,6 +24,7 @@ from numpy.typing import ArrayLike, NDArray
 Array = NDArray[np.float64]
 
 __all__ = [
+    "Recording",
     "assert_quaternion_equal",
     "assert_rotation_matrix",
     "assert_spd",
@@ -31,6 +34,7 @@ __all__ = [
     "position_cycle",
     "quaternion_distance",
     "quaternion_from_rotvec",
+    "realistic_recording",
     "rotation_angle",
     "rotation_matrix_cycle",
     "smooth_quaternion_cycle",
@@ -257,7 +261,7 @@ def drilling_stiffness_cycle(
     k_max: float = 3000.0,
     orientation: ArrayLike | None = None,
 ) -> Array:
-    """The drilling (rotary handle) stiffness profile of METHOD.md section 4, ``[n, 3, 3]`` N/m.
+    """The drilling (rotary handle) stiffness profile, ``[n, 3, 3]`` N/m.
 
     ``K_t = R_t blockdiag(R(theta_t) diag(k_max, k_min) R(theta_t)^T, k_max) R_t^T`` with the
     handle angle ``theta_t = 2 pi t / n`` (one turn per period) and the end-effector orientation
@@ -276,3 +280,197 @@ def drilling_stiffness_cycle(
         k = r @ k @ np.swapaxes(r, -1, -2)
         k = 0.5 * (k + np.swapaxes(k, -1, -2))
     return k
+
+
+# ---------------------------------------------------------------------- realistic recordings
+@dataclass(frozen=True)
+class Recording:
+    """A generated recording as a person makes one, with the truth it was made from.
+
+    ``t`` (T,) s from 0; ``position`` (T, 3) m; ``orientation`` (T, 4) w, x, y, z;
+    ``stiffness`` (T, 3, 3) N/m or None. The periodic part is ``start_s .. end_s`` (s from
+    ``t[0]``), ``n_cycles`` whole cycles of mean period ``period`` (s); ``phase`` is the true
+    phase of every sample (rad, 0 at ``start_s``; NaN outside the periodic part).
+    ``clean_position`` is the position without noise or tremor.
+    """
+
+    t: Array
+    position: Array
+    orientation: Array
+    stiffness: Array | None
+    period: float
+    n_cycles: int
+    start_s: float
+    end_s: float
+    phase: Array
+    clean_position: Array
+
+
+def _rotvec_from_quaternion(q: Array) -> Array:
+    q = np.where(q[..., :1] < 0.0, -q, q)
+    s = np.linalg.norm(q[..., 1:], axis=-1, keepdims=True)
+    angle = 2.0 * np.arctan2(s, q[..., :1])
+    return np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0) * q[..., 1:]
+
+
+def _min_jerk(s: Array) -> Array:
+    s = np.clip(s, 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+
+
+def _cycle_pose(phi: Array, size: float) -> tuple[Array, Array, Array]:
+    """Position offset, rotation vector and stiffness of the cycle at phases ``phi``."""
+    half = 0.5 * size
+    pos = np.stack(
+        [
+            half * (np.cos(phi) + 0.2 * np.cos(2.0 * phi)),
+            0.6 * half * np.sin(phi) + 0.1 * half * np.sin(2.0 * phi),
+            0.3 * half * np.sin(2.0 * phi) + 0.1 * half * np.cos(phi),
+        ],
+        axis=-1,
+    )
+    rot = np.stack(
+        [0.35 * np.sin(phi), 0.2 * np.cos(phi) + 0.05 * np.sin(2.0 * phi), 0.1 * np.sin(phi)],
+        axis=-1,
+    )
+    # the drilling-like profile: a stiff axis turning once per cycle in the x-y plane
+    c, s = np.cos(0.5 * phi), np.sin(0.5 * phi)
+    k = np.zeros((*phi.shape, 3, 3))
+    k[..., 0, 0] = 3000.0 * c * c + 300.0 * s * s
+    k[..., 1, 1] = 3000.0 * s * s + 300.0 * c * c
+    k[..., 0, 1] = k[..., 1, 0] = 2700.0 * c * s
+    k[..., 2, 2] = 1500.0
+    return pos, rot, k
+
+
+def realistic_recording(
+    n_cycles: int = 8,
+    *,
+    period: float = 1.6,
+    sample_rate: float = 250.0,
+    rate_wobble: float = 0.10,
+    noise: float = 0.05,
+    rest_s: float = 0.5,
+    approach_s: float = 1.5,
+    retreat_s: float = 1.5,
+    size: float = 0.12,
+    stiffness: bool = False,
+    seed: int = 0,
+) -> Recording:
+    """What a person records when teaching a rhythmic motion (seeded, numpy only).
+
+    Rest at the robot's home pose, an approach to the cycle, ``n_cycles`` cycles whose rate
+    wavers by ``rate_wobble`` (fraction of the mean rate, slowly), hand tremor (about 8.5 Hz)
+    and sensor noise together ``noise`` times the cycle's RMS size, a retreat and rest again.
+    Position, orientation (about 0.4 rad of swing) and optionally a stiffness profile.
+
+    Variants: ``n_cycles=1`` with ``rest_s = approach_s = retreat_s = 0`` and
+    ``rate_wobble=0`` is exactly one period of ``round(period * sample_rate)`` samples (sample
+    0 follows the last); ``n_cycles=0`` is a motion that never repeats (a smooth wander of
+    ``4 * period`` seconds) between the approach and the retreat.
+    """
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / float(sample_rate)
+    home = np.array([0.45, -0.25, 0.55])
+    centre = np.array([0.55, 0.05, 0.35])
+    q_home = np.array([0.0, 1.0, 0.0, 0.0])
+    q_centre = quaternion_from_rotvec(np.array([np.pi - 0.3, 0.2, 0.1]))
+    q_centre = _qmul(q_centre, np.array([1.0, 0.0, 0.0, 0.0]))
+
+    # the cycles: the phase as a function of time, at a slowly wavering rate
+    if n_cycles > 0:
+        n_fine = max(2, int(round(n_cycles * period * 1.5 / dt)))
+        tf = np.arange(n_fine) * dt
+        psi = rng.uniform(0.0, 2.0 * np.pi, 2)
+        slow = 0.7 * np.sin(2.0 * np.pi * tf / (3.7 * period) + psi[0]) + 0.3 * np.sin(
+            2.0 * np.pi * tf / (1.9 * period) + psi[1]
+        )
+        rate = (1.0 + rate_wobble * slow) * 2.0 * np.pi / period
+        ph = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
+        cycles_s = float(np.interp(2.0 * np.pi * n_cycles, ph, tf))
+        n_cyc = int(round(cycles_s / dt))
+        t_cyc = np.arange(n_cyc) * dt
+        phi = np.interp(t_cyc, tf, ph)
+        if rate_wobble == 0.0:
+            phi = 2.0 * np.pi * t_cyc / (n_cyc * dt / n_cycles)
+        mean_period = n_cyc * dt / n_cycles
+        c_pos, c_rot, c_k = _cycle_pose(phi, size)
+        c_pos = c_pos + centre
+    else:  # a wander: smoothed random walk, never repeating
+        n_cyc = int(round(4.0 * period / dt))
+        phi = np.full(n_cyc, np.nan)
+        steps = rng.standard_normal((n_cyc, 6))
+        kernel = np.hanning(max(3, int(0.4 * period / dt)))
+        walk = np.stack(
+            [np.convolve(np.cumsum(steps[:, j]), kernel / kernel.sum(), "same") for j in range(6)],
+            axis=1,
+        )
+        walk -= walk.mean(axis=0)
+        walk /= np.abs(walk).max(axis=0)
+        c_pos = centre + 0.5 * size * walk[:, :3]
+        c_rot = 0.3 * walk[:, 3:]
+        c_k = np.broadcast_to(np.diag([1500.0, 1500.0, 1500.0]), (n_cyc, 3, 3)).copy()
+        mean_period = math.nan
+    c_q = np.stack([_qmul(quaternion_from_rotvec(r), q_centre) for r in c_rot])
+
+    # rest, approach, cycles, retreat, rest
+    n_rest, n_app, n_ret = (int(round(x / dt)) for x in (rest_s, approach_s, retreat_s))
+    k_home = np.diag([1000.0, 1000.0, 1000.0])
+    parts_p, parts_q, parts_k = [], [], []
+
+    def move(p0: Array, p1: Array, q0: Array, q1: Array, k0: Array, k1: Array, n: int) -> None:
+        if n == 0:
+            return
+        s = _min_jerk(np.arange(n) / n)[:, None]
+        parts_p.append(p0 + s * (p1 - p0))
+        if float(q0 @ q1) < 0.0:
+            q1 = -q1
+        rel = _rotvec_from_quaternion(_qmul(q1, q0 * np.array([1.0, -1.0, -1.0, -1.0])))
+        parts_q.append(np.stack([_qmul(quaternion_from_rotvec(si * rel), q0) for si in s[:, 0]]))
+        parts_k.append(k0 + s[:, :, None] * (k1 - k0))
+
+    move(home, home, q_home, q_home, k_home, k_home, n_rest)
+    move(home, c_pos[0], q_home, c_q[0], k_home, c_k[0], n_app)
+    parts_p.append(c_pos)
+    parts_q.append(c_q)
+    parts_k.append(c_k)
+    move(c_pos[-1], home, c_q[-1], q_home, c_k[-1], k_home, n_ret)
+    move(home, home, q_home, q_home, k_home, k_home, n_rest)
+    clean = np.concatenate(parts_p)
+    q = np.concatenate(parts_q)
+    k = np.concatenate(parts_k)
+    n = clean.shape[0]
+    t = np.arange(n, dtype=np.float64) * dt
+    q = q * np.where(np.sum(q * q_centre, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
+
+    # tremor (about 8.5 Hz, a slowly varying direction) and white sensor noise, half each
+    rms = float(np.sqrt(np.mean(np.sum((c_pos - c_pos.mean(axis=0)) ** 2, axis=1))))
+    level = float(noise) * rms / math.sqrt(2.0)
+    trem_dir = rng.standard_normal(3)
+    trem = np.sin(2.0 * np.pi * 8.5 * t + rng.uniform(0, 2 * np.pi))[:, None] * trem_dir
+    trem *= level / max(float(np.sqrt(np.mean(np.sum(trem**2, axis=1)))), 1e-300)
+    position = clean + trem + rng.standard_normal((n, 3)) * (level / math.sqrt(3.0))
+    rot_rms = 0.25
+    q_noise = quaternion_from_rotvec(
+        rng.standard_normal((n, 3)) * (float(noise) * rot_rms / math.sqrt(3.0))
+    )
+    orientation = _qmul(q_noise, q)
+    stiff = None
+    if stiffness:
+        g = rng.standard_normal((n, 3, 3)) * (float(noise) * 20.0)
+        stiff = k + 0.5 * (g + np.swapaxes(g, -1, -2))
+    start = n_rest + n_app
+    phase = np.full(n, np.nan)
+    phase[start : start + n_cyc] = phi
+    return Recording(
+        np.asarray(t, dtype=np.float64),
+        position,
+        orientation,
+        stiff,
+        float(mean_period),
+        int(n_cycles),
+        start * dt,
+        (start + n_cyc) * dt,
+        phase,
+        clean,
+    )

@@ -205,14 +205,22 @@ class PeriodicDMP:
             )
         return self.manifold.make_continuous(y)
 
-    def fit(self, samples: ArrayLike, dt: float, *, goal: ArrayLike | None = None) -> PeriodicDMP:
+    def fit(
+        self,
+        samples: ArrayLike,
+        dt: float,
+        *,
+        goal: ArrayLike | None = None,
+        name: str = "samples",
+    ) -> PeriodicDMP:
         """Learn from one period of samples ``[T, *point_shape]`` spaced by ``dt`` seconds.
 
         The period is ``T * dt`` (sample 0 follows sample T-1). ``goal`` defaults to the
-        Frechet mean of the samples.
+        Frechet mean of the samples. ``name`` is the argument errors name (a skill passes its
+        channel's name).
         """
         dt = check_positive(dt, "dt")
-        y = self.check_samples(samples)
+        y = self.check_samples(samples, name)
         n = y.shape[0]
         omega = TWO_PI / (n * dt)
         # The goal only has to be a fixed point near the centre of the cycle (the fit is exact
@@ -223,7 +231,7 @@ class PeriodicDMP:
             else self.manifold.check_point(goal, "goal")
         )
         # a cycle the goal attractor cannot encode (e.g. a full turn) is refused here
-        self.manifold.check_cycle(y, g, "samples")
+        self.manifold.check_cycle(y, g, name)
         f, z_in = demo_forcing(
             self.manifold, y, dt, omega, self.alpha_z, self.beta_z, g, self.transport
         )
