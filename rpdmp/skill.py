@@ -52,7 +52,9 @@ MIN_GRID, MAX_GRID = 200, 2000
 #: samples a fit works on at most (longer recordings are thinned evenly)
 MAX_FIT_SAMPLES = 10000
 #: samples used to place each channel's chart centre (its Frechet mean)
-CHART_SAMPLES = 4000
+CHART_SAMPLES = 1000
+#: the chart centre need not be the exact mean: any point near it serves (chart units)
+CHART_TOL = 1e-4
 #: largest grid of the mean cycle and most Fourier harmonics a skill accepts
 MAX_SAMPLES_PER_CYCLE = 100_000
 MAX_HARMONICS = 500
@@ -272,7 +274,7 @@ class Skill:
         means: dict[str, Array] = {}
         for name, (m, y) in data.items():
             # the chart centre needs no more than a few thousand samples to be well placed
-            g = m.mean(y[:: max(1, y.shape[0] // CHART_SAMPLES)], tol=1e-9)
+            g = m.mean(y[:: max(1, y.shape[0] // CHART_SAMPLES)], tol=CHART_TOL)
             means[name] = g
             coords[name] = m.log_coords(y, g)
 

@@ -43,6 +43,9 @@ WHOLE_CYCLE_SLACK = 0.3
 CORE_MARGIN = 0.25
 #: a last cycle may miss this fraction of a cycle at the very end of a recording
 WHOLE_CYCLE_SLIVER = 0.1
+#: samples the coarse period and the phase are estimated on (longer spans are thinned)
+COARSE_SAMPLES = 2000
+PHASE_SAMPLES = 4000
 #: windows (fractions cut from the start and the end) tried for the coarse period
 PERIOD_WINDOWS = ((0.0, 0.0), (0.15, 0.15), (0.3, 0.0), (0.0, 0.3), (0.3, 0.3))
 
@@ -240,8 +243,13 @@ def find_span(
     # weight: only channels about as periodic as the best one set the phase.
     x_all = np.concatenate(list(feats.values()), axis=1)
     if period is None:
-        p0, _, wa, wb = _best_coarse(tt[a:b], x_all[a:b])
-        chosen = _periodic_channels(tt[a:b][wa:wb], {n: c[a:b][wa:wb] for n, c in feats.items()})
+        # the coarse period needs a few thousand samples, not every one
+        k = max(1, (b - a) // COARSE_SAMPLES)
+        p0, _, wa, wb = _best_coarse(tt[a:b:k], x_all[a:b:k])
+        wa, wb = wa * k, wb * k
+        chosen = _periodic_channels(
+            tt[a:b][wa:wb:k], {n: c[a:b][wa:wb:k] for n, c in feats.items()}
+        )
     else:
         p0, wa, wb = float(period), 0, b - a
         chosen = list(feats)
@@ -318,8 +326,11 @@ def find_span(
         if tt[b - 1] - tt[hi - 1] > 0.5 * margin
         else hi
     )
-    est = estimate_phase(tt[ca:cb], x[ca:cb], standardize=False)
-    theta = est.phase
+    # the phase is smooth: estimated on a few thousand samples, interpolated to every one
+    k = max(1, (cb - ca) // PHASE_SAMPLES)
+    sub = np.r_[ca:cb:k] if (cb - 1 - ca) % k == 0 else np.r_[np.r_[ca:cb:k], cb - 1]
+    est = estimate_phase(tt[sub], x[sub], standardize=False)
+    theta = np.interp(tt[ca:cb], tt[sub], est.phase)
     tc = tt[ca:cb]
     half = 0.5 * est.period
     k0 = min(int(np.searchsorted(tc, tc[0] + half)), tc.size - 1)
