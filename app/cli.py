@@ -46,6 +46,16 @@ def _positive_float(text: str) -> float:
     return value
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -139,6 +149,9 @@ def _fit_options(args: argparse.Namespace) -> dict[str, Any]:
         "regression": args.regression,
         "transport": True if args.transport else None,
         "period_s": args.period,
+        "start_s": args.start,
+        "end_s": args.end,
+        "one_period": True if args.one_period else None,
     }
     return {k: v for k, v in opts.items() if v is not None}
 
@@ -153,9 +166,26 @@ def cmd_fit(args: argparse.Namespace) -> int:
         raise UsageError(f"{args.demo}: {exc}") from exc
     _write_bytes(args.output, json.dumps(result.skill.to_dict(), indent=1).encode())
     m = result.metrics
-    print(f"wrote {args.output}: period {m['period_s']:.4f} s, {m['n_cycles']} cycles used")
-    for name, e in m["errors"].items():
-        print(f"  {name:<12} mean error {e['mean']:.4g} {e['unit']}, max {e['max']:.4g}")
+    span = m["span"]
+    verified = "verified" if m["period_verified"] else "NOT verified by repetition"
+    print(
+        f"wrote {args.output}: period {m['period_s']:.4f} s, {m['n_cycles']} cycles used "
+        f"(whole cycles from {span['start_s']:.3f} s to {span['end_s']:.3f} s; period "
+        f"{verified})"
+    )
+    print(f"  {'channel':<12} {'shape':>22} {'timing':>22} {'spread':>22}")
+    for name, shape in m["shape"].items():
+        cells = [
+            f"{e['mean']:.3g} / {e['max']:.3g} {e['unit']}"
+            for e in (shape, m["timing"][name], m["spread"][name])
+        ]
+        print(f"  {name:<12} " + " ".join(f"{c:>22}" for c in cells))
+    print(
+        "  (mean / max; shape: against the model at each sample's phase, timing: the model "
+        "run forward in time, spread: the recording's own cycle-to-cycle variation)"
+    )
+    for w in m["warnings"]:
+        print(f"warning: {w}", file=sys.stderr)
     return 0
 
 
@@ -170,10 +200,12 @@ def cmd_rollout(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from app.store import estimate_demo_period
+    from app.fitting import demo_period
 
     demo = _read_demo(args.demo, args.topic)
-    period = estimate_demo_period(demo)
+    found = demo_period(demo)
+    period = found["period_s"]
+    span = found["span"] or {}
     info = {
         "file": str(args.demo),
         "name": demo.name,
@@ -186,7 +218,10 @@ def cmd_info(args: argparse.Namespace) -> int:
         "rate_hz": (demo.n_samples - 1) / demo.duration_s if demo.duration_s > 0 else None,
         "channels": demo.channels,
         "period_s": period,
-        "n_cycles": demo.duration_s / period if period else None,
+        "period_verified": found["period_verified"],
+        "n_cycles": found["n_cycles"],
+        "span_start_s": span.get("start_s"),
+        "span_end_s": span.get("end_s"),
         "robot": demo.robot,
         "scene": demo.scene,
     }
@@ -198,7 +233,7 @@ def cmd_info(args: argparse.Namespace) -> int:
             value = f"{value:.6g}"
         elif isinstance(value, list):
             value = ", ".join(value)
-        print(f"{key:<12} {value}")
+        print(f"{key:<15} {value}")
     return 0
 
 
@@ -285,6 +320,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--regression", choices=["lstsq", "lwr", "rls"])
     p.add_argument("--transport", action="store_true", help="parallel transport of z")
     p.add_argument("--period", type=_positive_float, help="known period in s (else estimated)")
+    p.add_argument(
+        "--start", type=_non_negative_float, help="start of the span to use (s from the start)"
+    )
+    p.add_argument("--end", type=_positive_float, help="end of the span to use (s from the start)")
+    p.add_argument(
+        "--one-period",
+        action="store_true",
+        help="the span (the whole recording by default) is exactly one period",
+    )
 
     p = command("rollout", cmd_rollout, "Roll a model out from phase 0 into an MCAP file")
     p.add_argument("model", type=Path, metavar="MODEL.json")

@@ -69,13 +69,85 @@ def demo_arrays(demo: Demonstration) -> dict[str, Array]:
     return out
 
 
+#: a recording shorter than this, or with fewer samples, cannot hold a cycle of a skill
+MIN_DEMO_DURATION_S = 0.5
+MIN_DEMO_SAMPLES = 16
+#: fewest samples a period may hold (a shorter period_s cannot be fitted)
+MIN_SAMPLES_PER_PERIOD = 8
+#: samples the listing's period estimate uses (a few per mille are enough there)
+PERIOD_SAMPLES = 4000
+#: the span options, handled here rather than passed to the Skill constructor
+SPAN_OPTIONS = ("period_s", "start_s", "end_s", "one_period")
+
+
+def check_demo_usable(demo: Demonstration) -> None:
+    """Raise ``ValueError`` when ``demo`` is too short to hold a cycle of a skill, or still.
+
+    Called before a demonstration is stored: a fit of such a recording can only fail.
+    """
+    n = len(demo.t)
+    duration = float(demo.t[-1] - demo.t[0]) if n else 0.0
+    if n < MIN_DEMO_SAMPLES or duration < MIN_DEMO_DURATION_S:
+        raise ValueError(
+            f"demonstration: {duration:.3g} s and {n} samples are too short to hold a cycle of "
+            f"the motion (at least {MIN_DEMO_DURATION_S:g} s and {MIN_DEMO_SAMPLES} samples); "
+            "record at least one whole cycle, better several"
+        )
+    pos = np.asarray(demo.position, dtype=np.float64)
+    quat = np.asarray(demo.orientation, dtype=np.float64)
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(quat))):
+        raise ValueError("demonstration: the poses contain NaN or infinite values")
+    if float(np.ptp(pos, axis=0).max()) == 0.0 and float(np.ptp(quat, axis=0).max()) == 0.0:
+        raise ValueError("demonstration: the hand never moves; there is no cycle to learn")
+
+
+def check_fit_options(demo: Demonstration, options: dict[str, Any]) -> None:
+    """Bounds of the span options against the recording, checked before any work.
+
+    ``period_s`` must hold at least MIN_SAMPLES_PER_PERIOD samples and fit in the recording;
+    ``start_s``/``end_s`` must lie in it, in order. Raises :class:`FitError`.
+    """
+    t = np.asarray(demo.t, dtype=np.float64)
+    duration = float(t[-1] - t[0]) if t.size else 0.0
+    step = float(np.median(np.diff(t))) if t.size > 1 else 0.0
+    period = options.get("period_s")
+    if period is not None:
+        if period < MIN_SAMPLES_PER_PERIOD * step:
+            raise FitError(
+                f"period_s: {period:.3g} s holds fewer than {MIN_SAMPLES_PER_PERIOD} samples of "
+                f"this recording (one every {step:.3g} s); at least "
+                f"{MIN_SAMPLES_PER_PERIOD * step:.3g} s"
+            )
+        if period > duration + step * (1.0 + 1e-9):
+            raise FitError(
+                f"period_s: {period:.4g} s is longer than the recording ({duration + step:.4g} s)"
+            )
+    start, end = options.get("start_s"), options.get("end_s")
+    for name, value in (("start_s", start), ("end_s", end)):
+        if value is not None and not 0.0 <= value <= duration + step:
+            raise FitError(
+                f"{name}: {value:.4g} s is outside the recording (0 to {duration:.4g} s)"
+            )
+    if start is not None and end is not None and end - start < MIN_SAMPLES_PER_PERIOD * step:
+        raise FitError(
+            f"start_s, end_s: the window {start:.4g} to {end:.4g} s is too short (at least "
+            f"{MIN_SAMPLES_PER_PERIOD} samples)"
+        )
+
+
 def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
-    """Fit a :class:`rpdmp.Skill` to every channel of ``demo``; raise :class:`FitError`."""
+    """Fit a :class:`rpdmp.Skill` to every channel of ``demo``; raise :class:`FitError`.
+
+    ``options`` are the Skill's constructor options plus ``period_s``, ``start_s``,
+    ``end_s`` (seconds from the recording's start) and ``one_period``.
+    """
     from rpdmp import Skill
 
+    check_fit_options(demo, options)
     arrays = demo_arrays(demo)
     options = dict(options)
-    period = options.pop("period_s", None)
+    span = {k: options.pop(k, None) for k in SPAN_OPTIONS}
+    t0 = float(demo.t[0])
     started = time.perf_counter()
     try:
         skill = Skill(**options)
@@ -89,20 +161,81 @@ def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
             position=arrays.get("position"),
             orientation=arrays.get("orientation"),
             stiffness=arrays.get("stiffness"),
-            period=period,
+            period=span["period_s"],
+            start=None if span["start_s"] is None else t0 + span["start_s"],
+            end=None if span["end_s"] is None else t0 + span["end_s"],
+            one_period=bool(span["one_period"]),
         )
     except ValueError as exc:
         raise FitError(f"the demonstration cannot be fitted: {exc}") from exc
     fit_s = time.perf_counter() - started
-    metrics = reproduction_metrics(skill, demo, arrays)
-    report = dict(skill.fit_report_)
-    metrics.update(
-        period_s=float(skill.period_),
-        n_cycles=int(skill.n_cycles_),
-        fit_time_s=fit_s,
-        fit_report=_jsonable(report),
-    )
+    metrics = fit_metrics(skill)
+    metrics.update(fit_time_s=fit_s, fit_report=_jsonable(dict(skill.fit_report_)))
     return FitResult(skill, metrics)
+
+
+def fit_metrics(skill: Skill) -> dict[str, Any]:
+    """What a fit used and how well it fits, as every summary reports it.
+
+    ``shape``, ``timing``, ``spread``: per channel ``{mean, max, unit}`` (see
+    :mod:`rpdmp.errors`); ``errors`` is ``shape`` under its older name; ``span``:
+    ``{start_s, end_s, n_cycles}`` (seconds from the recording's start); ``period_s``,
+    ``n_cycles``, ``period_verified``, ``period_source``, ``repeat_error`` and ``warnings``.
+    """
+    rep = skill.fit_report_
+    errors = rep.get("errors") or {}
+    out: dict[str, Any] = {
+        "period_s": float(skill.period_),
+        "n_cycles": int(skill.n_cycles_),
+        "period_verified": bool(rep.get("period_verified", False)),
+        "period_source": rep.get("period_source", "estimated"),
+        "repeat_error": rep.get("repeat_error"),
+        "span": rep.get("span"),
+        "shape": errors.get("shape", {}),
+        "timing": errors.get("timing", {}),
+        "spread": errors.get("spread", {}),
+        "errors": errors.get("shape", {}),
+        "alignment": "phase",
+        "warnings": list(rep.get("warnings", [])),
+    }
+    return dict(_jsonable(out))
+
+
+def demo_period(demo: Demonstration) -> dict[str, Any]:
+    """The period and the periodic span a fit would find in ``demo`` (listing precision).
+
+    ``{"period_s", "n_cycles" (whole cycles), "span": {start_s, end_s, n_cycles},
+    "period_verified"}``; every value None when no repeating part is found.
+    """
+    from rpdmp import Skill
+
+    none: dict[str, Any] = {
+        "period_s": None,
+        "n_cycles": None,
+        "span": None,
+        "period_verified": None,
+    }
+    # The listing needs a period to a few per mille, not the fit's precision: thin the samples.
+    stride = max(1, len(demo.t) // PERIOD_SAMPLES)
+    t = np.asarray(demo.t[::stride], dtype=np.float64)
+    try:
+        span = Skill().find_span(
+            t, position=demo.position[::stride], orientation=demo.orientation[::stride]
+        )
+    except ValueError as exc:
+        logger.info("demo %r: no period estimated (%s)", demo.name, exc)
+        return none
+    start_s = float(t[span.start] - t[0])
+    return {
+        "period_s": float(span.period),
+        "n_cycles": int(span.n_cycles),
+        "span": {
+            "start_s": start_s,
+            "end_s": start_s + span.n_cycles * float(span.period),
+            "n_cycles": int(span.n_cycles),
+        },
+        "period_verified": bool(span.verified),
+    }
 
 
 def rollout_arrays(skill: Skill, n_steps: int, dt: float) -> dict[str, Array]:
@@ -117,19 +250,9 @@ def rollout_arrays(skill: Skill, n_steps: int, dt: float) -> dict[str, Array]:
 
 def _channel_errors(ref: dict[str, Array], out: dict[str, Array]) -> dict[str, NDArray[Any]]:
     """Per-sample errors: position (m), orientation angle (rad), stiffness Frobenius (N/m)."""
-    err: dict[str, NDArray[Any]] = {}
-    if "position" in ref and "position" in out:
-        err["position"] = np.linalg.norm(ref["position"] - out["position"], axis=-1)
-    if "orientation" in ref and "orientation" in out:
-        a, b = ref["orientation"], out["orientation"]
-        sign = np.where(np.sum(a * b, axis=-1) < 0.0, -1.0, 1.0)[..., None]
-        # rotation angle from the chord between the quaternions: accurate near zero (arccos
-        # of the dot product is not)
-        chord = np.linalg.norm(a - sign * b, axis=-1)
-        err["orientation"] = 4.0 * np.arcsin(np.clip(chord / 2.0, 0.0, 1.0))
-    if "stiffness" in ref and "stiffness" in out:
-        err["stiffness"] = np.linalg.norm(ref["stiffness"] - out["stiffness"], axis=(-2, -1))
-    return err
+    from rpdmp.errors import channel_distance
+
+    return {name: channel_distance(name, ref[name], out[name]) for name in ref if name in out}
 
 
 def _best_shift(
@@ -168,6 +291,7 @@ def compare_with_demo(
     t_phase0_s: float | None = None,
     *,
     fold: bool = False,
+    span: tuple[float, float] | None = None,
 ) -> dict[str, Any] | None:
     """Mean and max error per channel of a rollout (from phase 0, step ``dt``) against ``demo``.
 
@@ -178,7 +302,9 @@ def compare_with_demo(
 
     ``fold=True`` compares every demo sample with the rollout's first period at the same
     phase (needs ``t_phase0_s``): the error of the learned cycle against every demonstrated
-    cycle, from a rollout of one period only.
+    cycle, from a rollout of one period only. ``span`` (start_s, end_s from the demo's
+    start) limits the comparison to the part of the recording the fit kept: with the
+    rollout's phase 0 at its start, this is the fit's timing error.
     """
     ref = demo_arrays(demo) if ref is None else ref
     t = np.asarray(demo.t, dtype=np.float64)
@@ -193,6 +319,9 @@ def compare_with_demo(
     else:
         roll_idx = np.round((t - t[0]) / dt).astype(np.int64)
     usable = roll_idx + n_period <= n_roll
+    if span is not None:
+        rel = t - t[0]
+        usable &= (rel >= span[0] - 1e-9) & (rel <= span[1] + 1e-9)
     if not usable.any():
         return None
     ref = {k: v[usable] for k, v in ref.items()}
@@ -220,65 +349,22 @@ def phase0_time(skill: Skill) -> float | None:
     return float(value) if isinstance(value, (int, float)) else None
 
 
-def reproduction_metrics(
-    skill: Skill, demo: Demonstration, ref: dict[str, Array] | None = None
-) -> dict[str, Any]:
-    """Errors of the learned cycle against every demonstrated cycle (see ``fold``), at the
-    demo's median sample interval; a full-length rollout when the phase 0 time is unknown."""
-    t = np.asarray(demo.t, dtype=np.float64)
-    dt = float(np.median(np.diff(t)))
-    period = float(skill.period_)
-    n_period = max(1, round(period / dt))
-    demo_phase = getattr(skill, "demo_phase_", None)
-    if demo_phase is not None and len(demo_phase) == len(t):
-        return phase_aligned_errors(skill, demo, demo_phase, dt, ref)
-    t0 = phase0_time(skill)
-    n_steps = n_period + 2 if t0 is not None else round((t[-1] - t[0]) / dt) + n_period + 2
-    roll = rollout_arrays(skill, n_steps, dt)
-    out = compare_with_demo(roll, dt, period, demo, ref, t0, fold=t0 is not None)
-    if out is None:  # pragma: no cover - the rollout spans the demo plus one period
-        raise FitError("rollout too short to compare with the demonstration")
-    return out
+def kept_span(skill: Skill) -> tuple[float, float] | None:
+    """``(start_s, end_s)`` of the span the fit kept (s from the demo's start), if reported."""
+    span = skill.fit_report_.get("span")
+    if isinstance(span, dict):
+        try:
+            return float(span["start_s"]), float(span["end_s"])
+        except (KeyError, TypeError, ValueError):
+            return None
+    return None
 
 
-def phase_aligned_errors(
-    skill: Skill,
-    demo: Demonstration,
-    demo_phase: NDArray[Any],
-    dt: float,
-    ref: dict[str, Array] | None = None,
-) -> dict[str, Any]:
-    """Errors of the learned cycle against every sample of the cycles the fit used, each
-    compared with the rollout at the phase the fit estimated for it (so a demonstrator's
-    wavering rate does not count as error; cycle-to-cycle variation does)."""
-    ref = demo_arrays(demo) if ref is None else ref
-    cycle = getattr(skill, "cycle_", None)
-    if cycle:
-        # the fit already rolled one period out on its phase grid
-        roll = {k: np.asarray(v, dtype=np.float64) for k, v in cycle.items()}
-        if skill.orientation == "so3" and "orientation" in roll:
-            from rpdmp.rotations import quaternion_from_matrix
+def max_stable_dt(skill: Skill) -> float:
+    """Largest time step (s) at which every channel of ``skill`` integrates stably."""
+    from rpdmp.dmp.periodic import STABLE_STEP
 
-            roll["orientation"] = quaternion_from_matrix(roll["orientation"])
-        n_period = len(next(iter(roll.values())))
-        roll = {k: np.concatenate([v, v[:1]]) for k, v in roll.items()}  # phase 2 pi = 0
-    else:
-        n_period = max(2, round(float(skill.period_) / dt))
-        roll = rollout_arrays(skill, n_period + 1, float(skill.period_) / n_period)
-    used = np.isfinite(demo_phase)
-    wrapped = np.mod(demo_phase[used], 2.0 * np.pi)
-    idx = np.minimum(np.round(wrapped / (2.0 * np.pi) * n_period).astype(np.int64), n_period)
-    aligned = {k: v[idx] for k, v in roll.items()}
-    errors = _channel_errors({k: v[used] for k, v in ref.items()}, aligned)
-    return {
-        "dt_s": float(skill.period_) / n_period,
-        "alignment": "phase",
-        "n_compared": int(used.sum()),
-        "errors": {
-            name: {"mean": float(np.mean(e)), "max": float(np.max(e)), "unit": _UNITS[name]}
-            for name, e in errors.items()
-        },
-    }
+    return min(STABLE_STEP / (d.omega_ * d.alpha_z) for d in skill.channels_.values())
 
 
 _UNITS = {"position": "m", "orientation": "rad", "stiffness": "N/m"}

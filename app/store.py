@@ -45,8 +45,6 @@ ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 #: decoded demonstrations kept in memory (an upload is decoded to validate it; a fit follows)
 CACHE_SIZE = 8
 TMP_DIR = ".tmp"
-#: samples used to estimate a demo's period for its summary
-PERIOD_SAMPLES = 4000
 
 
 class NotFoundError(LookupError):
@@ -100,26 +98,16 @@ def atomic_write_json(path: Path, obj: Any) -> None:
 
 def estimate_demo_period(demo: Demonstration) -> float | None:
     """The demo's period (s) as a fit would find it (same channels and rules), or None."""
-    from rpdmp import Skill
+    from app.fitting import demo_period
 
-    # The listing needs a period to a few per mille, not the fit's precision: thin the samples.
-    stride = max(1, len(demo.t) // PERIOD_SAMPLES)
-    try:
-        return float(
-            Skill().estimate_period(
-                demo.t[::stride],
-                position=demo.position[::stride],
-                orientation=demo.orientation[::stride],
-            )
-        )
-    except ValueError as exc:
-        logger.info("demo %r: no period estimated (%s)", demo.name, exc)
-        return None
+    return demo_period(demo)["period_s"]  # type: ignore[no-any-return]
 
 
 def demo_summary(demo: Demonstration, demo_id: str, name: str, size: int) -> dict[str, Any]:
     """The summary stored in the index for ``demo`` (period estimated here, once)."""
-    period = estimate_demo_period(demo)
+    from app.fitting import demo_period
+
+    found = demo_period(demo)
     meta = demo.metadata
     return {
         "id": demo_id,
@@ -128,8 +116,10 @@ def demo_summary(demo: Demonstration, demo_id: str, name: str, size: int) -> dic
         "duration_s": demo.duration_s,
         "n_samples": demo.n_samples,
         "channels": demo.channels,
-        "period_s": period,
-        "n_cycles": (demo.duration_s / period) if period else None,
+        "period_s": found["period_s"],
+        "n_cycles": found["n_cycles"],
+        "span": found["span"],
+        "period_verified": found["period_verified"],
         "source": demo.source,
         "flavour": meta.get("flavour", "json"),
         "topic": meta.get("topic", "/ee_pose"),

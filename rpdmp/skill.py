@@ -55,6 +55,8 @@ MAX_FIT_SAMPLES = 10000
 CHART_SAMPLES = 1000
 #: the chart centre need not be the exact mean: any point near it serves (chart units)
 CHART_TOL = 1e-4
+#: largest magnitude of a Euclidean channel's values (their squares must stay finite)
+MAX_MAGNITUDE = 1e12
 #: largest grid of the mean cycle and most Fourier harmonics a skill accepts
 MAX_SAMPLES_PER_CYCLE = 100_000
 MAX_HARMONICS = 500
@@ -226,6 +228,13 @@ class Skill:
             arr = arr[:, None]
         m = self._manifold_for(name, arr)
         arr = m.check_point(arr, name)
+        if isinstance(m, Euclidean):
+            big = float(np.abs(arr).max()) if arr.size else 0.0
+            if big > MAX_MAGNITUDE:
+                raise ValueError(
+                    f"{name}: values up to {big:.3g} are beyond {MAX_MAGNITUDE:g}: squares and "
+                    "spreads of them overflow; give them in a unit that keeps them smaller"
+                )
         return m, m.make_continuous(arr)
 
     def _prepare(
@@ -474,7 +483,7 @@ class Skill:
                 "the period is the declared single period; it is not verified by repetition"
             )
         t_start = float(tt[start] - tt[0])
-        self.fit_report_ = {
+        self.fit_report_: dict[str, Any] = {
             "period_s": self.period_,
             "n_cycles": self.n_cycles_,
             "period_given": period is not None,

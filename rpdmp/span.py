@@ -351,6 +351,8 @@ def find_span(
     # nearest whole number of cycles is the count.
     framed = ca > a and cb < b
     n = _whole_cycles(span_total) if framed else int(math.floor(span_total / TWO_PI + 1e-9))
+    if not framed and n < 2 <= _whole_cycles(span_total):
+        n = 2  # two cycles but for a sliver at the edge: enough to verify the period
     # the cycles must lie in the recording (up to a sliver of a cycle at its very ends)
     available = float(full[-1] - full[0]) + rate1 * step
     while n > 0 and n * TWO_PI > available + WHOLE_CYCLE_SLIVER * TWO_PI:

@@ -16,6 +16,8 @@ from app.fitting import (
     FitError,
     compare_with_demo,
     fit_skill,
+    kept_span,
+    max_stable_dt,
     phase0_time,
     rollout_arrays,
     rollout_demo,
@@ -58,7 +60,26 @@ class FitOptions(BaseModel):
         default=None, ge=1, le=500, description="Fourier harmonics of the mean cycle"
     )
     period_s: float | None = Field(
-        default=None, gt=0, le=3600, description="the period if known (else estimated)"
+        default=None,
+        gt=0,
+        le=3600,
+        description="the period if known (else estimated from the motion repeating); it must "
+        "hold at least 8 samples of the recording and fit in it",
+    )
+    start_s: float | None = Field(
+        default=None,
+        ge=0,
+        le=1e6,
+        description="start of the span to use (s from the recording's start); by default "
+        "the periodic part is found",
+    )
+    end_s: float | None = Field(
+        default=None, gt=0, le=1e6, description="end of the span to use (s from the start)"
+    )
+    one_period: bool | None = Field(
+        default=None,
+        description="the span (the whole recording by default) is exactly one period: its "
+        "first sample follows its last",
     )
 
 
@@ -165,6 +186,16 @@ class Rollout(BaseModel):
         description="null when the demo is gone or the rollout is shorter than a period",
     )
     phase_shift_s: float | None = None
+    span: dict[str, Any] | None = Field(
+        default=None,
+        description="the span the fit kept (start_s, end_s from the recording's start, "
+        "n_cycles); the errors compare the rollout with it",
+    )
+    fit: dict[str, Any] | None = Field(
+        default=None,
+        description="the fit's shape, timing and spread errors per channel (mean, max, "
+        "unit), period_verified and warnings, as in the model summary",
+    )
 
 
 _NOT_FOUND: dict[int | str, dict[str, Any]] = {
@@ -286,13 +317,30 @@ def delete_model(model_id: str, store: StoreDep) -> Response:
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
+def _fit_summary(summary: dict[str, Any]) -> dict[str, Any] | None:
+    m = summary.get("metrics")
+    if not isinstance(m, dict):
+        return None
+    keys = ("shape", "timing", "spread", "period_verified", "warnings")
+    return {k: m[k] for k in keys if k in m} or None
+
+
 def _rollout_steps(skill: Any, body: RolloutRequest) -> int:
+    """Steps of the requested rollout, refused (422) before any work when too many or when
+    ``dt`` is too coarse for the skill's integration to stay stable."""
     n_steps = round(body.periods * float(skill.period_) / body.dt) + 1
     if n_steps > MAX_ROLLOUT_STEPS:
         raise HTTPException(
             status.HTTP_422_UNPROCESSABLE_CONTENT,
             detail=f"rollout too long: {n_steps} steps, at most {MAX_ROLLOUT_STEPS} "
             "(fewer periods or a larger dt)",
+        )
+    dt_max = max_stable_dt(skill)
+    if body.dt > dt_max:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT,
+            detail=f"dt: {body.dt:g} s is too coarse for this skill (period "
+            f"{float(skill.period_):.3g} s): its integration is stable up to {dt_max:.3g} s",
         )
     return max(2, n_steps)
 
@@ -342,7 +390,9 @@ def rollout(
         try:
             demo = store.load_demo(demo_id)
             t0 = phase0_time(skill)
-            comparison = compare_with_demo(roll, body.dt, period, demo, t_phase0_s=t0)
+            comparison = compare_with_demo(
+                roll, body.dt, period, demo, t_phase0_s=t0, span=kept_span(skill)
+            )
         except (NotFoundError, DemoFormatError):
             logger.info("model %s: demo %s is gone; rollout without errors", model_id, demo_id)
     out: dict[str, Any] = {
@@ -354,6 +404,8 @@ def rollout(
         "t": (np.arange(n_steps) * body.dt).tolist(),
         "errors": comparison["errors"] if comparison else None,
         "phase_shift_s": comparison["phase_shift_s"] if comparison else None,
+        "span": skill.fit_report_.get("span"),
+        "fit": _fit_summary(summary),
     }
     for key in ("position", "orientation", "stiffness"):
         if key in roll:

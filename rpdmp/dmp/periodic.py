@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .._checks import TWO_PI, check_positive
+from .._checks import TWO_PI, check_int, check_positive
 from .._document import check_header
 from ..manifolds import Manifold, manifold_from_dict
 from ..manifolds.base import Array
@@ -42,6 +42,12 @@ logger = logging.getLogger(__name__)
 
 FORMAT = "rpdmp.periodic_dmp"
 VERSION = 1
+#: most basis functions a DMP accepts
+MAX_BASIS = 2000
+#: largest phase step times alpha_z the integrator takes (beyond it a rollout may diverge)
+STABLE_STEP = 3.0
+#: most numbers a rollout returns (n_steps times the size of a point)
+MAX_ROLLOUT_VALUES = 50_000_000
 #: Karcher-mean tolerance for the goal (step norm in coordinates)
 GOAL_TOL = 1e-9
 
@@ -164,8 +170,9 @@ class PeriodicDMP:
         self.manifold = Euclidean(1) if manifold is None else manifold
         if not isinstance(self.manifold, Manifold):
             raise ValueError(f"manifold: expected a Manifold, got {type(manifold).__name__}")
-        if isinstance(n_basis, bool) or not isinstance(n_basis, (int, np.integer)) or n_basis < 2:
-            raise ValueError(f"n_basis: expected an integer >= 2, got {n_basis!r}")
+        n_basis = check_int(n_basis, "n_basis", 2)
+        if n_basis > MAX_BASIS:
+            raise ValueError(f"n_basis: at most {MAX_BASIS}, got {n_basis}")
         self.n_basis = int(n_basis)
         self.alpha_z = check_positive(alpha_z, "alpha_z")
         self.beta_z = self.alpha_z / 4.0 if beta_z is None else check_positive(beta_z, "beta_z")
@@ -386,9 +393,22 @@ class PeriodicDMP:
         check_positive(frequency_scale, "frequency_scale")
         if not math.isfinite(float(amplitude)) or float(amplitude) < 0:
             raise ValueError(f"amplitude: expected a finite number >= 0, got {amplitude!r}")
-        state = self.initial_state(y0, z0, phase)
+        size = n_steps * int(np.prod(self.manifold.point_shape))
+        if size > MAX_ROLLOUT_VALUES:
+            raise ValueError(
+                f"n_steps: {n_steps} steps of {self.manifold.point_shape} points are "
+                f"{size:.3g} numbers, more than {MAX_ROLLOUT_VALUES:.3g}; roll out in pieces "
+                "with step()"
+            )
         om = self.omega_ * float(frequency_scale)
         h = step_dt * om
+        if h * self.alpha_z > STABLE_STEP:
+            raise ValueError(
+                f"dt: {step_dt:.3g} s is too coarse for this DMP (period "
+                f"{TWO_PI / om:.3g} s, alpha_z {self.alpha_z:g}): its integration is stable up to "
+                f"{STABLE_STEP / (om * self.alpha_z):.3g} s; use a smaller dt"
+            )
+        state = self.initial_state(y0, z0, phase)
         # Forcing values along the (state-independent) phase are computed in one batch.
         phases = (state.phase + h * np.arange(n_steps)) % TWO_PI
         forcing = float(amplitude) * (
