@@ -24,6 +24,8 @@ from .rotations import quaternion_from_matrix
 UNITS = {"position": "m", "orientation": "rad", "stiffness": "N/m"}
 #: a shape error this many times the recording's own spread is flagged
 SHAPE_FLAG_RATIO = 2.0
+#: a cycle-to-cycle spread this large a fraction of the cycle's size is flagged
+SPREAD_FLAG_FRACTION = 0.25
 #: ... unless it is below this fraction of the channel's size (rounding-level spreads)
 SHAPE_FLAG_FLOOR = 1e-3
 
@@ -96,6 +98,14 @@ def flag_shape(errors: dict[str, dict[str, dict[str, Any]]], scale: dict[str, fl
         spread = errors.get("spread", {}).get(name)
         if spread is None:
             continue
+        size = scale.get(name, 0.0)
+        if size > 0.0 and spread["mean"] > SPREAD_FLAG_FRACTION * size:
+            out.append(
+                f"{name}: the cycles differ from each other by {spread['mean']:.3g} "
+                f"{spread['unit']} on average, {100 * spread['mean'] / size:.0f}% of the "
+                "cycle's size: the span may hold motion that does not repeat (rest, approach, "
+                "retreat) or the period may be wrong"
+            )
         floor = SHAPE_FLAG_FLOOR * scale.get(name, 0.0)
         if shape["mean"] > SHAPE_FLAG_RATIO * spread["mean"] and shape["mean"] > floor:
             unit = shape["unit"]

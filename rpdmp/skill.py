@@ -55,6 +55,8 @@ MAX_FIT_SAMPLES = 10000
 CHART_SAMPLES = 1000
 #: the chart centre need not be the exact mean: any point near it serves (chart units)
 CHART_TOL = 1e-4
+#: fewest samples a given period may hold
+MIN_PERIOD_SAMPLES = 8
 #: largest magnitude of a Euclidean channel's values (their squares must stay finite)
 MAX_MAGNITUDE = 1e12
 #: largest grid of the mean cycle and most Fourier harmonics a skill accepts
@@ -348,6 +350,12 @@ class Skill:
         one_period: bool,
     ) -> Span:
         per = None if period is None else check_positive(period, "period")
+        step = float(np.median(np.diff(tt)))
+        if per is not None and per < MIN_PERIOD_SAMPLES * step:
+            raise ValueError(
+                f"period: {per:.3g} s holds fewer than {MIN_PERIOD_SAMPLES} samples (one every "
+                f"{step:.3g} s); a period must be at least {MIN_PERIOD_SAMPLES * step:.3g} s"
+            )
         if not isinstance(one_period, (bool, np.bool_)):
             raise ValueError(f"one_period: expected true or false, got {one_period!r}")
         t0 = float(tt[0])
@@ -454,7 +462,10 @@ class Skill:
                 errors[kind][name] = fit_errors.summary(
                     name, fit_errors.channel_distance(name, kept, model)
                 )
-            scale[name] = float(np.sqrt(np.mean(np.sum(coords[name][sl] ** 2, axis=-1))))
+            # the cycle's size: RMS distance of its samples from their mean, in the errors' unit
+            centre = np.broadcast_to(means[name], kept.shape)
+            size = fit_errors.channel_distance(name, kept, centre)
+            scale[name] = float(np.sqrt(np.mean(size**2)))
             report_channels[name] = {
                 "manifold": m.to_dict(),
                 "spread_mean": float(np.sqrt(np.mean(dist**2))),

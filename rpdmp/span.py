@@ -19,6 +19,11 @@ from ._checks import TWO_PI
 from .manifolds.base import Array
 from .period import PeriodError, coarse_period, estimate_phase
 
+#: what a user can do about a recording whose period cannot be verified
+WHAT_TO_DO = (
+    "record more cycles (two whole cycles at least), or declare the recording one period "
+    "(one_period)"
+)
 #: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
 REST_FRACTION = 0.2
 #: channels whose periodicity score is at least this fraction of the best one set the phase
@@ -245,7 +250,14 @@ def find_span(
     if period is None:
         # the coarse period needs a few thousand samples, not every one
         k = max(1, (b - a) // COARSE_SAMPLES)
-        p0, _, wa, wb = _best_coarse(tt[a:b:k], x_all[a:b:k])
+        try:
+            p0, _, wa, wb = _best_coarse(tt[a:b:k], x_all[a:b:k])
+        except PeriodError as exc:
+            raise PeriodError(
+                f"{exc}: nothing in the recording repeats clearly; {WHAT_TO_DO}",
+                best_period=exc.best_period,
+                best_difference=exc.best_difference,
+            ) from exc
         wa, wb = wa * k, wb * k
         chosen = _periodic_channels(
             tt[a:b][wa:wb:k], {n: c[a:b][wa:wb:k] for n, c in feats.items()}
@@ -276,6 +288,13 @@ def find_span(
     else:
         lo, hi = a, b
         repeat = float(np.median(rep)) if rep.size else math.nan
+        if period is not None and not user_window and tt[b - 1] - tt[a] + step < period:
+            lo, hi = 0, tt.size  # a single period: trimming "rest" would cut into it
+    if user_window and rep.size and repeat >= REPEAT_THRESHOLD:
+        warnings.append(
+            f"the window does not repeat (repeat error {repeat:.2f}, a repeating motion stays "
+            f"below {REPEAT_THRESHOLD}): it may hold rest, approach or retreat"
+        )
 
     if period is not None:
         per = float(period)
@@ -298,20 +317,18 @@ def find_span(
             )
         return Span(per, phase, start, stop, n, verified, "given", repeat, warnings)
 
-    if run is None and rep.size == 0:
+    if run is None and rep.size == 0 and not user_window:
         raise PeriodError(
             f"demonstration: {(tt[b - 1] - tt[a]) / p0:.2f} cycles of a candidate period "
-            f"{p0:.3g} s; a period needs two whole cycles to be verified: record more cycles, "
-            "or declare the recording one period",
+            f"{p0:.3g} s; a period needs two whole cycles to be verified: {WHAT_TO_DO}",
             best_period=p0,
         )
-    if run is None:
+    if run is None and not user_window:
         cand = _best_coarse_or_none(tt[a:b], xw)
         raise PeriodError(
             "demonstration: no part of the recording repeats (best candidate period "
             f"{p0:.3g} s, repeat error {repeat:.2f} >= {REPEAT_THRESHOLD}, 0 = identical "
-            "cycles); record several cycles of the same motion, or declare the recording one "
-            "period",
+            f"cycles): {WHAT_TO_DO}",
             best_period=p0 if cand is None else cand,
             best_difference=repeat,
         )
@@ -378,8 +395,7 @@ def find_span(
         raise PeriodError(
             f"demonstration: the motion does not repeat (one cycle of a candidate period "
             f"{per:.3g} s was found, {span_total / TWO_PI:.2f} cycles long); a period needs "
-            "two whole cycles to be verified: record more cycles, or declare the recording "
-            "one period",
+            f"two whole cycles to be verified: {WHAT_TO_DO}",
             best_period=per,
             best_difference=repeat,
         )
