@@ -50,6 +50,8 @@ class DemoSummary(BaseModel):
     channels: list[str] = Field(description="position, orientation, stiffness, joint_states")
     period_s: float | None = Field(description="estimated period; null when there is none")
     n_cycles: float | None = None
+    span: dict[str, float] | None = Field(default=None, description="start_s, end_s, n_cycles")
+    period_verified: bool | None = None
     source: str = Field(description="studio, simulator, foxglove-json, foxglove-protobuf, ros2")
     flavour: str = Field(description="message encoding of the pose channel: json, protobuf, ros2")
     topic: str = Field(description="the pose channel used")
