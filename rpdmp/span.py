@@ -51,6 +51,8 @@ WHOLE_CYCLE_SLIVER = 0.1
 #: samples the coarse period and the phase are estimated on (longer spans are thinned)
 COARSE_SAMPLES = 2000
 PHASE_SAMPLES = 4000
+#: a window this periodic (1 - YIN dip) needs no further cutting
+CLEAR_PERIODICITY = 0.9
 #: windows (fractions cut from the start and the end) tried for the coarse period
 PERIOD_WINDOWS = ((0.0, 0.0), (0.15, 0.15), (0.3, 0.0), (0.0, 0.3), (0.3, 0.3))
 
@@ -142,6 +144,8 @@ def _best_coarse(t: Array, x: Array) -> tuple[float, float, int, int]:
             continue
         if best is None or score > best[1] + 0.05:
             best = (per, score, a, b)
+        if best[1] >= CLEAR_PERIODICITY:
+            break  # the motion repeats clearly in this window: no need to cut it further
     if best is None:
         assert error is not None  # at least the whole window was tried
         raise error

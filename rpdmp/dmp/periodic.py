@@ -90,11 +90,11 @@ def demo_forcing(
     """
     h = dt * omega
     nxt = np.roll(samples, -1, axis=0)
-    u = manifold.log_coords(nxt, samples) / h  # velocity from t to t+1, at Y_t
+    step, att = manifold.log_coords_many((nxt, goal), samples)
+    u = step / h  # velocity from t to t+1, at Y_t
     prev_u = np.roll(u, 1, axis=0)
     prev_y = np.roll(samples, 1, axis=0)
     z_in = manifold.transport_coords(prev_u, prev_y, samples) if transport else prev_u
-    att = manifold.log_coords(goal, samples)
     c = 0.5 * h * alpha_z
     f = (u * (1.0 + c) - z_in * (1.0 - c)) / h - alpha_z * beta_z * att
     return f, z_in
@@ -402,7 +402,7 @@ class PeriodicDMP:
             )
         om = self.omega_ * float(frequency_scale)
         h = step_dt * om
-        if h * self.alpha_z > STABLE_STEP:
+        if dt is not None and step_dt > self.dt_ and h * self.alpha_z > STABLE_STEP:
             raise ValueError(
                 f"dt: {step_dt:.3g} s is too coarse for this DMP (period "
                 f"{TWO_PI / om:.3g} s, alpha_z {self.alpha_z:g}): its integration is stable up to "

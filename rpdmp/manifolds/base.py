@@ -133,6 +133,11 @@ class Manifold(ABC):
         """``to_coords(log(point, base_point), base_point)``."""
         return self.to_coords(self.log(point, base_point), base_point)
 
+    def log_coords_many(self, points: tuple[ArrayLike, ...], base_point: ArrayLike) -> list[Array]:
+        """:meth:`log_coords` of several point arrays at the same base points (a manifold may
+        share the work that depends on the base points only)."""
+        return [self.log_coords(p, base_point) for p in points]
+
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         """``exp(from_coords(coords, base_point), base_point)``."""
         return self.exp(self.from_coords(coords, base_point), base_point)

@@ -132,6 +132,15 @@ class SPD(Manifold):
         inner = ihalf @ np.asarray(point, dtype=float) @ ihalf
         return self.mandel(sym_funcm(0.5 * (inner + _mT(inner)), np.log))
 
+    def log_coords_many(self, points: tuple[ArrayLike, ...], base_point: ArrayLike) -> list[Array]:
+        # one eigendecomposition of the base points serves every point array
+        _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        out = []
+        for p in points:
+            inner = ihalf @ np.asarray(p, dtype=float) @ ihalf
+            out.append(self.mandel(sym_funcm(0.5 * (inner + _mT(inner)), np.log)))
+        return out
+
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         half, _ = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
         out = half @ sym_funcm(self.unmandel(coords), np.exp) @ half

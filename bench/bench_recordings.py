@@ -1,0 +1,216 @@
+"""Whole recordings as a person makes them: span finding, period, cycles, errors, fit time.
+
+Run: ``.venv/bin/python bench/bench_recordings.py`` (about a minute on 2 cores; ``--quick`` for
+12 recordings instead of 60).
+
+Recordings come from :func:`rpdmp.testing.realistic_recording` (the generator the tests use):
+0.5 s rest at the robot's home pose, a 1.5 s approach, 3..20 cycles (period 1.6 s at a rate
+wavering by 10 %), tremor and sensor noise together 5 % of the cycle's RMS size, a 1.5 s retreat
+and rest; position, orientation, and stiffness in every other recording. Each is fitted with
+``Skill()`` (no options) and compared with the truth it was generated from.
+
+Tables:
+
+1. span and cycles: the kept span's ends against the true periodic part (in cycles), whole
+   cycles counted exactly, the period's relative error, against the targets;
+2. shape error over the recording's own cycle-to-cycle spread (position, orientation,
+   stiffness), and the timing error for scale;
+3. single-period recordings (no rest, approach or retreat): declared ``one_period=True``, the
+   shape error against ``PeriodicDMP`` fitted to that period; undeclared, what the fit says;
+4. fit time of a 60 s, 500 Hz recording and ``PeriodicDMP.fit`` on 1000 SPD(3) samples
+   (process CPU time, the best of several runs).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from common import format_table, verdict
+
+from rpdmp import PeriodError, PeriodicDMP, Skill
+from rpdmp.manifolds import SPD, Euclidean
+from rpdmp.testing import drilling_stiffness_cycle, realistic_recording
+
+CHANNELS = ("position", "orientation", "stiffness")
+
+
+def fit(rec: Any, **kwargs: Any) -> Skill:
+    return Skill().fit(
+        rec.t,
+        position=rec.position,
+        orientation=rec.orientation,
+        stiffness=rec.stiffness,
+        **kwargs,
+    )
+
+
+def best_time(fn: Callable[[], Any], repeats: int) -> float:
+    fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        times.append(time.process_time() - t0)
+    return min(times)
+
+
+def spans(n: int) -> tuple[str, str]:
+    rows, ratios = [], []
+    rng = np.random.default_rng(2026)
+    ok_span = exact = 0
+    per_err: list[float] = []
+    timing: list[float] = []
+    failures: list[str] = []
+    for i in range(n):
+        k = int(rng.integers(3, 21))
+        rec = realistic_recording(k, seed=1000 + i, stiffness=i % 2 == 0)
+        try:
+            skill = fit(rec)
+        except ValueError as exc:
+            failures.append(f"recording {i} ({k} cycles): {exc}")
+            continue
+        rep = skill.fit_report_
+        d0 = (rep["span"]["start_s"] - rec.start_s) / rec.period
+        d1 = (rep["span"]["end_s"] - rec.end_s) / rec.period
+        ok_span += abs(d0) <= 0.5 and abs(d1) <= 0.5
+        exact += skill.n_cycles_ == k
+        per_err.append(abs(skill.period_ / rec.period - 1.0))
+        e = rep["errors"]
+        ratios.append(
+            [e["shape"][c]["mean"] / e["spread"][c]["mean"] for c in CHANNELS if c in e["shape"]]
+        )
+        timing.append(e["timing"]["position"]["mean"] / e["shape"]["position"]["mean"])
+    pe = np.asarray(per_err) * 100.0
+    rows = [
+        [
+            "kept span within 1/2 cycle at both ends",
+            f"{ok_span} / {n}",
+            f">= {round(58 * n / 60)} / {n}",
+            "PASS" if ok_span >= round(58 * n / 60) else "FAIL",
+        ],
+        [
+            "whole cycles counted exactly",
+            f"{exact} / {n}",
+            f"{n} / {n}",
+            "PASS" if exact == n else "FAIL",
+        ],
+        ["period error, mean (%)", f"{pe.mean():.3f}", "<= 0.5", verdict(pe.mean(), 0.5)],
+        ["period error, max (%)", f"{pe.max():.3f}", "<= 1", verdict(pe.max(), 1.0)],
+    ]
+    t1 = format_table(
+        f"1. span and cycles ({n} recordings, 3-20 cycles, 10 % rate wobble, 5 % noise)",
+        ["figure", "value", "target", ""],
+        rows,
+    )
+    if failures:
+        t1 += "refused:\n" + "\n".join(f"  {f}" for f in failures) + "\n"
+    by_channel: dict[str, list[float]] = {c: [] for c in CHANNELS}
+    for rec_ratios, _ in zip(ratios, range(len(ratios)), strict=True):
+        for c, r in zip(CHANNELS, rec_ratios, strict=False):
+            by_channel[c].append(r)
+    rows2 = []
+    for c, vals in by_channel.items():
+        if not vals:
+            continue
+        v = np.asarray(vals)
+        rows2.append(
+            [c, f"{v.mean():.3f}", f"{v.max():.3f}", "<= 1.5", verdict(float(v.max()), 1.5)]
+        )
+    tm = np.asarray(timing)
+    rows2.append(["timing / shape (position)", f"{tm.mean():.2f}", f"{tm.max():.2f}", "-", "-"])
+    t2 = format_table(
+        "2. shape error over the recording's own cycle-to-cycle spread (mean errors)",
+        ["channel", "mean ratio", "max ratio", "target", ""],
+        rows2,
+    )
+    return t1, t2
+
+
+def single_periods(n: int) -> str:
+    rows = []
+    invented = 0
+    worst = 0.0
+    for i in range(n):
+        rec = realistic_recording(
+            1, rest_s=0, approach_s=0, retreat_s=0, rate_wobble=0.0, seed=500 + i
+        )
+        dt = float(rec.t[1] - rec.t[0])
+        declared = Skill(n_basis=30).fit(rec.t, position=rec.position, one_period=True)
+        dmp = PeriodicDMP(Euclidean(3), n_basis=30).fit(rec.position, dt)
+        err_dmp = float(np.linalg.norm(dmp.rollout(rec.t.size) - rec.position, axis=1).mean())
+        err_skill = declared.fit_report_["errors"]["shape"]["position"]["mean"]
+        worst = max(worst, err_skill / err_dmp)
+        try:
+            undeclared = Skill().fit(rec.t, position=rec.position, orientation=rec.orientation)
+            rep = undeclared.fit_report_
+            outcome = "fitted, flagged" if not rep["period_verified"] else "fitted, VERIFIED"
+            invented += bool(rep["period_verified"]) or not rep["warnings"]
+        except PeriodError as exc:
+            outcome = "refused: " + str(exc)[:60] + "..."
+        if i < 5:
+            rows.append([str(i), f"{err_skill * 1e3:.3f}", f"{err_dmp * 1e3:.3f}", outcome])
+    table = format_table(
+        f"3. single-period recordings ({n}; first 5 shown): declared one_period vs "
+        "PeriodicDMP (mean position error, mm), and undeclared",
+        ["#", "Skill one_period", "PeriodicDMP", "undeclared"],
+        rows,
+    )
+    table += (
+        f"worst Skill / PeriodicDMP error ratio: {worst:.3f}; undeclared fits reported with an "
+        f"unflagged period: {invented} of {n} (target 0) {'PASS' if invented == 0 else 'FAIL'}\n"
+    )
+    return table
+
+
+def speed(repeats: int) -> str:
+    rec = realistic_recording(33, seed=7, sample_rate=500.0, stiffness=True)
+    dur = float(rec.t[-1] - rec.t[0])
+    k = drilling_stiffness_cycle(1000)
+    rows = []
+    for label, chans in (
+        ("position + orientation", {"position": rec.position, "orientation": rec.orientation}),
+        (
+            "position + orientation + stiffness",
+            {"position": rec.position, "orientation": rec.orientation, "stiffness": rec.stiffness},
+        ),
+    ):
+        t = best_time(lambda chans=chans: Skill().fit(rec.t, **chans), repeats)
+        target = 0.150 if "stiffness" not in label else None
+        rows.append(
+            [f"Skill.fit, {dur:.0f} s at 500 Hz, {label}", f"{t * 1e3:.0f}", "<= 150" if target
+             else "-", verdict(t, target)]
+        )  # fmt: skip
+    dmp = PeriodicDMP(SPD(3))
+    t = best_time(lambda: dmp.fit(k, 0.002), 3 * repeats)
+    rows.append(
+        ["PeriodicDMP.fit, 1000 SPD(3) samples", f"{t * 1e3:.1f}", "<= 8", verdict(t, 8e-3)]
+    )
+    return format_table(
+        "4. fit time (ms, process CPU time, best of runs)", ["fit", "ms", "target", ""], rows
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="12 recordings instead of 60")
+    args = parser.parse_args()
+    n = 12 if args.quick else 60
+    t1, t2 = spans(n)
+    print(t1)
+    print(t2)
+    print(single_periods(6 if args.quick else 20))
+    print(speed(2 if args.quick else 5))
+
+
+if __name__ == "__main__":
+    main()
