@@ -134,13 +134,18 @@ class ModelSummary(BaseModel):
                     "period_s": 2.0,
                     "n_cycles": 5,
                     "metrics": {
-                        "errors": {
+                        "shape": {
                             "position": {"mean": 0.002, "max": 0.006, "unit": "m"},
                             "orientation": {"mean": 0.01, "max": 0.03, "unit": "rad"},
                             "stiffness": {"mean": 4.0, "max": 11.0, "unit": "N/m"},
                         },
-                        "dt_s": 0.002,
-                        "phase_shift_s": 0.0,
+                        "timing": {"position": {"mean": 0.011, "max": 0.03, "unit": "m"}},
+                        "spread": {"position": {"mean": 0.002, "max": 0.006, "unit": "m"}},
+                        "errors": {"position": {"mean": 0.002, "max": 0.006, "unit": "m"}},
+                        "span": {"start_s": 2.03, "end_s": 12.03, "n_cycles": 5},
+                        "period_verified": True,
+                        "period_source": "estimated",
+                        "warnings": [],
                     },
                 }
             ]
@@ -157,8 +162,10 @@ class ModelSummary(BaseModel):
     n_cycles: float | None = None
     metrics: dict[str, Any] = Field(
         default_factory=dict,
-        description="errors per channel (mean, max, unit) of a rollout against the demo, "
-        "the alignment used (dt_s, phase_shift_s), fit time and the library's fit report",
+        description="what the fit used and how well it fits: span (start_s, end_s from the "
+        "recording's start, n_cycles), period_verified, period_source, the shape, timing and "
+        "spread errors per channel (mean, max, unit; errors = shape), warnings, fit_time_s and "
+        "the library's fit_report",
     )
 
 
