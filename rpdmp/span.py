@@ -53,6 +53,8 @@ COARSE_SAMPLES = 2000
 PHASE_SAMPLES = 4000
 #: a window this periodic (1 - YIN dip) needs no further cutting
 CLEAR_PERIODICITY = 0.9
+#: a repeating part ending this fraction of a period before the window's end reaches it
+EDGE_SNAP = 0.3
 #: windows (fractions cut from the start and the end) tried for the coarse period
 PERIOD_WINDOWS = ((0.0, 0.0), (0.15, 0.15), (0.3, 0.0), (0.0, 0.3), (0.3, 0.3))
 
@@ -198,8 +200,8 @@ def _window(tt: Array, start_s: float | None, end_s: float | None) -> tuple[int,
     b = tt.size if end_s is None else int(np.searchsorted(tt, t0 + end_s + 1e-9))
     if b - a < 8:
         raise ValueError(
-            f"start_s, end_s: the window [{start_s}, {end_s}] s holds {max(b - a, 0)} samples "
-            f"of a {tt[-1] - t0:.3g} s recording; it needs at least 8"
+            f"start, end: the window [{start_s}, {end_s}] s from t[0] holds {max(b - a, 0)} "
+            f"samples of a {tt[-1] - t0:.3g} s recording; it needs at least 8"
         )
     return a, b
 
@@ -288,6 +290,12 @@ def find_span(
         # the last cycle that matched its successor ends one period after it
         hi = int(np.searchsorted(tt, ts[j - 1] + lag_s[j - 1] + p0))
         lo, hi = max(lo, a), min(hi, b)
+        # near the window's ends the lags that would match are not all available: a part that
+        # repeats up to (almost) an end of the window reaches it
+        if tt[lo] - tt[a] < EDGE_SNAP * p0:
+            lo = a
+        if tt[b - 1] - tt[hi - 1] < EDGE_SNAP * p0:
+            hi = b
         repeat = float(np.median(rep[i:j]))
     else:
         lo, hi = a, b
