@@ -47,9 +47,11 @@ def channel_distance(name: str, a: Array, b: Array) -> Array:
     """Per-sample distance between two sample arrays of channel ``name`` (see module doc)."""
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    if name == "orientation":
+    if name == "orientation":  # quaternions (..., 4) or rotation matrices (..., 3, 3), mixed
         if a.shape[-2:] == (3, 3):
-            a, b = quaternion_from_matrix(a), quaternion_from_matrix(b)
+            a = quaternion_from_matrix(a)
+        if b.shape[-2:] == (3, 3):
+            b = quaternion_from_matrix(b)
         return rotation_angle(a, b)
     if name == "stiffness":
         return np.asarray(np.linalg.norm(a - b, axis=(-2, -1)))

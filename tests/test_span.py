@@ -188,3 +188,16 @@ def test_the_generator_is_seeded_and_variants_hold_what_they_say() -> None:
     assert realistic_recording(3, stiffness=True).stiffness is not None
     wander = realistic_recording(0)
     assert np.all(np.isnan(wander.phase))
+
+
+def test_so3_orientation_reports_the_same_errors_as_quaternions() -> None:
+    rec = realistic_recording(5, seed=15)
+    q = Skill().fit(rec.t, position=rec.position, orientation=rec.orientation).fit_report_
+    r = (
+        Skill(orientation="so3")
+        .fit(rec.t, position=rec.position, orientation=rec.orientation)
+        .fit_report_
+    )
+    for kind in ("shape", "timing", "spread"):
+        a, b = q["errors"][kind]["orientation"], r["errors"][kind]["orientation"]
+        assert b["mean"] == pytest.approx(a["mean"], rel=0.1), kind
