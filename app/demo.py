@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -63,3 +64,17 @@ class Demonstration:
             "scene": self.scene,
             "source": self.source,
         }
+
+
+#: longest display name kept (names are labels, never paths)
+MAX_LABEL_CHARS = 200
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def clean_label(text: str | None) -> str | None:
+    """A display name from outside (a form, a file's metadata): control characters dropped,
+    whitespace trimmed, at most :data:`MAX_LABEL_CHARS` characters; None when nothing is left."""
+    if text is None:
+        return None
+    clean = _CONTROL.sub("", str(text)).strip()[:MAX_LABEL_CHARS].strip()
+    return clean or None

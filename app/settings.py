@@ -1,29 +1,54 @@
 """Service settings: command-line options override the environment, which overrides defaults.
 
+One typed object (pydantic-settings), read once per process through :func:`get_settings`.
 Environment variables: ``RPDMP_DATA_DIR`` (demo store folder, default ``recordings``),
 ``RPDMP_HOST`` (default ``127.0.0.1``), ``RPDMP_PORT`` (default 8000), ``RPDMP_TOKEN`` (access
 token; required to bind anything but a loopback address), ``RPDMP_MAX_UPLOAD_MB`` (default 256),
-``RPDMP_VISER_PORT`` (3D viewer, default 8080), ``RPDMP_SIM`` (``0`` disables the simulation
-service, e.g. for tests of the store and the API), ``RPDMP_VIEWER`` (``1`` starts the 3D viewer,
-``0`` keeps it off; unset, it runs when the simulation does) and ``RPDMP_STATIC_DIR`` (the
-browser pages, default ``static/`` beside the ``app`` package).
+``RPDMP_VISER_PORT`` (the 3D viewer's internal loopback port, default 8080), ``RPDMP_SIM``
+(``0`` disables the simulation service, e.g. for tests of the store and the API),
+``RPDMP_VIEWER`` (``1`` starts the 3D viewer, ``0`` keeps it off; unset, it runs when the
+simulation does), ``RPDMP_STATIC_DIR`` (the browser pages, default ``static/`` beside the
+``app`` package), ``RPDMP_ALLOWED_HOSTS`` (comma-separated host names the server answers to
+besides the loopback names and the bind address) and ``RPDMP_ALLOWED_ORIGINS``
+(comma-separated origins, e.g. ``https://studio.example``, that may send state-changing
+requests besides the server's own).
 """
 
 from __future__ import annotations
 
 import ipaddress
 import os
-from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from contextvars import ContextVar
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
+
+from pydantic import AliasChoices, Field, ValidationError, field_validator
+from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8000
 DEFAULT_VISER_PORT = 8080
 DEFAULT_MAX_UPLOAD_MB = 256.0
 DEFAULT_STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+
+#: field -> environment variable (the public names)
+ENV_NAMES = {
+    "data_dir": "RPDMP_DATA_DIR",
+    "host": "RPDMP_HOST",
+    "port": "RPDMP_PORT",
+    "token": "RPDMP_TOKEN",
+    "max_upload_mb": "RPDMP_MAX_UPLOAD_MB",
+    "viser_port": "RPDMP_VISER_PORT",
+    "simulation": "RPDMP_SIM",
+    "viewer": "RPDMP_VIEWER",
+    "static_dir": "RPDMP_STATIC_DIR",
+    "allowed_hosts": "RPDMP_ALLOWED_HOSTS",
+    "allowed_origins": "RPDMP_ALLOWED_ORIGINS",
+}
+_EXPECTED = {int: "an integer", float: "a number"}
 
 
 class SettingsError(ValueError):
@@ -35,14 +60,54 @@ def is_loopback(host: str) -> bool:
     if host == "localhost":
         return True
     try:
-        return ipaddress.ip_address(host).is_loopback
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
     except ValueError:
         return False
 
 
-@dataclass(frozen=True)
-class Settings:
+#: the environment ``Settings`` read when not ``os.environ`` (see ``Settings.from_env``)
+_ENV: ContextVar[Mapping[str, str] | None] = ContextVar("rpdmp_settings_env", default=None)
+
+
+class _Env(EnvSettingsSource):
+    """The environment source, reading the mapping ``Settings.from_env`` was given."""
+
+    def _load_env_vars(self) -> Mapping[str, str | None]:
+        # Built directly (``Settings(port=...)``), settings take only what they are given.
+        env = _ENV.get() or {}
+        return {k.lower(): v for k, v in env.items()}
+
+
+@contextmanager
+def _reading(env: Mapping[str, str] | None) -> Iterator[None]:
+    token = _ENV.set(env)
+    try:
+        yield
+    finally:
+        _ENV.reset(token)
+
+
+def _flag(text: Any) -> bool:
+    """An on/off variable: ``0``, ``false`` and ``no`` are off, anything else on."""
+    if isinstance(text, bool):
+        return text
+    return str(text).strip().lower() not in ("0", "false", "no")
+
+
+def _names(value: Any) -> tuple[str, ...]:
+    if value is None:
+        return ()
+    if isinstance(value, str):
+        value = value.split(",")
+    return tuple(str(v).strip().lower() for v in value if str(v).strip())
+
+
+class Settings(BaseSettings):
     """Everything the service needs to start; immutable once built."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="RPDMP_", frozen=True, extra="forbid", validate_default=False
+    )
 
     data_dir: Path = Path("recordings")
     host: str = DEFAULT_HOST
@@ -50,10 +115,48 @@ class Settings:
     token: str | None = None
     max_upload_mb: float = DEFAULT_MAX_UPLOAD_MB
     viser_port: int = DEFAULT_VISER_PORT
-    simulation: bool = True
+    #: RPDMP_SIM (the short public name)
+    simulation: bool = Field(True, validation_alias=AliasChoices("simulation", "RPDMP_SIM"))
     static_dir: Path = DEFAULT_STATIC_DIR
     #: the 3D viewer: True on, False off, None (default) on exactly when the simulation is
     viewer: bool | None = None
+    #: host names (lower case, no port) answered besides loopback names and the bind address
+    allowed_hosts: tuple[str, ...] = ()
+    #: origins (scheme://host[:port]) allowed to send state-changing requests besides our own
+    allowed_origins: tuple[str, ...] = ()
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: Any,
+        env_settings: Any,
+        dotenv_settings: Any,
+        file_secret_settings: Any,
+    ) -> tuple[Any, ...]:
+        return (init_settings, _Env(settings_cls, env_prefix="RPDMP_"))
+
+    @field_validator("token", mode="before")
+    @classmethod
+    def _empty_token(cls, v: Any) -> Any:
+        return v or None
+
+    @field_validator("simulation", mode="before")
+    @classmethod
+    def _sim_flag(cls, v: Any) -> bool:
+        return _flag(v)
+
+    @field_validator("viewer", mode="before")
+    @classmethod
+    def _viewer_flag(cls, v: Any) -> bool | None:
+        if v is None or (isinstance(v, str) and not v.strip()):
+            return None
+        return _flag(v)
+
+    @field_validator("allowed_hosts", "allowed_origins", mode="before")
+    @classmethod
+    def _name_list(cls, v: Any) -> tuple[str, ...]:
+        return _names(v)
 
     @property
     def viewer_enabled(self) -> bool:
@@ -68,35 +171,16 @@ class Settings:
     def from_env(cls, env: Mapping[str, str] | None = None, **overrides: Any) -> Settings:
         """Read ``RPDMP_*`` variables from ``env`` (default ``os.environ``); ``overrides`` that
         are not ``None`` win (command-line options)."""
-        env = os.environ if env is None else env
-        values: dict[str, Any] = {}
-        if "RPDMP_DATA_DIR" in env:
-            values["data_dir"] = Path(env["RPDMP_DATA_DIR"])
-        if "RPDMP_HOST" in env:
-            values["host"] = env["RPDMP_HOST"]
-        if "RPDMP_PORT" in env:
-            values["port"] = _int(env["RPDMP_PORT"], "RPDMP_PORT")
-        if env.get("RPDMP_TOKEN"):
-            values["token"] = env["RPDMP_TOKEN"]
-        if "RPDMP_MAX_UPLOAD_MB" in env:
-            values["max_upload_mb"] = _float(env["RPDMP_MAX_UPLOAD_MB"], "RPDMP_MAX_UPLOAD_MB")
-        if "RPDMP_VISER_PORT" in env:
-            values["viser_port"] = _int(env["RPDMP_VISER_PORT"], "RPDMP_VISER_PORT")
-        if "RPDMP_SIM" in env:
-            values["simulation"] = _flag(env["RPDMP_SIM"])
-        if env.get("RPDMP_VIEWER", "").strip():
-            values["viewer"] = _flag(env["RPDMP_VIEWER"])
-        if "RPDMP_STATIC_DIR" in env:
-            values["static_dir"] = Path(env["RPDMP_STATIC_DIR"])
-        names = {f.name for f in fields(cls)}
-        unknown = set(overrides) - names
+        unknown = set(overrides) - set(cls.model_fields)
         if unknown:
             raise TypeError(f"unknown settings: {sorted(unknown)}")
-        values.update({k: v for k, v in overrides.items() if v is not None})
-        for key in ("data_dir", "static_dir"):
-            if key in values:
-                values[key] = Path(values[key])
-        return cls(**values).validated()
+        given = {k: v for k, v in overrides.items() if v is not None}
+        with _reading(dict(os.environ) if env is None else env):
+            try:
+                settings = cls(**given)
+            except ValidationError as exc:
+                raise _settings_error(exc) from None
+        return settings.validated()
 
     def validated(self) -> Settings:
         """Check ranges and the bind-address rule; return ``self``."""
@@ -113,26 +197,18 @@ class Settings:
         return self
 
     def with_(self, **changes: Any) -> Settings:
-        return replace(self, **changes).validated()
+        return self.model_copy(update=changes).validated()
 
 
-def _flag(text: str) -> bool:
-    """An on/off variable: ``0``, ``false`` and ``no`` are off, anything else on."""
-    return text.strip().lower() not in ("0", "false", "no")
-
-
-def _int(text: str, name: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise SettingsError(f"{name}: expected an integer, got {text!r}") from None
-
-
-def _float(text: str, name: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise SettingsError(f"{name}: expected a number, got {text!r}") from None
+def _settings_error(exc: ValidationError) -> SettingsError:
+    err = exc.errors()[0]
+    field = str(err["loc"][0]) if err.get("loc") else ""
+    name = ENV_NAMES.get(field, field)
+    value = err.get("input")
+    kind = {"int_parsing": int, "float_parsing": float}.get(str(err.get("type")))
+    if kind is not None:
+        return SettingsError(f"{name}: expected {_EXPECTED[kind]}, got {value!r}")
+    return SettingsError(f"{name}: {err.get('msg')} (got {value!r})")
 
 
 @lru_cache(maxsize=1)

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from app.demo import Demonstration
-from app.mcap_io import read_demo, write_demo
+from app.mcap import read_demo, write_demo
 
 logger = logging.getLogger(__name__)
 
@@ -300,7 +300,7 @@ class DemoStore:
         The name is ``name``, else the one recorded in the file, else ``default_name``, else
         the file's stem. ``move=True`` renames ``source`` (a path inside this store, see
         :meth:`upload_file`) instead of copying it. Raises
-        :class:`~app.mcap_io.DemoFormatError` (a ValueError) and leaves the store unchanged
+        :class:`~app.mcap.DemoFormatError` (a ValueError) and leaves the store unchanged
         when the file is no usable demonstration.
         """
         demo = read_demo(source, topic=topic)

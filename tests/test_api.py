@@ -11,7 +11,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from app.main import create_app
-from app.mcap_io import read_demo
+from app.mcap import read_demo
 from app.settings import Settings, get_settings
 from rpdmp import Skill
 from tests.conftest import mcap_bytes, periodic_demo

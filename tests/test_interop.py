@@ -14,7 +14,7 @@ from foxglove.channels import FrameTransformChannel, PoseInFrameChannel
 from mcap_ros2.writer import Writer as Ros2Writer
 
 from app.demo import Demonstration
-from app.mcap_io import read_demo, xyzw_from_wxyz
+from app.mcap import read_demo, xyzw_from_wxyz
 from tests.conftest import START_NS, periodic_demo
 
 TIME = "builtin_interfaces/Time stamp\nstring frame_id\n"

@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from app.demo import Demonstration
-from app.mcap_io import (
+from app.mcap import (
     MIN_POSE_SAMPLES,
     CorruptMcapError,
     NotMcapError,
@@ -244,3 +244,38 @@ def test_transform_channel_with_several_child_frames_uses_the_most_frequent() ->
     assert demo.n_samples == 40 and demo.metadata["child_frame_id"] == "ee"
     assert 0.0 not in demo.position[:, 0] and demo.position[0, 0] == 1.0
     assert demo.source == "foxglove-json"
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_the_bounded_reader_agrees_with_the_mcap_library(compression: str) -> None:
+    from mcap.writer import CompressionType
+
+    from app.mcap.reader import read_raw_from
+
+    demo = periodic_demo()
+    buf = io.BytesIO()
+    w = Writer(buf, chunk_size=4096, compression=CompressionType[compression.upper()])
+    w.start()
+    sid = w.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+    other = w.register_schema("x.Other", "jsonschema", b"{}")
+    cids = [w.register_channel("/ee_pose", "json", sid), w.register_channel("/x", "json", other)]
+    for i, (t, p) in enumerate(zip(demo.t.tolist(), demo.position.tolist(), strict=True)):
+        ns = START_NS + int(t * 1e9)
+        msg = {"timestamp": {"sec": ns // 10**9, "nsec": ns % 10**9}, "pose": {"position": p}}
+        w.add_message(cids[i % 2], ns, json.dumps(msg).encode(), ns)
+    w.finish()
+    data = buf.getvalue()
+
+    raw = read_raw_from(data)
+    ours = raw.topics[cids[0]]
+    theirs = [(m.log_time, m.data) for _, ch, m in make_reader(io.BytesIO(data)).iter_messages()]
+    pose = [
+        (m.log_time, m.data)
+        for _, ch, m in make_reader(io.BytesIO(data)).iter_messages()
+        if ch.topic == "/ee_pose"
+    ]
+    assert raw.n_messages == len(theirs)
+    assert list(zip(ours.log_ns, [bytes(d) for d in ours.data], strict=True)) == [
+        (t, bytes(d)) for t, d in pose
+    ]
+    assert cids[1] in raw.topics and raw.topics[cids[1]].data == []  # not a wanted schema

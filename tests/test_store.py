@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from app.mcap_io import DemoFormatError, write_demo
+from app.mcap import DemoFormatError, write_demo
 from app.store import DemoStore, NotFoundError, valid_id
 from tests.conftest import mcap_bytes, periodic_demo
 

@@ -13,7 +13,7 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import SettingsDep, StoreDep
 from app.api.limits import too_large_detail
-from app.mcap_io import DemoFormatError, NotMcapError
+from app.mcap import DemoFormatError, NotMcapError
 from app.store import NotFoundError
 
 router = APIRouter(prefix="/api/demos", tags=["demos"])
