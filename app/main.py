@@ -8,8 +8,13 @@ its polling thread; routes in ``app.api.viewer``) starts after the simulation wh
 ``settings.viewer_enabled`` (RPDMP_VIEWER, else with the simulation) and stops before it;
 otherwise it is None.
 
-With a token configured, every route under /api except /api/health needs
-``Authorization: Bearer <token>``; /api/health stays open so probes work (it reveals no data).
+With a token configured, every route under /api except /api/health and /api/session needs
+``Authorization: Bearer <token>`` or the session cookie; /api/health stays open so probes work
+(it reveals no data). The 3D viewer binds loopback only and is served under ``/viewer/``
+(:mod:`app.api.viewer_proxy`) behind the same token. The Host and Origin rules
+(:mod:`app.api.security`) apply to every request; errors map to statuses in
+:mod:`app.api.errors`; the OpenAPI document and the offline Swagger UI are built in
+:mod:`app.api.openapi`.
 """
 
 from __future__ import annotations
@@ -20,15 +25,25 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
 
-from fastapi import FastAPI, Request
-from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 
 import rpdmp
-from app.api import collaboration, demos, health, models, schema, viewer
+from app.api import (
+    collaboration,
+    demos,
+    errors,
+    health,
+    models,
+    openapi,
+    schema,
+    session,
+    viewer,
+    viewer_proxy,
+)
 from app.api.deps import AuthDep, ensure_state, resolve_settings
 from app.api.limits import BodySizeLimitMiddleware
+from app.api.security import RequestGuardMiddleware
 from app.settings import Settings
 from app.store import DemoStore
 
@@ -40,7 +55,9 @@ Riemannian periodic DMPs to position, orientation and stiffness, download the mo
 (`Skill.to_dict()`) and roll it out.
 
 Errors are `{"detail": "..."}` with a 4xx status. When the server runs with `RPDMP_TOKEN`,
-send `Authorization: Bearer <token>` (all of /api except /api/health).
+send `Authorization: Bearer <token>` (all of /api except /api/health and /api/session), or
+sign in with `POST /api/session` for a session cookie. Requests from a foreign `Origin` or to
+an unknown `Host` are refused (403, 400).
 """
 
 
@@ -62,6 +79,7 @@ TAGS = [
     },
     {"name": "schemas", "description": "JSON Schemas of the model and table documents."},
     {"name": "viewer", "description": "The viser 3D viewer: where it runs, what it shows."},
+    {"name": "session", "description": "Browser sign-in: the token for an HttpOnly cookie."},
 ]
 
 
@@ -93,7 +111,9 @@ def _start_viewer(app: FastAPI, settings: Settings, store: DemoStore) -> None:
         return
     from app.viewer import ViewerService
 
-    service = ViewerService(settings, store, getattr(app.state, "sim", None))
+    # viser has no access control: it binds loopback only, the studio proxies it (/viewer/).
+    internal = settings.with_(host="127.0.0.1")
+    service = ViewerService(internal, store, getattr(app.state, "sim", None))
     try:
         service.start()
     except (OSError, ImportError) as exc:  # the API works without its 3D view
@@ -125,26 +145,6 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
             app.state.sim = None
 
 
-def _validation_detail(exc: RequestValidationError) -> str:
-    """Pydantic's error list as one line: ``body.periods: Input should be greater than 0``."""
-    parts = []
-    for err in exc.errors():
-        loc = ".".join(str(p) for p in err.get("loc", ()))
-        parts.append(f"{loc}: {err.get('msg', 'invalid')}" if loc else str(err.get("msg")))
-    return "; ".join(parts) or "invalid request"
-
-
-async def _on_validation_error(request: Request, exc: Exception) -> JSONResponse:
-    assert isinstance(exc, RequestValidationError)  # registered for this type only
-    return JSONResponse({"detail": _validation_detail(exc)}, status_code=422)
-
-
-async def _on_unexpected_error(request: Request, exc: Exception) -> JSONResponse:
-    """A bug, not bad input: logged with its traceback, answered as ``{"detail": ...}``."""
-    logger.exception("unhandled error on %s %s", request.method, request.url.path)
-    return JSONResponse({"detail": f"internal error: {type(exc).__name__}"}, status_code=500)
-
-
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The studio application; ``settings`` default to :func:`app.settings.get_settings`."""
     app = FastAPI(
@@ -152,21 +152,27 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version=rpdmp.__version__,
         description=DESCRIPTION,
         lifespan=lifespan,
-        docs_url="/docs",
+        docs_url=None,  # served offline by app.api.openapi
+        redoc_url=None,
         openapi_tags=TAGS,
     )
     app.state.settings_override = settings
 
-    def limit_bytes() -> int:
+    def current_settings() -> Settings:
         ensure_state(app)
-        limit: int = app.state.settings.max_upload_bytes
-        return limit
+        current: Settings = app.state.settings
+        return current
+
+    def limit_bytes() -> int:
+        return current_settings().max_upload_bytes
 
     app.add_middleware(BodySizeLimitMiddleware, limit_bytes=limit_bytes)
-    app.add_exception_handler(RequestValidationError, _on_validation_error)
-    app.add_exception_handler(Exception, _on_unexpected_error)
+    # added last, so it runs first: refuse foreign hosts and origins before anything else
+    app.add_middleware(RequestGuardMiddleware, settings=current_settings)
+    errors.install(app)
 
     app.include_router(health.router)
+    app.include_router(session.router)
     for module in (demos, models, collaboration, schema):
         app.include_router(module.router, dependencies=[AuthDep])
     _include_sim_router(app)
@@ -175,6 +181,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(
         viewer.build_router(document_actions=configured.viewer_enabled), dependencies=[AuthDep]
     )
+    app.include_router(viewer_proxy.router)
+    openapi.install(app)
     static_dir = configured.static_dir
     if (static_dir / "index.html").is_file():
         app.mount("/", StaticFiles(directory=static_dir, html=True), name="static")

@@ -11,6 +11,13 @@ Layout under ``root`` (default ``recordings/``)::
 
 ``index.json`` is a cache: when it is missing, unreadable or names other files than the folder
 holds, it is rebuilt from the sidecars (and, for an MCAP file dropped in by hand, from the file).
+Every index entry and sidecar is validated on read; a damaged index or sidecar is kept aside as
+``<name>.broken-<time>`` (with a warning) and rebuilt, never a reason to refuse to start. A
+``.mcap`` file that cannot be read is moved to ``quarantine/`` once, with a warning, instead of
+being decoded again at every listing. A full or read-only disk raises :class:`StorageError`
+(the API answers 507) and leaves no partial entry behind. The collaboration table carries an
+ETag (:func:`table_etag`); ``put_table(..., if_match=...)`` refuses a stale write with
+:class:`StaleWriteError` (412).
 Every write goes to a temporary file that is fsynced and renamed over the target, so a process
 killed mid-write leaves either the old state or the new one; temporary files never end in
 ``.mcap`` and are removed at start-up. Ids are made here, never taken from user input as paths.
@@ -20,6 +27,8 @@ One re-entrant lock serialises changes: the simulator thread adds demos too.
 from __future__ import annotations
 
 import contextlib
+import errno
+import hashlib
 import io
 import json
 import logging
@@ -36,7 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from app.demo import Demonstration
-from app.mcap import read_demo, write_demo
+from app.mcap import DemoFormatError, ReadLimits, read_demo, write_demo
 
 logger = logging.getLogger(__name__)
 
@@ -45,6 +54,7 @@ ID_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_-]{0,63}$")
 #: decoded demonstrations kept in memory (an upload is decoded to validate it; a fit follows)
 CACHE_SIZE = 8
 TMP_DIR = ".tmp"
+QUARANTINE_DIR = "quarantine"
 #: samples used to estimate a demo's period for its summary
 PERIOD_SAMPLES = 4000
 
@@ -54,6 +64,103 @@ class NotFoundError(LookupError):
 
     def __str__(self) -> str:
         return str(self.args[0]) if self.args else "not found"
+
+
+class StorageError(OSError):
+    """The store cannot write (disk full, read-only, no permission); nothing was changed."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "the store cannot write"
+
+
+class DamagedFileError(Exception):
+    """A stored file (model, collaboration table) is unreadable; the message names it."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "a stored file is damaged"
+
+
+class StaleWriteError(Exception):
+    """A write conditioned on an ETag that is no longer current (``If-Match``)."""
+
+    def __str__(self) -> str:
+        return str(self.args[0]) if self.args else "stale write"
+
+
+#: errno values that mean the disk refuses writes, not a bug
+_DISK_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.EIO}
+
+
+@contextlib.contextmanager
+def storage_errors(what: str) -> Iterator[None]:
+    """Turn a refusing disk into :class:`StorageError` naming ``what`` was being written."""
+    try:
+        yield
+    except StorageError:
+        raise
+    except OSError as exc:
+        if exc.errno not in _DISK_ERRNOS:
+            raise
+        reason = os.strerror(exc.errno) if exc.errno is not None else str(exc)
+        raise StorageError(f"cannot store {what}: {reason} (nothing was changed)") from exc
+
+
+def table_etag(data: bytes) -> str:
+    """The ETag of a stored table: a hash of its bytes, quoted as HTTP wants it."""
+    return '"' + hashlib.sha256(data).hexdigest()[:32] + '"'
+
+
+def _is_text(v: Any) -> bool:
+    return isinstance(v, str)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and v == v
+
+
+def valid_demo_summary(summary: Any, demo_id: str) -> bool:
+    """Whether ``summary`` is a demo summary the API can serve for ``demo_id``."""
+    if not isinstance(summary, dict) or summary.get("id") != demo_id:
+        return False
+    checks = {
+        "name": _is_text,
+        "created": _is_text,
+        "duration_s": _is_number,
+        "n_samples": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+        "channels": lambda v: isinstance(v, list) and all(isinstance(c, str) for c in v),
+        "period_s": lambda v: v is None or (_is_number(v) and v > 0),
+        "n_cycles": lambda v: v is None or _is_number(v),
+        "source": _is_text,
+        "flavour": _is_text,
+        "topic": _is_text,
+        "pose_topics": lambda v: isinstance(v, list) and all(isinstance(c, str) for c in v),
+        "robot": _is_text,
+        "scene": _is_text,
+        "size_bytes": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+    }
+    optional = {"n_cycles", "pose_topics", "robot", "scene", "size_bytes"}
+    for key, ok in checks.items():
+        if key not in summary:
+            if key in optional:
+                continue
+            return False
+        if not ok(summary[key]):
+            return False
+    return True
+
+
+def valid_model_summary(summary: Any, model_id: str) -> bool:
+    """Whether ``summary`` is a model summary (an id and a creation time; the rest is free)."""
+    return (
+        isinstance(summary, dict)
+        and summary.get("id") == model_id
+        and isinstance(summary.get("created"), str)
+    )
+
+
+def _read_json(path: Path) -> Any:
+    """The JSON in ``path``; ValueError when it is not JSON (OSError when unreadable)."""
+    return json.loads(path.read_bytes())
 
 
 def utc_now() -> str:
@@ -80,6 +187,11 @@ def _fsync_dir(path: Path) -> None:
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file, fsync and rename."""
+    with storage_errors(path.name):
+        _atomic_write_bytes(path, data)
+
+
+def _atomic_write_bytes(path: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
@@ -186,24 +298,58 @@ class DemoStore:
         }
         return demos, models
 
+    def _keep_aside(self, path: Path, reason: str) -> None:
+        """Rename a damaged file to ``<name>.broken-<time>`` (kept for inspection), warn."""
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%S%f")
+        aside = path.with_name(f"{path.name}.broken-{stamp}")
+        try:
+            os.replace(path, aside)
+        except OSError as exc:
+            logger.warning("%s is damaged (%s) and could not be kept aside: %s", path, reason, exc)
+            return
+        logger.warning("%s is damaged (%s): kept aside as %s, rebuilding", path, reason, aside)
+
     def _load_index(self) -> None:
         with self._lock:
+            self._demos, self._models = {}, {}
             try:
-                index = json.loads(self.index_path.read_text())
-                if index.get("version") != INDEX_VERSION:
-                    raise ValueError(f"index version {index.get('version')!r}")
-                self._demos = dict(index["demos"])
-                self._models = dict(index["models"])
-            except (OSError, ValueError, KeyError, TypeError) as exc:
-                if self.index_path.exists():
-                    logger.warning("index %s unreadable (%s): rebuilding", self.index_path, exc)
-                self._demos, self._models = {}, {}
-            self._sync()
+                index = _read_json(self.index_path)
+            except FileNotFoundError:
+                index = None
+            except (OSError, ValueError) as exc:
+                self._keep_aside(self.index_path, f"unreadable: {exc}")
+                index = None
+            if index is not None:
+                problem = self._take_index(index)
+                if problem is not None:
+                    self._keep_aside(self.index_path, problem)
+                    self._demos, self._models = {}, {}
+            self._remove_orphan_sidecars()
+            self._sync(force_write=index is None)
 
-    def _sync(self) -> None:
+    def _take_index(self, index: Any) -> str | None:
+        """Adopt the valid entries of ``index``; the problem when it is not an index at all.
+        Invalid entries are dropped here and rebuilt by :meth:`_sync` from their files."""
+        if not isinstance(index, dict):
+            return f"expected an object, got {type(index).__name__}"
+        if index.get("version") != INDEX_VERSION:
+            return f"index version {index.get('version')!r}, expected {INDEX_VERSION}"
+        demos, models = index.get("demos"), index.get("models")
+        if not isinstance(demos, dict) or not isinstance(models, dict):
+            return "'demos' and 'models' must be objects"
+        self._demos = {i: s for i, s in demos.items() if valid_demo_summary(s, i)}
+        self._models = {i: s for i, s in models.items() if valid_model_summary(s, i)}
+        dropped = (len(demos) - len(self._demos)) + (len(models) - len(self._models))
+        if dropped:
+            logger.warning(
+                "index %s: %d invalid entries, rebuilt from files", self.index_path, dropped
+            )
+        return None
+
+    def _sync(self, *, force_write: bool = False) -> None:
         """Make the index name exactly the files on disk (cheap when it already does)."""
         demo_ids, model_ids = self._ids_on_disk()
-        if demo_ids == set(self._demos) and model_ids == set(self._models):
+        if demo_ids == set(self._demos) and model_ids == set(self._models) and not force_write:
             return
         logger.info("index of %s is stale: rebuilding from the files", self.root)
         self._demos = {i: s for i, s in self._demos.items() if i in demo_ids}
@@ -214,31 +360,74 @@ class DemoStore:
         self._models = {i: s for i, s in self._models.items() if i in model_ids}
         for i in sorted(model_ids - set(self._models)):
             self._models[i] = self._model_summary_from_files(i)
-        self._write_index()
+        self._remove_orphan_sidecars()
+        try:
+            self._write_index()
+        except StorageError as exc:  # a read-only store still lists what it holds
+            logger.warning("index not rewritten: %s", exc)
+
+    def _remove_orphan_sidecars(self) -> None:
+        """Sidecars whose MCAP or model file is gone (a write cut short, a file removed)."""
+        for folder, suffix in ((self.root, ".mcap"), (self.models_dir, ".json")):
+            for e in os.scandir(folder):
+                if not e.name.endswith(".meta.json"):
+                    continue
+                item = e.name[: -len(".meta.json")]
+                if not os.path.exists(os.path.join(folder, item + suffix)):
+                    logger.info("removing orphan sidecar %s", e.path)
+                    with contextlib.suppress(OSError):
+                        os.unlink(e.path)
 
     def _summary_from_files(self, demo_id: str) -> dict[str, Any] | None:
         sidecar = self.root / f"{demo_id}.meta.json"
-        with contextlib.suppress(OSError, ValueError):
-            summary = json.loads(sidecar.read_text())
-            if isinstance(summary, dict) and summary.get("id") == demo_id:
-                return summary
+        if sidecar.exists():
+            try:
+                summary = _read_json(sidecar)
+            except (OSError, ValueError) as exc:
+                summary, problem = None, f"unreadable: {exc}"
+            else:
+                problem = "not a summary of this demo"
+            if valid_demo_summary(summary, demo_id):
+                return dict(summary)
+            self._keep_aside(sidecar, problem)
         path = self.demo_path(demo_id)
         try:  # a file dropped in by hand: decode it once and keep its summary
             demo = read_demo(path)
-        except ValueError as exc:
-            logger.warning("ignoring %s: %s", path, exc)
+        except (DemoFormatError, OSError) as exc:
+            self._quarantine(path, str(exc))
             return None
         summary = demo_summary(demo, demo_id, demo.name, path.stat().st_size)
         created = datetime.fromtimestamp(path.stat().st_mtime, timezone.utc)
         summary["created"] = created.isoformat(timespec="milliseconds").replace("+00:00", "Z")
-        atomic_write_json(sidecar, summary)
+        try:
+            atomic_write_json(sidecar, summary)
+        except StorageError as exc:
+            logger.warning("sidecar of %s not written: %s", demo_id, exc)
         return summary
 
+    def _quarantine(self, path: Path, reason: str) -> None:
+        """Move an unreadable MCAP file out of the listing, once (it stays for inspection)."""
+        folder = self.root / QUARANTINE_DIR
+        try:
+            folder.mkdir(exist_ok=True)
+            os.replace(path, folder / path.name)
+        except OSError as exc:
+            logger.warning("cannot quarantine %s (%s): %s", path, reason, exc)
+            return
+        logger.warning("quarantined %s: %s", path, reason)
+
     def _model_summary_from_files(self, model_id: str) -> dict[str, Any]:
-        with contextlib.suppress(OSError, ValueError):
-            summary = json.loads((self.models_dir / f"{model_id}.meta.json").read_text())
-            if isinstance(summary, dict) and summary.get("id") == model_id:
-                return summary
+        sidecar = self.models_dir / f"{model_id}.meta.json"
+        if sidecar.exists():
+            try:
+                summary = _read_json(sidecar)
+            except (OSError, ValueError) as exc:
+                summary, problem = None, f"unreadable: {exc}"
+            else:
+                problem = "not a summary of this model"
+            if valid_model_summary(summary, model_id):
+                return dict(summary)
+            self._keep_aside(sidecar, problem)
         path = self.models_dir / f"{model_id}.json"
         created = datetime.fromtimestamp(path.stat().st_mtime, timezone.utc)
         return {
@@ -264,7 +453,8 @@ class DemoStore:
     def upload_file(self) -> Iterator[Path]:
         """A temporary (empty) file inside the store to stream an upload into; removed on exit
         unless :meth:`add_demo_file` moved it into place."""
-        fd, name = tempfile.mkstemp(dir=self.tmp_dir, suffix=".upload")
+        with storage_errors("the upload"):
+            fd, name = tempfile.mkstemp(dir=self.tmp_dir, suffix=".upload")
         os.close(fd)
         path = Path(name)
         try:
@@ -280,7 +470,7 @@ class DemoStore:
         data = buf.getvalue()
         demo_id = new_id()
         summary = demo_summary(demo, demo_id, name or demo.name, len(data))
-        with self._lock:
+        with self._lock, storage_errors(f"demo {summary['name']!r}"):
             atomic_write_bytes(self.demo_path(demo_id), data)
             self._commit_demo(demo_id, summary, demo)
         logger.info("stored demo %s (%s, %d samples)", demo_id, summary["name"], demo.n_samples)
@@ -294,6 +484,7 @@ class DemoStore:
         *,
         move: bool = False,
         default_name: str | None = None,
+        limits: ReadLimits | None = None,
     ) -> dict[str, Any]:
         """Validate an MCAP file by reading it, then store it unchanged; return its summary.
 
@@ -301,9 +492,9 @@ class DemoStore:
         the file's stem. ``move=True`` renames ``source`` (a path inside this store, see
         :meth:`upload_file`) instead of copying it. Raises
         :class:`~app.mcap.DemoFormatError` (a ValueError) and leaves the store unchanged
-        when the file is no usable demonstration.
+        when the file is no usable demonstration; ``limits`` bound the decoding work.
         """
-        demo = read_demo(source, topic=topic)
+        demo = read_demo(source, topic=topic, limits=limits)
         demo_id = new_id()
         path = self.demo_path(demo_id)
         if isinstance(source, bytes):
@@ -314,32 +505,42 @@ class DemoStore:
             default_name = "upload" if isinstance(source, bytes) or move else Path(source).stem
         label = name or (demo.name if demo.name != "demo" else default_name)
         summary = demo_summary(demo, demo_id, label, size)
-        with self._lock:
-            if isinstance(source, bytes):
-                atomic_write_bytes(path, source)
-            elif move:
-                with open(source, "rb+") as f:
-                    os.fsync(f.fileno())
-                os.replace(source, path)
-                _fsync_dir(self.root)
-            else:
-                tmp = self.tmp_dir / f"{demo_id}.copy"
-                shutil.copyfile(source, tmp)
-                with open(tmp, "rb+") as f:
-                    os.fsync(f.fileno())
-                os.replace(tmp, path)
-                _fsync_dir(self.root)
+        with self._lock, storage_errors(f"demo {label!r}"):
+            try:
+                if isinstance(source, bytes):
+                    atomic_write_bytes(path, source)
+                elif move:
+                    with open(source, "rb+") as f:
+                        os.fsync(f.fileno())
+                    os.replace(source, path)
+                    _fsync_dir(self.root)
+                else:
+                    tmp = self.tmp_dir / f"{demo_id}.copy"
+                    try:
+                        shutil.copyfile(source, tmp)
+                        with open(tmp, "rb+") as f:
+                            os.fsync(f.fileno())
+                        os.replace(tmp, path)
+                    finally:
+                        tmp.unlink(missing_ok=True)
+                    _fsync_dir(self.root)
+            except BaseException:
+                path.unlink(missing_ok=True)
+                raise
             self._commit_demo(demo_id, summary, demo)
         logger.info("stored upload %s (%s, %s)", demo_id, label, summary["flavour"])
         return dict(summary)
 
     def _commit_demo(self, demo_id: str, summary: dict[str, Any], demo: Demonstration) -> None:
+        """Sidecar and index for a stored file; on any failure the file and sidecar go too."""
+        sidecar = self.root / f"{demo_id}.meta.json"
         try:
-            atomic_write_json(self.root / f"{demo_id}.meta.json", summary)
+            atomic_write_json(sidecar, summary)
             self._demos[demo_id] = summary
             self._write_index()
         except BaseException:
             self.demo_path(demo_id).unlink(missing_ok=True)
+            sidecar.unlink(missing_ok=True)
             self._demos.pop(demo_id, None)
             raise
         self._remember(demo_id, demo)
@@ -379,7 +580,7 @@ class DemoStore:
         return demo
 
     def delete_demo(self, demo_id: str) -> None:
-        with self._lock:
+        with self._lock, storage_errors(f"the deletion of demo {demo_id!r}"):
             self.get_demo(demo_id)
             self.demo_path(demo_id).unlink(missing_ok=True)
             (self.root / f"{demo_id}.meta.json").unlink(missing_ok=True)
@@ -400,15 +601,17 @@ class DemoStore:
         model_id = new_id()
         summary = {**meta, "id": model_id, "created": utc_now()}
         data = json.dumps(model, allow_nan=False).encode()
-        with self._lock:
+        with self._lock, storage_errors("the model"):
             path = self.model_path(model_id)
+            sidecar = self.models_dir / f"{model_id}.meta.json"
             atomic_write_bytes(path, data)
             try:
-                atomic_write_json(self.models_dir / f"{model_id}.meta.json", summary)
+                atomic_write_json(sidecar, summary)
                 self._models[model_id] = summary
                 self._write_index()
             except BaseException:
                 path.unlink(missing_ok=True)
+                sidecar.unlink(missing_ok=True)
                 self._models.pop(model_id, None)
                 raise
         logger.info("stored model %s", model_id)
@@ -432,13 +635,22 @@ class DemoStore:
         """The model JSON (``Skill.to_dict()``) as stored."""
         self.get_model_summary(model_id)
         try:
-            model: dict[str, Any] = json.loads(self.model_path(model_id).read_text())
+            model = _read_json(self.model_path(model_id))
         except FileNotFoundError:
             raise NotFoundError(f"model {model_id!r} not found") from None
+        except (OSError, ValueError) as exc:
+            raise DamagedFileError(
+                f"model {model_id!r}: the stored file is damaged ({exc}); delete it and fit again"
+            ) from None
+        if not isinstance(model, dict):
+            raise DamagedFileError(
+                f"model {model_id!r}: the stored file holds {type(model).__name__}, not a model; "
+                "delete it and fit again"
+            )
         return model
 
     def delete_model(self, model_id: str) -> None:
-        with self._lock:
+        with self._lock, storage_errors(f"the deletion of model {model_id!r}"):
             self.get_model_summary(model_id)
             self.model_path(model_id).unlink(missing_ok=True)
             (self.models_dir / f"{model_id}.meta.json").unlink(missing_ok=True)
@@ -453,14 +665,68 @@ class DemoStore:
         return self.root / "collaboration.json"
 
     def get_table(self) -> dict[str, Any] | None:
-        """The stored collaboration table, or None when none was ever stored."""
+        """The stored collaboration table, or None when none was ever stored.
+
+        Raises :class:`DamagedFileError` when the file is not a JSON object (a PUT replaces it).
+        """
+        stored = self.get_table_with_etag()
+        return None if stored is None else stored[0]
+
+    def get_table_with_etag(self) -> tuple[dict[str, Any], str] | None:
+        """The stored table and its ETag, or None when none was ever stored."""
         with self._lock:
             try:
-                table: dict[str, Any] = json.loads(self.table_path.read_text())
+                data = self.table_path.read_bytes()
             except FileNotFoundError:
                 return None
-            return table
+            try:
+                table = json.loads(data)
+            except ValueError as exc:
+                raise DamagedFileError(
+                    f"the stored collaboration table is damaged ({exc}); PUT a new table to "
+                    "replace it"
+                ) from None
+            if not isinstance(table, dict):
+                raise DamagedFileError(
+                    "the stored collaboration table is not a JSON object; PUT a new table to "
+                    "replace it"
+                )
+            return table, table_etag(data)
 
-    def put_table(self, table: dict[str, Any]) -> None:
+    def table_etag(self, default: dict[str, Any]) -> str:
+        """The current table's ETag (of ``default`` when none is stored; of the damaged
+        bytes when the file is damaged, so a PUT can still replace it)."""
         with self._lock:
-            atomic_write_json(self.table_path, table)
+            try:
+                return table_etag(self.table_path.read_bytes())
+            except FileNotFoundError:
+                return table_etag(_table_bytes(default))
+
+    def put_table(
+        self,
+        table: dict[str, Any],
+        *,
+        if_match: str | None = None,
+        default: dict[str, Any] | None = None,
+    ) -> str:
+        """Store ``table``; return its ETag. With ``if_match``, the write happens only if the
+        current table (or ``default`` when none is stored) still has that ETag, else
+        :class:`StaleWriteError`; ``*`` matches any stored table."""
+        data = _table_bytes(table)
+        with self._lock:
+            if if_match is not None:
+                current = self.table_etag(default if default is not None else {})
+                wanted = [t.strip() for t in if_match.split(",")]
+                stored = self.table_path.exists()
+                if not (current in wanted or ("*" in wanted and stored)):
+                    raise StaleWriteError(
+                        f"the collaboration table changed since it was read (If-Match "
+                        f"{if_match}, current ETag {current}): GET it again and reapply the edit"
+                    )
+            with storage_errors("the collaboration table"):
+                atomic_write_bytes(self.table_path, data)
+            return table_etag(data)
+
+
+def _table_bytes(table: dict[str, Any]) -> bytes:
+    return json.dumps(table, indent=1, allow_nan=False).encode()

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import PurePath
 from typing import Annotated, Any
 
@@ -13,8 +12,9 @@ from pydantic import BaseModel, Field
 
 from app.api.deps import SettingsDep, StoreDep
 from app.api.limits import too_large_detail
-from app.mcap import DemoFormatError, NotMcapError
-from app.store import NotFoundError
+from app.demo import clean_label
+from app.mcap import ReadLimits
+from app.store import storage_errors
 
 router = APIRouter(prefix="/api/demos", tags=["demos"])
 
@@ -80,18 +80,6 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 }
 
 
-def _label(text: str | None) -> str | None:
-    """A display name (not a path): control characters dropped, trimmed, at most 200 chars."""
-    if text is None:
-        return None
-    clean = re.sub(r"[\x00-\x1f\x7f]", "", text).strip()[:200]
-    return clean or None
-
-
-def _not_found(exc: NotFoundError) -> HTTPException:
-    return HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc))
-
-
 @router.post(
     "",
     status_code=status.HTTP_201_CREATED,
@@ -130,22 +118,24 @@ def upload_demo(
 ) -> dict[str, Any]:
     limit = settings.max_upload_bytes
     with store.upload_file() as tmp:
-        with open(tmp, "wb") as out:
+        with open(tmp, "wb") as out, storage_errors("the upload"):
             copied = 0
             while chunk := file.file.read(1 << 20):
                 copied += len(chunk)
                 if copied > limit:
                     raise HTTPException(413, detail=too_large_detail(limit))
                 out.write(chunk)
-        default = _label(PurePath(file.filename).stem) if file.filename else None
-        try:
-            return store.add_demo_file(
-                tmp, name=_label(name), topic=topic or None, move=True, default_name=default
-            )
-        except NotMcapError as exc:
-            raise HTTPException(status.HTTP_415_UNSUPPORTED_MEDIA_TYPE, detail=str(exc)) from exc
-        except DemoFormatError as exc:
-            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
+        default = clean_label(PurePath(file.filename).stem) if file.filename else None
+        # TODO(lead): refuse a recording too short to hold a cycle with the library's check in
+        # app.fitting once it lands on main (call it here on the decoded demo, answer 422).
+        return store.add_demo_file(
+            tmp,
+            name=clean_label(name),
+            topic=topic or None,
+            move=True,
+            default_name=default,
+            limits=ReadLimits.for_file(copied, upload_limit=limit),
+        )
 
 
 @router.get("", response_model=list[DemoSummary], summary="List demonstrations")
@@ -157,10 +147,7 @@ def list_demos(store: StoreDep) -> list[dict[str, Any]]:
     "/{demo_id}", response_model=DemoSummary, summary="One demonstration", responses=_ERRORS
 )
 def get_demo(demo_id: str, store: StoreDep) -> dict[str, Any]:
-    try:
-        return store.get_demo(demo_id)
-    except NotFoundError as exc:
-        raise _not_found(exc) from exc
+    return store.get_demo(demo_id)
 
 
 @router.get(
@@ -170,11 +157,8 @@ def get_demo(demo_id: str, store: StoreDep) -> dict[str, Any]:
     responses={**_ERRORS, 200: {"content": {"application/octet-stream": {}}}},
 )
 def download_demo(demo_id: str, store: StoreDep) -> FileResponse:
-    try:
-        store.get_demo(demo_id)
-        path = store.demo_path(demo_id)
-    except NotFoundError as exc:
-        raise _not_found(exc) from exc
+    store.get_demo(demo_id)
+    path = store.demo_path(demo_id)
     return FileResponse(path, media_type="application/octet-stream", filename=f"{demo_id}.mcap")
 
 
@@ -189,12 +173,7 @@ def demo_samples(
     store: StoreDep,
     max_points: Annotated[int, Query(ge=2, le=100_000)] = 2000,
 ) -> dict[str, Any]:
-    try:
-        demo = store.load_demo(demo_id)
-    except NotFoundError as exc:
-        raise _not_found(exc) from exc
-    except DemoFormatError as exc:  # the file changed on disk since it was stored
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
+    demo = store.load_demo(demo_id)  # a file changed on disk since it was stored: 422
     idx = np.unique(np.linspace(0, demo.n_samples - 1, min(max_points, demo.n_samples)).astype(int))
     out: dict[str, Any] = {
         "id": demo_id,
@@ -220,8 +199,5 @@ def demo_samples(
     responses=_ERRORS,
 )
 def delete_demo(demo_id: str, store: StoreDep) -> Response:
-    try:
-        store.delete_demo(demo_id)
-    except NotFoundError as exc:
-        raise _not_found(exc) from exc
+    store.delete_demo(demo_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

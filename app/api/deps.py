@@ -15,6 +15,7 @@ from typing import Annotated
 from fastapi import Depends, FastAPI, HTTPException, Request, Security, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from app.api.security import SESSION_COOKIE, session_value
 from app.settings import Settings, get_settings
 from app.store import DemoStore
 
@@ -66,25 +67,43 @@ SettingsDep = Annotated[Settings, Depends(app_settings)]
 StoreDep = Annotated[DemoStore, Depends(app_store)]
 
 
+def token_ok(settings: Settings, bearer_token: str | None, cookie: str | None) -> bool:
+    """Whether a request with this Bearer token and session cookie may pass."""
+    if not settings.token:
+        return True
+    if bearer_token is not None and secrets.compare_digest(
+        bearer_token.encode(), settings.token.encode()
+    ):
+        return True
+    return cookie is not None and secrets.compare_digest(
+        cookie.encode(), session_value(settings.token).encode()
+    )
+
+
 def require_token(
+    request: Request,
     settings: SettingsDep,
     credentials: Annotated[HTTPAuthorizationCredentials | None, Security(bearer)],
 ) -> None:
-    """401 unless the request carries the configured token (no-op without a token)."""
+    """401 unless the request carries the configured token, as ``Authorization: Bearer`` or
+    as the session cookie (no-op without a token)."""
     if not settings.token:
         return
-    if credentials is None:
+    cookie = request.cookies.get(SESSION_COOKIE)
+    given = credentials.credentials if credentials is not None else None
+    if token_ok(settings, given, cookie):
+        return
+    if credentials is None and cookie is None:
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
             detail="missing access token: send 'Authorization: Bearer <token>'",
             headers={"WWW-Authenticate": "Bearer"},
         )
-    if not secrets.compare_digest(credentials.credentials.encode(), settings.token.encode()):
-        raise HTTPException(
-            status.HTTP_401_UNAUTHORIZED,
-            detail="invalid access token",
-            headers={"WWW-Authenticate": "Bearer"},
-        )
+    raise HTTPException(
+        status.HTTP_401_UNAUTHORIZED,
+        detail="invalid access token" if credentials is not None else "session expired",
+        headers={"WWW-Authenticate": "Bearer"},
+    )
 
 
 AuthDep = Depends(require_token)

@@ -2,9 +2,8 @@
 
 The service object is ``request.app.state.viewer`` (:class:`app.viewer.ViewerService`, started
 in the lifespan), None when the viewer is off. Errors are ``{"detail": ...}``: 404 for an
-unknown demo or model, 422 for invalid values, 503 when the viewer is off. The viewer's own
-port (viser) has no authentication: it binds the studio's host, and the token guards these
-routes only.
+unknown demo or model, 422 for invalid values, 503 when the viewer is off. viser binds
+loopback only; its page and websocket are served under ``/viewer/`` behind the same token.
 """
 
 from __future__ import annotations
@@ -22,7 +21,7 @@ OFF = "the 3D viewer is disabled"
 class ViewerInfo(BaseModel):
     enabled: bool = Field(description="whether the viser server runs")
     url: str | None = Field(
-        default=None, examples=["http://127.0.0.1:8080/"], description="the viewer page"
+        default=None, examples=["/viewer/"], description="the viewer page (on this server)"
     )
     port: int | None = Field(default=None, examples=[8080], description="the port viser bound")
 
@@ -56,13 +55,13 @@ ViewerDep = Annotated[ViewerService, Depends(get_viewer)]
 
 
 def viewer_info(request: Request) -> dict[str, Any]:
-    """Whether the viewer runs, and where: ``url`` has the studio's host, or for a wildcard
-    bind (0.0.0.0) the host name this request came in on."""
+    """Whether the viewer runs, and where: ``url`` is the path on this server (``/viewer/``);
+    ``port`` is viser's internal loopback port."""
     viewer: ViewerService | None = getattr(request.app.state, "viewer", None)
     if viewer is None or not viewer.running:
         return {"enabled": False, "url": None, "port": None}
-    url = viewer.url_for_client(request.url.hostname)
-    return {"enabled": True, "url": url, "port": viewer.port}
+    # viser binds loopback only; the studio serves it under its own origin (app.api.viewer_proxy)
+    return {"enabled": True, "url": "/viewer/", "port": viewer.port}
 
 
 def show(body: ShowRequest, viewer: ViewerDep) -> dict[str, Any]:
