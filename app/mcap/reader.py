@@ -33,12 +33,11 @@ Source = str | Path | bytes | bytearray | memoryview | BinaryIO
 
 _RECORD_HEAD = struct.Struct("<BQ")
 _MESSAGE_HEAD = struct.Struct("<HIQQ")
-_MESSAGE_OVERHEAD = 9 + _MESSAGE_HEAD.size
 
-#: decoded bytes allowed per byte of file (studio files inflate about 5-8x; generous)
-DECODE_RATIO = 64
+#: decoded bytes allowed per byte of file (studio files inflate about 5x)
+DECODE_RATIO = 32
 #: decoded bytes always allowed, however small the file
-MIN_DECODED_BYTES = 64 * 1024 * 1024
+MIN_DECODED_BYTES = 16 * 1024 * 1024
 #: messages allowed per MiB of the decoded-bytes budget (a pose message is ~200 bytes)
 MESSAGES_PER_MIB = 8192
 
@@ -131,8 +130,8 @@ class _Collector:
         self.n_messages += n
         if self.n_messages > self.limits.max_messages:
             raise DecodeLimitError(
-                f"too many messages: more than {self.limits.max_messages} for a file of this "
-                "size (limit derived from RPDMP_MAX_UPLOAD_MB and the file size)"
+                f"too many messages: more than {self.limits.max_messages} records for a file of "
+                "this size (a limit derived from RPDMP_MAX_UPLOAD_MB and the file size)"
             )
 
     def _kept(self) -> dict[int, tuple[list[int], list[bytes]]]:
@@ -146,14 +145,18 @@ class _Collector:
         """Split a chunk without building a record object per message (the hot path)."""
         buf = self._inflate(chunk)
         length = len(buf)
-        # The fewest bytes a message record takes bounds the count before any is parsed.
-        if length // _MESSAGE_OVERHEAD + self.n_messages > self.limits.max_messages:
-            self._count(length // _MESSAGE_OVERHEAD)
+        # Every record counts against the message limit, so a chunk of empty records (zeros)
+        # cannot keep this loop busy either.
+        remaining = self.limits.max_messages - self.n_messages
+        records = 0
         off = 0
         unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
         kept = self._kept()
         n = 0
         while off < length:
+            records += 1
+            if records > remaining:
+                self._count(records)
             opcode, size = unpack_record(buf, off)
             off += 9
             end = off + size
@@ -170,6 +173,8 @@ class _Collector:
                 sub = ReadDataStream(io.BytesIO(buf[off:end]))
                 self.record(Channel.read(sub) if opcode == Opcode.CHANNEL else Schema.read(sub))
                 kept = self._kept()
+            else:  # a chunk holds schemas, channels and messages only
+                raise CorruptMcapError(f"a chunk holds a record with opcode {opcode:#04x}")
             off = end
         self._count(n)
 
