@@ -1,13 +1,15 @@
 # rpdmp studio: the API, the browser pages, the simulation and the 3D viewer in one image.
 #
 #   docker build -t rpdmp-studio .
-#   docker run --rm -p 8000:8000 -p 8080:8080 -e RPDMP_TOKEN=change-me \
+#   docker run --rm -p 8000:8000 -e RPDMP_TOKEN=change-me \
 #       -v rpdmp-recordings:/data/recordings rpdmp-studio
 #
 # The server binds 0.0.0.0 inside the container, so it refuses to start without RPDMP_TOKEN;
-# clients send "Authorization: Bearer <token>". Ports: 8000 HTTP API and pages (RPDMP_PORT),
-# 8080 viser 3D viewer (RPDMP_VISER_PORT). Demonstrations, models and the collaboration table
-# live on the /data/recordings volume (RPDMP_DATA_DIR).
+# scripts send "Authorization: Bearer <token>", the page signs in for a session cookie. One
+# port: 8000 serves the API, the pages and the 3D viewer (/viewer/); viser itself binds
+# 127.0.0.1:8080 inside the container (RPDMP_VISER_PORT) and is not published. Add the names
+# the studio is reached by to RPDMP_ALLOWED_HOSTS when it is not bound to a wildcard address.
+# Demonstrations, models and the collaboration table live on the /data/recordings volume.
 
 # ---- build: wheels for everything (a compiler is at hand for any dependency without one)
 FROM python:3.11-slim AS build
@@ -42,7 +44,7 @@ RUN pip install --no-cache-dir --no-index --find-links /wheels "rpdmp[app]" && r
 COPY static /srv/rpdmp/static
 USER rpdmp
 VOLUME ["/data/recordings"]
-EXPOSE 8000 8080
+EXPOSE 8000
 HEALTHCHECK --interval=30s --timeout=5s --start-period=20s \
     CMD python -c "import os, urllib.request; urllib.request.urlopen(f'http://127.0.0.1:{os.environ[\"RPDMP_PORT\"]}/api/health', timeout=4)"
 # Host, port, data folder, token and upload limit come from the RPDMP_* environment.

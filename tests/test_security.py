@@ -365,3 +365,33 @@ def test_read_demo_accepts_a_stream_with_limits() -> None:
     data = mcap_bytes(periodic_demo())
     demo = read_demo(io.BytesIO(data), limits=ReadLimits.for_file(len(data), 1 << 20))
     assert demo.n_samples == 800
+
+
+def test_the_openapi_document_declares_the_error_schema_and_statuses(client: TestClient) -> None:
+    doc = client.get("/openapi.json").json()
+    assert doc["components"]["schemas"]["Error"]["properties"]["detail"] == {
+        "type": "string",
+        "title": "Detail",
+    }
+    assert "HTTPValidationError" not in str(doc)
+    upload_op = doc["paths"]["/api/demos"]["post"]["responses"]
+    assert {"400", "401", "403", "413", "415", "422", "507"} <= set(upload_op)
+    assert upload_op["422"]["content"]["application/json"]["schema"] == {
+        "$ref": "#/components/schemas/Error"
+    }
+    put_table = doc["paths"]["/api/collaboration/table"]["put"]["responses"]
+    assert {"412", "422"} <= set(put_table)
+    for path, item in doc["paths"].items():
+        for method, op in item.items():
+            for code, response in op["responses"].items():
+                if int(code) >= 400:
+                    schema = response["content"]["application/json"]["schema"]
+                    assert schema == {"$ref": "#/components/schemas/Error"}, (path, method, code)
+
+
+def test_docs_are_served_from_local_assets(client: TestClient) -> None:
+    html = client.get("/docs").text
+    assert "/docs-assets/swagger-ui-bundle.js" in html
+    assert "cdn.jsdelivr" not in html and "unpkg" not in html
+    js = client.get("/docs-assets/swagger-ui-bundle.js")
+    assert js.status_code == 200 and len(js.content) > 100_000
