@@ -44,7 +44,7 @@ from app.api import (
 from app.api.deps import AuthDep, ensure_state, resolve_settings
 from app.api.limits import BodySizeLimitMiddleware
 from app.api.security import RequestGuardMiddleware
-from app.settings import Settings
+from app.settings import Settings, get_settings
 from app.store import DemoStore
 
 logger = logging.getLogger(__name__)
@@ -177,7 +177,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router, dependencies=[AuthDep])
     _include_sim_router(app)
 
-    configured = settings or Settings.from_env()
+    configured = settings or get_settings()
     app.include_router(
         viewer.build_router(document_actions=configured.viewer_enabled), dependencies=[AuthDep]
     )

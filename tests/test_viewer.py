@@ -360,9 +360,11 @@ def test_routes_show_and_clear_with_the_viewer_on(tmp_path: Path) -> None:
     with TestClient(create_app(settings)) as client:
         info = client.get("/api/viewer").json()
         viewer = client.app.state.viewer  # type: ignore[attr-defined]
-        assert info == {"enabled": True, "url": viewer.url, "port": viewer.port}
-        assert info["url"] == f"http://127.0.0.1:{info['port']}/"
-        with urllib.request.urlopen(info["url"], timeout=10) as r:
+        # the page is served by the studio under /viewer/; viser itself binds loopback
+        assert info == {"enabled": True, "url": "/viewer/", "port": viewer.port}
+        assert viewer.url == f"http://127.0.0.1:{info['port']}/"
+        assert client.get(info["url"]).status_code == 200
+        with urllib.request.urlopen(viewer.url, timeout=10) as r:
             assert r.status == 200
         up = client.post("/api/demos", files={"file": ("d.mcap", mcap_bytes(periodic_demo()))})
         demo_id = up.json()["id"]

@@ -126,8 +126,8 @@ def upload_demo(
                     raise HTTPException(413, detail=too_large_detail(limit))
                 out.write(chunk)
         default = clean_label(PurePath(file.filename).stem) if file.filename else None
-        # TODO(lead): refuse a recording too short to hold a cycle with the library's check in
-        # app.fitting once it lands on main (call it here on the decoded demo, answer 422).
+        # CALL SITE (pending): refuse a recording too short to hold a cycle with the check
+        # app.fitting is to provide, on the decoded demo, before it is stored (answer 422).
         return store.add_demo_file(
             tmp,
             name=clean_label(name),
