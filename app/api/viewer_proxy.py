@@ -76,7 +76,7 @@ async def _http_get(port: int, path: str, request: Request) -> tuple[int, dict[s
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail="no such viewer asset")
     accept = request.headers.get("accept-encoding", "")
     head = (
-        f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nConnection: close\r\n"
+        f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
         f"Accept-Encoding: {'gzip' if 'gzip' in accept else 'identity'}\r\n\r\n"
     )
     try:
@@ -86,20 +86,33 @@ async def _http_get(port: int, path: str, request: Request) -> tuple[int, dict[s
     try:
         writer.write(head.encode("latin-1"))
         await writer.drain()
-        raw = await asyncio.wait_for(reader.read(), 30)
+        header_block = await asyncio.wait_for(reader.readuntil(b"\r\n\r\n"), 30)
+        lines = header_block.decode("latin-1").rstrip("\r\n").split("\r\n")
+        try:
+            status_code = int(lines[0].split(" ")[1])
+        except (IndexError, ValueError):
+            raise HTTPException(
+                status.HTTP_502_BAD_GATEWAY, detail="the viewer answered badly"
+            ) from None
+        headers: dict[str, str] = {}
+        length: int | None = None
+        for line in lines[1:]:
+            key, _, value = line.partition(":")
+            name = key.strip().lower()
+            if name == "content-length":
+                length = int(value.strip())
+            elif name in _PASSED:
+                headers[key.strip()] = value.strip()
+        # Read exactly the body and close first, so no connection lingers on viser's port.
+        body = await asyncio.wait_for(
+            reader.readexactly(length) if length is not None else reader.read(), 30
+        )
+    except (OSError, asyncio.IncompleteReadError, asyncio.LimitOverrunError, ValueError):
+        raise HTTPException(
+            status.HTTP_502_BAD_GATEWAY, detail="the viewer answered badly"
+        ) from None
     finally:
         writer.close()
-    header_block, _, body = raw.partition(b"\r\n\r\n")
-    lines = header_block.decode("latin-1").split("\r\n")
-    try:
-        status_code = int(lines[0].split(" ")[1])
-    except (IndexError, ValueError):
-        raise HTTPException(status.HTTP_502_BAD_GATEWAY, detail="viewer answered badly") from None
-    headers: dict[str, str] = {}
-    for line in lines[1:]:
-        key, _, value = line.partition(":")
-        if key.strip().lower() in _PASSED:
-            headers[key.strip()] = value.strip()
     return status_code, headers, body
 
 
