@@ -74,7 +74,10 @@ def add_model(store: DemoStore, skill: Skill) -> str:
 def test_bad_commands_get_4xx_with_a_message(client: TestClient) -> None:
     r = client.post("/api/teach/start", json={"scene": "lathe"})
     assert r.status_code == 422
-    assert r.json()["detail"] == "scene: unknown scene 'lathe'; expected one of ['drill', 'saw']"
+    assert (
+        r.json()["detail"]
+        == "scene: unknown scene 'lathe'; expected one of ['drill', 'saw', 'free']"
+    )
     r = client.post("/api/sim/replay", json={"model_id": "nosuchmodel", "scene": "drill"})
     assert r.status_code == 404
     assert "nosuchmodel" in r.json()["detail"] and "not found" in r.json()["detail"]
@@ -212,7 +215,17 @@ def test_unreachable_hand_targets_leave_the_arm_finite_and_the_thread_alive(
 ) -> None:
     rng = np.random.default_rng(11)
     assert client.post("/api/teach/start", json={"scene": "saw"}).status_code == 200
-    for target in ([3.0, -2.0, 2.5], [0.0, 0.0, -1.0], [0.2, 0.1, 0.05]):
+    for target in ([3.0, -2.0, 2.5], [0.0, 0.0, -1.0]):  # outside the reach box: refused
+        body = {"position": target, "orientation": [1.0, 0.0, 0.0, 0.0]}
+        r = client.post("/api/teach/target", json=body)
+        assert r.status_code == 422
+        assert r.json()["detail"].startswith("position: [")
+        assert (
+            "is outside the reach box (x -0.9 to 0.9, y -0.9 to 0.9, z 0 to 1.2 m"
+            in (r.json()["detail"])
+        )
+    # inside the box but out of the arm's reach, or awkward: the arm stays finite
+    for target in ([0.85, -0.85, 1.1], [0.0, 0.0, 0.02], [0.2, 0.1, 0.05]):
         q = rng.normal(size=4)
         body = {"position": target, "orientation": (q / np.linalg.norm(q)).tolist()}
         assert client.post("/api/teach/target", json=body).status_code == 200

@@ -103,9 +103,10 @@ def test_bad_models_stop_with_a_status_not_an_exception(
     drill_skill: Skill, offset: np.ndarray, scale: float
 ) -> None:
     demo, rep = replay_skill(shifted_skill(drill_skill, offset, scale), "drill", 1)
-    assert rep["status"] in {"completed", "tracking_lost", "runaway", "nan"}
-    if rep["status"] != "completed":
-        assert rep["reason"]
+    # none of them drills: never reported as completed
+    assert rep["status"] in {"task_not_done", "tracking_lost", "runaway", "nan"}
+    assert rep["reason"]
+    assert not rep["all_turns_completed"]
     assert np.all(np.isfinite(demo.position))
     assert rep["max_position_error_m"] > 0.05  # the report shows the failure
 
@@ -121,7 +122,8 @@ def test_non_finite_model_is_refused_with_a_status(drill_skill: Skill) -> None:
 
 def test_unknown_scene_and_bad_periods_raise_value_errors(drill_skill: Skill) -> None:
     with pytest.raises(
-        ValueError, match=r"scene: unknown scene 'lathe'; expected one of \['drill', 'saw'\]"
+        ValueError,
+        match=r"scene: unknown scene 'lathe'; expected one of \['drill', 'saw', 'free'\]",
     ):
         teach_scripted("lathe", 2)
     with pytest.raises(ValueError, match="periods"):

@@ -1,10 +1,11 @@
-"""Task scenes: the drilling machine's rotary handle and the two-person saw.
+"""Task scenes: the drilling machine's rotary handle, the two-person saw and free space.
 
 Each scene is a PyBullet body with one joint (a revolute wheel, a prismatic saw guide) that the
 robot's hand holds through a stiff spring-damper between the end-effector point and the grip
 point (a "hand grip": it transmits force, not torque, as a hand on a crank knob). The spring's
 force acts on both bodies through ``applyExternalForce`` each step, so the robot's motor torques
-stay exactly what the controller commanded (and clamped).
+stay exactly what the controller commanded (and clamped). The free scene has no object: the
+hand moves in free space (wiping, stirring, any periodic motion that needs no task object).
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from app.quaternions import xyzw_from_wxyz
 from .robot import EE_LINK, Array, RobotState
 from .rotations import quat_from_rotvec_single, quat_multiply_single
 
-SCENES: tuple[str, ...] = ("drill", "saw")
+SCENES: tuple[str, ...] = ("drill", "saw", "free")
 
 
 def check_scene(scene: object) -> str:
@@ -468,9 +469,59 @@ class SawScene(Scene):
         }
 
 
+# ---------------------------------------------------------------------- free space
+@dataclass
+class FreeParams:
+    """Where the hand starts in free space: in front of the robot, tool z down."""
+
+    home: tuple[float, float, float] = (0.5, 0.0, 0.4)
+
+
+class FreeScene(Scene):
+    """No task object: nothing is held, nothing loads the hand."""
+
+    name = "free"
+
+    def __init__(
+        self, pb: Any, client: int, robot_uid: int, params: FreeParams | None = None
+    ) -> None:
+        super().__init__(pb, client, robot_uid)
+        self.params = FreeParams() if params is None else params
+        self.uid = -1
+        self.attached = False
+        self.home = np.asarray(self.params.home, dtype=float)
+        #: tool z down, tool x forward
+        self.orientation = np.array([0.0, 1.0, 0.0, 0.0])
+        self.rest_posture = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.785])
+
+    def grip_state(self) -> tuple[Array, Array]:
+        return self.home.copy(), np.zeros(3)
+
+    def grasp(self, position: Array) -> bool:
+        self.attached = False
+        return False
+
+    def align_to(self, position: Array) -> None:
+        return None
+
+    def pre_step(self, dt: float) -> None:
+        return None
+
+    def apply_grip(self, robot: RobotState) -> None:
+        self.grip_force = np.zeros(3)
+
+    def describe(self) -> dict[str, Any]:
+        return {"type": "free", "home": self.home.tolist()}
+
+    def metrics(self) -> dict[str, float]:
+        return {}
+
+
 def build_scene(name: str, pb: Any, client: int, robot_uid: int) -> Scene:
-    """The scene called ``name`` ("drill" or "saw") in a PyBullet client."""
+    """The scene called ``name`` ("drill", "saw" or "free") in a PyBullet client."""
     check_scene(name)
     if name == "drill":
         return DrillScene(pb, client, robot_uid)
-    return SawScene(pb, client, robot_uid)
+    if name == "saw":
+        return SawScene(pb, client, robot_uid)
+    return FreeScene(pb, client, robot_uid)

@@ -25,23 +25,22 @@ from typing import Any
 
 import numpy as np
 
-from .scenes import check_scene
+from .guide import check_reach
+from .scenes import SCENES, check_scene
 from .tasks import (
     MAX_PERIODS,
     RunHooks,
-    TeachSession,
     check_partner_rate,
     check_periods,
     replay_skill,
     snapshot_of,
     teach_scripted,
 )
-from .world import DT, World
+from .teaching import MAX_TEACH_SECONDS, MIN_SAMPLES, InteractiveSession
+from .world import DT
 
 logger = logging.getLogger(__name__)
 
-#: Longest interactive teaching session (s of simulated time); recording stops there.
-MAX_TEACH_SECONDS = 600.0
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
 #: Why a command that needs the idle simulation is refused, by the mode it is in.
@@ -125,11 +124,10 @@ class SimService:
         self._mode = "idle"
         self._snapshot: dict[str, Any] = {"mode": "idle", "status": "not started"}
         # interactive teaching state (touched by the sim thread only)
-        self._world: World | None = None
-        self._session: TeachSession | None = None
-        self._target: tuple[np.ndarray, np.ndarray] | None = None
+        self._session: InteractiveSession | None = None
         self._teach_t0 = 0.0
         self._teach_frozen = False
+        self._ended = ""  # why the last session ended by itself (time limit), for the 409
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -185,12 +183,14 @@ class SimService:
     def set_hand_target(
         self, position: Any, orientation: Any, *, wait: bool = True
     ) -> dict[str, Any]:
-        """Move the virtual hand's target: position (3,) m, orientation (4,) w, x, y, z.
+        """Move the dragged target: position (3,) m inside the reach box
+        (:func:`app.sim.guide.check_reach`), orientation (4,) w, x, y, z. The scene's guide
+        makes the hand target of it (the knob's angle, the saw's slide, or the pose itself).
 
         ``wait=False`` queues the target and returns at once (for a viewer's gizmo that
         streams targets); the result is then the target as given.
         """
-        p = _check_vector(position, 3, "position")
+        p = check_reach(_check_vector(position, 3, "position"))
         q = _check_vector(orientation, 4, "orientation")
         nq = float(np.linalg.norm(q))
         if not 0.5 < nq < 2.0:
@@ -198,7 +198,7 @@ class SimService:
                 f"orientation: expected a unit quaternion w, x, y, z, got norm {nq:.3g}"
             )
         if self._mode != "teach":
-            raise SimStateError("no teaching session: start one with /api/teach/start")
+            raise SimStateError(self._no_session_reason())
         args = {"position": p, "orientation": q / nq}
         if not wait:
             self._queue.put(_Command("teach_target", args))
@@ -206,9 +206,11 @@ class SimService:
         return dict(self._call("teach_target", args, 10.0))
 
     def teach_stop(self, *, name: str | None = None, timeout: float = 60.0) -> dict[str, Any]:
-        """End the session; the recording is saved as a demo and its summary returned."""
+        """End the session; the recording is saved as a demo and its summary returned (with a
+        ``message``). A recording too short to read back is refused (409) and the session
+        goes on."""
         if self._mode != "teach":
-            raise SimStateError("no teaching session to stop")
+            raise SimStateError(self._no_session_reason())
         return dict(self._call("teach_stop", {"name": name}, timeout))
 
     def teach_scripted(
@@ -252,9 +254,16 @@ class SimService:
         label = model_id
         if self.store is not None:
             try:
-                label = str(self.store.get_model_summary(model_id).get("name") or model_id)
+                summary = self.store.get_model_summary(model_id)
+                label = str(summary.get("name") or model_id)
             except (KeyError, LookupError, AttributeError, OSError, ValueError):
-                label = model_id
+                summary = {}
+            taught = self._taught_scene(summary)
+            if taught and taught != scene and scene != "free":
+                raise ValueError(
+                    f"scene: model {label!r} was taught in the {taught} scene, not {scene}; "
+                    f"replay it in '{taught}' (or in 'free' for the motion alone)"
+                )
         return self.replay_skill(
             self._load_skill(model_id),
             scene,
@@ -290,6 +299,17 @@ class SimService:
         return dict(self._call("replay", args, timeout, release_on_error=True))
 
     # ------------------------------------------------------------------ helpers (caller side)
+    def _taught_scene(self, model_summary: dict[str, Any]) -> str:
+        """The scene of the demo a model was fitted to ("" when unknown or not a sim scene)."""
+        demo_id = model_summary.get("demo_id") if isinstance(model_summary, dict) else None
+        if not demo_id or self.store is None:
+            return ""
+        try:
+            scene = self.store.get_demo(str(demo_id)).get("scene")
+        except (KeyError, LookupError, AttributeError, OSError, ValueError):
+            return ""
+        return scene if isinstance(scene, str) and scene in SCENES else ""
+
     def _load_skill(self, model_id: str) -> Any:
         from rpdmp import Skill
 
@@ -393,89 +413,124 @@ class SimService:
     # teaching -----------------------------------------------------------
     def _do_teach_start(self, args: dict[str, Any]) -> dict[str, Any]:
         self._close_teaching()
-        world = World(args["scene"])
-        try:
-            scene = world.scene
-            if scene.name == "drill":
-                from .scenes import DrillScene
-
-                assert isinstance(scene, DrillScene)
-                p0, q0 = scene.grip_at(scene.start_angle), scene.hand_orientation(scene.start_angle)
-            else:
-                from .scenes import SawScene
-                from .tasks import SAW_HOME
-
-                assert isinstance(scene, SawScene)
-                p0, q0 = scene.origin + SAW_HOME * scene.axis, scene.orientation
-            world.place(p0, q0)
-            table = self.store.get_table() if self.store is not None else None
-            self._session = TeachSession(world, table=table)
-        except Exception:
-            world.close()
-            raise
-        self._world = world
-        st = world.robot.read()
-        self._target = (st.position.copy(), st.orientation.copy())
+        table = self.store.get_table() if self.store is not None else None
+        session = InteractiveSession(args["scene"], table=table)
+        self._session = session
         self._teach_t0 = time.perf_counter()
         self._teach_frozen = False
-        snap = snapshot_of(world, None, "teaching", "teach")
-        snap["hand_target"] = {
-            "position": st.position.tolist(),
-            "orientation": st.orientation.tolist(),
-        }
+        self._ended = ""
+        snap = self._teach_snapshot("teaching")
         self._publish(snap)
+        return snap
+
+    def _teach_snapshot(self, status: str) -> dict[str, Any]:
+        session = self._session
+        assert session is not None
+        snap = snapshot_of(session.world, session.session.stiffness, status, "teach")
+        snap.update(session.feedback())
         return snap
 
     def _do_teach_target(self, args: dict[str, Any]) -> dict[str, Any]:
         if self._session is None:
-            raise SimStateError("no teaching session: start one with /api/teach/start")
-        self._target = (args["position"], args["orientation"])
-        return {"position": args["position"].tolist(), "orientation": args["orientation"].tolist()}
+            raise SimStateError(self._no_session_reason())
+        self._session.drag(args["position"], args["orientation"])
+        out = self._session.feedback()
+        out.update(position=args["position"].tolist(), orientation=args["orientation"].tolist())
+        return out
+
+    def _no_session_reason(self) -> str:
+        if self._ended:
+            return f"no teaching session: {self._ended}; start a new one with /api/teach/start"
+        return "no teaching session: start one with /api/teach/start"
 
     def _advance_teaching(self) -> None:
-        """Step the teaching session up to wall-clock time (at most 50 ms per call)."""
-        session, world, target = self._session, self._world, self._target
-        if session is None or world is None or target is None or self._teach_frozen:
+        """Step the teaching session up to wall-clock time (at most 50 ms per call); at the
+        session's time limit, end it and save what was recorded."""
+        session = self._session
+        if session is None or self._teach_frozen:
             return
         due = int((time.perf_counter() - self._teach_t0) / DT) - session.k
-        if world.time >= MAX_TEACH_SECONDS:
-            return
         for _ in range(min(max(due, 0), 50)):
-            if not session.step(*target):
-                self._publish({"mode": "teach", "status": f"stopped: {session.guard.reason}"})
+            if session.time >= MAX_TEACH_SECONDS:
+                self._end_teaching(
+                    f"the session reached its {MAX_TEACH_SECONDS:g} s limit", save=True
+                )
+                return
+            if not session.step():
                 self._teach_frozen = True  # no further steps; teach_stop saves what exists
+                snap = self._teach_snapshot(f"stopped: {session.stopped_reason}")
+                snap["message"] = (
+                    f"The arm stopped ({session.stopped_reason}). Stop and save keeps what "
+                    "was recorded."
+                )
+                self._publish(snap)
                 return
         if due > 0:
-            snap = snapshot_of(world, session.stiffness, "teaching", "teach")
-            snap["hand_target"] = {
-                "position": np.asarray(target[0]).tolist(),
-                "orientation": np.asarray(target[1]).tolist(),
-            }
-            snap["hand_error_m"] = session.hand_error
-            self._publish(snap)
+            self._publish(self._teach_snapshot("teaching"))
+
+    def _end_teaching(self, why: str, *, save: bool) -> None:
+        """End the session from the simulation thread (time limit): save it when it can be
+        read back, and leave a message in the snapshot and for the next target."""
+        session = self._session
+        assert session is not None
+        summary: dict[str, Any] | None = None
+        problem = session.recording_problem()
+        message = why
+        if save and problem is None:
+            self._publish({**self._teach_snapshot("saving"), "message": f"{why}: saving"})
+            try:
+                demo = session.demonstration(f"{session.world.scene.name}-taught")
+                summary = self._save(demo) or demo.summary()
+            except Exception as exc:  # a full disk: say so, keep the thread
+                logger.exception("saving the teaching session failed")
+                message = f"{why}; saving failed: {exc}"
+            else:
+                message = (
+                    f"{why}; it was saved as demo {summary.get('id', '')} "
+                    f"({summary.get('name', '')}, {summary.get('n_samples', 0)} samples)"
+                )
+        elif problem is not None:
+            message = f"{why}; nothing was saved: {problem}"
+        self._ended = message
+        self._close_teaching()
+        self._release()
+        snap: dict[str, Any] = {"mode": "idle", "status": "ended", "message": message}
+        if summary is not None:
+            snap["last"] = summary
+        self._publish(snap)
 
     def _do_teach_stop(self, args: dict[str, Any]) -> dict[str, Any]:
         session = self._session
         if session is None:
-            raise SimStateError("no teaching session to stop")
+            raise SimStateError(self._no_session_reason())
+        problem = session.recording_problem()
+        if problem is not None and session.session.recorder.n < MIN_SAMPLES:
+            raise SimStateError(f"cannot save yet: {problem}")  # the session goes on
+        self._publish({**self._teach_snapshot("saving"), "message": "saving the recording"})
         try:
-            if session.recorder.n < 2:
-                raise SimStateError("the teaching session recorded nothing yet")
-            demo = session.demonstration(args.get("name") or f"{session.world.scene.name}-taught")
-            demo.metadata["teacher"] = "interactive"
+            if problem is not None:
+                raise SimStateError(f"the recording was discarded: {problem}")
+            name = args.get("name") or f"{session.world.scene.name}-taught"
+            demo = session.demonstration(name)
             summary = self._save(demo) or demo.summary()
         finally:
             self._close_teaching()
             self._release()
-            self._publish({"mode": "idle", "status": "ready"})
-        return summary
+        out = dict(summary)
+        out["message"] = (
+            f"saved demo {summary.get('id', '')} ({summary.get('name', '')}): "
+            f"{summary.get('n_samples', 0)} samples, {summary.get('duration_s', 0.0):.1f} s"
+        )
+        self._ended = ""
+        self._publish(
+            {"mode": "idle", "status": "ready", "last": summary, "message": out["message"]}
+        )
+        return out
 
     def _close_teaching(self) -> None:
-        if self._world is not None:
-            self._world.close()
-        self._world = None
+        if self._session is not None:
+            self._session.close()
         self._session = None
-        self._target = None
 
     # runs ------------------------------------------------------------------
     def _do_scripted(self, args: dict[str, Any]) -> dict[str, Any]:
@@ -519,6 +574,7 @@ class SimService:
 
 __all__ = [
     "MAX_PERIODS",
+    "MAX_TEACH_SECONDS",
     "SimBusyError",
     "SimError",
     "SimNotFoundError",

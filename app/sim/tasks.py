@@ -39,8 +39,14 @@ from .rotations import (
     quat_from_rotvec_single,
     quat_multiply_single,
 )
-from .scenes import DrillScene, SawScene, check_scene
-from .teacher import ScriptedDrillTeacher, SmoothNoise, TeachingArm, VirtualHand
+from .scenes import DrillScene, FreeScene, SawScene, check_scene
+from .teacher import (
+    ScriptedDrillTeacher,
+    ScriptedWipeTeacher,
+    SmoothNoise,
+    TeachingArm,
+    VirtualHand,
+)
 from .world import DT, RunGuard, World
 
 logger = logging.getLogger(__name__)
@@ -157,10 +163,18 @@ class TeachSession:
     is recorded with the pose (the partner saws along on its clock).
     """
 
-    def __init__(self, world: World, *, table: Any = None, record_dt: float = TEACH_DT) -> None:
+    def __init__(
+        self,
+        world: World,
+        *,
+        table: Any = None,
+        record_dt: float = TEACH_DT,
+        hand: VirtualHand | None = None,
+        arm: TeachingArm | None = None,
+    ) -> None:
         self.world = world
-        self.hand = VirtualHand()
-        self.arm = TeachingArm()
+        self.hand = VirtualHand() if hand is None else hand
+        self.arm = TeachingArm() if arm is None else arm
         self.every = max(1, round(record_dt / DT))
         scene = world.scene
         self.is_saw = isinstance(scene, SawScene)
@@ -170,8 +184,11 @@ class TeachSession:
         self.k = 0
         self.stiffness: Array | None = None
         self.hand_error = 0.0
+        self.last_state: Any = None
 
-    def step(self, position: Array, orientation: Array) -> bool:
+    def step(self, position: Array, orientation: Array, velocity: Array | None = None) -> bool:
+        """One physics step with the hand pulling toward ``position``, ``orientation`` (moving
+        at ``velocity``, m/s, when known); False when the run guard stopped the run."""
         w = self.world
         st = w.robot.read()
         jac = w.robot.jacobian(st.q)
@@ -179,7 +196,8 @@ class TeachSession:
         motor = self.arm.torques(
             st, jac, bias, w.scene.rest_posture, w.robot.finger_torques(st.q, st.qd)
         )
-        hand = jac.T @ self.hand.wrench(st, position, orientation)
+        self.last_state = st
+        hand = jac.T @ self.hand.wrench(st, position, orientation, velocity)
         tau = motor.copy()
         tau[:7] += hand  # the person's hand: an external wrench, not bounded by the motors
         self.hand_error = float(np.linalg.norm(position - st.position))
@@ -255,6 +273,8 @@ def teach_scripted(
     with World(scene) as world:
         if isinstance(world.scene, DrillScene):
             demo = _teach_drill(world, periods, rng, hooks)
+        elif isinstance(world.scene, FreeScene):
+            demo = _teach_free(world, periods, rng, hooks)
         else:
             demo = _saw_with_table(world, periods, rng, hooks, load_table(table), partner_rate)
     demo.name = f"{scene}-scripted-{periods}x"
@@ -282,6 +302,29 @@ def _teach_drill(
         if not hooks.tick(k, world.time, partial(snapshot_of, world, None, "teaching", "teach")):
             break
     return session.demonstration("drill")
+
+
+def _teach_free(
+    world: World, periods: int, rng: np.random.Generator, hooks: RunHooks
+) -> Demonstration:
+    scene = world.scene
+    assert isinstance(scene, FreeScene)
+    teacher = ScriptedWipeTeacher(
+        scene.home, scene.orientation, rng=rng, period=float(rng.uniform(1.8, 2.2))
+    )
+    world.place(scene.home, scene.orientation)
+    session = TeachSession(world)
+    hooks.start()
+    limit = int((periods * 2.0 / teacher.rate + 10.0) / DT)
+    for k in range(limit):
+        p, q = teacher.target(DT)
+        if not session.step(p, q):
+            raise RuntimeError(f"scripted teaching failed: {session.guard.reason}")
+        if teacher.cycles >= periods:
+            break
+        if not hooks.tick(k, world.time, partial(snapshot_of, world, None, "teaching", "teach")):
+            break
+    return session.demonstration("free")
 
 
 # ---------------------------------------------------------------------- sawing with the table
@@ -504,10 +547,50 @@ def _replay(
         report.update(_drill_report(scene, ref, m))
     elif isinstance(scene, SawScene) and m:
         report.update(saw_report(saw_s[:m], partner_f[:m], REPLAY_DT, rec.stiffness))
+    if status == "completed":
+        undone = task_not_done(scene, report)
+        if undone:
+            report["status"], report["reason"] = "task_not_done", undone
+            status = "task_not_done"
     demo = rec.demonstration(name="replay", scene=scene.name, source="simulator")
     demo.metadata.update(scene_metrics(scene))
     demo.metadata.update({"replay_status": status, "periods": str(periods), "dt": f"{REPLAY_DT:g}"})
     return demo, report
+
+
+#: A drilling replay that commands fewer turns than this does not drill.
+MIN_DRILL_TURNS = 0.5
+#: A sawing replay whose strokes are shorter than this (m) does not saw.
+MIN_SAW_STROKE = 0.02
+
+
+def task_not_done(scene: Any, report: dict[str, Any]) -> str:
+    """Why a replay that ran to its end did not do the scene's task ("" when it did): the hand
+    never held the task object, the skill turns no crank, the saw did not move."""
+    if isinstance(scene, FreeScene):
+        return ""
+    what = "the knob" if isinstance(scene, DrillScene) else "the saw's handle"
+    if not report.get("grip_held", True):
+        start = report.get("start_residual_m", 0.0)
+        return (
+            f"the hand lost {what} (the skill's motion does not belong to the {scene.name} "
+            f"scene; its start was reached within {float(start) * 1000:.0f} mm)"
+        )
+    if isinstance(scene, DrillScene):
+        turns = float(report.get("commanded_turns", 0.0))
+        if abs(turns) < MIN_DRILL_TURNS:
+            return (
+                f"the skill does not turn the handwheel: it commands {turns:.2f} turns in "
+                f"{report.get('periods')} periods (a drilling skill turns about one per period)"
+            )
+    if isinstance(scene, SawScene):
+        stroke = float(report.get("stroke_amplitude_m", 0.0))
+        if not stroke >= MIN_SAW_STROKE:
+            return (
+                f"the saw hardly moved: {stroke * 1000:.0f} mm per stroke (at least "
+                f"{MIN_SAW_STROKE * 1000:.0f} mm is a sawing stroke)"
+            )
+    return ""
 
 
 def _sync_partner(scene: SawScene, ref: Reference, period: float) -> None:
@@ -534,7 +617,7 @@ def _drill_report(scene: DrillScene, ref: Reference, m: int) -> dict[str, Any]:
     return {
         "wheel_turns": done,
         "commanded_turns": turns_cmd,
-        "all_turns_completed": bool(done >= turns_cmd - 0.02),
+        "all_turns_completed": bool(abs(turns_cmd) >= MIN_DRILL_TURNS and done >= turns_cmd - 0.02),
         "drill_depth_m": scene.depth(),
     }
 

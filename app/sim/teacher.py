@@ -31,9 +31,20 @@ class VirtualHand:
     max_force: float = 80.0
     max_torque: float = 10.0
 
-    def wrench(self, state: RobotState, position: Array, orientation: Array) -> Array:
-        """Wrench (6,) [force; torque] the hand applies to the end-effector, world frame."""
-        f = self.stiffness * (position - state.position) - self.damping * state.linear_velocity
+    def wrench(
+        self,
+        state: RobotState,
+        position: Array,
+        orientation: Array,
+        velocity: Array | None = None,
+    ) -> Array:
+        """Wrench (6,) [force; torque] the hand applies to the end-effector, world frame.
+
+        ``velocity`` is the target's own velocity: the damping then acts on the hand's speed
+        relative to the target (a hand that follows a moving target does not brake it).
+        """
+        v = state.linear_velocity if velocity is None else state.linear_velocity - velocity
+        f = self.stiffness * (position - state.position) - self.damping * v
         m = self.rot_stiffness * orientation_error_single(orientation, state.orientation)
         m -= self.rot_damping * state.angular_velocity
         nf, nm = float(np.linalg.norm(f)), float(np.linalg.norm(m))
@@ -138,3 +149,45 @@ class ScriptedDrillTeacher:
         )
         orient = quat_multiply_single(quat_from_rotvec_single(self.rot_noise.step()), orient)
         return pos, orient
+
+
+class ScriptedWipeTeacher:
+    """A person wiping a table in free space: an ellipse of ``size`` m (long, short semi-axes)
+    at ``period`` s per cycle, with a wavering rate, a wrist that rolls with the stroke and
+    tremor. Call :meth:`target` every 1 ms step."""
+
+    def __init__(
+        self,
+        center: Array,
+        orientation: Array,
+        *,
+        period: float = 2.0,
+        rng: np.random.Generator,
+        size: tuple[float, float] = (0.08, 0.05),
+        tremor: float = 0.001,
+    ) -> None:
+        self.center = np.asarray(center, dtype=float)
+        self.orientation = np.asarray(orientation, dtype=float)
+        self.rate = 1.0 / period
+        self.size = size
+        self.phase_offset = float(rng.uniform(0.0, 2.0 * math.pi))
+        self.phase = 0.0
+        self.time = 0.0
+        self.pos_noise = SmoothNoise(rng, 3, tremor, 3.0)
+
+    @property
+    def cycles(self) -> float:
+        return self.phase / (2.0 * math.pi)
+
+    def target(self, dt: float) -> tuple[Array, Array]:
+        self.time += dt
+        ramp = min(1.0, self.time / 0.8)
+        wave = 1.0 + 0.06 * math.sin(2.0 * math.pi * self.time / 6.1 + self.phase_offset)
+        self.phase += 2.0 * math.pi * self.rate * wave * (0.3 + 0.7 * ramp) * dt
+        a, b = self.size
+        # start at the ellipse's near end so the hand does not jump at t = 0
+        ph = self.phase
+        offset = np.array([a * (math.cos(ph) - 1.0), b * math.sin(ph), 0.0])
+        pos = self.center + offset + self.pos_noise.step()
+        roll = quat_from_rotvec_single(np.array([0.15 * math.sin(ph), 0.0, 0.0]))
+        return pos, quat_multiply_single(roll, self.orientation)
