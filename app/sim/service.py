@@ -260,9 +260,10 @@ class SimService:
                 summary = {}
             taught = self._taught_scene(summary)
             if taught and taught != scene and scene != "free":
+                alone = "" if taught == "free" else " (or in 'free' for the motion alone)"
                 raise ValueError(
                     f"scene: model {label!r} was taught in the {taught} scene, not {scene}; "
-                    f"replay it in '{taught}' (or in 'free' for the motion alone)"
+                    f"replay it in '{taught}'{alone}"
                 )
         return self.replay_skill(
             self._load_skill(model_id),

@@ -617,7 +617,9 @@ def _drill_report(scene: DrillScene, ref: Reference, m: int) -> dict[str, Any]:
     return {
         "wheel_turns": done,
         "commanded_turns": turns_cmd,
-        "all_turns_completed": bool(abs(turns_cmd) >= MIN_DRILL_TURNS and done >= turns_cmd - 0.02),
+        "all_turns_completed": bool(
+            scene.attached and abs(turns_cmd) >= MIN_DRILL_TURNS and done >= turns_cmd - 0.02
+        ),
         "drill_depth_m": scene.depth(),
     }
 

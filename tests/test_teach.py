@@ -1,0 +1,239 @@
+"""Teaching as a person does it: drags through the API, live feedback, limits, scene checks."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import AsyncIterator, Iterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+
+import app.sim.service as service_module
+import app.sim.teaching as teaching_module
+from app.api.sim import router
+from app.cli import main as cli_main
+from app.fitting import rollout_demo
+from app.sim.guide import CrankGuide, SlideGuide
+from app.sim.scenes import DrillScene, SawScene
+from app.sim.service import SimService
+from app.sim.tasks import replay_skill
+from app.sim.teaching import InteractiveSession
+from app.sim.world import DT
+from app.store import DemoStore
+from rpdmp import Skill
+
+
+@pytest.fixture
+def store(tmp_path: Path) -> DemoStore:
+    return DemoStore(tmp_path / "recordings")
+
+
+@pytest.fixture
+def client(store: DemoStore) -> Iterator[TestClient]:
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        sim = SimService(store=store)
+        sim.start()
+        app.state.sim, app.state.store = sim, store
+        try:
+            yield
+        finally:
+            sim.stop()
+
+    app = FastAPI(lifespan=lifespan)
+    app.include_router(router)
+    with TestClient(app) as c:
+        yield c
+
+
+def wait_for(client: TestClient, ok: Any, timeout: float = 20.0) -> dict[str, Any]:
+    deadline = time.monotonic() + timeout
+    state: dict[str, Any] = client.get("/api/sim/state").json()
+    while not ok(state):
+        assert time.monotonic() < deadline, f"timed out; last state: {state.get('status')}"
+        time.sleep(0.05)
+        state = client.get("/api/sim/state").json()
+    return state
+
+
+def wipe_skill() -> Skill:
+    """A small horizontal circle in free space: a motion that turns no handwheel."""
+    t = np.arange(0.0, 2.0, 0.004)
+    ph = 2.0 * math.pi * t / 1.0
+    pos = np.stack([0.4 + 0.03 * np.cos(ph), 0.3 + 0.03 * np.sin(ph), 0.5 + 0 * ph], axis=1)
+    quat = np.tile([0.0, 1.0, 0.0, 0.0], (len(t), 1))
+    return Skill(n_basis=15).fit(t, position=pos, orientation=quat, period=1.0)
+
+
+def test_a_drag_around_the_wheel_turns_it(client: TestClient) -> None:
+    r = client.post("/api/teach/start", json={"scene": "drill"})
+    assert r.status_code == 200, r.text
+    start = r.json()
+    assert start["guide"].startswith("drag around the wheel")
+    geo = start["scene_geometry"]
+    axis, e1, e2 = (np.array(geo[k]) for k in ("axis", "e1", "e2"))
+    hub = np.array(geo["center"]) - geo["handle_offset"] * axis
+    a0 = start["scene_state"]["wheel_angle"]
+    quat = start["ee_orientation"]
+    # a person drags the gizmo once around the wheel, well off the knob (15 cm from the hub,
+    # 4 cm in front of it), with a wobbly hand, in about 3 s at 30 targets per second
+    rng = np.random.default_rng(4)
+    n = 60
+    for i in range(1, n + 1):
+        a = a0 + 2.0 * math.pi * i / n
+        radius = 0.15 + 0.02 * math.sin(5.0 * a)
+        p = hub + radius * (math.cos(a) * e1 + math.sin(a) * e2) - 0.04 * axis
+        p = p + rng.normal(0.0, 0.003, 3)
+        r = client.post("/api/teach/target", json={"position": p.tolist(), "orientation": quat})
+        assert r.status_code == 200, r.text
+        time.sleep(0.03)
+    assert r.json()["asked_turns"] == pytest.approx(1.0, abs=0.01)
+    state = wait_for(client, lambda s: s.get("scene_state", {}).get("wheel_turns", 0) > 0.97)
+    state = wait_for(client, lambda s: s.get("hand_error_m", 1.0) < 0.005)
+    assert state["scene_state"]["wheel_turns"] == pytest.approx(1.0, abs=0.05)
+    assert state["following"] and state["blocked"] == []
+    # the hand stayed on the knob
+    assert np.linalg.norm(state["grip_force"]) < 30.0
+    r = client.post("/api/teach/stop", json={"name": "one turn"})
+    assert r.status_code == 200, r.text
+    assert r.json()["message"].startswith(f"saved demo {r.json()['id']} (one turn): ")
+
+
+def test_pulling_off_the_knob_is_shown_as_the_grip_holding_the_hand() -> None:
+    session = InteractiveSession("drill")
+    try:
+        scene = session.world.scene
+        assert isinstance(scene, DrillScene) and isinstance(session.guide, CrankGuide)
+        # the drill guide keeps the hand target on the knob's circle whatever the drag says;
+        # a hand target forced off it (as a person's raw pull would be) is held by the grip
+        st = session.world.robot.read()
+        pull = st.position - 0.03 * scene.axis
+        for _ in range(300):
+            session.session.step(pull, st.orientation)
+        kinds = [b["kind"] for b in session.blocks()]
+        assert "grip" in kinds
+        message = next(b["message"] for b in session.blocks() if b["kind"] == "grip")
+        assert message.startswith("the knob holds the hand back (")
+    finally:
+        session.close()
+
+
+def test_the_saw_follows_the_drag_along_its_guide_only() -> None:
+    session = InteractiveSession("saw")
+    try:
+        scene = session.world.scene
+        assert isinstance(scene, SawScene) and isinstance(session.guide, SlideGuide)
+        s0 = scene.slide()[0]
+        st = session.world.robot.read()
+        side = np.cross([0.0, 0.0, 1.0], scene.axis)
+        # 10 cm along the guide and 10 cm sideways: only the first moves the saw
+        session.drag(st.position + 0.10 * scene.axis + 0.10 * side, st.orientation)
+        for _ in range(1500):
+            session.step()
+        moved = scene.slide()[0] - s0
+        assert moved == pytest.approx(0.10, abs=0.02)
+        hand = session.world.robot.read().position
+        off_axis = (hand - scene.origin) - ((hand - scene.origin) @ scene.axis) * scene.axis
+        assert np.linalg.norm(off_axis) < 0.02
+    finally:
+        session.close()
+
+
+def test_free_space_cycles_are_recognised_with_their_period() -> None:
+    session = InteractiveSession("free")
+    try:
+        p0, q0 = session.hand_target
+        period = 1.2
+        n = int(4.0 * period / DT)
+        for k in range(n):
+            if k % 20 == 0:  # a mouse: a new target every 20 ms
+                ph = 2.0 * math.pi * k * DT / period
+                p = p0 + np.array([0.08 * (math.cos(ph) - 1.0), 0.05 * math.sin(ph), 0.0])
+                session.drag(p, q0)
+            assert session.step()
+        session.update_cycles()
+        fb = session.feedback()
+        assert fb["cycles"] >= 3 and fb["ready_to_fit"]
+        assert fb["period_s"] == pytest.approx(period, rel=0.05)
+        assert fb["period_note"].startswith("enough cycles to fit (")
+        assert fb["hand_error_m"] < 0.02 and fb["following"]
+        assert fb["time_left_s"] == pytest.approx(600.0 - session.time)
+    finally:
+        session.close()
+
+
+def test_the_session_limit_ends_with_a_save_and_a_message(
+    client: TestClient, store: DemoStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(service_module, "MAX_TEACH_SECONDS", 1.0)
+    monkeypatch.setattr(teaching_module, "MAX_TEACH_SECONDS", 1.0)
+    r = client.post("/api/teach/start", json={"scene": "free"})
+    assert r.status_code == 200
+    assert r.json()["time_limit_s"] == 1.0 and r.json()["time_left_s"] <= 1.0
+    state = wait_for(client, lambda s: s["mode"] == "idle")
+    assert state["status"] == "ended"
+    demos = store.list_demos()
+    assert len(demos) == 1
+    assert state["message"] == (
+        f"the session reached its 1 s limit; it was saved as demo {demos[0]['id']} "
+        f"(free-taught, {demos[0]['n_samples']} samples)"
+    )
+    assert state["last"]["id"] == demos[0]["id"]
+    assert store.load_demo(demos[0]["id"]).n_samples == demos[0]["n_samples"] >= 200
+    body = {"position": [0.5, 0.0, 0.4], "orientation": [0.0, 1.0, 0.0, 0.0]}
+    r = client.post("/api/teach/target", json=body)
+    assert r.status_code == 409
+    assert r.json()["detail"].startswith(
+        "no teaching session: the session reached its 1 s limit; it was saved as demo "
+    )
+    assert r.json()["detail"].endswith("start a new one with /api/teach/start")
+
+
+def test_a_recording_too_short_to_read_back_is_refused_and_teaching_goes_on(
+    client: TestClient, store: DemoStore
+) -> None:
+    assert client.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+    r = client.post("/api/teach/stop")
+    assert r.status_code == 409
+    assert r.json()["detail"].startswith("cannot save yet: the session recorded ")
+    assert r.json()["detail"].endswith("at least 16 are needed: keep teaching a little longer")
+    assert store.list_demos() == []
+    assert client.get("/api/sim/state").json()["mode"] == "teach"
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 30)
+    r = client.post("/api/teach/stop")
+    assert r.status_code == 200, r.text
+    assert store.load_demo(r.json()["id"]).n_samples == r.json()["n_samples"]
+
+
+def test_a_model_taught_in_another_scene_is_refused(client: TestClient, store: DemoStore) -> None:
+    skill = wipe_skill()
+    taught = rollout_demo(skill, 2.0, 0.004, name="wiping")
+    taught.scene = "free"
+    demo = store.add_demo(taught)
+    model = store.add_model(skill.to_dict(), {"demo_id": demo["id"], "name": "wipe"})
+    r = client.post("/api/sim/replay", json={"model_id": model["id"], "scene": "drill"})
+    assert r.status_code == 422
+    assert r.json()["detail"] == (
+        "scene: model 'wipe' was taught in the free scene, not drill; replay it in 'free'"
+    )
+    assert store.list_demos() == [store.get_demo(demo["id"])]  # nothing run, nothing stored
+
+
+def test_a_skill_that_turns_no_wheel_is_not_reported_as_drilling(tmp_path: Path) -> None:
+    skill = wipe_skill()
+    _, report = replay_skill(skill, "drill", 1)
+    assert report["status"] == "task_not_done"
+    assert not report["all_turns_completed"]
+    assert "turn" in report["reason"] or "lost the knob" in report["reason"]
+    path = tmp_path / "wipe.json"
+    path.write_text(json.dumps(skill.to_dict()))
+    out = tmp_path / "run.mcap"
+    code = cli_main(["replay", str(path), "--scene", "drill", "--periods", "1", "-o", str(out)])
+    assert code == 1
