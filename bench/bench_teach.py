@@ -24,11 +24,11 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from app.fitting import fit_skill  # noqa: E402
-from app.sim.scenes import DrillScene  # noqa: E402
-from app.sim.tasks import replay_skill  # noqa: E402
-from app.sim.teaching import InteractiveSession  # noqa: E402
-from app.sim.world import DT  # noqa: E402
+from app.fitting import fit_skill
+from app.sim.scenes import DrillScene
+from app.sim.tasks import replay_skill
+from app.sim.teaching import InteractiveSession
+from app.sim.world import DT
 
 MOUSE_EVERY = 20  # steps (ms) between two targets from the mouse
 
@@ -162,7 +162,8 @@ def drill() -> list[list[str]]:
     rows.append(
         [
             "fitted period of that demo",
-            f"{fitted:.4f} s ({abs(fitted - period) / period * 100:.2f} % off), fit {fit_ms:.0f} ms",
+            f"{fitted:.4f} s ({abs(fitted - period) / period * 100:.2f} % off), "
+            f"fit {fit_ms:.0f} ms",
             "<= 2 %",
         ]
     )
