@@ -23,6 +23,7 @@ from app.settings import Settings
 from app.sim.robot import JOINT_NAMES
 from app.store import DemoStore
 from app.viewer import ViewerService, ViewerUnavailableError
+from app.viewer.drawn import N_ELLIPSOIDS
 from app.viewer.geometry import (
     MAX_TRAIL_POINTS,
     STIFFNESS_SCALE,
@@ -31,8 +32,9 @@ from app.viewer.geometry import (
     scene_tool,
     trail_segments,
 )
+from app.viewer.live import LIVE_POINTS, live_segments
 from app.viewer.robot import joint_index
-from app.viewer.server import LIVE_POINTS, N_ELLIPSOIDS, live_segments, url_for
+from app.viewer.server import url_for
 from tests.conftest import mcap_bytes, periodic_demo
 
 pytestmark = pytest.mark.timeout(60)
@@ -309,28 +311,30 @@ def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: Dem
     sim = FakeSim(snap, fail_first=3)
     service = ViewerService(viewer_settings(tmp_path), store, sim, poll_hz=50.0)
     service.start()
+    live = service.live
+    assert live is not None
     try:
-        assert wait_until(lambda: service.robot is not None and service.updates > 0)
+        assert wait_until(lambda: live.robot is not None and live.updates > 0)
         assert service.errors >= 3 and service.thread_alive  # failures were survived
         joints = np.asarray(snap["joint_positions"])
-        assert service.robot_cfg is not None
-        np.testing.assert_allclose(service.robot_cfg, joints[:8])
-        assert service.ee_frame is not None and service.stiffness is not None
-        np.testing.assert_allclose(service.ee_frame.position, snap["ee_position"])
-        np.testing.assert_allclose(service.ee_frame.wxyz, snap["ee_orientation"])
+        assert live.robot_cfg is not None
+        np.testing.assert_allclose(live.robot_cfg, joints[:8])
+        assert live.ee_frame is not None and live.stiffness is not None
+        np.testing.assert_allclose(live.ee_frame.position, snap["ee_position"])
+        np.testing.assert_allclose(live.ee_frame.wxyz, snap["ee_orientation"])
         expected = ellipsoids(np.asarray(snap["stiffness"]))
-        assert service.stiffness.visible
-        np.testing.assert_allclose(service.stiffness.scale, expected.scale)
+        assert live.stiffness.visible
+        np.testing.assert_allclose(live.stiffness.scale, expected.scale)
         np.testing.assert_allclose(
-            service.stiffness.scale, np.array([1500, 900, 300]) * STIFFNESS_SCALE
+            live.stiffness.scale, np.array([1500, 900, 300]) * STIFFNESS_SCALE
         )
-        assert service.outline is not None  # the drill's handwheel
-        assert service.tool is not None  # the spoke from the hub to the knob at angle 0
+        assert live.outline is not None  # the drill's handwheel
+        assert live.tool is not None  # the spoke from the hub to the knob at angle 0
         np.testing.assert_allclose(
-            service.tool.points[0], [[0.5, 0.0, 0.25], [0.62, 0.0, 0.25]], atol=1e-6
+            live.tool.points[0], [[0.5, 0.0, 0.25], [0.62, 0.0, 0.25]], atol=1e-6
         )
         # a teaching session: the gizmo appears at the hand target and streams drags
-        gizmo = service.gizmo
+        gizmo = live.gizmo
         assert gizmo is not None and gizmo.visible
         np.testing.assert_allclose(gizmo.position, snap["hand_target"]["position"])
         gizmo.position = (0.5, 0.1, 0.4)
@@ -345,9 +349,9 @@ def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: Dem
         moved["joint_positions"] = [0.0] * 9
         with sim.lock:
             sim.snap = moved
-        ell = service.stiffness
+        ell = live.stiffness
         assert wait_until(lambda: not gizmo.visible and not ell.visible)
-        assert wait_until(lambda: bool(np.allclose(np.asarray(service.robot_cfg), 0.0)))
+        assert wait_until(lambda: bool(np.allclose(np.asarray(live.robot_cfg), 0.0)))
         assert not service.stream_hand_target()  # no session: nothing is sent
     finally:
         service.stop()
@@ -418,8 +422,10 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
     sim.start()
     service = ViewerService(settings, store, sim, load_robot=False, poll_hz=50.0)
     service.start()
+    live = service.live
+    assert live is not None
     try:
-        gui, gizmo, frame = service.gui, service.gizmo, service.ee_frame
+        gui, gizmo, frame = service.gui, live.gizmo, live.ee_frame
         assert gui is not None and gizmo is not None and frame is not None
         gui.scene.value = "saw"  # type: ignore[misc]
         gui.start_teaching()
@@ -435,9 +441,9 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
             lambda: float((np.asarray(frame.position) - start) @ axis) > 0.02, timeout=10.0
         )
         # the run's live trail follows the hand
-        assert wait_until(lambda: service.live_trail is not None)
-        assert service.live_trail is not None
-        trail = np.asarray(service.live_trail.points)
+        assert wait_until(lambda: live.live_trail is not None)
+        assert live.live_trail is not None
+        trail = np.asarray(live.live_trail.points)
         assert trail.shape == (LIVE_POINTS - 1, 2, 3)
         assert float(((trail[:, 1] - start) @ axis).max()) > 0.01
         gui.name.value = "dragged"  # type: ignore[misc]

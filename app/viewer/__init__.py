@@ -8,6 +8,7 @@
 viser is imported only by ``ViewerService.start()``, never at import of this package.
 """
 
-from .server import ViewerService, ViewerUnavailableError
+from .drawn import ViewerUnavailableError
+from .server import ViewerService
 
 __all__ = ["ViewerService", "ViewerUnavailableError"]

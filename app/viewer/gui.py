@@ -1,14 +1,15 @@
 """The viewer's side panel: pick a stored demo or model and show it; teach from the browser.
 
-Callbacks run in viser's thread pool; they call the same :class:`~app.viewer.server.ViewerService`
-and ``SimService`` methods as the HTTP API and report errors in the panel, never raise.
+The panel sees the viewer only through :class:`Panel` (implemented by
+:class:`app.viewer.server.ViewerService`). Callbacks run in viser's thread pool; they call the
+same methods as the HTTP API and report errors in the panel, never raise.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from viser import Icon
 
@@ -17,7 +18,7 @@ from app.sim.scenes import SCENES
 if TYPE_CHECKING:
     from viser import ViserServer
 
-    from .server import ViewerService
+    from .live import Simulation
 
 logger = logging.getLogger(__name__)
 
@@ -30,10 +31,27 @@ def _label(kind: str, summary: dict[str, Any]) -> str:
     return f"{kind}: {summary.get('name') or '?'} [{summary['id']}]"
 
 
+class Panel(Protocol):
+    """What the panel needs of the viewer: the store's lists, drawing, the simulation."""
+
+    @property
+    def sim(self) -> Simulation | None: ...
+
+    def list_demos(self) -> list[dict[str, Any]]: ...
+
+    def list_models(self) -> list[dict[str, Any]]: ...
+
+    def show_demo(self, demo_id: str) -> list[str]: ...
+
+    def show_model(self, model_id: str, periods: float = ...) -> list[str]: ...
+
+    def clear(self) -> list[str]: ...
+
+
 class ViewerGui:
     """The GUI handles of one viewer (built in ``ViewerService.start``)."""
 
-    def __init__(self, service: ViewerService, server: ViserServer) -> None:
+    def __init__(self, service: Panel, server: ViserServer) -> None:
         self.service = service
         gui = server.gui
         self._items: dict[str, tuple[str, str]] = {}
@@ -66,11 +84,10 @@ class ViewerGui:
     # ------------------------------------------------------------------ list
     def refresh(self) -> None:
         """Reload the demo and model list from the store (keeps the current choice)."""
-        store = self.service.store
         items: dict[str, tuple[str, str]] = {}
-        for s in store.list_demos():
+        for s in self.service.list_demos():
             items[_label("demo", s)] = ("demo", s["id"])
-        for s in store.list_models():
+        for s in self.service.list_models():
             items[_label("model", s)] = ("model", s["id"])
         self._last_refresh = time.monotonic()
         if items == self._items:
@@ -87,7 +104,10 @@ class ViewerGui:
         if time.monotonic() - self._last_refresh >= LIST_REFRESH_S:
             self.refresh()
 
-    def show_status(self, mode: str, status: str, scene: Any) -> None:
+    def show_status(self, snap: dict[str, Any]) -> None:
+        """Show a simulation snapshot's mode and status (called by the polling thread)."""
+        mode, status = str(snap.get("mode", "idle")), str(snap.get("status", ""))
+        scene = snap.get("scene")
         where = f" ({scene})" if scene else ""
         text = f"**{mode}**{where}: {status}" if status else f"**{mode}**{where}"
         if text != self._status_text:

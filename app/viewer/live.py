@@ -1,0 +1,269 @@
+"""The live view: the simulated robot, its hand, the stiffness in use, the task and the gizmo.
+
+:class:`LiveView` owns the scene nodes that follow the simulation. The viewer's polling thread
+feeds it one snapshot at a time (:meth:`LiveView.apply_snapshot`); nodes are created once and
+then updated through their handles.
+
+Scene tree::
+
+    /robot                     the Panda (ViserUrdf), joints from the snapshot
+    /ee                        end-effector frame
+    /stiffness/current         stiffness in use (ellipsoid, semi-axes k * STIFFNESS_SCALE m)
+    /live/trail                the hand's path in the current (or last) run
+    /scene/outline             the path of the drill's knob or the saw's guide
+    /scene/tool                the drill's spoke to its knob or the saw, as they move
+    /teach/target              the hand-target gizmo (visible while a teaching session runs)
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import TYPE_CHECKING, Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .geometry import Array, ellipsoids, scene_polyline, scene_tool, trail_segments
+
+if TYPE_CHECKING:
+    from viser import (
+        FrameHandle,
+        IcosphereHandle,
+        LineSegmentsHandle,
+        TransformControlsEvent,
+        TransformControlsHandle,
+        ViserServer,
+    )
+    from viser.extras import ViserUrdf
+
+logger = logging.getLogger(__name__)
+
+#: Hand positions kept in the live trail of a run (60 s at the polling rate).
+LIVE_POINTS = 1500
+#: The live trail is redrawn every this many snapshots.
+LIVE_EVERY = 5
+LIVE_COLOR = (200, 40, 160)
+
+
+class Simulation(Protocol):
+    """What the viewer uses of :class:`app.sim.service.SimService`."""
+
+    @property
+    def mode(self) -> str: ...
+
+    def snapshot(self) -> dict[str, Any]: ...
+
+    def teach_start(self, scene: str) -> dict[str, Any]: ...
+
+    def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = ...) -> Any: ...
+
+    def teach_stop(self, *, name: str | None = ...) -> dict[str, Any]: ...
+
+
+def scale3(radii: Array) -> tuple[float, float, float]:
+    """Three semi-axes as the plain tuple viser's ``scale`` takes."""
+    a, b, c = (float(x) for x in radii)
+    return a, b, c
+
+
+def live_segments(points: list[Array]) -> Array:
+    """The live trail as a fixed number (LIVE_POINTS - 1) of segments: the path so far, then
+    zero-length segments at its end (viser keeps one colour per segment, so the count stays)."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)[-LIVE_POINTS:]
+    p = np.concatenate([p, np.repeat(p[-1:], LIVE_POINTS - len(p), axis=0)])
+    return np.stack([p[:-1], p[1:]], axis=1)
+
+
+class LiveView:
+    """The nodes that follow the simulation, in one viser server.
+
+    Parameters
+    ----------
+    server : the viser server (the nodes are built at once)
+    sim : the simulation (``mode`` and ``set_hand_target`` for the gizmo), or None
+    lock : the viewer's lock around scene changes
+    """
+
+    def __init__(self, server: ViserServer, sim: Simulation | None, lock: threading.RLock):
+        self.server = server
+        self.sim = sim
+        self._lock = lock
+        self.robot: ViserUrdf | None = None
+        self.outline: LineSegmentsHandle | None = None
+        self.tool: LineSegmentsHandle | None = None
+        self.live_trail: LineSegmentsHandle | None = None
+        self._joint_index: NDArray[np.intp] | None = None
+        self.robot_cfg: Array | None = None
+        self.updates = 0  # snapshots applied
+        self.last: dict[str, Any] = {}  # the last snapshot applied
+        self._last_time: tuple[Any, str] | None = None
+        self._last_geometry: dict[str, Any] | None = None
+        self._mode = "idle"
+        self._gizmo_placed = False
+        self._live: list[Array] = []
+        self._live_count = 0
+        scene = server.scene
+        self.ee_frame: FrameHandle = scene.add_frame("/ee", axes_length=0.08, axes_radius=0.004)
+        self.stiffness: IcosphereHandle = scene.add_icosphere(
+            "/stiffness/current", radius=1.0, color=LIVE_COLOR, opacity=0.35, visible=False
+        )
+        self.gizmo: TransformControlsHandle = scene.add_transform_controls(
+            "/teach/target", scale=0.15, depth_test=False, visible=False
+        )
+        self.gizmo.on_update(self._on_gizmo)
+
+    # ------------------------------------------------------------------ the robot model
+    def load_robot(self, cancelled: threading.Event) -> None:
+        """Load and draw the Panda (about 2 s); returns early when ``cancelled`` is set."""
+        if self.robot is not None:
+            return
+        from viser.extras import ViserUrdf
+
+        from .robot import home_joints, joint_index, load_panda_urdf
+
+        urdf = load_panda_urdf()
+        with self._lock:
+            if cancelled.is_set():
+                return
+            robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
+            self._joint_index = joint_index(list(robot.get_actuated_joint_names()))
+            self.robot = robot
+        self._set_joints(home_joints())
+
+    def _set_joints(self, q: Array) -> None:
+        robot, index = self.robot, self._joint_index
+        if robot is None or index is None or q.shape[0] <= int(index.max()):
+            return
+        cfg = q[index]
+        robot.update_cfg(cfg)
+        self.robot_cfg = cfg
+
+    # ------------------------------------------------------------------ snapshots
+    def apply_snapshot(self, snap: dict[str, Any]) -> None:
+        """Move the live nodes to a simulation snapshot (keys as ``SimService.snapshot()``)."""
+        mode = str(snap.get("mode", "idle"))
+        if mode != "idle" and self._mode == "idle":
+            self._live = []  # a new run starts a new live trail
+        self.last = snap
+        self._update_teaching(mode, snap)
+        geometry = snap.get("scene_geometry")
+        if geometry is not None and geometry != self._last_geometry:
+            self._draw_outline(geometry)
+        stamp = (snap.get("time"), mode)
+        if stamp == self._last_time or "ee_position" not in snap:
+            return  # nothing moved since the last poll
+        self._last_time = stamp
+        state = snap.get("scene_state")
+        if geometry is not None and state is not None:
+            self._move_tool(geometry, state)
+        joints = snap.get("joint_positions")
+        if joints is not None:
+            self._set_joints(np.asarray(joints, dtype=float))
+        position = np.asarray(snap["ee_position"], dtype=float)
+        self.ee_frame.position = position
+        self.ee_frame.wxyz = np.asarray(snap["ee_orientation"], dtype=float)
+        if mode != "idle":
+            self._extend_live(position)
+        k = snap.get("stiffness")
+        ell = self.stiffness
+        if k is None:
+            ell.visible = False
+        else:
+            e = ellipsoids(np.asarray(k, dtype=float))
+            ell.scale = scale3(e.scale)
+            ell.wxyz = e.wxyz
+            ell.position = position
+            ell.visible = True
+        self.updates += 1
+
+    def _extend_live(self, position: Array) -> None:
+        live = self._live
+        live.append(position)
+        if len(live) > LIVE_POINTS:
+            del live[: len(live) - LIVE_POINTS]
+        self._live_count += 1
+        if self._live_count % LIVE_EVERY:
+            return
+        segments = live_segments(live)
+        with self._lock:
+            if self.live_trail is not None:
+                self.live_trail.points = segments.astype(np.float32)
+            else:
+                self.live_trail = self.server.scene.add_line_segments(
+                    "/live/trail",
+                    segments,
+                    LIVE_COLOR,
+                    thickness=2.0,
+                    thickness_units="screen",
+                )
+
+    def _draw_outline(self, geometry: dict[str, Any]) -> None:
+        self._last_geometry = geometry
+        line = scene_polyline(geometry)
+        with self._lock:
+            for handle in (self.outline, self.tool):
+                if handle is not None:
+                    handle.remove()
+            self.outline = self.tool = None
+            if line is not None:
+                self.outline = self.server.scene.add_line_segments(
+                    "/scene/outline",
+                    trail_segments(line),
+                    (90, 90, 90),
+                    thickness=2.0,
+                    thickness_units="screen",
+                )
+
+    def _move_tool(self, geometry: dict[str, Any], state: dict[str, Any]) -> None:
+        points = scene_tool(geometry, state)
+        if points is None:
+            return
+        segment = points[None].astype(np.float32)  # one segment (1, 2, 3)
+        with self._lock:
+            if self.tool is not None:
+                self.tool.points = segment
+            else:
+                self.tool = self.server.scene.add_line_segments(
+                    "/scene/tool", segment, (90, 90, 90), thickness=0.015
+                )
+
+    # ------------------------------------------------------------------ teaching
+    def _update_teaching(self, mode: str, snap: dict[str, Any]) -> None:
+        gizmo = self.gizmo
+        if mode != "teach":
+            if self._mode == "teach" or gizmo.visible:
+                gizmo.visible = False
+            self._gizmo_placed = False
+        elif not self._gizmo_placed and "hand_target" in snap:
+            target = snap["hand_target"]
+            gizmo.position = np.asarray(target["position"], dtype=float)
+            gizmo.wxyz = np.asarray(target["orientation"], dtype=float)
+            gizmo.visible = True
+            self._gizmo_placed = True
+        self._mode = mode
+
+    def _on_gizmo(self, event: TransformControlsEvent) -> None:
+        """A drag of the hand-target gizmo (any phase): stream the pose to the session."""
+        self.stream_hand_target()
+
+    def stream_hand_target(self) -> bool:
+        """Send the gizmo's pose as the hand target of the running teaching session, without
+        waiting; False (nothing sent) when no session runs or the target was refused.
+
+        The pose is read from the handle, not the event, so a drag callback that runs late in
+        viser's thread pool still sends the latest pose.
+        """
+        sim, gizmo = self.sim, self.gizmo
+        if sim is None or getattr(sim, "mode", None) != "teach":
+            return False
+        try:
+            sim.set_hand_target(
+                np.asarray(gizmo.position, dtype=float),
+                np.asarray(gizmo.wxyz, dtype=float),
+                wait=False,
+            )
+        except Exception as exc:  # a session that just ended, a malformed pose
+            logger.info("3D viewer: hand target refused: %s", exc)
+            return False
+        return True
