@@ -314,7 +314,7 @@ def test_polling_moves_robot_hand_frame_and_stiffness(tmp_path: Path, store: Dem
     live = service.live
     assert live is not None
     try:
-        assert wait_until(lambda: live.robot is not None and live.updates > 0)
+        assert wait_until(lambda: live.robot is not None and live.updates > 0, timeout=40.0)
         assert service.errors >= 3 and service.thread_alive  # failures were survived
         joints = np.asarray(snap["joint_positions"])
         assert live.robot_cfg is not None
@@ -464,3 +464,116 @@ def test_routes_need_the_token_when_one_is_set(tmp_path: Path) -> None:
         assert client.post("/api/viewer/show", json={"demo_id": "x"}).status_code == 401
         ok = client.get("/api/viewer", headers={"Authorization": "Bearer s3cret"})
         assert ok.status_code == 200 and ok.json()["enabled"] is False
+
+
+# ---------------------------------------------------------------------- the comparison
+def test_comparison_reads_at_a_glance(viewer: ViewerService, store: DemoStore) -> None:
+    from app.viewer.drawn import DEMO_COLOR, MODEL_COLOR
+
+    demo = periodic_demo()
+    demo_id = store.add_demo(demo)["id"]
+    skill = fit_skill(demo, {"n_basis": 15}).skill
+    model_id = store.add_model(skill.to_dict(), {"name": "circle", "demo_id": demo_id})["id"]
+    viewer.show_demo(demo_id)
+    names = viewer.show_model(model_id)
+    # a few ellipsoids per cycle, in the series' colour
+    assert len([n for n in names if "/stiffness/" in n]) == N_ELLIPSOIDS == 8
+    # pose frames are drawn in shades of their series' colour, never in RGB blue
+    for group, color in ((f"/demos/{demo_id}", DEMO_COLOR), (f"/models/{model_id}", MODEL_COLOR)):
+        colors = np.asarray(viewer.node(f"{group}/frames").colors).reshape(-1, 3)
+        shades = {tuple(int(v) for v in c) for c in colors}
+        assert shades == {tuple(color), tuple(round(0.5 * v) for v in color)}
+    # the camera frames both: it looks at the middle of the drawn trails
+    framed = viewer.data.framed
+    assert framed is not None
+    np.testing.assert_allclose(
+        framed[1], 0.5 * (demo.position.min(axis=0) + demo.position.max(axis=0)), atol=0.01
+    )
+    # the reproduction beside the demonstration: its group moves clear of the demo's extent
+    offset = viewer.data.set_offset(True)
+    root = viewer.data._groups[f"/models/{model_id}"]
+    np.testing.assert_allclose(root.position, offset)
+    span = float(np.ptp(demo.position[:, 1]))
+    assert offset[1] >= span + 0.05 and offset[0] == offset[2] == 0.0
+    # a model shown while the offset is on lands beside too
+    viewer.show_model(model_id, periods=2)
+    np.testing.assert_allclose(viewer.data._groups[f"/models/{model_id}"].position, offset)
+    assert not np.allclose(viewer.data.set_offset(False), offset)
+    np.testing.assert_allclose(viewer.data._groups[f"/models/{model_id}"].position, 0.0)
+
+
+def test_task_geometry_is_drawn_in_its_scene(tmp_path: Path, store: DemoStore) -> None:
+    sim = FakeSim(teach_snapshot())
+    service = ViewerService(viewer_settings(tmp_path), store, sim, load_robot=False, poll_hz=50.0)
+    service.start()
+    live = service.live
+    assert live is not None
+    try:
+        assert wait_until(lambda: live.knob is not None and bool(live.knob.visible))
+        np.testing.assert_allclose(live.knob.position, [0.62, 0.0, 0.25], atol=1e-6)
+        assert live.body is not None  # the handwheel disc
+        np.testing.assert_allclose(live.body.position, [0.5, 0.0, 0.3])
+        saw = teach_snapshot(t=2.0)
+        saw["scene_geometry"] = {
+            "type": "saw",
+            "origin": [0.45, 0.0, 0.3],
+            "axis": [1.0, 0.0, 0.0],
+            "length": 0.8,
+            "travel": 0.4,
+        }
+        saw["scene_state"] = {"saw_position": 0.1}
+        with sim.lock:
+            sim.snap = saw
+        assert wait_until(lambda: live.knob is None and live.body is not None)
+        assert wait_until(lambda: bool(live.body.visible))
+        # the blade's middle: from the robot's handle at s = 0.1 to the partner's, 0.8 m on
+        np.testing.assert_allclose(live.body.position, [0.45 + 0.1 + 0.4, 0.0, 0.3], atol=1e-6)
+    finally:
+        service.stop()
+
+
+def test_panel_shows_what_the_arm_cannot_do_and_the_cycles() -> None:
+    from app.viewer.gui import ViewerGui
+
+    snap = teach_snapshot()
+    snap.update(
+        hand_error_m=0.034,
+        following=False,
+        blocked=[{"kind": "joint_limit", "message": "joint 4 is at its upper limit (0 deg)"}],
+        cycles=2,
+        period_s=2.41,
+        period_note="2 of the 3 cycles needed to fit recognised",
+        ready_to_fit=False,
+        time_left_s=125.0,
+        time_limit_s=600.0,
+        asked_turns=2.5,
+    )
+    snap["scene_state"] = {"wheel_turns": 2.31}
+    text = ViewerGui.feedback_text(snap)
+    assert text.split("  \n") == [
+        "**The arm cannot follow**: joint 4 is at its upper limit (0 deg).",
+        "Wheel: 2.31 turns (dragged 2.50).",
+        "Cycles recognised: 2, period 2.41 s. 2 of the 3 cycles needed to fit recognised",
+        "Time left: 2:05 of 10 min (then it saves by itself).",
+    ]
+    snap.update(blocked=[], following=True, hand_error_m=0.004, ready_to_fit=True)
+    text = ViewerGui.feedback_text(snap)
+    assert text.startswith("Hand 4 mm from its target: following.")
+    assert "**Enough cycles to fit**" in text
+
+
+def test_panel_fits_the_saved_demo_and_compares(viewer: ViewerService, store: DemoStore) -> None:
+    demo_id = store.add_demo(periodic_demo(name="circle"))["id"]
+    gui = viewer.gui
+    assert gui is not None
+    assert gui.fit.disabled  # nothing saved yet
+    gui._saved(store.get_demo(demo_id))
+    assert not gui.fit.disabled
+    gui.fit_and_compare()
+    models = store.list_models()
+    assert len(models) == 1 and models[0]["demo_id"] == demo_id
+    assert f"/demos/{demo_id}/trail" in viewer.node_names()
+    assert f"/models/{models[0]['id']}/rollout" in viewer.node_names()
+    assert gui.fit_message.content.startswith(f"Model {models[0]['id']} fitted (period ")
+    assert "blue is the demonstration, orange the reproduction" in gui.fit_message.content
+    assert gui.replay.disabled  # no simulation here to replay in

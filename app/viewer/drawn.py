@@ -4,6 +4,12 @@ Scene tree::
 
     /demos/<id>/trail|frames|stiffness/<k>
     /models/<id>/rollout|frames|stiffness/<k>
+
+Demonstrations are blue and reproductions orange (:data:`DEMO_COLOR`, :data:`MODEL_COLOR`),
+both as thick trails; pose frames are drawn in their series' shades (not RGB axes) and the
+stiffness ellipsoids at :data:`N_ELLIPSOIDS` phases of one cycle. Each demo or model is one
+group (a frame node at ``/demos/<id>`` or ``/models/<id>``): "offset" moves every model group
+beside the demonstrations without redrawing. After each change the camera frames what is shown.
 """
 
 from __future__ import annotations
@@ -15,7 +21,16 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .geometry import Array, ellipsoids, nearest_indices, sample_times, trail_segments
+from .geometry import (
+    Array,
+    bounds,
+    camera_framing,
+    ellipsoids,
+    frame_segments,
+    nearest_indices,
+    sample_times,
+    trail_segments,
+)
 from .live import scale3
 
 if TYPE_CHECKING:
@@ -31,10 +46,16 @@ MAX_PERIODS = 20.0
 MAX_ROLLOUT_STEPS = 20000
 #: Rollout step (s) unless the horizon needs more than MAX_ROLLOUT_STEPS.
 ROLLOUT_DT = 0.002
-#: Stiffness ellipsoids drawn over one cycle of a demo or model.
-N_ELLIPSOIDS = 20
+#: Stiffness ellipsoids drawn over one cycle of a demo or model (few, so they stay apart).
+N_ELLIPSOIDS = 8
 #: Pose frames drawn over one cycle of a demo or model.
 N_FRAMES = 12
+#: Trail width (screen pixels): visible at the default camera.
+TRAIL_THICKNESS = 5.0
+#: Pose frame axis length (m).
+FRAME_LENGTH = 0.04
+#: Gap (m) between the demonstrations and the reproductions moved beside them.
+OFFSET_GAP = 0.08
 
 DEMO_COLOR = (40, 110, 230)
 MODEL_COLOR = (240, 120, 20)
@@ -70,12 +91,18 @@ class DrawnData:
         self.server: ViserServer | None = None
         self._lock = lock
         self._nodes: dict[str, SceneNodeHandle] = {}  # shown data: name -> scene handle
+        self._groups: dict[str, Any] = {}  # group frame handles: "/demos/<id>" -> handle
+        self._extent: dict[str, Array] = {}  # group -> its drawn points (for framing)
+        self.offset_models = False
+        self.framed: tuple[Array, Array] | None = None  # the last camera (position, look-at)
 
     def attach(self, server: ViserServer | None) -> None:
         """Draw into ``server`` from now on (None: the viewer stopped; forget the nodes)."""
         with self._lock:
             self.server = server
             self._nodes.clear()
+            self._groups.clear()
+            self._extent.clear()
 
     def node_names(self) -> list[str]:
         """Names of the data nodes shown (demos and models), sorted."""
@@ -164,13 +191,60 @@ class DrawnData:
         """Remove every shown demo and model; returns the names removed."""
         with self._lock:
             names = sorted(self._nodes)
-            for name in names:
-                self._nodes.pop(name).remove()
+            for group in list(self._groups):
+                self._remove_group(group)
         return names
 
     def _remove_group(self, prefix: str) -> None:
         for name in [n for n in self._nodes if n == prefix or n.startswith(prefix + "/")]:
             self._nodes.pop(name).remove()
+        handle = self._groups.pop(prefix, None)
+        if handle is not None:
+            handle.remove()
+        self._extent.pop(prefix, None)
+
+    # ------------------------------------------------------------------ comparison layout
+    def model_offset(self) -> Array:
+        """Where the model groups go when offset: beside the demos, along +y, clear of them."""
+        demos = [p for g, p in self._extent.items() if g.startswith("/demos/")]
+        models = [p for g, p in self._extent.items() if g.startswith("/models/")]
+        box_d, box_m = bounds(*demos), bounds(*models)
+        if box_d is None or box_m is None:
+            width = 0.25
+            return np.array([0.0, width + OFFSET_GAP, 0.0])
+        shift = float(box_d[1][1] - box_m[0][1]) + OFFSET_GAP
+        return np.array([0.0, max(shift, OFFSET_GAP), 0.0])
+
+    def set_offset(self, on: bool) -> Array:
+        """Move the reproductions beside the demonstrations (``on``) or back onto them;
+        returns the offset now applied (m)."""
+        with self._lock:
+            self.offset_models = bool(on)
+            offset = self.model_offset() if on else np.zeros(3)
+            for group, handle in self._groups.items():
+                if group.startswith("/models/"):
+                    handle.position = offset
+            self.frame_camera()
+        return offset
+
+    def frame_camera(self) -> tuple[Array, Array] | None:
+        """Point the camera (new clients and connected ones) at everything shown."""
+        server = self.server
+        if server is None:
+            return None
+        offset = self.model_offset() if self.offset_models else np.zeros(3)
+        sets = [p + (offset if g.startswith("/models/") else 0.0) for g, p in self._extent.items()]
+        box = bounds(*sets)
+        if box is None:
+            return None
+        position, look_at = camera_framing(*box)
+        server.initial_camera.position = position
+        server.initial_camera.look_at = look_at
+        for client in server.get_clients().values():
+            client.camera.position = position
+            client.camera.look_at = look_at
+        self.framed = (position, look_at)
+        return self.framed
 
     def _draw(
         self,
@@ -184,19 +258,30 @@ class DrawnData:
     ) -> list[str]:
         segments = trail_segments(trail)
         ell = None if stiff is None else ellipsoids(stiff[1])
+        frame_points, frame_colors = frame_segments(
+            frame_positions, frame_wxyz, FRAME_LENGTH, color
+        )
         with self._lock:
             scene = self._require_server().scene
             self._remove_group(group)
+            root = scene.add_frame(group, show_axes=False)
+            if group.startswith("/models/") and self.offset_models:
+                root.position = self.model_offset()
+            self._groups[group] = root
             added: dict[str, Any] = {}
             added[f"{group}/{line}"] = scene.add_line_segments(
-                f"{group}/{line}", segments, color, thickness=3.0, thickness_units="screen"
+                f"{group}/{line}",
+                segments,
+                color,
+                thickness=TRAIL_THICKNESS,
+                thickness_units="screen",
             )
-            added[f"{group}/frames"] = scene.add_batched_axes(
+            added[f"{group}/frames"] = scene.add_line_segments(
                 f"{group}/frames",
-                batched_wxyzs=frame_wxyz,
-                batched_positions=frame_positions,
-                axes_length=0.04,
-                axes_radius=0.002,
+                frame_points,
+                frame_colors.astype(np.uint8),
+                thickness=3.0,
+                thickness_units="screen",
             )
             if stiff is not None and ell is not None:
                 for i in range(len(stiff[0])):
@@ -214,5 +299,11 @@ class DrawnData:
                         receive_shadow=False,
                     )
             self._nodes.update(added)
+            self._extent[group] = segments.reshape(-1, 3)
+            if self.offset_models:
+                for g, handle in self._groups.items():
+                    if g.startswith("/models/"):
+                        handle.position = self.model_offset()
+            self.frame_camera()
         logger.info("3D viewer: %s shown (%d trail points)", group, len(segments) + 1)
         return sorted(added)

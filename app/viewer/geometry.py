@@ -17,8 +17,9 @@ Array = NDArray[np.float64]
 #: Most trail points drawn per demonstration or rollout (the browser stays fluid).
 MAX_TRAIL_POINTS = 3000
 #: Metres of ellipsoid semi-axis per N/m of stiffness: 3000 N/m (the scripted tasks' stiffest
-#: direction) -> 5 cm, so twenty ellipsoids along a 20 cm cycle stay apart.
-STIFFNESS_SCALE = 1.0 / 60000.0
+#: direction) -> 3 cm, so the eight ellipsoids drawn along the drill's 63 cm knob circle
+#: (8 cm apart) stay apart.
+STIFFNESS_SCALE = 1.0 / 100000.0
 #: Smallest semi-axis drawn (m): a zero-stiffness direction stays visible as a flat disc.
 MIN_RADIUS = 0.002
 
@@ -136,3 +137,53 @@ def scene_tool(geometry: dict[str, Any], state: dict[str, Any]) -> Array | None:
     except (KeyError, TypeError, ValueError):
         return None
     return None
+
+
+def frame_segments(
+    positions: ArrayLike, wxyz: ArrayLike, length: float, color: tuple[int, int, int]
+) -> tuple[Array, Array]:
+    """Pose frames as two line segments each (tool x, tool z), in shades of one colour.
+
+    Returns points (2 N, 2, 3) and colours (2 N, 2, 3) uint8-valued: the tool z axis (the
+    approach direction) in ``color``, the tool x axis in a darker shade, so that a frame
+    reads as belonging to its series (RGB axes would lend their blue to the demonstration).
+    """
+    p = np.asarray(positions, dtype=float).reshape(-1, 3)
+    q = np.asarray(wxyz, dtype=float).reshape(-1, 4)
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    # first and third columns of the rotation matrix
+    ax = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)], axis=1)
+    az = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=1)
+    seg = np.empty((2 * len(p), 2, 3))
+    seg[0::2, 0], seg[0::2, 1] = p, p + length * ax
+    seg[1::2, 0], seg[1::2, 1] = p, p + length * az
+    base = np.asarray(color, dtype=float)
+    cols = np.empty_like(seg)
+    cols[0::2] = np.round(0.5 * base)
+    cols[1::2] = base
+    return seg, cols
+
+
+def bounds(*point_sets: ArrayLike) -> tuple[Array, Array] | None:
+    """Lower and upper corners (3,) of every point given (None when there is none)."""
+    arrs = [np.asarray(p, dtype=float).reshape(-1, 3) for p in point_sets]
+    arrs = [a[np.isfinite(a).all(axis=1)] for a in arrs if a.size]
+    arrs = [a for a in arrs if len(a)]
+    if not arrs:
+        return None
+    allp = np.concatenate(arrs)
+    return allp.min(axis=0), allp.max(axis=0)
+
+
+def camera_framing(
+    lower: ArrayLike, upper: ArrayLike, direction: ArrayLike = (1.0, 0.8, 0.55)
+) -> tuple[Array, Array]:
+    """Camera position and look-at point that frame the box ``lower``..``upper`` from
+    ``direction`` (a 50 deg field of view, with a margin)."""
+    lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    center = 0.5 * (lo + hi)
+    radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.08)
+    d = np.asarray(direction, dtype=float)
+    d = d / np.linalg.norm(d)
+    distance = 1.3 * radius / np.tan(np.radians(25.0))
+    return center + distance * d, center

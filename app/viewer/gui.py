@@ -1,19 +1,28 @@
-"""The viewer's side panel: pick a stored demo or model and show it; teach from the browser.
+"""The viewer's side panel: show stored demos and models, teach, fit, compare and replay.
 
 The panel sees the viewer only through :class:`Panel` (implemented by
 :class:`app.viewer.server.ViewerService`). Callbacks run in viser's thread pool; they call the
 same methods as the HTTP API and report errors in the panel, never raise.
+
+While a teaching session runs, :meth:`ViewerGui.show_status` (called by the polling thread with
+each snapshot) shows what the studio sees: the hand against its target, whether the arm
+follows and why not, the cycles and period recognised so far, whether they are enough to fit,
+and the time left in the session.
 """
 
 from __future__ import annotations
 
 import logging
+import threading
 import time
 from typing import TYPE_CHECKING, Any, Protocol
 
 from viser import Icon
 
 from app.sim.scenes import SCENES
+
+from .drawn import DEMO_COLOR, MODEL_COLOR
+from .live import LIVE_COLOR
 
 if TYPE_CHECKING:
     from viser import ViserServer
@@ -25,14 +34,62 @@ logger = logging.getLogger(__name__)
 #: Seconds between refreshes of the demo and model list.
 LIST_REFRESH_S = 3.0
 NOTHING = "(nothing stored)"
+#: Shortest interval (s) between two updates of the live feedback text.
+FEEDBACK_EVERY_S = 0.25
+LOADING = "Loading the 3D scene (the robot's meshes, about 2 MB) ..."
+READY = "Scene ready."
 
 
 def _label(kind: str, summary: dict[str, Any]) -> str:
     return f"{kind}: {summary.get('name') or '?'} [{summary['id']}]"
 
 
+def _swatch(color: tuple[int, int, int], text: str) -> str:
+    r, g, b = color
+    return (
+        f'<span style="display:inline-block;width:0.9em;height:0.9em;margin-right:0.35em;'
+        f'background:rgb({r},{g},{b});border-radius:2px"></span>{text}'
+    )
+
+
+LEGEND_HTML = (
+    '<div style="font-size:0.85em;line-height:1.6">'
+    + "<br>".join(
+        (
+            _swatch(DEMO_COLOR, "demonstration (trail, frames, stiffness)"),
+            _swatch(MODEL_COLOR, "reproduction: the model's rollout"),
+            _swatch(LIVE_COLOR, "live hand path and stiffness in use"),
+        )
+    )
+    + "<br>Frames: dark line = tool x, light line = tool z (approach)."
+    "<br>Ellipsoids: stiffness, 1 cm per 1000 N/m, at 8 phases of a cycle.</div>"
+)
+
+
+def report_lines(report: dict[str, Any]) -> list[str]:
+    """A replay report in words with units (the labels a person reads)."""
+    lines = [
+        f"status: {report.get('status')}"
+        + (f" ({report['reason']})" if report.get("reason") else "")
+    ]
+
+    def add(label: str, key: str, scale: float, unit: str, digits: int = 1) -> None:
+        value = report.get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            lines.append(f"{label}: {value * scale:.{digits}f} {unit}")
+
+    add("mean position error", "mean_position_error_m", 1000.0, "mm")
+    add("max position error", "max_position_error_m", 1000.0, "mm")
+    add("mean orientation error", "mean_orientation_error_deg", 1.0, "deg")
+    add("wheel turns done", "wheel_turns", 1.0, "turns", 2)
+    add("wheel turns commanded", "commanded_turns", 1.0, "turns", 2)
+    add("stroke", "stroke_amplitude_m", 1000.0, "mm")
+    add("duration", "duration_s", 1.0, "s")
+    return lines
+
+
 class Panel(Protocol):
-    """What the panel needs of the viewer: the store's lists, drawing, the simulation."""
+    """What the panel needs of the viewer: the store's lists, drawing, fitting, the simulation."""
 
     @property
     def sim(self) -> Simulation | None: ...
@@ -47,6 +104,12 @@ class Panel(Protocol):
 
     def clear(self) -> list[str]: ...
 
+    def set_offset(self, on: bool) -> Any: ...
+
+    def fit_demo(self, demo_id: str) -> dict[str, Any]: ...
+
+    def replay_model(self, model_id: str, scene: str) -> dict[str, Any]: ...
+
 
 class ViewerGui:
     """The GUI handles of one viewer (built in ``ViewerService.start``)."""
@@ -57,24 +120,48 @@ class ViewerGui:
         self._items: dict[str, tuple[str, str]] = {}
         self._last_refresh = 0.0
         self._status_text = ""
-        with gui.add_folder("Demos and models"):
-            self.item = gui.add_dropdown("Item", (NOTHING,))
-            self.periods = gui.add_number("Periods", 1.0, min=0.1, max=20.0, step=0.1)
-            self.show = gui.add_button("Show", icon=Icon.EYE)
-            self.clear = gui.add_button("Clear", icon=Icon.TRASH)
-            self.message = gui.add_markdown("")
+        self._feedback_text = ""
+        self._feedback_at = 0.0
+        self.saved: dict[str, Any] | None = None  # the demo saved last (for fit and compare)
+        self.fitted: dict[str, Any] | None = None  # the model fitted to it
+        self.busy = threading.Lock()  # one long action (save, fit, replay) at a time
+        self.loading = gui.add_markdown(LOADING)
         with gui.add_folder("Teaching"):
             self.scene = gui.add_dropdown("Scene", SCENES)
             self.name = gui.add_text("Name", "")
             self.teach_start = gui.add_button("Start teaching", icon=Icon.PLAYER_PLAY)
             self.teach_stop = gui.add_button("Stop and save", icon=Icon.DEVICE_FLOPPY)
             self.status = gui.add_markdown("")
+            self.feedback = gui.add_markdown("")
+            self.time_left = gui.add_progress_bar(100.0, visible=False)
             self.teach_message = gui.add_markdown("")
-            gui.add_markdown("Drag the gizmo at the hand: the arm follows it compliantly.")
+            self.fit = gui.add_button("Fit and compare", icon=Icon.CHART_LINE, disabled=True)
+            self.replay = gui.add_button(
+                "Replay in the same scene", icon=Icon.REPEAT, disabled=True
+            )
+            self.fit_message = gui.add_markdown("")
+            self.hint = gui.add_markdown(
+                "Drag the gizmo's arrows or planes (not the background, which turns the "
+                "camera). Drill: drag around the wheel. Saw: drag along its guide. Free: the "
+                "hand follows; the rings teach the orientation."
+            )
+        with gui.add_folder("Demos and models"):
+            self.item = gui.add_dropdown("Item", (NOTHING,))
+            self.periods = gui.add_number("Periods", 1.0, min=0.1, max=20.0, step=0.1)
+            self.show = gui.add_button("Show", icon=Icon.EYE)
+            self.clear = gui.add_button("Clear", icon=Icon.TRASH)
+            self.offset = gui.add_checkbox(
+                "Reproduction beside", False, hint="move the reproductions beside the demos"
+            )
+            self.message = gui.add_markdown("")
+            self.legend = gui.add_html(LEGEND_HTML)
         self.show.on_click(lambda _: self.show_selected())
         self.clear.on_click(lambda _: self.clear_all())
         self.teach_start.on_click(lambda _: self.start_teaching())
         self.teach_stop.on_click(lambda _: self.stop_teaching())
+        self.fit.on_click(lambda _: self.fit_and_compare())
+        self.replay.on_click(lambda _: self.replay_fitted())
+        self.offset.on_update(lambda _: self.service.set_offset(bool(self.offset.value)))
         if service.sim is None:
             for handle in (self.scene, self.name, self.teach_start, self.teach_stop):
                 handle.disabled = True
@@ -104,8 +191,12 @@ class ViewerGui:
         if time.monotonic() - self._last_refresh >= LIST_REFRESH_S:
             self.refresh()
 
+    def scene_ready(self) -> None:
+        """The robot model is drawn: replace the loading message."""
+        self.loading.content = READY
+
     def show_status(self, snap: dict[str, Any]) -> None:
-        """Show a simulation snapshot's mode and status (called by the polling thread)."""
+        """Show a simulation snapshot: mode, status and, while teaching, the live feedback."""
         mode, status = str(snap.get("mode", "idle")), str(snap.get("status", ""))
         scene = snap.get("scene")
         where = f" ({scene})" if scene else ""
@@ -116,6 +207,58 @@ class ViewerGui:
             teaching = mode == "teach"
             self.teach_stop.disabled = not teaching
             self.teach_start.disabled = mode != "idle"
+            if status == "ended" and snap.get("message"):
+                # the session ended by itself (time limit): say so, offer to fit what was saved
+                self.teach_message.content = f"Session ended: {snap['message']}."
+                last = snap.get("last")
+                if isinstance(last, dict) and last.get("id"):
+                    self._saved(last)
+        feedback = self.feedback_text(snap) if mode == "teach" else ""
+        now = time.monotonic()
+        if feedback != self._feedback_text and (
+            not feedback or now - self._feedback_at >= FEEDBACK_EVERY_S
+        ):
+            self._feedback_at = now
+            self._feedback_text = feedback
+            self.feedback.content = feedback
+        if mode == "teach" and snap.get("time_limit_s"):
+            left, limit = float(snap.get("time_left_s", 0.0)), float(snap["time_limit_s"])
+            percent = round(max(0.0, min(100.0, 100.0 * left / limit)), 1)
+            if percent != self.time_left.value:  # a message to every client: only on change
+                self.time_left.value = percent  # type: ignore[misc]
+            self.time_left.visible = True
+        elif self.time_left.visible:
+            self.time_left.visible = False
+
+    @staticmethod
+    def feedback_text(snap: dict[str, Any]) -> str:
+        """The live teaching feedback as markdown (empty without a session's numbers)."""
+        if "hand_error_m" not in snap:
+            return ""
+        lines = []
+        err = float(snap.get("hand_error_m") or 0.0) * 1000.0
+        blocked = snap.get("blocked") or []
+        if blocked:
+            why = "; ".join(str(b.get("message", "")) for b in blocked)
+            lines.append(f"**The arm cannot follow**: {why}.")
+        elif snap.get("following"):
+            lines.append(f"Hand {err:.0f} mm from its target: following.")
+        else:
+            lines.append(f"Hand {err:.0f} mm from its target: catching up.")
+        if "asked_turns" in snap:
+            turns = (snap.get("scene_state") or {}).get("wheel_turns", 0.0)
+            lines.append(f"Wheel: {turns:.2f} turns (dragged {snap['asked_turns']:.2f}).")
+        cycles, period = snap.get("cycles", 0), snap.get("period_s")
+        shown = f", period {period:.2f} s" if period else ""
+        lines.append(f"Cycles recognised: {cycles}{shown}. {snap.get('period_note', '')}")
+        if snap.get("ready_to_fit"):
+            lines.append("**Enough cycles to fit**: stop and save when you like.")
+        left = float(snap.get("time_left_s", 0.0))
+        lines.append(
+            f"Time left: {int(left // 60)}:{int(left % 60):02d} of "
+            f"{float(snap.get('time_limit_s', 0.0)) / 60:.0f} min (then it saves by itself)."
+        )
+        return "  \n".join(lines)
 
     # ------------------------------------------------------------------ callbacks
     def show_selected(self) -> None:
@@ -154,17 +297,101 @@ class ViewerGui:
             self.teach_message.content = f"Cannot start teaching: {exc}"
             return
         self.teach_message.content = "Teaching: drag the gizmo, then stop and save."
+        self.fit_message.content = ""
 
     def stop_teaching(self) -> None:
         """End the session and save the demo under the typed name ("Stop and save")."""
         sim = self.service.sim
         if sim is None:
             return
+        if not self.busy.acquire(blocking=False):
+            self.teach_message.content = "Busy: wait for the running action to finish."
+            return
+        self.teach_stop.disabled = True
+        self.teach_message.content = "Saving the recording ..."
         try:
             summary = sim.teach_stop(name=str(self.name.value).strip() or None)
         except Exception as exc:
             self.teach_message.content = f"Cannot stop teaching: {exc}"
+            self.teach_stop.disabled = sim.mode != "teach"
             return
-        saved = f"Saved demo {summary.get('id', '')} ({summary.get('name', '')})."
-        self.teach_message.content = saved
+        finally:
+            self.busy.release()
+        self.teach_message.content = str(
+            summary.get("message") or f"Saved demo {summary.get('id', '')}."
+        )
+        self._saved(summary)
+        self.refresh()
+
+    def _saved(self, summary: dict[str, Any]) -> None:
+        self.saved = summary
+        self.fitted = None
+        self.fit.disabled = False
+        self.replay.disabled = True
+        self.fit_message.content = (
+            f"Next: fit demo {summary.get('id')} and compare it with its reproduction."
+        )
+
+    def fit_and_compare(self) -> None:
+        """Fit the demo saved last, draw it against the model's rollout ("Fit and compare")."""
+        saved = self.saved
+        if saved is None:
+            self.fit_message.content = "Teach and save a demo first."
+            return
+        if not self.busy.acquire(blocking=False):
+            self.fit_message.content = "Busy: wait for the running action to finish."
+            return
+        self.fit.disabled = True
+        self.fit_message.content = f"Fitting demo {saved.get('id')} ..."
+        try:
+            model = self.service.fit_demo(str(saved["id"]))
+            self.service.clear()
+            self.service.show_demo(str(saved["id"]))
+            self.service.show_model(str(model["id"]), periods=1.0)
+        except Exception as exc:
+            self.fit_message.content = f"Cannot fit demo {saved.get('id')}: {exc}"
+            self.fit.disabled = False
+            return
+        finally:
+            self.busy.release()
+        self.fitted = model
+        self.replay.disabled = self.service.sim is None
+        errors = (model.get("metrics") or {}).get("errors") or {}
+        parts = []
+        for channel, e in errors.items():
+            if isinstance(e, dict) and "mean" in e:
+                parts.append(f"{channel} {e['mean']:.3g} {e.get('unit', '')}".strip())
+        period = model.get("period_s")
+        shown = f"period {period:.3f} s, " if isinstance(period, (int, float)) else ""
+        self.fit_message.content = (
+            f"Model {model['id']} fitted ({shown}{model.get('n_cycles', '?')} cycles): blue is "
+            f"the demonstration, orange the reproduction. Mean fit error: "
+            f"{', '.join(parts) or 'n/a'}."
+        )
+        self.refresh()
+
+    def replay_fitted(self) -> None:
+        """Replay the fitted model in the demo's scene, in real time ("Replay")."""
+        model, saved = self.fitted, self.saved
+        if model is None or saved is None:
+            self.fit_message.content = "Fit a demo first."
+            return
+        scene = str(saved.get("scene") or self.scene.value)
+        if not self.busy.acquire(blocking=False):
+            self.fit_message.content = "Busy: wait for the running action to finish."
+            return
+        self.replay.disabled = True
+        self.fit_message.content = f"Replaying model {model['id']} in the {scene} scene ..."
+        try:
+            result = self.service.replay_model(str(model["id"]), scene)
+        except Exception as exc:
+            self.fit_message.content = f"Cannot replay model {model['id']}: {exc}"
+            return
+        finally:
+            self.busy.release()
+            self.replay.disabled = False
+        report = result.get("report") or {}
+        self.fit_message.content = f"Replay of model {model['id']} in {scene}:  \n" + "  \n".join(
+            report_lines(report)
+        )
         self.refresh()

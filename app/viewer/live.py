@@ -12,6 +12,8 @@ Scene tree::
     /live/trail                the hand's path in the current (or last) run
     /scene/outline             the path of the drill's knob or the saw's guide
     /scene/tool                the drill's spoke to its knob or the saw, as they move
+    /scene/body                the drill's handwheel (a disc) or the saw's blade (a box)
+    /scene/knob                the drill's crank knob (a ball), as it moves
     /teach/target              the hand-target gizmo (visible while a teaching session runs)
 """
 
@@ -23,6 +25,8 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
+
+from app.sim.scenes import quaternion_from_matrix
 
 from .geometry import Array, ellipsoids, scene_polyline, scene_tool, trail_segments
 
@@ -60,6 +64,10 @@ class Simulation(Protocol):
 
     def teach_stop(self, *, name: str | None = ...) -> dict[str, Any]: ...
 
+    def replay(
+        self, model_id: str, scene: str, periods: int | None = ..., *, paced: bool = ...
+    ) -> dict[str, Any]: ...
+
 
 def scale3(radii: Array) -> tuple[float, float, float]:
     """Three semi-axes as the plain tuple viser's ``scale`` takes."""
@@ -93,6 +101,9 @@ class LiveView:
         self.outline: LineSegmentsHandle | None = None
         self.tool: LineSegmentsHandle | None = None
         self.live_trail: LineSegmentsHandle | None = None
+        self.body: Any = None  # the wheel disc or the saw blade
+        self.knob: Any = None  # the drill's knob
+        self._saw_wxyz = np.array([1.0, 0.0, 0.0, 0.0])
         self._joint_index: NDArray[np.intp] | None = None
         self.robot_cfg: Array | None = None
         self.updates = 0  # snapshots applied
@@ -202,10 +213,11 @@ class LiveView:
         self._last_geometry = geometry
         line = scene_polyline(geometry)
         with self._lock:
-            for handle in (self.outline, self.tool):
+            for handle in (self.outline, self.tool, self.body, self.knob):
                 if handle is not None:
                     handle.remove()
-            self.outline = self.tool = None
+            self.outline = self.tool = self.body = self.knob = None
+            self._add_task_bodies(geometry)
             if line is not None:
                 self.outline = self.server.scene.add_line_segments(
                     "/scene/outline",
@@ -215,10 +227,57 @@ class LiveView:
                     thickness_units="screen",
                 )
 
+    def _add_task_bodies(self, geometry: dict[str, Any]) -> None:
+        """The handwheel as a disc and its knob as a ball, or the saw's blade as a box."""
+        scene = self.server.scene
+        try:
+            kind = geometry.get("type")
+            if kind == "drill":
+                axis = np.asarray(geometry["axis"], dtype=float)
+                e1 = np.asarray(geometry["e1"], dtype=float)
+                e2 = np.asarray(geometry["e2"], dtype=float)
+                self.body = scene.add_cylinder(
+                    "/scene/body",
+                    radius=float(geometry["radius"]) + 0.02,
+                    height=0.015,
+                    color=(150, 150, 150),
+                    opacity=0.6,
+                    wxyz=quaternion_from_matrix(np.stack([e1, e2, axis], axis=1)),
+                    position=np.asarray(geometry["center"], dtype=float),
+                    cast_shadow=False,
+                )
+                self.knob = scene.add_icosphere(
+                    "/scene/knob", radius=0.018, color=(60, 60, 60), visible=False
+                )
+            elif kind == "saw":
+                axis = np.asarray(geometry["axis"], dtype=float)
+                side = np.cross([0.0, 0.0, 1.0], axis)
+                side /= np.linalg.norm(side)
+                self._saw_wxyz = quaternion_from_matrix(
+                    np.stack([side, np.cross(axis, side), axis], axis=1)
+                )
+                self.body = scene.add_box(
+                    "/scene/body",
+                    color=(150, 150, 150),
+                    dimensions=(0.005, 0.06, float(geometry["length"])),
+                    wxyz=self._saw_wxyz,
+                    opacity=0.8,
+                    visible=False,
+                    cast_shadow=False,
+                )
+        except (KeyError, TypeError, ValueError):
+            logger.info("3D viewer: no task bodies for geometry %r", geometry.get("type"))
+
     def _move_tool(self, geometry: dict[str, Any], state: dict[str, Any]) -> None:
         points = scene_tool(geometry, state)
         if points is None:
             return
+        if self.knob is not None and geometry.get("type") == "drill":
+            self.knob.position = points[1]
+            self.knob.visible = True
+        elif self.body is not None and geometry.get("type") == "saw":
+            self.body.position = 0.5 * (points[0] + points[1])
+            self.body.visible = True
         segment = points[None].astype(np.float32)  # one segment (1, 2, 3)
         with self._lock:
             if self.tool is not None:

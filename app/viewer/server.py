@@ -210,6 +210,9 @@ class ViewerService:
                 live.load_robot(self._stop)
             except Exception:  # the viewer still shows frames and data without the mesh
                 logger.exception("3D viewer: could not load the robot model")
+        gui = self.gui
+        if gui is not None:
+            gui.scene_ready()
         period = 1.0 / self.poll_hz
         while not self._stop.wait(period):
             try:
@@ -257,6 +260,31 @@ class ViewerService:
     def clear(self) -> list[str]:
         """Remove every shown demo and model; returns the names removed."""
         return self.data.clear()
+
+    def set_offset(self, on: bool) -> Any:
+        """Move the reproductions beside the demonstrations (or back); returns the offset."""
+        return self.data.set_offset(on)
+
+    def fit_demo(self, demo_id: str) -> dict[str, Any]:
+        """Fit a stored demo with the default options, as ``POST /api/models`` does (the same
+        route function); returns the stored model's summary. ``ValueError`` with the API's
+        detail when the fit is refused."""
+        from fastapi import HTTPException
+
+        from app.api.models import FitRequest, create_model
+
+        try:
+            summary: dict[str, Any] = create_model(self.store, FitRequest(demo_id=demo_id))
+        except HTTPException as exc:
+            raise ValueError(str(exc.detail)) from None
+        return summary
+
+    def replay_model(self, model_id: str, scene: str) -> dict[str, Any]:
+        """Replay a stored model in ``scene`` in real time (the 3D view shows it)."""
+        sim = self.sim
+        if sim is None:
+            raise ViewerUnavailableError("the simulation is off")
+        return dict(sim.replay(model_id, scene, paced=True))
 
     def node_names(self) -> list[str]:
         return self.data.node_names()
