@@ -21,7 +21,40 @@ from typing import Any, NoReturn
 logger = logging.getLogger("rpdmp.cli")
 
 EXIT_BAD_INPUT = 2
-SCENES = ("drill", "saw")
+#: A replay that ran but did not do its task (stopped, lost the knob, turned nothing).
+EXIT_TASK_FAILED = 1
+SCENES = ("drill", "saw", "free")
+
+
+class Progress:
+    """One self-overwriting line of progress on stderr, at most every ``every`` s (default
+    0.5 s; plain lines every 5 s when stderr is no terminal); :meth:`done` ends it."""
+
+    def __init__(self, label: str, every: float | None = None) -> None:
+        self.label = label
+        self.tty = sys.stderr.isatty()
+        self.every = (0.5 if self.tty else 5.0) if every is None else every
+        self._last = -math.inf
+        self._shown = False
+
+    def __call__(self, text: str) -> None:
+        import time
+
+        now = time.monotonic()
+        if now - self._last < self.every:
+            return
+        self._last = now
+        self._shown = True
+        if self.tty:
+            sys.stderr.write(f"\r{self.label}: {text}\x1b[K")
+        else:
+            sys.stderr.write(f"{self.label}: {text}\n")
+        sys.stderr.flush()
+
+    def done(self, text: str) -> None:
+        end = "\r" if self.tty and self._shown else ""
+        sys.stderr.write(f"{end}{self.label}: {text}" + ("\x1b[K\n" if end else "\n"))
+        sys.stderr.flush()
 
 
 class UsageError(Exception):
@@ -115,6 +148,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             data_dir=args.data,
             max_upload_mb=args.max_upload_mb,
             simulation=False if args.no_sim else None,
+            viser_port=args.viser_port,
+            viewer=False if args.no_viewer else None,
         )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
@@ -125,7 +160,10 @@ def cmd_serve(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     uvicorn.run(
-        create_app(settings), host=settings.host, port=settings.port, log_level=args.log_level
+        create_app(settings),
+        host=settings.host,
+        port=settings.port,
+        log_level=args.serve_log_level or args.log_level,
     )
     return 0
 
@@ -208,27 +246,100 @@ def cmd_teach(args: argparse.Namespace) -> int:
             "interactive teaching runs in the browser (rpdmp serve); pass --scripted for the "
             "built-in teacher"
         )
-    from app.sim.tasks import teach_scripted
+    from app.sim.tasks import RunHooks, teach_scripted
 
-    demo = teach_scripted(args.scene, args.periods, seed=args.seed)
+    progress = Progress(f"teach {args.scene}")
+    unit = "turns" if args.scene == "drill" else "s simulated"
+
+    def show(snap: dict[str, Any]) -> None:
+        state = snap.get("scene_state") or {}
+        if args.scene == "drill" and "wheel_turns" in state:
+            progress(f"{state['wheel_turns']:.2f} of {args.periods} {unit}")
+        else:
+            progress(f"{float(snap.get('time', 0.0)):.1f} {unit}")
+
+    hooks = RunHooks(publish=show, publish_every=100)
+    demo = teach_scripted(args.scene, args.periods, seed=args.seed, hooks=hooks)
+    progress.done(f"recorded {demo.n_samples} samples, {demo.duration_s:.1f} s")
     _write_bytes(args.output, _demo_bytes(demo))
     print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
     return 0
 
 
+#: Replay report entries in words: key -> (label, scale, unit, format).
+REPORT_LABELS: dict[str, tuple[str, float, str, str]] = {
+    "scene": ("scene", 1.0, "", "s"),
+    "periods": ("periods run", 1.0, "", "d"),
+    "period_s": ("period", 1.0, "s", ".4g"),
+    "duration_s": ("duration", 1.0, "s", ".3f"),
+    "n_samples": ("samples recorded", 1.0, "", "d"),
+    "dt": ("sample interval", 1000.0, "ms", ".3g"),
+    "start_residual_m": ("start pose reached within", 1000.0, "mm", ".2f"),
+    "start_grip_distance_m": ("hand to the task object at the start", 1000.0, "mm", ".1f"),
+    "mean_position_error_m": ("mean position error", 1000.0, "mm", ".2f"),
+    "max_position_error_m": ("max position error", 1000.0, "mm", ".2f"),
+    "mean_orientation_error_deg": ("mean orientation error", 1.0, "deg", ".2f"),
+    "max_orientation_error_deg": ("max orientation error", 1.0, "deg", ".2f"),
+    "mean_grip_force_n": ("mean grip force", 1.0, "N", ".1f"),
+    "max_grip_force_n": ("max grip force", 1.0, "N", ".1f"),
+    "min_stiffness_eigenvalue": ("smallest stiffness eigenvalue", 1.0, "N/m", ".4g"),
+    "stiffness_source": ("stiffness from", 1.0, "", "s"),
+    "grip_held_at_start": ("hand on the task object at the start", 1.0, "", "yesno"),
+    "grip_held": ("hand on the task object at the end", 1.0, "", "yesno"),
+    "wheel_turns": ("wheel turns done", 1.0, "turns", ".3f"),
+    "commanded_turns": ("wheel turns commanded", 1.0, "turns", ".3f"),
+    "all_turns_completed": ("all commanded turns done", 1.0, "", "yesno"),
+    "drill_depth_m": ("drill depth", 1000.0, "mm", ".2f"),
+    "stroke_amplitude_m": ("saw stroke (last cycles)", 1000.0, "mm", ".1f"),
+    "period_measured_s": ("sawing period measured", 1.0, "s", ".3f"),
+    "steady_from_cycle": ("steady strokes from cycle", 1.0, "", "d"),
+    "max_partner_force_n": ("max partner force", 1.0, "N", ".1f"),
+    "all_stiffness_spd": ("stiffness always positive definite", 1.0, "", "yesno"),
+    "status": ("status", 1.0, "", "s"),
+    "reason": ("why", 1.0, "", "s"),
+}
+
+
+def report_lines(report: dict[str, Any]) -> list[str]:
+    """The replay report as ``label: value unit`` lines (lists and unknown keys left out)."""
+    lines = []
+    for key, (label, scale, unit, fmt) in REPORT_LABELS.items():
+        value = report.get(key)
+        if value is None or value == "":
+            continue
+        if fmt == "yesno":
+            text = "yes" if value else "no"
+        elif fmt in ("s", "d") or not isinstance(value, (int, float)):
+            text = str(value)
+        elif isinstance(value, float) and not math.isfinite(value):
+            text = "n/a"
+        else:
+            text = format(value * scale, fmt)
+        lines.append(f"  {label + ':':<36} {text}{' ' + unit if unit else ''}")
+    return lines
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
-    from app.sim.tasks import replay_skill
+    from app.sim.tasks import RunHooks, replay_skill
 
     skill = _load_skill(args.model)
+    progress = Progress(f"replay in {args.scene}")
+    total = (args.periods or 3) * float(getattr(skill, "period_", 0.0) or 0.0)
+
+    def show(snap: dict[str, Any]) -> None:
+        progress(f"{float(snap.get('time', 0.0)):.1f} of {total:.1f} s simulated")
+
     try:
-        demo, report = replay_skill(skill, args.scene, args.periods)
+        demo, report = replay_skill(
+            skill, args.scene, args.periods, hooks=RunHooks(publish=show, publish_every=100)
+        )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
+    progress.done(f"{report.get('status')} after {report.get('duration_s', 0.0):.1f} s")
     if demo.n_samples:
         _write_bytes(args.output, _demo_bytes(demo))
         print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
-    for key, value in report.items():
-        print(f"  {key:<24} {value:.4g}" if isinstance(value, float) else f"  {key:<24} {value}")
+    print("\n".join(report_lines(report)))
     status = report.get("status", "completed")
     if status != "completed":
         kept = (
@@ -237,10 +348,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
             else ""
         )
         print(
-            f"rpdmp replay: the run stopped ({status}): {report.get('reason', '')}{kept}",
+            f"rpdmp replay: the task was not done ({status}): {report.get('reason', '')}{kept}",
             file=sys.stderr,
         )
-        return 1
+        return EXIT_TASK_FAILED
     return 0
 
 
@@ -250,7 +361,10 @@ def cmd_replay(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="rpdmp", description="rpdmp studio: periodic skills from demos")
     parser.add_argument(
-        "--log-level", default="warning", choices=["debug", "info", "warning", "error"]
+        "--log-level",
+        default="warning",
+        choices=["debug", "info", "warning", "error"],
+        help="log messages of at least this level on stderr (default warning)",
     )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
@@ -272,7 +386,26 @@ def build_parser() -> argparse.ArgumentParser:
         type=_positive_float,
         help="upload size limit (default RPDMP_MAX_UPLOAD_MB or 256)",
     )
-    p.add_argument("--no-sim", action="store_true", help="do not start the simulation")
+    p.add_argument(
+        "--no-sim", action="store_true", help="do not start the simulation (default: start it)"
+    )
+    p.add_argument(
+        "--viser-port",
+        type=int,
+        help="port of the 3D viewer's viser server (default RPDMP_VISER_PORT or 8080; 0 picks "
+        "a free one)",
+    )
+    p.add_argument(
+        "--no-viewer",
+        action="store_true",
+        help="do not start the 3D viewer (default RPDMP_VIEWER, else on with the simulation)",
+    )
+    p.add_argument(
+        "--log-level",
+        dest="serve_log_level",
+        choices=["debug", "info", "warning", "error"],
+        help="server log level (default: the global --log-level, warning)",
+    )
 
     p = command("fit", cmd_fit, "Fit a skill to a demonstration; writes Skill.to_dict() JSON")
     p.add_argument("demo", type=Path, metavar="DEMO.mcap")
@@ -297,18 +430,49 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--topic", help="pose topic when the file holds several")
     p.add_argument("--json", action="store_true", help="print JSON")
 
-    p = command("teach", cmd_teach, "Record a demonstration in the simulator")
-    p.add_argument("--scene", choices=SCENES, required=True)
-    p.add_argument("--scripted", action="store_true", help="use the built-in scripted teacher")
-    p.add_argument("--periods", type=_positive_int, default=5)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="DEMO.mcap")
+    p = command(
+        "teach",
+        cmd_teach,
+        "Record a demonstration in the simulator (progress on stderr; interactive teaching "
+        "by mouse runs in the browser: rpdmp serve)",
+    )
+    p.add_argument(
+        "--scene",
+        choices=SCENES,
+        required=True,
+        help="drill: turn the handwheel; saw: saw with the partner; free: wipe in free space",
+    )
+    p.add_argument(
+        "--scripted", action="store_true", help="use the built-in scripted teacher (required)"
+    )
+    p.add_argument("--periods", type=_positive_int, default=5, help="cycles to teach (default 5)")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the teacher (default 0)")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="DEMO.mcap", help="file to write"
+    )
 
-    p = command("replay", cmd_replay, "Execute a model in the simulator and record it")
-    p.add_argument("model", type=Path, metavar="MODEL.json")
-    p.add_argument("--scene", choices=SCENES, required=True)
-    p.add_argument("--periods", type=_positive_int)
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="EXECUTED.mcap")
+    p = command(
+        "replay",
+        cmd_replay,
+        "Execute a model in the simulator and record it (progress on stderr; exit code 1 when "
+        "the run stopped or did not do the scene's task)",
+    )
+    p.add_argument("model", type=Path, metavar="MODEL.json", help="a model from rpdmp fit")
+    p.add_argument(
+        "--scene",
+        choices=SCENES,
+        required=True,
+        help="the scene to run in: the one the model was taught in (free: the motion alone)",
+    )
+    p.add_argument("--periods", type=_positive_int, help="periods to run (default 3)")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="EXECUTED.mcap",
+        help="file to write the executed run to",
+    )
     return parser
 
 

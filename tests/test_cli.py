@@ -127,7 +127,7 @@ def test_teach_fit_replay_in_the_simulator(
         main(["replay", str(model), "--scene", "drill", "--periods", "1", "-o", str(executed)]) == 0
     )
     out = capsys.readouterr().out
-    assert f"wrote {executed}" in out and "max_position_error_m" in out
+    assert f"wrote {executed}" in out and "max position error:" in out
     skill = Skill.from_dict(json.loads(model.read_text()))
     run = read_demo(executed)
     assert run.duration_s == pytest.approx(skill.period_, abs=0.01)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 from collections.abc import AsyncIterator, Iterator
 from contextlib import asynccontextmanager
@@ -231,9 +232,38 @@ def test_a_skill_that_turns_no_wheel_is_not_reported_as_drilling(tmp_path: Path)
     _, report = replay_skill(skill, "drill", 1)
     assert report["status"] == "task_not_done"
     assert not report["all_turns_completed"]
-    assert "turn" in report["reason"] or "lost the knob" in report["reason"]
+    assert report["reason"].startswith("the hand was never on the knob: the skill starts ")
     path = tmp_path / "wipe.json"
     path.write_text(json.dumps(skill.to_dict()))
     out = tmp_path / "run.mcap"
     code = cli_main(["replay", str(path), "--scene", "drill", "--periods", "1", "-o", str(out)])
     assert code == 1
+
+
+def test_cli_teach_shows_progress_and_no_third_party_banner(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    out = tmp_path / "wipe.mcap"
+    args = ["teach", "--scene", "free", "--scripted", "--periods", "1", "-o", str(out)]
+    run = subprocess.run(
+        [sys.executable, "-m", "app.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
+    )
+    assert run.returncode == 0, run.stderr
+    assert "pybullet build time" not in run.stderr + run.stdout
+    lines = run.stderr.splitlines()
+    assert lines[0].startswith("teach free: ") and lines[-1].startswith("teach free: recorded ")
+    assert run.stdout.startswith(f"wrote {out}: ")
+
+
+def test_serve_help_names_the_viewer_settings(capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit):
+        cli_main(["serve", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "--viser-port VISER_PORT port of the 3D viewer's viser server (default" in text
+    assert "RPDMP_VISER_PORT or 8080" in text
+    assert "--no-viewer do not start the 3D viewer (default RPDMP_VIEWER" in text

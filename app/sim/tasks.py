@@ -460,6 +460,12 @@ def _replay(
     residual = world.place(ref.position[0], ref.orientation[0])
     ctl.rest = world.robot.read().q[:7].copy()
     report["start_residual_m"] = residual
+    held_at_start = bool(scene.attached)
+    if not isinstance(scene, FreeScene):
+        grip_point, _ = scene.grip_state()
+        report["start_grip_distance_m"] = float(
+            np.linalg.norm(grip_point - world.robot.read().position)
+        )
     sub = round(REPLAY_DT / DT)
     n = len(ref)
     rec = Recorder(REPLAY_DT, stiffness=True, capacity=n)
@@ -527,6 +533,7 @@ def _replay(
     report["n_samples"] = m
     report["duration_s"] = max(m - 1, 0) * REPLAY_DT  # as Demonstration.duration_s
     report["grip_held"] = bool(scene.attached)
+    report["grip_held_at_start"] = held_at_start
     report["stiffness_source"] = (
         "skill" if ref.has_stiffness else ("table" if table_ctl else "constant")
     )
@@ -570,12 +577,14 @@ def task_not_done(scene: Any, report: dict[str, Any]) -> str:
     if isinstance(scene, FreeScene):
         return ""
     what = "the knob" if isinstance(scene, DrillScene) else "the saw's handle"
-    if not report.get("grip_held", True):
-        start = report.get("start_residual_m", 0.0)
+    if not report.get("grip_held_at_start", True):
+        away = float(report.get("start_grip_distance_m", float("nan")))
         return (
-            f"the hand lost {what} (the skill's motion does not belong to the {scene.name} "
-            f"scene; its start was reached within {float(start) * 1000:.0f} mm)"
+            f"the hand was never on {what}: the skill starts {away * 100:.0f} cm from it (a "
+            f"skill taught for another scene?)"
         )
+    if not report.get("grip_held", True):
+        return f"the hand lost {what} during the run (pulled off it)"
     if isinstance(scene, DrillScene):
         turns = float(report.get("commanded_turns", 0.0))
         if abs(turns) < MIN_DRILL_TURNS:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
@@ -24,12 +25,45 @@ DT = 1e-3
 GRAVITY = 9.81
 
 
+_pybullet: Any = None
+
+
+def import_pybullet() -> Any:
+    """``pybullet``, imported with its build banner ("pybullet build time: ...", printed by
+    its C code on stderr) silenced at the file-descriptor level: a command line's stderr
+    carries the studio's messages only."""
+    global _pybullet
+    if _pybullet is not None:
+        return _pybullet
+    import sys
+
+    if "pybullet" in sys.modules:
+        _pybullet = sys.modules["pybullet"]
+        return _pybullet
+    try:
+        sys.stderr.flush()
+        saved = os.dup(2)
+    except (OSError, ValueError):  # no usable stderr: nothing to silence
+        import pybullet
+
+        _pybullet = pybullet
+        return pybullet
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+            import pybullet
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+    _pybullet = pybullet
+    return pybullet
+
+
 class World:
     """PyBullet client + Panda + scene. Call :meth:`close` (or use ``with``) to free it."""
 
     def __init__(self, scene: str) -> None:
-        import pybullet
-
+        pybullet = import_pybullet()
         check_scene(scene)
         self.pb: Any = pybullet
         self.client = int(pybullet.connect(pybullet.DIRECT))
