@@ -48,6 +48,8 @@ LIVE_POINTS = 1500
 #: The live trail is redrawn every this many snapshots.
 LIVE_EVERY = 5
 LIVE_COLOR = (200, 40, 160)
+#: Size of the teaching gizmo (m): arrows long and thick enough to grab with a mouse.
+GIZMO_SCALE = 0.2
 
 
 class Simulation(Protocol):
@@ -120,7 +122,7 @@ class LiveView:
             "/stiffness/current", radius=1.0, color=LIVE_COLOR, opacity=0.35, visible=False
         )
         self.gizmo: TransformControlsHandle = scene.add_transform_controls(
-            "/teach/target", scale=0.15, depth_test=False, visible=False
+            "/teach/target", scale=GIZMO_SCALE, line_width=4.0, depth_test=False, visible=False
         )
         self.gizmo.on_update(self._on_gizmo)
 
