@@ -179,21 +179,114 @@ def drill() -> list[list[str]]:
     return rows
 
 
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+
+def view_timing(width: int = 480, height: int = 360, *, load_robot: bool = True) -> list[list[str]]:
+    """Time a headless Chromium from launch to the first frame with the scene drawn."""
+    import tempfile
+
+    from playwright.sync_api import sync_playwright
+
+    from app.settings import Settings
+    from app.store import DemoStore
+    from app.viewer import ViewerService
+
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = Settings(data_dir=Path(tmp), simulation=False, viser_port=0)
+        viewer = ViewerService(settings, DemoStore(Path(tmp)), None, load_robot=load_robot)
+        t0 = time.perf_counter()
+        viewer.start()
+        live = viewer.live
+        assert live is not None and viewer.server is not None and viewer.url is not None
+        while load_robot and live.robot is None and time.perf_counter() - t0 < 60:
+            time.sleep(0.05)
+        rows.append(
+            [
+                "server: viser up, Panda URDF and meshes loaded",
+                f"{time.perf_counter() - t0:.2f} s",
+                "once per studio start",
+            ]
+        )
+        try:
+            with sync_playwright() as p:
+                t0 = time.perf_counter()
+                browser = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                t_launch = time.perf_counter() - t0
+                page = browser.new_page(viewport={"width": width, "height": height})
+                t1 = time.perf_counter()
+                page.goto(viewer.url, wait_until="load")
+                t_load = time.perf_counter() - t1
+                while not viewer.server.get_clients() and time.perf_counter() - t1 < 120:
+                    time.sleep(0.02)
+                t_ws = time.perf_counter() - t1
+                while viewer.first_frames < 1 and time.perf_counter() - t1 < 120:
+                    time.sleep(0.02)
+                t_frame = time.perf_counter() - t1
+                paint = page.evaluate(
+                    "() => (performance.getEntriesByName('first-contentful-paint')[0] || "
+                    "{startTime: NaN}).startTime"
+                )
+                size = page.evaluate(
+                    "() => performance.getEntriesByType('resource').reduce((a, r) => a + "
+                    "(r.encodedBodySize || 0), 0) + (performance.getEntriesByType('navigation')"
+                    "[0].encodedBodySize || 0)"
+                )
+                browser.close()
+        finally:
+            viewer.stop()
+    rows += [
+        ["Chromium launch", f"{t_launch:.2f} s", "not part of the page"],
+        [
+            "page: first contentful paint",
+            f"{float(paint) / 1000:.2f} s",
+            "viser's own page: 'connecting'",
+        ],
+        [
+            "page: load event (viser client bundle)",
+            f"{t_load:.2f} s",
+            f"{size / 1e6:.1f} MB fetched",
+        ],
+        ["websocket connected", f"{t_ws:.2f} s", "the studio's loading notice from here"],
+        [
+            "first frame with the scene drawn",
+            f"{t_frame:.2f} s",
+            f"notice removed; {t_frame - t_ws:.2f} s after connecting",
+        ],
+    ]
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-browser", action="store_true", help="skip the 3D view timing")
+    parser.add_argument("--only-browser", action="store_true", help="only the 3D view timing")
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
-    table(
-        "Free space: the hand follows the gizmo",
-        ["case", "measure", "error", "target"],
-        free_space(),
-    )
-    table("Drill: the drag turns the crank", ["case", "result", "target"], drill())
+    if not args.only_browser:
+        table(
+            "Free space: the hand follows the gizmo",
+            ["case", "measure", "error", "target"],
+            free_space(),
+        )
+        table("Drill: the drag turns the crank", ["case", "result", "target"], drill())
     if not args.no_browser:
-        from bench_teach_view import view_timing  # the browser part, in its own module
-
-        table("3D view in headless Chromium", ["step", "time", "note"], view_timing())
+        for robot in (True, False):
+            table(
+                "3D view in headless Chromium (480 x 360, software WebGL; page times from "
+                f"goto), {'with the Panda' if robot else 'without the Panda (empty scene)'}",
+                ["step", "time", "note"],
+                view_timing(load_robot=robot),
+            )
 
 
 if __name__ == "__main__":

@@ -56,6 +56,8 @@ logger = logging.getLogger(__name__)
 POLL_HZ = 25.0
 #: Longest ``stop()`` waits for the polling thread (s).
 STOP_TIMEOUT = 1.5
+#: Size (height, width) of the render a new client is asked for to learn that it drew once.
+FIRST_FRAME_SIZE = (24, 32)
 #: Bind addresses that mean "every interface": no browser can be sent there.
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 
@@ -107,6 +109,7 @@ class ViewerService:
         self.live: LiveView | None = None
         self.gui: ViewerGui | None = None
         self.errors = 0  # polling iterations that failed
+        self.first_frames = 0  # clients that drew their first frame
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -128,6 +131,7 @@ class ViewerService:
             logger.info("3D viewer at %s", url_for(host, port))
             try:
                 self._build_scene(server)
+                server.on_client_connect(self._on_connect)
                 self.live = LiveView(server, self.sim, self._lock)
                 self.data.attach(server)
                 from .gui import ViewerGui
@@ -192,6 +196,41 @@ class ViewerService:
     def thread_alive(self) -> bool:
         thread = self._thread
         return thread is not None and thread.is_alive()
+
+    # ------------------------------------------------------------------ clients
+    def _on_connect(self, client: Any) -> None:
+        """A new browser: a loading notification until it has drawn the scene once.
+
+        The robot's meshes (about 2 MB) and the drawn data reach a new client after the page
+        itself; software WebGL then takes seconds for the first frame. The client's answer to
+        a small render request comes after every scene message before it is applied and a
+        frame drawn, so the notification goes away when the scene is on screen.
+        """
+        try:
+            note = client.add_notification(
+                "Loading the 3D scene",
+                "The robot's meshes and the shown data are on their way (about 2 MB); the "
+                "first frame can take a few seconds without a GPU.",
+                loading=True,
+                with_close_button=False,
+            )
+        except Exception:  # a client that left at once
+            return
+
+        def wait_for_first_frame() -> None:
+            try:
+                client.get_render(FIRST_FRAME_SIZE[0], FIRST_FRAME_SIZE[1], timeout=120.0)
+                self.first_frames += 1
+            except Exception as exc:  # gone, or no frame in time: drop the message anyway
+                logger.info("3D viewer: no first frame from client %s: %s", client.client_id, exc)
+            try:
+                note.remove()
+            except Exception:
+                logger.debug("3D viewer: loading notification already gone")
+
+        threading.Thread(
+            target=wait_for_first_frame, name="viewer-first-frame", daemon=True
+        ).start()
 
     # ------------------------------------------------------------------ static scene
     def _build_scene(self, server: ViserServer) -> None:
