@@ -2,9 +2,22 @@
 
 The service object is ``request.app.state.sim`` (:class:`app.sim.service.SimService`, started
 in the lifespan) and the store ``request.app.state.store``. Errors are ``{"detail": ...}``:
-422 for invalid values (unknown scene, bad periods, malformed pose), 404 for a missing model,
-409 when the simulation is busy (teaching while replaying) or not in the needed state, 503
-when the simulation is not running.
+422 for invalid values (unknown scene, bad periods, malformed pose, a hand target outside the
+reach box, a model replayed in another scene than the one it was taught in), 404 for a missing
+model, 409 when the simulation is busy (teaching while replaying) or not in the needed state
+(no session, a session that ended at its time limit, a recording too short to save), 503 when
+the simulation is not running.
+
+Teaching: ``/api/teach/start`` opens a session in ``drill``, ``saw`` or ``free``; each
+``/api/teach/target`` moves the dragged pose, which the scene's guide turns into the hand's
+target (drill: the drag's angle about the wheel axis turns the crank; saw: its position along
+the guide moves the saw; free: the hand follows). Its answer, like ``/api/sim/state`` during
+the session, carries the live feedback: ``hand_target``, ``drag_target``, ``hand_error_m``,
+``following``, ``blocked`` (``[{"kind": "joint_limit"|"grip"|"reach", "message"}]``),
+``cycles``, ``period_s``, ``period_note``, ``ready_to_fit``, ``time_left_s``,
+``time_limit_s``, ``guide`` (what the drag does) and ``asked_turns`` (drill) or
+``asked_slide_m`` (saw). At the time limit the session ends by itself and is saved; the state
+then has ``status: "ended"``, a ``message`` and the saved demo under ``last``.
 """
 
 from __future__ import annotations
@@ -55,7 +68,11 @@ def _call(fn: Any, *args: Any, **kwargs: Any) -> Any:
 
 class ReplayRequest(BaseModel):
     model_id: str = Field(min_length=1, max_length=128, examples=["a1b2c3"])
-    scene: str = Field(examples=["drill"], description="drill or saw")
+    scene: str = Field(
+        examples=["drill"],
+        description="drill, saw or free; a model taught in drill or saw is refused elsewhere "
+        "but in free (the motion alone)",
+    )
     periods: int | None = Field(
         default=None, ge=1, le=MAX_PERIODS, description="periods to run (default 3)"
     )
@@ -63,11 +80,16 @@ class ReplayRequest(BaseModel):
 
 
 class TeachStartRequest(BaseModel):
-    scene: str = Field(examples=["drill"], description="drill or saw")
+    scene: str = Field(examples=["drill"], description="drill, saw or free")
 
 
 class HandTarget(BaseModel):
-    position: list[float] = Field(min_length=3, max_length=3, examples=[[0.5, 0.0, 0.4]])
+    position: list[float] = Field(
+        min_length=3,
+        max_length=3,
+        examples=[[0.5, 0.0, 0.4]],
+        description="m, world frame; inside the reach box x -0.9 to 0.9, y -0.9 to 0.9, z 0 to 1.2",
+    )
     orientation: list[float] = Field(
         min_length=4, max_length=4, examples=[[0.0, 1.0, 0.0, 0.0]], description="w, x, y, z"
     )
@@ -78,7 +100,7 @@ class TeachStopRequest(BaseModel):
 
 
 class ScriptedRequest(BaseModel):
-    scene: str = Field(examples=["drill"], description="drill or saw")
+    scene: str = Field(examples=["drill"], description="drill, saw or free (wiping)")
     periods: int = Field(default=3, ge=1, le=MAX_PERIODS)
     seed: int = Field(default=0, ge=0, le=2**31 - 1)
     partner_rate: float = Field(
@@ -93,7 +115,16 @@ def sim_state(sim: SimDep) -> dict[str, Any]:
     return out
 
 
-@router.post("/api/sim/replay", summary="Replay a stored model in a scene")
+@router.post(
+    "/api/sim/replay",
+    summary="Replay a stored model in a scene",
+    responses={
+        404: {"description": "no such model"},
+        409: {"description": "busy, or not in the needed state"},
+        422: {"description": "invalid values"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
 def sim_replay(body: ReplayRequest, sim: SimDep) -> dict[str, Any]:
     """Runs the model under Cartesian impedance control; returns the report (tracking
     errors, task figures, status) and the id of the stored executed demo."""
@@ -103,19 +134,43 @@ def sim_replay(body: ReplayRequest, sim: SimDep) -> dict[str, Any]:
     return out
 
 
-@router.post("/api/teach/start", summary="Start an interactive teaching session")
+@router.post(
+    "/api/teach/start",
+    summary="Start an interactive teaching session",
+    responses={
+        409: {"description": "busy, or not in the needed state"},
+        422: {"description": "invalid values"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
 def teach_start(body: TeachStartRequest, sim: SimDep) -> dict[str, Any]:
     out: dict[str, Any] = _call(sim.teach_start, body.scene)
     return out
 
 
-@router.post("/api/teach/target", summary="Move the virtual hand's target pose")
+@router.post(
+    "/api/teach/target",
+    summary="Move the dragged target; answers with the live feedback",
+    responses={
+        409: {"description": "busy, or not in the needed state"},
+        422: {"description": "invalid values"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
 def teach_target(body: HandTarget, sim: SimDep) -> dict[str, Any]:
     out: dict[str, Any] = _call(sim.set_hand_target, body.position, body.orientation)
     return out
 
 
-@router.post("/api/teach/stop", summary="Stop teaching and save the demonstration")
+@router.post(
+    "/api/teach/stop",
+    summary="Stop teaching and save the demonstration",
+    responses={
+        409: {"description": "busy, or not in the needed state"},
+        422: {"description": "invalid values"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
 def teach_stop(sim: SimDep, body: TeachStopRequest | None = None) -> dict[str, Any]:
     out: dict[str, Any] = _call(sim.teach_stop, name=None if body is None else body.name)
     return out
@@ -125,6 +180,11 @@ def teach_stop(sim: SimDep, body: TeachStopRequest | None = None) -> dict[str, A
     "/api/teach/scripted",
     summary="Record a scripted demonstration",
     status_code=status.HTTP_201_CREATED,
+    responses={
+        409: {"description": "busy, or not in the needed state"},
+        422: {"description": "invalid values"},
+        503: {"description": "the simulation is off or not running"},
+    },
 )
 def teach_scripted(body: ScriptedRequest, sim: SimDep) -> dict[str, Any]:
     """A scripted teacher turns the handwheel (drill) or saws with the partner (saw) for
