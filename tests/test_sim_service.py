@@ -215,7 +215,8 @@ def test_unreachable_hand_targets_leave_the_arm_finite_and_the_thread_alive(
 ) -> None:
     rng = np.random.default_rng(11)
     assert client.post("/api/teach/start", json={"scene": "saw"}).status_code == 200
-    for target in ([3.0, -2.0, 2.5], [0.0, 0.0, -1.0]):  # outside the reach box: refused
+    # outside the reach box: refused (1e308 once gave NaN and a stored 3-sample demo)
+    for target in ([3.0, -2.0, 2.5], [0.0, 0.0, -1.0], [1e308, 0.0, 0.4]):
         body = {"position": target, "orientation": [1.0, 0.0, 0.0, 0.0]}
         r = client.post("/api/teach/target", json=body)
         assert r.status_code == 422

@@ -41,6 +41,8 @@ from .world import DT
 
 logger = logging.getLogger(__name__)
 
+#: A teaching snapshot is published every this many 1 ms steps (100 Hz: viewers poll at 25).
+PUBLISH_EVERY_STEPS = 10
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
 #: Why a command that needs the idle simulation is refused, by the mode it is in.
@@ -128,6 +130,7 @@ class SimService:
         self._teach_t0 = 0.0
         self._teach_frozen = False
         self._ended = ""  # why the last session ended by itself (time limit), for the 409
+        self._published_k = 0  # the teaching step of the last published snapshot
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -420,6 +423,7 @@ class SimService:
         self._teach_t0 = time.perf_counter()
         self._teach_frozen = False
         self._ended = ""
+        self._published_k = 0
         snap = self._teach_snapshot("teaching")
         self._publish(snap)
         return snap
@@ -466,7 +470,8 @@ class SimService:
                 )
                 self._publish(snap)
                 return
-        if due > 0:
+        if due > 0 and session.k - self._published_k >= PUBLISH_EVERY_STEPS:
+            self._published_k = session.k
             self._publish(self._teach_snapshot("teaching"))
 
     def _end_teaching(self, why: str, *, save: bool) -> None:

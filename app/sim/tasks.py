@@ -262,7 +262,8 @@ def teach_scripted(
 
     drill: turns the handwheel ``periods`` times through the virtual hand (rate wobbling by
     about 10%, tremor of ~1 mm); the stiffness profile is the drilling profile of the recorded
-    poses. saw: the robot saws with the partner (``partner_rate`` Hz, wobbling by 5%), its
+    poses. free: wipes an ellipse (16 x 10 cm) in free space through the virtual hand.
+    saw: the robot saws with the partner (``partner_rate`` Hz, wobbling by 5%), its
     stiffness from ``table`` (default: the paper's table); the stiffness in use is recorded.
     """
     check_scene(scene)
