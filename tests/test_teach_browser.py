@@ -89,9 +89,6 @@ def test_dragging_the_gizmo_in_the_browser_moves_the_arm(
     sim, viewer = teaching
     live, server = viewer.live, viewer.server
     assert live is not None and server is not None and viewer.url is not None
-    sim.teach_start("free")
-    assert wait_until(lambda: bool(live.gizmo.visible))
-    gizmo = np.array(live.gizmo.position, dtype=float)
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         try:
@@ -99,6 +96,10 @@ def test_dragging_the_gizmo_in_the_browser_moves_the_arm(
             page.goto(viewer.url)
             assert wait_until(lambda: bool(server.get_clients()))
             client = next(iter(server.get_clients().values()))
+            # teach once the page is up (the 1 kHz session would slow the page's start)
+            sim.teach_start("free")
+            assert wait_until(lambda: bool(live.gizmo.visible))
+            gizmo = np.array(live.gizmo.position, dtype=float)
             # look at the gizmo from the front right, with it left of the middle (the panel
             # floats over the right half of a small window)
             eye = gizmo + np.array([0.30, 0.40, 0.30])
@@ -110,7 +111,9 @@ def test_dragging_the_gizmo_in_the_browser_moves_the_arm(
             assert wait_until(
                 lambda: bool(np.allclose(client.camera.look_at, look_at, atol=1e-3)), 15.0
             )
-            time.sleep(0.5)  # one more frame with that camera
+            # a frame drawn after the gizmo and the camera arrived: the client's answer to a
+            # render request comes after every message before it is applied and drawn
+            client.get_render(24, 32, timeout=60.0)
             # grab the x arrow (it points along world x: the free scene's tool x) and pull
             # it 6 cm further along x
             grab = gizmo + 0.6 * GIZMO_SCALE * np.array([1.0, 0.0, 0.0])
@@ -128,7 +131,13 @@ def test_dragging_the_gizmo_in_the_browser_moves_the_arm(
         finally:
             browser.close()
     # the drag reached the session and the arm followed it
-    assert wait_until(lambda: sim.snapshot()["drag_target"]["position"][0] > gizmo[0] + 0.03)
+    moved_on_screen = wait_until(
+        lambda: sim.snapshot()["drag_target"]["position"][0] > gizmo[0] + 0.03
+    )
+    assert moved_on_screen, (
+        f"the drag from {a} to {b} (px) did not move the gizmo: drag target "
+        f"{sim.snapshot()['drag_target']['position']}, gizmo {live.gizmo.position}"
+    )
     drag = np.array(sim.snapshot()["drag_target"]["position"])
     assert drag[0] - gizmo[0] == pytest.approx(0.06, abs=0.02)
     assert abs(drag[1] - gizmo[1]) < 0.01 and abs(drag[2] - gizmo[2]) < 0.01

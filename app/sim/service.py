@@ -43,6 +43,8 @@ logger = logging.getLogger(__name__)
 
 #: A teaching snapshot is published every this many 1 ms steps (100 Hz: viewers poll at 25).
 PUBLISH_EVERY_STEPS = 10
+#: Most 1 ms steps the teaching session may lag behind the wall clock before its clock slows.
+MAX_LAG_STEPS = 100
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
 #: Why a command that needs the idle simulation is refused, by the mode it is in.
@@ -455,6 +457,11 @@ class SimService:
         if session is None or self._teach_frozen:
             return
         due = int((time.perf_counter() - self._teach_t0) / DT) - session.k
+        if due > MAX_LAG_STEPS:
+            # a machine too busy for real time: slow the simulated clock down instead of
+            # catching up later in a burst (which would make the arm jump)
+            self._teach_t0 += (due - MAX_LAG_STEPS) * DT
+            due = MAX_LAG_STEPS
         for _ in range(min(max(due, 0), 50)):
             if session.time >= MAX_TEACH_SECONDS:
                 self._end_teaching(
