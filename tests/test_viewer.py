@@ -372,6 +372,9 @@ def test_routes_show_and_clear_with_the_viewer_on(tmp_path: Path) -> None:
         demo_id = up.json()["id"]
         r = client.post("/api/viewer/show", json={"demo_id": demo_id})
         assert r.status_code == 200 and f"/demos/{demo_id}/trail" in r.json()["shown"]
+        assert r.json()["offset_m"] == [0.0, 0.0, 0.0]
+        r = client.post("/api/viewer/show", json={"demo_id": demo_id, "offset": True})
+        assert r.status_code == 200 and r.json()["offset_m"][1] > 0.05
         r = client.post("/api/viewer/show", json={"demo_id": "missing"})
         assert r.status_code == 404 and r.json() == {"detail": "demo 'missing' not found"}
         r = client.post("/api/viewer/show", json={"model_id": "missing"})

@@ -33,11 +33,19 @@ class ShowRequest(BaseModel):
     periods: float = Field(
         default=1.0, gt=0, le=MAX_PERIODS, description="cycles of the model's rollout to draw"
     )
+    offset: bool | None = Field(
+        default=None,
+        description="draw the reproductions beside the demonstrations (true) or on them "
+        "(false); unchanged when left out",
+    )
 
 
 class Shown(BaseModel):
     shown: list[str] = Field(
         description="scene nodes drawn, e.g. /demos/<id>/trail, /models/<id>/rollout"
+    )
+    offset_m: list[float] = Field(
+        description="where the reproductions are drawn relative to the demonstrations (m)"
     )
 
 
@@ -72,6 +80,8 @@ def show(body: ShowRequest, viewer: ViewerDep) -> dict[str, Any]:
         raise HTTPException(422, detail="body: give demo_id, model_id or both")
     shown: list[str] = []
     try:
+        if body.offset is not None:
+            viewer.set_offset(body.offset)
         if body.demo_id is not None:
             shown += viewer.show_demo(body.demo_id)
         if body.model_id is not None:
@@ -82,7 +92,7 @@ def show(body: ShowRequest, viewer: ViewerDep) -> dict[str, Any]:
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from None
     except ValueError as exc:
         raise HTTPException(422, detail=str(exc)) from None
-    return {"shown": shown}
+    return {"shown": shown, "offset_m": viewer.data.current_offset().tolist()}
 
 
 def clear(viewer: ViewerDep) -> dict[str, Any]:

@@ -215,6 +215,11 @@ class DrawnData:
         shift = float(box_d[1][1] - box_m[0][1]) + OFFSET_GAP
         return np.array([0.0, max(shift, OFFSET_GAP), 0.0])
 
+    def current_offset(self) -> Array:
+        """The offset (m) applied to the model groups now (zeros when they sit on the demos)."""
+        with self._lock:
+            return self.model_offset() if self.offset_models else np.zeros(3)
+
     def set_offset(self, on: bool) -> Array:
         """Move the reproductions beside the demonstrations (``on``) or back onto them;
         returns the offset now applied (m)."""
