@@ -1,0 +1,199 @@
+// The simulation panel: replay a model, record a scripted demonstration, teach by hand (the
+// session's live status from /api/sim/state), and the one-step fit after saving.
+
+import { $, busy, h, say } from "./dom.js";
+import { api, guarded } from "./http.js";
+import { reportView, valueText, wordsFor } from "./metrics.js";
+import { emit } from "./state.js";
+
+const POLL_MS = 500;
+/** Snapshot fields too large or too raw to list (the 3D view shows them). */
+const HIDDEN = new Set(["mode", "status", "joint_positions", "ee_orientation", "ee_position",
+  "stiffness", "scene_geometry", "grip_force", "hand_target", "last"]);
+/** Fields that say why the arm cannot follow or what went wrong: shown as warnings. */
+const ALERTS = /(^|_)(warning|warnings|reason|why|cannot_follow|follow_problem|limit_reason)$/;
+
+/** The snapshot's fields as [label, text] rows and its alerts, nested objects one level deep. */
+export function teachFields(snap) {
+  const rows = [];
+  const alerts = [];
+  const add = (key, value, prefix) => {
+    if (value === null || value === undefined || value === "") return;
+    if (ALERTS.test(key)) {
+      for (const v of Array.isArray(value) ? value : [value]) if (v) alerts.push(String(v));
+      return;
+    }
+    if (Array.isArray(value) && (value.length > 6 || typeof value[0] === "object")) return;
+    const [label, unit] = wordsFor(key === "time" ? "time_s" : key);
+    rows.push([prefix ? `${prefix}: ${label.toLowerCase()}` : label, valueText(value, unit), key]);
+  };
+  for (const [key, value] of Object.entries(snap || {})) {
+    if (HIDDEN.has(key)) continue;
+    if (value && typeof value === "object" && !Array.isArray(value)) {
+      const prefix = key === "scene_state" ? "Scene" : wordsFor(key)[0];
+      for (const [k, v] of Object.entries(value)) {
+        if (!(v && typeof v === "object" && !Array.isArray(v))) add(k, v, prefix);
+      }
+    } else {
+      add(key, value, "");
+    }
+  }
+  if (snap && typeof snap.hand_error_m === "number" && !rows.some((r) => r[2] === "hand_error_m")) {
+    rows.push(["Hand to target", valueText(snap.hand_error_m, "m"), "hand_error_m"]);
+  }
+  return { rows, alerts };
+}
+
+function renderTeachState(snap) {
+  const { rows, alerts } = teachFields(snap);
+  const box = $("teach-live");
+  box.replaceChildren(
+    h("p", { class: "teach-status" }, h("strong", {}, "Status: "), snap.status || snap.mode || "–"),
+    alerts.length ? h("ul", { class: "warnings", role: "alert" }, alerts.map((a) => h("li", {}, a)))
+      : null,
+    h("dl", { class: "facts report" },
+      rows.map(([label, text, key]) => [h("dt", {}, label), h("dd", { "data-key": key }, text)])));
+}
+
+const teach = { polling: false, timer: null };
+
+async function pollTeach() {
+  teach.timer = null;
+  let snap;
+  try {
+    snap = await api("GET", "/api/sim/state");
+  } catch (err) {
+    say("teach-error", err.detail || String(err));
+    teach.polling = false;
+    setTeaching(false);
+    return;
+  }
+  renderTeachState(snap);
+  if (snap.mode === "teach") {
+    if (teach.polling) teach.timer = setTimeout(pollTeach, POLL_MS);
+    return;
+  }
+  // the session ended without "Stop and save" (a time limit, an error): say so
+  teach.polling = false;
+  setTeaching(false);
+  const saved = snap.last && (snap.last.id || snap.last.demo_id);
+  say("teach-status", saved
+    ? `The session ended (${snap.status}); the recording was saved as "${snap.last.name || saved}".`
+    : `The session ended: ${snap.status || "stopped"}.`);
+  if (saved) {
+    offerFit(snap.last.id ? snap.last : snap.last.demo || snap.last);
+    await emit("demos");
+  }
+}
+
+function setTeaching(on) {
+  $("teach-start").disabled = on;
+  $("teach-stop").disabled = !on;
+  $("teach-scripted").disabled = on;
+}
+
+/** After a recording is saved: one button fits it, compares and offers the replay. */
+function offerFit(demo) {
+  const name = demo.name || demo.id;
+  $("teach-next").replaceChildren(h("button", {
+    type: "button",
+    "aria-label": `Fit ${name} and compare`,
+    onclick: () => emit("fit-and-compare", demo),
+  }, "Fit and compare"));
+}
+
+async function startTeaching() {
+  say("teach-status", "Starting…");
+  $("teach-next").replaceChildren();
+  const snap = await guarded("teach-error", () =>
+    api("POST", "/api/teach/start", { scene: $("teach-scene").value }));
+  if (snap === undefined) {
+    say("teach-status", "");
+    return;
+  }
+  say("teach-status", "Teaching: drag the hand's gizmo in the 3D view.");
+  setTeaching(true);
+  renderTeachState(snap);
+  teach.polling = true;
+  teach.timer = setTimeout(pollTeach, POLL_MS);
+}
+
+async function stopTeaching() {
+  teach.polling = false;
+  if (teach.timer) clearTimeout(teach.timer);
+  say("teach-status", "Stopping and saving the recording…");
+  const name = $("teach-name").value.trim();
+  const demo = await guarded("teach-error", () =>
+    api("POST", "/api/teach/stop", name ? { name } : {}));
+  setTeaching(false);
+  if (demo === undefined) {
+    say("teach-status", "");
+    return;
+  }
+  const saved = demo.demo || demo;
+  say("teach-status", `Saved "${saved.name || saved.id}": ${saved.n_samples ?? "?"} samples` +
+    (typeof saved.duration_s === "number" ? `, ${saved.duration_s.toFixed(1)} s` : "") +
+    (typeof saved.period_s === "number" ? `, period ${saved.period_s.toFixed(2)} s.` : ", no period found."));
+  if (saved.id) offerFit(saved);
+  await emit("demos");
+}
+
+async function replay(ev) {
+  if (ev) ev.preventDefault();
+  $("replay-result").replaceChildren();
+  const modelId = $("replay-model").value;
+  if (!modelId) {
+    say("replay-error", "Fit a model first.");
+    return;
+  }
+  say("replay-status", "Replaying…");
+  const body = {
+    model_id: modelId,
+    scene: $("replay-scene").value,
+    periods: Number($("replay-periods").value),
+  };
+  const out = await busy($("replay-submit"), () =>
+    guarded("replay-error", () => api("POST", "/api/sim/replay", body)));
+  if (out === undefined) {
+    say("replay-status", "");
+    return;
+  }
+  say("replay-status", out.demo
+    ? `The executed run is stored as the demonstration "${out.demo.name || out.demo_id}".`
+    : "No executed run was stored.");
+  $("replay-result").append(reportView(out.report || {}));
+  await emit("demos");
+}
+
+/** Replay `model` in `scene` (from a fit's result): fill the form, run it. */
+export async function replayModel(model, scene) {
+  $("replay-model").value = model.id;
+  if (scene) $("replay-scene").value = scene;
+  $("sim").scrollIntoView({ block: "start" });
+  await replay();
+}
+
+export function setupSim() {
+  $("replay-form").addEventListener("submit", replay);
+  $("teach-form").addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    await busy($("teach-scripted"), async () => {
+      $("teach-start").disabled = true;
+      say("teach-status", "Recording…");
+      $("teach-next").replaceChildren();
+      const body = { scene: $("teach-scene").value, periods: Number($("teach-periods").value) };
+      const demo = await guarded("teach-error", () => api("POST", "/api/teach/scripted", body));
+      $("teach-start").disabled = false;
+      if (demo === undefined) {
+        say("teach-status", "");
+        return;
+      }
+      say("teach-status", `Recorded "${demo.name || demo.id}".`);
+      offerFit(demo);
+      await emit("demos");
+    });
+  });
+  $("teach-start").addEventListener("click", () => busy($("teach-start"), startTeaching)
+    .then(() => setTeaching(teach.polling)));
+  $("teach-stop").addEventListener("click", stopTeaching);
+}

@@ -1,0 +1,42 @@
+// The 3D view: the viser client in an iframe at the URL the server names, and the
+// "Show in 3D" buttons of the tables.
+
+import { $, h, say } from "./dom.js";
+import { api, guarded } from "./http.js";
+import { state } from "./state.js";
+
+export async function loadViewer() {
+  say("viewer-error", "");
+  try {
+    const info = await api("GET", "/api/viewer");
+    state.viewerEnabled = Boolean(info && info.enabled && info.url);
+    const frame = $("viewer-frame");
+    frame.replaceChildren();
+    if (state.viewerEnabled) {
+      say("viewer-status", "");
+      frame.append(h("iframe", { src: info.url, title: "3D viewer", class: "viewer" }));
+    } else {
+      say("viewer-status", "3D viewer not available (disabled on this server)");
+    }
+  } catch (err) {
+    state.viewerEnabled = false;
+    say("viewer-status", "3D viewer not available");
+    if (err.status !== 404) say("viewer-error", err.detail);
+  }
+}
+
+/** A "Show in 3D" button for a demo (kind "demo_id") or model ("model_id"); null without a viewer. */
+export function showIn3dButton(kind, id, label) {
+  if (!state.viewerEnabled) return null;
+  return h("button", {
+    type: "button",
+    class: "secondary",
+    "aria-label": `Show ${label} in 3D`,
+    onclick: () =>
+      guarded("viewer-error", async () => {
+        await api("POST", "/api/viewer/show", { [kind]: id });
+        say("viewer-status", `Showing ${label} in the 3D view`);
+        $("viewer").scrollIntoView({ block: "nearest" });
+      }),
+  }, "Show in 3D");
+}
