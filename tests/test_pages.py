@@ -20,7 +20,7 @@ import httpx
 import numpy as np
 import pytest
 import uvicorn
-from playwright.sync_api import Browser, ConsoleMessage, Page, expect, sync_playwright
+from playwright.sync_api import Browser, ConsoleMessage, Locator, Page, expect, sync_playwright
 
 from app.demo import Demonstration
 from app.main import create_app
@@ -159,6 +159,47 @@ def _polyline(points: str | None) -> np.ndarray:
     return np.array([[float(v) for v in pair.split(",")] for pair in points.split()])
 
 
+def _points(d: str | None) -> np.ndarray:
+    """The dots of a scatter path (``M x y h0`` per point) as an (n, 2) array."""
+    assert d, "empty scatter path"
+    return np.array([[float(v) for v in m] for m in re.findall(r"M([-\d.]+) ([-\d.]+)h0", d)])
+
+
+#: quantity and unit of every panel of the three phase figures
+PHASE_PANELS = {
+    "position": [("x", "m"), ("y", "m"), ("z", "m")],
+    "orientation": [("θx", "rad"), ("θy", "rad"), ("θz", "rad"), ("angle from mean", "rad")],
+    "stiffness": [(k, "N/m") for k in ("Kxx", "Kyy", "Kzz", "Kxy", "Kxz", "Kyz")],
+}
+
+
+def _check_phase_plots(roll: Locator) -> None:
+    """Position, orientation and the six stiffness components against phase: each panel
+    draws the demo's samples and the reproduction, labelled with its unit, under a legend;
+    the demo's samples lie on the reproduction (the synthetic demo is fitted almost exactly)."""
+    for channel, panels in PHASE_PANELS.items():
+        fig = roll.locator(f"figure[data-channel='{channel}']")
+        expect(fig.locator("ul.legend")).to_contain_text("demonstration")
+        expect(fig.locator("ul.legend")).to_contain_text("reproduction")
+        svgs = fig.locator("svg.plot")
+        expect(svgs).to_have_count(len(panels))
+        for k, (quantity, unit) in enumerate(panels):
+            svg = svgs.nth(k)
+            assert svg.get_attribute("data-quantity") == quantity
+            expect(svg.locator("text.axis")).to_have_text(f"{quantity} ({unit})")
+            expect(svg).to_contain_text("phase")
+            demo_xy = _points(svg.locator("path.points.demo").get_attribute("d"))
+            roll_xy = _polyline(svg.locator("polyline.line.rollout").get_attribute("points"))
+            assert len(demo_xy) >= 100  # three kept cycles of 125 samples, thinned
+            assert len(roll_xy) >= 600  # one 1.25 s period at 2 ms
+            # the dots cover the whole period: the fold puts them at every phase
+            assert np.ptp(demo_xy[:, 0]) > 0.95 * np.ptp(roll_xy[:, 0])
+            on_rollout = np.interp(demo_xy[:, 0], roll_xy[:, 0], roll_xy[:, 1])
+            # the fit error is < 1 px; a phase error of 1/8 period would be > 10 px on a
+            # channel that varies (flat channels are drawn flat at mid-height)
+            assert np.max(np.abs(on_rollout - demo_xy[:, 1])) < 2.0, (channel, quantity)
+
+
 def _demo_mcap(n_cycles: float = 4.0, period: float = 1.25, rate: float = 100.0) -> bytes:
     """A hand circling with a rocking wrist and a breathing stiffness."""
     t = np.arange(round(n_cycles * period * rate)) / rate
@@ -228,35 +269,34 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
     page.get_by_role("button", name="Fit model").click()
     result = page.locator("#fit-result")
     expect(result.locator("table.errors")).to_be_visible()
-    for channel, unit in (("position", " m"), ("orientation", " rad"), ("stiffness", " N/m")):
-        cells = result.locator("tr", has_text=channel).locator("td")
-        expect(cells.nth(0)).to_contain_text(unit)
-        mean = float((cells.nth(0).text_content() or "").split()[0])
+    for channel, unit in (("position", " mm"), ("orientation", " rad"), ("stiffness", " N/m")):
+        mean_cell = result.locator(f"tr[data-channel='{channel}'] td[data-stat='mean']").first
+        expect(mean_cell).to_contain_text(unit)
+        mean = float(mean_cell.get_attribute("data-value") or "nan")
         assert 0.0 <= mean < {"position": 0.01, "orientation": 0.05, "stiffness": 20.0}[channel]
     expect(result).to_contain_text(re.compile(r"Period\s*1\.2[45]"))
+    # the error says what it measures
+    expect(result.locator("dl.measures")).to_contain_text("phase the fit assigned it")
 
     model_row = page.locator("#models-table tbody tr", has_text="four circles")
     expect(model_row).to_have_count(1)
     with page.expect_download() as download:
         model_row.get_by_role("link", name="JSON").click()
+    assert download.value.suggested_filename == "four-circles.json"
     model = json.loads(Path(download.value.path()).read_text())
     assert model["format"] == "rpdmp.skill"
+    with page.expect_download() as download:
+        row.get_by_role("link", name="MCAP").click()
+    assert download.value.suggested_filename == "four-circles.mcap"
+    assert Path(download.value.path()).read_bytes()[:5] == b"\x89MCAP"
 
     model_row.get_by_role("button", name="Roll out four circles").click()
     page.get_by_label("Periods to roll out").fill("2")
     page.get_by_role("button", name="Run rollout").click()
     roll = page.locator("#rollout-result")
     expect(roll.locator("table.errors")).to_contain_text("position")
-    # the plot draws the demo's cycle and the rollout's for x, y and z
-    expect(roll.locator("svg polyline.demo")).to_have_count(3)
-    expect(roll.locator("svg polyline.rollout")).to_have_count(3)
-    for k in range(3):  # x, y, z panels: the demo's cycle lies on the rollout's
-        demo_xy = _polyline(roll.locator("svg polyline.demo").nth(k).get_attribute("points"))
-        roll_xy = _polyline(roll.locator("svg polyline.rollout").nth(k).get_attribute("points"))
-        assert len(demo_xy) >= 100  # one 1.25 s cycle at 100 Hz
-        on_rollout = np.interp(demo_xy[:, 0], roll_xy[:, 0], roll_xy[:, 1])
-        # 1e-4 m of fit error is < 0.1 px; a phase error of 1/8 period would be > 10 px
-        assert np.max(np.abs(on_rollout - demo_xy[:, 1])) < 1.5
+    expect(roll.locator("dl.measures")).to_contain_text("forward in time")
+    _check_phase_plots(roll)
     # readable at 1280x800: nothing wider than the window
     assert page.evaluate("document.documentElement.scrollWidth") <= 1280
     page.screenshot(path="/tmp/studio.png", animations="disabled", full_page=True)
@@ -332,6 +372,12 @@ def test_token_prompt(browser: Browser, tmp_path: Path) -> None:
         assert upload.status_code == 201, upload.text
         allowed = [(path, 401) for path in ("/api/demos", "/api/models", "/api/viewer")]
         allowed += [("/api/collaboration/table", 401), ("/api/schemas/collaboration_table", 401)]
+        # a server without session cookies answers 404/405 there: the page falls back to a
+        # Bearer header kept in sessionStorage
+        has_session = httpx.post(
+            srv.url + "/api/session", json={"token": TOKEN}, timeout=10.0
+        ).status_code not in (404, 405)
+        allowed += [("/api/session", 404), ("/api/session", 405)]
         page, console = _open(browser, srv.url + "/", allowed + VIEWER_404)
         expect(page.get_by_role("heading", name="Access token")).to_be_visible()
         page.get_by_label("Token", exact=True).fill(TOKEN)
@@ -340,7 +386,12 @@ def test_token_prompt(browser: Browser, tmp_path: Path) -> None:
         row = page.locator("#demos-table tbody tr", has_text="circle")
         expect(row.locator("td.period")).to_contain_text("1.25 s")
         expect(page.get_by_label("Lateral stiffness (N/m)")).to_have_value("1000")
-        assert page.evaluate("sessionStorage.getItem('rpdmp-token')") == TOKEN
+        stored = page.evaluate("sessionStorage.getItem('rpdmp-token')")
+        if has_session:  # an HttpOnly cookie: the page keeps no copy of the token
+            assert stored is None
+            assert any(c.get("httpOnly") for c in page.context.cookies())
+        else:
+            assert stored == TOKEN
         # a plain link cannot carry the token: the page fetches the file with it
         with page.expect_download() as download:
             row.get_by_role("link", name="MCAP").click()
