@@ -24,8 +24,23 @@ browser:
 		echo "installing Debian's chromium for the browser tests"; \
 		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null; }
 
-run: setup
-	$(BIN)/rpdmp serve --host $(HOST) --port $(PORT) --data recordings
+# `make run` keeps users' uploads, models and tables in $(DATA) (ignored by git), so the
+# checkout stays clean. The first run seeds it with a copy of the bundled samples in
+# recordings/ (copied, never moved; a file already in $(DATA) is left alone).
+DATA ?= data
+SAMPLES := recordings
+
+$(DATA)/.seeded:
+	mkdir -p $(DATA)/models
+	for f in $(SAMPLES)/*.mcap $(SAMPLES)/*.meta.json $(SAMPLES)/models/*.json; do \
+		[ -f "$$f" ] || continue; \
+		dest="$(DATA)/$${f#$(SAMPLES)/}"; \
+		[ -e "$$dest" ] || cp -p "$$f" "$$dest" || exit 1; \
+	done
+	touch $@
+
+run: setup $(DATA)/.seeded
+	$(BIN)/rpdmp serve --host $(HOST) --port $(PORT) --data $(DATA)
 
 lint: setup
 	$(BIN)/ruff check .
