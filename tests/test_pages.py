@@ -57,13 +57,15 @@ class Server:
     thread: threading.Thread
 
 
-def _start_server(data_dir: Path, token: str | None = None, viewer: bool = False) -> Server:
+def _start_server(
+    data_dir: Path, token: str | None = None, viewer: bool = False, simulation: bool = False
+) -> Server:
     port = _free_port()
     settings = Settings(
         data_dir=data_dir,
         port=port,
         token=token,
-        simulation=False,
+        simulation=simulation,
         viewer=viewer,
         viser_port=_free_port(),
         static_dir=DEFAULT_STATIC_DIR,

@@ -55,7 +55,7 @@ function renderTeachState(snap) {
       rows.map(([label, text, key]) => [h("dt", {}, label), h("dd", { "data-key": key }, text)])));
 }
 
-const teach = { polling: false, timer: null };
+const teach = { polling: false, timer: null, lastBefore: null };
 
 async function pollTeach() {
   teach.timer = null;
@@ -76,7 +76,8 @@ async function pollTeach() {
   // the session ended without "Stop and save" (a time limit, an error): say so
   teach.polling = false;
   setTeaching(false);
-  const saved = snap.last && (snap.last.id || snap.last.demo_id);
+  const lastId = snap.last && (snap.last.id || snap.last.demo_id);
+  const saved = lastId && lastId !== teach.lastBefore ? lastId : null;
   say("teach-status", saved
     ? `The session ended (${snap.status}); the recording was saved as "${snap.last.name || saved}".`
     : `The session ended: ${snap.status || "stopped"}.`);
@@ -105,6 +106,13 @@ function offerFit(demo) {
 async function startTeaching() {
   say("teach-status", "Starting…");
   $("teach-next").replaceChildren();
+  // what the simulation saved last, so an automatic save at the end is told apart
+  try {
+    const before = await api("GET", "/api/sim/state");
+    teach.lastBefore = before && before.last ? before.last.id || before.last.demo_id : null;
+  } catch {
+    teach.lastBefore = null;
+  }
   const snap = await guarded("teach-error", () =>
     api("POST", "/api/teach/start", { scene: $("teach-scene").value }));
   if (snap === undefined) {
