@@ -47,12 +47,13 @@ export function teachFields(snap) {
 function renderTeachState(snap) {
   const { rows, alerts } = teachFields(snap);
   const box = $("teach-live");
-  box.replaceChildren(
+  box.replaceChildren(...[
     h("p", { class: "teach-status" }, h("strong", {}, "Status: "), snap.status || snap.mode || "–"),
     alerts.length ? h("ul", { class: "warnings", role: "alert" }, alerts.map((a) => h("li", {}, a)))
       : null,
     h("dl", { class: "facts report" },
-      rows.map(([label, text, key]) => [h("dt", {}, label), h("dd", { "data-key": key }, text)])));
+      rows.map(([label, text, key]) => [h("dt", {}, label), h("dd", { "data-key": key }, text)])),
+  ].filter(Boolean));
 }
 
 const teach = { polling: false, timer: null, lastBefore: null };
@@ -134,6 +135,7 @@ async function stopTeaching() {
   const demo = await guarded("teach-error", () =>
     api("POST", "/api/teach/stop", name ? { name } : {}));
   setTeaching(false);
+  $("teach-live").replaceChildren();
   if (demo === undefined) {
     say("teach-status", "");
     return;
