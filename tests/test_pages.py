@@ -230,8 +230,48 @@ def _demo_mcap(n_cycles: float = 4.0, period: float = 1.25, rate: float = 100.0)
     return buf.getvalue()
 
 
+#: the page's native ES modules, one per concern (no build step, no bundle)
+PAGE_MODULES = {
+    "main",
+    "dom",
+    "http",
+    "state",
+    "plot",
+    "metrics",
+    "demos",
+    "models",
+    "sim",
+    "collab",
+    "table",
+    "viewer",
+}
+
+
 def test_page_loads_without_console_errors(browser: Browser, server: Server) -> None:
+    scripts: dict[str, tuple[int, str]] = {}
     page, console = _open(browser, server.url + "/", VIEWER_404)
+    page.context.on(
+        "response",
+        lambda r: (
+            scripts.__setitem__(
+                r.url.rsplit("/", 1)[-1], (r.status, r.headers.get("content-type", ""))
+            )
+            if r.url.endswith(".js")
+            else None
+        ),
+    )
+    page.reload()
+    expect(page.locator("body[data-ready='true']")).to_be_attached()
+    assert page.locator("script").evaluate_all(
+        "s => s.map(e => [e.type, e.getAttribute('src')])"
+    ) == [["module", "js/main.js"]]
+    assert {name.removesuffix(".js") for name in scripts} == PAGE_MODULES
+    for name, (status, ctype) in scripts.items():
+        assert status in (200, 304) and "javascript" in ctype, (name, status, ctype)
+    # every request stays on the studio's own origin (the page works offline)
+    assert page.evaluate(
+        "performance.getEntriesByType('resource').every(e => e.name.startsWith(location.origin))"
+    )
     expect(page).to_have_title("rpdmp studio")
     expect(page.get_by_role("heading", name="Demonstrations")).to_be_visible()
     expect(page.locator("#demos-table")).to_contain_text("No demonstrations yet.")

@@ -30,7 +30,8 @@ export function teachFields(snap) {
   for (const [key, value] of Object.entries(snap || {})) {
     if (HIDDEN.has(key)) continue;
     if (value && typeof value === "object" && !Array.isArray(value)) {
-      const prefix = key === "scene_state" ? "Scene" : wordsFor(key)[0];
+      // the session's own figures need no prefix; the scene's and others' are named
+      const prefix = { scene_state: "Scene", teach: "", session: "" }[key] ?? wordsFor(key)[0];
       for (const [k, v] of Object.entries(value)) {
         if (!(v && typeof v === "object" && !Array.isArray(v))) add(k, v, prefix);
       }
@@ -128,6 +129,8 @@ async function startTeaching() {
 }
 
 async function stopTeaching() {
+  if ($("teach-stop").disabled) return;
+  $("teach-stop").disabled = true;
   teach.polling = false;
   if (teach.timer) clearTimeout(teach.timer);
   say("teach-status", "Stopping and saving the recording…");

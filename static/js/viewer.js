@@ -1,7 +1,7 @@
 // The 3D view: the viser client in an iframe at the URL the server names, and the
 // "Show in 3D" buttons of the tables.
 
-import { $, h, say } from "./dom.js";
+import { $, busy, h, say } from "./dom.js";
 import { api, guarded } from "./http.js";
 import { state } from "./state.js";
 
@@ -32,11 +32,11 @@ export function showIn3dButton(kind, id, label) {
     type: "button",
     class: "secondary",
     "aria-label": `Show ${label} in 3D`,
-    onclick: () =>
+    onclick: (ev) => busy(ev.currentTarget, () =>
       guarded("viewer-error", async () => {
         await api("POST", "/api/viewer/show", { [kind]: id });
         say("viewer-status", `Showing ${label} in the 3D view`);
         $("viewer").scrollIntoView({ block: "nearest" });
-      }),
+      })),
   }, "Show in 3D");
 }

@@ -1,0 +1,100 @@
+"""The teaching panel shows whatever the simulation's state reports while a person teaches:
+cycles so far, the period estimate, time left, why the arm cannot follow; and when the
+session ends by itself (a time limit), that it ended and what was saved.
+
+The simulation is off on this server: its teach routes are answered by the test with the
+fields a teaching session reports, so the page's handling is checked without PyBullet."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from playwright.sync_api import Browser, Route, expect
+
+from tests.test_pages import (  # noqa: F401 (browser is a fixture)
+    VIEWER_404,
+    Server,
+    _open,
+    _start_server,
+    _stop_server,
+    browser,
+    monkeypatch_module,
+)
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory, monkeypatch_module: None) -> Iterator[Server]:  # noqa: F811
+    srv = _start_server(tmp_path_factory.mktemp("page-teach-data"))
+    yield srv
+    _stop_server(srv)
+
+
+def _json(route: Route, body: dict[str, Any]) -> None:
+    route.fulfill(status=200, content_type="application/json", body=json.dumps(body))
+
+
+def test_live_teaching_status_and_an_automatic_end(browser: Browser, server: Server) -> None:  # noqa: F811
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    saved = {"id": "20261216T120000-aaaabbbb", "name": "taught at the drill", "n_samples": 900}
+    states: list[dict[str, Any]] = [
+        {"mode": "idle", "status": "ready"},  # read before the session starts
+        {
+            "mode": "teach",
+            "status": "teaching",
+            "time": 12.5,
+            "hand_error_m": 0.004,
+            "scene_state": {"wheel_turns": 2.0},
+            "teach": {"cycles": 2, "period_estimate_s": 1.9, "time_left_s": 42.0},
+        },
+        {
+            "mode": "teach",
+            "status": "teaching",
+            "time": 14.0,
+            "hand_error_m": 0.13,
+            "warning": "the arm cannot follow: joint 4 is at its limit",
+            "teach": {"cycles": 3, "period_estimate_s": 1.95, "time_left_s": 40.5},
+        },
+        {"mode": "idle", "status": "stopped: time limit (600 s) reached; saved", "last": saved},
+    ]
+    served: list[int] = []
+    stage = [1]  # the session's state the test shows next (the first read is states[0])
+
+    def state(route: Route) -> None:
+        served.append(1)
+        _json(route, states[0 if len(served) == 1 else stage[0]])
+
+    page.route("**/api/sim/state", state)
+    page.route(
+        "**/api/teach/start",
+        lambda route: _json(route, {"mode": "teach", "status": "teaching", "time": 0.0}),
+    )
+    page.get_by_role("button", name="Start teaching").click()
+    live = page.locator("#teach-live")
+    expect(live.locator("dd[data-key='cycles']")).to_have_text("2")
+    expect(live).to_contain_text("Cycles recognised")
+    expect(live.locator("dd[data-key='period_estimate_s']")).to_have_text("1.9 s")
+    expect(live.locator("dd[data-key='time_left_s']")).to_have_text("42 s")
+    expect(live.locator("dd[data-key='hand_error_m']")).to_have_text("4 mm")
+    expect(live.locator("dd[data-key='wheel_turns']")).to_have_text("2 turns")
+    expect(page.get_by_role("button", name="Stop and save")).to_be_enabled()
+    stage[0] = 2
+    # the arm cannot follow: the reason is shown as an alert
+    expect(live.get_by_role("alert")).to_have_text("the arm cannot follow: joint 4 is at its limit")
+    expect(live.locator("dd[data-key='hand_error_m']")).to_have_text("130 mm")
+    expect(live.locator("dd[data-key='cycles']")).to_have_text("3")
+    stage[0] = 3
+    # the session ends by itself: the page says so, names what was saved, offers the fit
+    status = page.locator("#teach-status")
+    expect(status).to_contain_text("The session ended (stopped: time limit (600 s) reached")
+    expect(status).to_contain_text('saved as "taught at the drill"')
+    expect(page.get_by_role("button", name="Fit taught at the drill and compare")).to_be_visible()
+    expect(page.get_by_role("button", name="Stop and save")).to_be_disabled()
+    expect(page.get_by_role("button", name="Start teaching")).to_be_enabled()
+    n = len(served)
+    page.wait_for_timeout(1200)
+    assert len(served) == n  # polling stopped with the session
+    assert console.errors == []
+    page.context.close()
