@@ -20,7 +20,15 @@ import httpx
 import numpy as np
 import pytest
 import uvicorn
-from playwright.sync_api import Browser, ConsoleMessage, Locator, Page, expect, sync_playwright
+from playwright.sync_api import (
+    Browser,
+    ConsoleMessage,
+    Locator,
+    Page,
+    Response,
+    expect,
+    sync_playwright,
+)
 
 from app.demo import Demonstration
 from app.main import create_app
@@ -248,19 +256,20 @@ PAGE_MODULES = {
 
 
 def test_page_loads_without_console_errors(browser: Browser, server: Server) -> None:
+    context = browser.new_context(viewport={"width": 1280, "height": 800})
     scripts: dict[str, tuple[int, str]] = {}
-    page, console = _open(browser, server.url + "/", VIEWER_404)
-    page.context.on(
-        "response",
-        lambda r: (
-            scripts.__setitem__(
-                r.url.rsplit("/", 1)[-1], (r.status, r.headers.get("content-type", ""))
-            )
-            if r.url.endswith(".js")
-            else None
-        ),
-    )
-    page.reload()
+
+    def on_response(r: Response) -> None:
+        if r.url.endswith(".js"):
+            scripts[r.url.rsplit("/", 1)[-1]] = (r.status, r.headers.get("content-type", ""))
+
+    context.on("response", on_response)
+    page = context.new_page()
+    console = Console(allowed=VIEWER_404, origin=server.url)
+    page.on("console", console.on_console)
+    page.on("pageerror", lambda exc: console.errors.append(f"uncaught: {exc}"))
+    page.set_default_timeout(WAIT_MS)
+    page.goto(server.url + "/")
     expect(page.locator("body[data-ready='true']")).to_be_attached()
     assert page.locator("script").evaluate_all(
         "s => s.map(e => [e.type, e.getAttribute('src')])"

@@ -13,8 +13,13 @@ export async function loadViewer() {
     const frame = $("viewer-frame");
     frame.replaceChildren();
     if (state.viewerEnabled) {
-      say("viewer-status", "");
-      frame.append(h("iframe", { src: info.url, title: "3D viewer", class: "viewer" }));
+      const loading = "Loading the 3D view…";
+      say("viewer-status", loading);
+      const iframe = h("iframe", { src: info.url, title: "3D viewer", class: "viewer" });
+      iframe.addEventListener("load", () => {
+        if ($("viewer-status").textContent === loading) say("viewer-status", "");
+      }, { once: true });
+      frame.append(iframe);
     } else {
       say("viewer-status", "3D viewer not available (disabled on this server)");
     }
