@@ -9,6 +9,8 @@ export const COLORS = { demo: "#1f5fa8", rollout: "#d35400", span: "#1e8449" };
 const PW = 300; // panel width and height in SVG units (scaled to the grid cell)
 const PH = 170;
 const M = { left: 52, right: 10, top: 22, bottom: 34 };
+const REC_W = 900; // the recording's panels: wide, one above the other
+const REC_H = 140;
 const MAX_POINTS = 700; // demo points drawn per panel
 /** Smallest y range drawn per unit, so a constant channel shows flat, not amplified noise. */
 const MIN_SPAN = { m: 2e-3, rad: 2e-3, "N/m": 2 };
@@ -60,13 +62,15 @@ function thin(x, y, max) {
  * `xDomain` with tick labels `xTicks` ([value, label] pairs); the y axis is labelled
  * `label (unit)`. Returns the <svg>; its `data-x0/x1` and `data-px0/px1` map pixels to x.
  */
-export function panel({ label, unit, xDomain, xTicks, xLabel, series, extraClass = "" }) {
+export function panel({
+  label, unit, xDomain, xTicks, xLabel, series, extraClass = "", width = PW, height = PH,
+}) {
   const [x0, x1] = xDomain;
   const [lo, hi] = extent(series.map((sr) => sr.y), MIN_SPAN[unit] || 1e-6);
-  const X = (v) => M.left + ((v - x0) / (x1 - x0)) * (PW - M.left - M.right);
-  const Y = (v) => M.top + (1 - (v - lo) / (hi - lo)) * (PH - M.top - M.bottom);
+  const X = (v) => M.left + ((v - x0) / (x1 - x0)) * (width - M.left - M.right);
+  const Y = (v) => M.top + (1 - (v - lo) / (hi - lo)) * (height - M.top - M.bottom);
   const svg = s("svg", {
-    viewBox: `0 0 ${PW} ${PH}`,
+    viewBox: `0 0 ${width} ${height}`,
     class: `plot ${extraClass}`.trim(),
     role: "img",
     "aria-label": `${label} (${unit}) against ${xLabel}`,
@@ -75,22 +79,22 @@ export function panel({ label, unit, xDomain, xTicks, xLabel, series, extraClass
   });
   svg.append(s("title", {}, `${label} (${unit}) against ${xLabel}`));
   svg.append(s("rect", {
-    x: M.left, y: M.top, width: PW - M.left - M.right, height: PH - M.top - M.bottom,
+    x: M.left, y: M.top, width: width - M.left - M.right, height: height - M.top - M.bottom,
     class: "panel",
   }));
   for (const v of niceTicks(lo, hi, 3)) {
     const y = Y(v).toFixed(1);
-    svg.append(s("line", { x1: M.left, x2: PW - M.right, y1: y, y2: y, class: "grid" }));
+    svg.append(s("line", { x1: M.left, x2: width - M.right, y1: y, y2: y, class: "grid" }));
     svg.append(s("text", { x: M.left - 4, y: Number(y) + 3.5, "text-anchor": "end", class: "tick" },
       fmt(v)));
   }
   for (const [v, text] of xTicks) {
     const x = X(v).toFixed(1);
-    svg.append(s("line", { x1: x, x2: x, y1: M.top, y2: PH - M.bottom, class: "grid" }));
-    svg.append(s("text", { x, y: PH - M.bottom + 13, "text-anchor": "middle", class: "tick" }, text));
+    svg.append(s("line", { x1: x, x2: x, y1: M.top, y2: height - M.bottom, class: "grid" }));
+    svg.append(s("text", { x, y: height - M.bottom + 13, "text-anchor": "middle", class: "tick" }, text));
   }
   svg.append(s("text", { x: M.left, y: 14, class: "axis" }, `${label} (${unit})`));
-  svg.append(s("text", { x: (M.left + PW - M.right) / 2, y: PH - 4, "text-anchor": "middle",
+  svg.append(s("text", { x: (M.left + width - M.right) / 2, y: height - 4, "text-anchor": "middle",
     class: "tick" }, xLabel));
   for (const sr of series) {
     if (!sr.x.length) continue;
@@ -106,8 +110,8 @@ export function panel({ label, unit, xDomain, xTicks, xLabel, series, extraClass
   svg.dataset.x0 = String(x0);
   svg.dataset.x1 = String(x1);
   svg.dataset.px0 = String(M.left);
-  svg.dataset.px1 = String(PW - M.right);
-  svg.dataset.width = String(PW);
+  svg.dataset.px1 = String(width - M.right);
+  svg.dataset.width = String(width);
   return svg;
 }
 
@@ -279,10 +283,10 @@ export function recordingPlot(samples, { span, onSelect } = {}) {
   const t0 = samples.t[0];
   const rel = samples.t.map((v) => v - t0);
   const T = rel[rel.length - 1] || 1;
-  const ticks = niceTicks(0, T, 5).map((v) => [v, fmt(v)]);
+  const ticks = niceTicks(0, T, 10).map((v) => [v, fmt(v)]);
   const panels = ["x", "y", "z"].map((name, k) => panel({
     label: name, unit: "m", xLabel: "time (s)", xDomain: [0, T], xTicks: ticks,
-    extraClass: "recording",
+    extraClass: "recording", width: REC_W, height: REC_H,
     series: [{ name: "recording", kind: "line", cls: "demo", x: rel,
       y: samples.position.map((p) => p[k]) }],
   }));
@@ -292,7 +296,7 @@ export function recordingPlot(samples, { span, onSelect } = {}) {
     return px0 + (v / T) * (px1 - px0);
   };
   const band = (svg, cls, a, b) => {
-    const r = s("rect", { class: cls, y: M.top, height: PH - M.top - M.bottom });
+    const r = s("rect", { class: cls, y: M.top, height: REC_H - M.top - M.bottom });
     const place = (lo, hi) => {
       r.setAttribute("x", X(svg, lo).toFixed(1));
       r.setAttribute("width", Math.max(0, X(svg, hi) - X(svg, lo)).toFixed(1));
@@ -357,6 +361,6 @@ export function recordingPlot(samples, { span, onSelect } = {}) {
   items.push({ name: "your selection", cls: "selection", kind: "band" });
   const fig = figure("The recording", items, panels,
     "Drag across a panel to choose the time range to fit (it fills Start and End).",
-    { "data-channel": "recording" });
+    { "data-channel": "recording", class: "plots recording" });
   return { figure: fig, setSelection };
 }
