@@ -197,20 +197,21 @@ def test_table_save_sends_if_match_and_a_stale_save_reloads(
     server: Server,
 ) -> None:
     """The table's GET carries an ETag; a save sends it as If-Match; on 412 (someone else
-    saved meanwhile) the page reloads the table and says so."""
+    saved meanwhile) the page reloads the table and says so. The first save's 412 is the
+    test's (as if another editor had saved just before); the ETag is the server's own when it
+    sends one."""
     page, console = _open(
         browser, server.url + "/", [*VIEWER_404, ("/api/collaboration/table", 412)]
     )
-    gets: list[int] = []
+    gets: list[str] = []  # the ETag of each table the page read
     puts: list[Request] = []
 
     def table(route: Route) -> None:
         if route.request.method == "GET":
-            gets.append(1)
             response = route.fetch()
-            route.fulfill(
-                response=response, headers={**response.headers, "etag": f'"v{len(gets)}"'}
-            )
+            etag = response.headers.get("etag") or f'"test-{len(gets) + 1}"'
+            gets.append(etag)
+            route.fulfill(response=response, headers={**response.headers, "etag": etag})
             return
         puts.append(route.request)
         if len(puts) == 1:
@@ -231,14 +232,14 @@ def test_table_save_sends_if_match_and_a_stale_save_reloads(
     page.get_by_role("button", name="Save table").click()
     error = page.locator("#collab-error")
     expect(error).to_contain_text("Someone else changed the table")
-    assert puts[0].headers.get("if-match") == '"v1"'
+    assert puts[0].headers.get("if-match") == gets[0]
     expect(field).to_have_value("1000")  # the table as the server holds it now
     assert len(gets) == 2
 
     field.fill("1222")
     page.get_by_role("button", name="Save table").click()
     expect(page.locator("#collab-status")).to_have_text("Saved.")
-    assert puts[1].headers.get("if-match") == '"v2"'
+    assert puts[1].headers.get("if-match") == gets[1]
     expect(error).to_be_empty()
     saved = httpx.get(server.url + "/api/collaboration/table", timeout=10.0).json()
     assert saved["lateral_stiffness"] == 1222

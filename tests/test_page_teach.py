@@ -46,18 +46,32 @@ def test_live_teaching_status_and_an_automatic_end(browser: Browser, server: Ser
             "status": "teaching",
             "time": 12.5,
             "hand_error_m": 0.004,
+            "following": True,
+            "guide": "drag around the wheel: the hand stays on the knob and turns it",
             "scene_state": {"wheel_turns": 2.0},
-            "teach": {"cycles": 2, "period_estimate_s": 1.9, "time_left_s": 42.0},
+            "cycles": 2,
+            "period_s": 1.9,
+            "ready_to_fit": False,
+            "time_left_s": 42.0,
         },
         {
             "mode": "teach",
             "status": "teaching",
             "time": 14.0,
             "hand_error_m": 0.13,
-            "warning": "the arm cannot follow: joint 4 is at its limit",
-            "teach": {"cycles": 3, "period_estimate_s": 1.95, "time_left_s": 40.5},
+            "following": False,
+            "blocked": [{"kind": "joint_limit", "message": "joint 4 is at its upper limit"}],
+            "cycles": 3,
+            "period_s": 1.95,
+            "ready_to_fit": True,
+            "time_left_s": 40.5,
         },
-        {"mode": "idle", "status": "stopped: time limit (600 s) reached; saved", "last": saved},
+        {
+            "mode": "idle",
+            "status": "ended",
+            "message": "the session reached its 600 s limit; saved",
+            "last": saved,
+        },
     ]
     served: list[int] = []
     stage = [1]  # the session's state the test shows next (the first read is states[0])
@@ -75,20 +89,27 @@ def test_live_teaching_status_and_an_automatic_end(browser: Browser, server: Ser
     live = page.locator("#teach-live")
     expect(live.locator("dd[data-key='cycles']")).to_have_text("2")
     expect(live).to_contain_text("Cycles recognised")
-    expect(live.locator("dd[data-key='period_estimate_s']")).to_have_text("1.9 s")
+    expect(live.locator("dd[data-key='period_s']")).to_have_text("1.9 s")
+    expect(live.locator("dd[data-key='ready_to_fit']")).to_have_text("no")
+    expect(live.locator("dd[data-key='following']")).to_have_text("yes")
+    expect(live.locator("p.guide")).to_have_text(
+        "drag around the wheel: the hand stays on the knob and turns it"
+    )
     expect(live.locator("dd[data-key='time_left_s']")).to_have_text("42 s")
     expect(live.locator("dd[data-key='hand_error_m']")).to_have_text("4 mm")
     expect(live.locator("dd[data-key='wheel_turns']")).to_have_text("2 turns")
     expect(page.get_by_role("button", name="Stop and save")).to_be_enabled()
     stage[0] = 2
     # the arm cannot follow: the reason is shown as an alert
-    expect(live.get_by_role("alert")).to_have_text("the arm cannot follow: joint 4 is at its limit")
+    expect(live.get_by_role("alert")).to_have_text("joint 4 is at its upper limit")
+    expect(live.locator("dd[data-key='following']")).to_have_text("no")
+    expect(live.locator("dd[data-key='ready_to_fit']")).to_have_text("yes")
     expect(live.locator("dd[data-key='hand_error_m']")).to_have_text("130 mm")
     expect(live.locator("dd[data-key='cycles']")).to_have_text("3")
     stage[0] = 3
     # the session ends by itself: the page says so, names what was saved, offers the fit
     status = page.locator("#teach-status")
-    expect(status).to_contain_text("The session ended (stopped: time limit (600 s) reached")
+    expect(status).to_contain_text("The session ended (the session reached its 600 s limit")
     expect(status).to_contain_text('saved as "taught at the drill"')
     expect(page.get_by_role("button", name="Fit taught at the drill and compare")).to_be_visible()
     expect(page.get_by_role("button", name="Stop and save")).to_be_disabled()

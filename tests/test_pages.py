@@ -345,8 +345,10 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
     page.get_by_label("Periods to roll out").fill("2")
     page.get_by_role("button", name="Run rollout").click()
     roll = page.locator("#rollout-result")
-    expect(roll.locator("table.errors")).to_contain_text("position")
-    expect(roll.locator("dl.measures")).to_contain_text("forward in time")
+    # the rollout's own (time-aligned) errors come first, saying what they measure
+    expect(roll.locator("table.errors").first).to_contain_text("Rollout error")
+    expect(roll.locator("table.errors").first).to_contain_text("position")
+    expect(roll.locator("dl.measures").first).to_contain_text("forward in time")
     _check_phase_plots(roll)
     # readable at 1280x800: nothing wider than the window
     assert page.evaluate("document.documentElement.scrollWidth") <= 1280

@@ -56,7 +56,7 @@ export function errorKinds(metrics, legacy = LEGACY_FIT) {
   const m = metrics || {};
   const kinds = ERROR_KINDS.map((k) => ({ ...k, errors: channels(m[k.key]) }))
     .filter((k) => k.errors);
-  if (kinds.length) return kinds;
+  if (kinds.length || !legacy) return kinds;
   const old = channels(m.errors);
   return old ? [{ ...legacy, errors: old }] : [];
 }
@@ -101,7 +101,7 @@ export function errorsTable(kinds, caption) {
       kinds.map((k) => [h("dt", {}, k.title), h("dd", {}, k.what)])));
 }
 
-/** The kept span {start_s, end_s, n_cycles} from a summary's metrics, or null. */
+/** The kept span {start_s, end_s, n_cycles} of a summary's metrics (or a rollout), or null. */
 export function keptSpan(metrics) {
   const sp = metrics && metrics.span;
   if (sp && typeof sp.start_s === "number" && typeof sp.end_s === "number" && sp.end_s > sp.start_s) {
@@ -190,6 +190,14 @@ const REPORT_WORDS = {
   n_cycles: ["Cycles recognised", ""],
   period_estimate_s: ["Period estimate", "s"],
   enough_cycles: ["Enough cycles to fit", ""],
+  following: ["The arm follows the hand", ""],
+  reach_box: ["Reach box", ""],
+  recorded_s: ["Recorded", "s"],
+  period_note: ["Period", ""],
+  min_fit_cycles: ["Cycles needed to fit", ""],
+  time_limit_s: ["Session limit", "s"],
+  asked_turns: ["Turns asked by the drag", "turns"],
+  asked_slide_m: ["Slide asked by the drag", "m"],
   ready_to_fit: ["Enough cycles to fit", ""],
 };
 

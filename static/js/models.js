@@ -87,13 +87,18 @@ async function runRollout() {
   }
   say("rollout-status", `${roll.t.length} samples: ${fmt(roll.periods)} periods of ` +
     `${fmt(roll.period_s)} s at ${fmt(roll.dt * 1000)} ms steps.`);
-  const kinds = errorKinds(roll, ROLLOUT_ERRORS);
+  const span = keptSpan(roll) || keptSpan(summary.metrics);
+  const kinds = errorKinds({ errors: roll.errors }, ROLLOUT_ERRORS);
   if (kinds.length) {
-    out.append(errorsTable(kinds, "Rollout against the demonstration"));
+    const where = span ? ` (its kept span, ${fmt(span.start_s)} to ${fmt(span.end_s)} s)` : "";
+    out.append(errorsTable(kinds, `Rollout against the demonstration${where}`));
   } else {
     out.append(h("p", { class: "hint" },
       "No errors: the demonstration is gone or the rollout is shorter than one period."));
   }
+  // the fit's own errors, by name, next to the rollout's
+  const fitKinds = roll.fit ? errorKinds(roll.fit, null) : [];
+  if (fitKinds.length) out.append(errorsTable(fitKinds, "The fit's errors"));
   let samples = null;
   if (roll.demo_id && roll.phase_shift_s !== null && roll.phase_shift_s !== undefined) {
     samples = await guarded("rollout-error", () =>
@@ -101,7 +106,7 @@ async function runRollout() {
   }
   const figs = comparisonFigures(samples || null, roll, {
     shiftS: roll.phase_shift_s,
-    span: keptSpan(summary.metrics),
+    span,
   });
   out.append(h("div", { class: "comparison" }, figs));
 }

@@ -9,7 +9,8 @@ import { emit } from "./state.js";
 const POLL_MS = 500;
 /** Snapshot fields too large or too raw to list (the 3D view shows them). */
 const HIDDEN = new Set(["mode", "status", "joint_positions", "ee_orientation", "ee_position",
-  "stiffness", "scene_geometry", "grip_force", "hand_target", "last"]);
+  "stiffness", "scene_geometry", "grip_force", "hand_target", "drag_target", "last", "message",
+  "guide", "blocked"]);
 /** Fields that say why the arm cannot follow or what went wrong: shown as warnings. */
 const ALERTS = /(^|_)(warning|warnings|reason|why|cannot_follow|follow_problem|limit_reason)$/;
 
@@ -17,6 +18,12 @@ const ALERTS = /(^|_)(warning|warnings|reason|why|cannot_follow|follow_problem|l
 export function teachFields(snap) {
   const rows = [];
   const alerts = [];
+  // why the arm cannot follow: [{kind, message}] (joint limit, grip, reach)
+  const blocked = snap && Array.isArray(snap.blocked) ? snap.blocked : [];
+  for (const b of blocked) {
+    const text = b && typeof b === "object" ? b.message || b.kind : b;
+    if (text) alerts.push(String(text));
+  }
   const add = (key, value, prefix) => {
     if (value === null || value === undefined || value === "") return;
     if (ALERTS.test(key)) {
@@ -49,7 +56,9 @@ function renderTeachState(snap) {
   const { rows, alerts } = teachFields(snap);
   const box = $("teach-live");
   box.replaceChildren(...[
-    h("p", { class: "teach-status" }, h("strong", {}, "Status: "), snap.status || snap.mode || "–"),
+    h("p", { class: "teach-status" }, h("strong", {}, "Status: "), snap.status || snap.mode || "–",
+      snap.message ? ` — ${snap.message}` : ""),
+    snap.guide ? h("p", { class: "hint guide" }, String(snap.guide)) : null,
     alerts.length ? h("ul", { class: "warnings", role: "alert" }, alerts.map((a) => h("li", {}, a)))
       : null,
     h("dl", { class: "facts report" },
@@ -80,9 +89,10 @@ async function pollTeach() {
   setTeaching(false);
   const lastId = snap.last && (snap.last.id || snap.last.demo_id);
   const saved = lastId && lastId !== teach.lastBefore ? lastId : null;
+  const why = snap.message || snap.status || "stopped";
   say("teach-status", saved
-    ? `The session ended (${snap.status}); the recording was saved as "${snap.last.name || saved}".`
-    : `The session ended: ${snap.status || "stopped"}.`);
+    ? `The session ended (${why}); the recording was saved as "${snap.last.name || saved}".`
+    : `The session ended: ${why}.`);
   if (saved) {
     offerFit(snap.last.id ? snap.last : snap.last.demo || snap.last);
     await emit("demos");
@@ -137,16 +147,31 @@ async function stopTeaching() {
   const name = $("teach-name").value.trim();
   const demo = await guarded("teach-error", () =>
     api("POST", "/api/teach/stop", name ? { name } : {}));
-  setTeaching(false);
-  $("teach-live").replaceChildren();
   if (demo === undefined) {
-    say("teach-status", "");
+    // refused (a recording too short to keep, say): the session may go on
+    let snap = null;
+    try {
+      snap = await api("GET", "/api/sim/state");
+    } catch {
+      snap = null;
+    }
+    const goesOn = Boolean(snap && snap.mode === "teach");
+    setTeaching(goesOn);
+    say("teach-status", goesOn ? "Still teaching: the recording was not saved." : "");
+    if (goesOn) {
+      renderTeachState(snap);
+      teach.polling = true;
+      teach.timer = setTimeout(pollTeach, POLL_MS);
+    }
     return;
   }
+  setTeaching(false);
+  $("teach-live").replaceChildren();
   const saved = demo.demo || demo;
   say("teach-status", `Saved "${saved.name || saved.id}": ${saved.n_samples ?? "?"} samples` +
     (typeof saved.duration_s === "number" ? `, ${saved.duration_s.toFixed(1)} s` : "") +
     (typeof saved.period_s === "number" ? `, period ${saved.period_s.toFixed(2)} s.` : ", no period found."));
+  if (saved.message) $("teach-live").append(h("p", { class: "hint" }, String(saved.message)));
   if (saved.id) offerFit(saved);
   await emit("demos");
 }
