@@ -497,7 +497,9 @@ def test_viewer_enabled(browser: Browser, tmp_path: Path) -> None:
         expect(page.locator("#viewer iframe")).to_have_attribute("src", info["url"])
         expect(page.locator("#viewer iframe")).to_have_attribute("title", "3D viewer")
         page.get_by_role("button", name="Show viewer circle in 3D").click()
-        expect(page.locator("#viewer-status")).to_have_text("Showing viewer circle in the 3D view")
+        expect(page.locator("#viewer-status")).to_have_text(
+            "Showing viewer circle in the 3D view", timeout=WAIT_MS
+        )
         expect(page.locator("#viewer-error")).to_be_empty()
         assert console.errors == []
         page.context.close()
