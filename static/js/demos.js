@@ -98,7 +98,8 @@ export async function openFit(d) {
   $("fit-result").replaceChildren();
   $("fit-form").hidden = false;
   $("fit-n-basis").focus();
-  await drawRecording(d, latestSpan(d.id));
+  // the span the newest fit kept, else the periodic part the store found in the recording
+  await drawRecording(d, latestSpan(d.id) || keptSpan(d));
 }
 
 /** Plot the recording of `d` with the kept span `span`, keeping the selected range. */
