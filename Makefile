@@ -8,12 +8,12 @@ export OPENBLAS_NUM_THREADS ?= 1
 HOST ?= 127.0.0.1
 PORT ?= 8000
 
-.PHONY: setup browser run test lint bench clean
+.PHONY: setup browser run test lint bench figures clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip 'setuptools>=77'
-	$(BIN)/python -m pip install -q -e '.[app,test,bench]'
+	$(BIN)/python -m pip install -q -e '.[app,test,bench,figures]'
 	touch $@
 
 setup: $(BIN)/.installed
@@ -37,6 +37,10 @@ test: lint browser
 
 bench: setup
 	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done
+
+# Regenerates docs/paper.md, docs/paper.json and docs/figures/*.png (the paper's figures).
+figures: setup
+	$(BIN)/python bench/paper_figures.py --out docs
 
 clean:
 	rm -rf $(VENV) build *.egg-info
