@@ -22,6 +22,7 @@ import it.
 from __future__ import annotations
 
 import argparse
+import io
 import itertools
 import json
 import logging
@@ -46,6 +47,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.patches import Ellipse, Patch
+from PIL import Image
 
 from rpdmp import PeriodicDMP, Skill
 from rpdmp.baselines import CholeskySPDDMP, NormalizedQuaternionDMP
@@ -105,9 +107,9 @@ class Row:
 
 #: why the paper setting (LWR) can miss the paper's number on our data while the defaults meet it
 LWR_REASON = (
-    "paper setting above the paper's number: with LWR (h = 2.5 N) the forcing term is a "
-    "per-basis weighted mean, which smooths it on our (not the paper's) trajectory; the same "
-    "run with least squares (h = N, the library's default) is held to the target"
+    "the paper setting misses the target: with LWR (h = 2.5 N) the forcing term is a "
+    "per-basis weighted mean, which smooths it on our (not the paper's) data; the same run "
+    "with least squares (h = N, the library's default) is held to the target"
 )
 
 
@@ -348,9 +350,13 @@ def save(fig: Any, out: Path, name: str, report: Report, caption: str, bottom: f
     path = out / "figures" / name
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.tight_layout(rect=(0.0, bottom, 1.0, 1.0))
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=DPI)
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format="png")
     plt.close(fig)
+    # a 256-colour palette keeps line plots sharp at a third of the size (commit-friendly)
+    img = Image.open(buf).convert("RGB").quantize(colors=256)
+    tmp = path.with_suffix(".tmp.png")
+    img.save(tmp, format="PNG", optimize=True)
     os.replace(tmp, path)
     report.figures[name] = caption
 
@@ -395,7 +401,7 @@ def fig2_fig3(out: Path, report: Report) -> None:
     a_demo = np.tile(derivative(angular_velocity(q, dt, True), dt, True), (cycles, 1))
     fig, ax = new_figure(2, 3, 13.0, 6.4)
     for r, (key, label) in enumerate(
-        (("paper", f"paper setting: {PAPER_TEXT}"), ("defaults", "library defaults"))
+        (("paper", "paper setting, LWR"), ("defaults", "library defaults, least squares"))
     ):
         rep = roll[key]
         w_rep = angular_velocity(rep, dt, False)
@@ -409,16 +415,18 @@ def fig2_fig3(out: Path, report: Report) -> None:
             ax[r, 2].plot(tr, a_demo[:, i], color=COMP[i], **DEMO_STYLE, label=f"α_{name}")
             ax[r, 2].plot(tr[2:-2], a_rep[2:-2, i], color=COMP[i], **REPRO_STYLE)
         ax[r, 0].set(title=f"unit quaternion ({label})", xlabel="time (s)", ylabel="component")
-        ax[r, 1].set(title="angular velocity", xlabel="time (s)", ylabel="rad/s")
-        ax[r, 2].set(title="angular acceleration", xlabel="time (s)", ylabel="rad/s²")
+        ax[r, 1].set(title=f"angular velocity ({label})", xlabel="time (s)", ylabel="rad/s")
+        ax[r, 2].set(title=f"angular acceleration ({label})", xlabel="time (s)",
+                     ylabel="rad/s²")  # fmt: skip
         for a_ in ax[r]:
             a_.legend(fontsize=7, ncol=4, loc="upper right")
             a_.grid(alpha=0.3)
         ax[r, 0].set_ylim(top=ax[r, 0].get_ylim()[1] + 0.3)
     fig.suptitle(
-        "Quat-pDMP on a synthetic orientation (1000 samples per period, dt = 2 ms): "
-        "demonstration dashed, reproduction solid, two periods. The LWR ripple (20 basis "
-        "functions) shows in the derivatives.",
+        "Quat-pDMP on a synthetic orientation (1000 samples per period, dt = 2 ms, alpha_z = "
+        "48, beta_z = 12, N = 20): demonstration dashed, reproduction solid, two periods.\n"
+        "Paper setting: LWR, h = 2.5 N (its ripple shows in the derivatives); library "
+        "defaults: least squares, h = N.",
         fontsize=9,
     )
     save(fig, out, "fig2_quat_pdmp.png", report, "Fig. 2: Quat-pDMP on a synthetic orientation")
@@ -440,7 +448,8 @@ def fig2_fig3(out: Path, report: Report) -> None:
     ax[0, 0].set(
         title="distance to the demonstration", xlabel="time (s)", ylabel="arccos|q·q_demo| (rad)"
     )
-    ax[0, 0].legend(fontsize=7, loc="center right")
+    ax[0, 0].set_ylim(1e-9, 1.0)
+    ax[0, 0].legend(fontsize=7, loc="lower right")
     ax[0, 0].grid(alpha=0.3, which="both")
     norm = np.linalg.norm(raw, axis=-1)
     norm_d = np.linalg.norm(base_d.rollout_raw(n * cycles), axis=-1)
@@ -448,7 +457,8 @@ def fig2_fig3(out: Path, report: Report) -> None:
     ax[0, 1].plot(tr, norm_d, color="tab:purple", label="||q|| of the classical pDMP (defaults)")
     ax[0, 1].axhline(1.0, color="k", linewidth=0.8, linestyle=":", label="unit norm")
     ax[0, 1].set(title="baseline before normalisation", xlabel="time (s)", ylabel="||q||")
-    ax[0, 1].legend(fontsize=7)
+    ax[0, 1].set_ylim(float(norm.min()) - 0.004, 1.0015)
+    ax[0, 1].legend(fontsize=7, loc="lower center", ncol=2)
     ax[0, 1].grid(alpha=0.3)
     fig.suptitle(f"Quat-pDMP vs the baseline ({PAPER_TEXT}, 1000 samples, dt = 2 ms)", fontsize=9)
     save(fig, out, "fig3_quat_vs_baseline.png", report, "Fig. 3: Quat-pDMP vs the baseline")
@@ -540,7 +550,9 @@ def fig4(out: Path, report: Report, quick: bool) -> None:
 
     # every shape: cycle 1 and cycle 2 (the plotted shape runs all cycles above)
     use = shapes[:2] if quick else shapes
-    per: dict[str, list[float]] = {"paper": [], "defaults": [], "paper2": [], "base": []}
+    per: dict[str, list[float]] = {
+        "paper": [], "defaults": [], "paper2": [], "defaults2": [], "base": []
+    }  # fmt: skip
     for shape in use:
         qs, dts = load_uq(shape, stride)
         ns = len(qs)
@@ -549,7 +561,9 @@ def fig4(out: Path, report: Report, quick: bool) -> None:
         per["paper"].append(float(e[0]))
         per["paper2"].append(float(e[1] / e[0]))
         md = default_dmp(s3).fit(qs, dts)
-        per["defaults"].append(float(quat_dist(md.rollout(ns), qs).mean()))
+        e = quat_dist(rollout_cycles(md, ns, 2).reshape(2, ns, 4), qs[None]).mean(axis=1)
+        per["defaults"].append(float(e[0]))
+        per["defaults2"].append(float(e[1] / e[0]))
         bs = NormalizedQuaternionDMP(**PAPER).fit(qs, dts)  # type: ignore[arg-type]
         per["base"].append(float(quat_dist(bs.rollout(ns), qs).mean()))
     setting = f"R-LASA '{shown}' demo 0 + mirror ({n} samples/cycle), {PAPER_TEXT}"
@@ -570,7 +584,8 @@ def fig4(out: Path, report: Report, quick: bool) -> None:
         paper_row("4", "Quat-pDMP mean error, cycle 1, worst shape", all_set, metric,
             float(np.max(per["paper"])), None, float(np.max(per["defaults"])), 0.008, ""),
         paper_row("4", "Quat-pDMP cycle 2 / cycle 1, worst shape", all_set, "ratio",
-            float(np.max(per["paper2"])), None, None, 1.05, "no growth over cycles"),
+            float(np.max(per["paper2"])), None, float(np.max(per["defaults2"])), 1.05,
+            "no growth over cycles"),
         paper_row("4", "classical pDMP + normalisation, mean over shapes", all_set, metric,
             float(np.mean(per["base"])), None, None, None, "baseline on the same data"),
     )  # fmt: skip
@@ -885,8 +900,9 @@ def sym6(k: Array) -> dict[str, Array]:
 
 def fig7(out: Path, report: Report, quick: bool) -> None:
     tasks = sim_api()
-    turns = 2 if quick else 10
-    demo = tasks.teach_scripted("drill", turns, seed=0)
+    taught = 2 if quick else 4  # turns demonstrated
+    turns = 1 if quick else 10  # turns replayed
+    demo = tasks.teach_scripted("drill", taught, seed=0)
     skill = fit_skill(demo, paper=True)
     ex, rep = tasks.replay_skill(skill, "drill", turns)
     skill_d = fit_skill(demo, paper=False)  # the defaults: fitted, not replayed (time)
@@ -904,7 +920,7 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     for i, name in enumerate("xyz"):
         ax[0, 0].plot(t, ref["position"][:, i], color=COMP[i], **DEMO_STYLE, label=name)
         ax[0, 0].plot(t, ex.position[:, i], color=COMP[i], **REPRO_STYLE)
-    ax[0, 0].set(title=f"position over {turns} turns: learned dashed, executed solid",
+    ax[0, 0].set(title=f"position, {turns} turn(s): learned dashed, executed solid",
                  xlabel="time (s)", ylabel="m")  # fmt: skip
     ax[0, 0].legend(fontsize=7, ncol=3, loc="center right")
     q_ref = ref["orientation"]
@@ -925,14 +941,14 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     ax[0, 2].legend(fontsize=7)
     td = demo.t
     for col, (kl, okl, label) in enumerate(
-        ((k_learn, ok, f"paper setting, N = {N_BASIS}, LWR"),
-         (kd_learn, okd, "library defaults, N = 30, least squares"))
+        ((k_learn, ok, f"paper setting: N = {N_BASIS}, LWR"),
+         (kd_learn, okd, "defaults: N = 30, least squares"))
     ):  # fmt: skip
         a_ = ax[1, col]
         for i, (name, v) in enumerate(sym6(k_des).items()):
             a_.plot(td, v, color=COMP[i], **DEMO_STYLE, label=name)
             a_.plot(td[okl], sym6(kl)[name][okl], color=COMP[i], **REPRO_STYLE)
-        a_.set(title=f"stiffness desired dashed, learned solid ({label})",
+        a_.set(title=f"stiffness ({label})",
                xlabel="demonstration time (s)", ylabel="N/m")  # fmt: skip
         a_.legend(fontsize=7, ncol=6, loc="upper center")
         a_.set_ylim(top=a_.get_ylim()[1] + 600)
@@ -942,7 +958,7 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     one_d = skill_d.rollout(n_per, dt=skill.period_ / n_per)
     phase = np.asarray(skill.demo_phase_)
     valid = np.flatnonzero(np.isfinite(phase))
-    cand = valid[-len(valid) // max(turns, 1) :]  # the last demonstrated cycle
+    cand = valid[-len(valid) // max(taught, 1) :]  # the last demonstrated cycle
     ax[1, 2].plot(one["position"][:, 0], one["position"][:, 2], color="0.5", linewidth=0.8)
     scale = 0.015 / 3000.0  # 3000 N/m drawn as 1.5 cm
     for j in range(8):
@@ -970,8 +986,8 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
             )
     ax[1, 2].set_aspect("equal")
     ax[1, 2].autoscale_view()
-    ax[1, 2].set(title="x-z stiffness ellipses, one period (1.5 cm = 3000 N/m)",
-                 xlabel="x (m)", ylabel="z (m)")  # fmt: skip
+    ax[1, 2].set(title="x-z stiffness ellipses, one period",
+                 xlabel="x (m); axes 1.5 cm = 3000 N/m", ylabel="z (m)")  # fmt: skip
     ax[1, 2].legend(
         handles=[
             plt.Line2D([], [], color="tab:blue", **DEMO_STYLE, label="desired"),
@@ -983,12 +999,16 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     for a_ in ax.ravel():
         a_.grid(alpha=0.3)
     fig.suptitle(
-        f"Drilling in the simulation (Panda, PyBullet, Cartesian impedance): {turns} turns, "
-        f"skill {PAPER_TEXT}",
+        f"Drilling in the simulation (Panda, PyBullet, Cartesian impedance): {taught} turns "
+        f"taught, {turns} replayed; skill {PAPER_TEXT}. Stiffness: desired (the drilling "
+        "profile) dashed, learned solid.",
         fontsize=9,
     )
     save(fig, out, "fig7_drilling.png", report, "Fig. 7: drilling in the simulation")
-    setting = f"simulated drill, scripted teacher ({turns} turns), Skill {PAPER_TEXT}"
+    setting = (
+        f"simulated drill, scripted teacher ({taught} turns), replay {turns} turns, "
+        f"Skill {PAPER_TEXT}"
+    )
     report.add(*stiffness_rows("7", setting, skill, skill_d, k_err, kd_err))
     report.add(
         Row("7", "position tracking, mean (executed vs learned)", setting, "mm",
@@ -1006,7 +1026,7 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
         "## Fig. 7: drilling in the simulation\n\n"
         "The paper's drilling runs on a real robot; ours in the studio's simulation (Panda in "
         "PyBullet under Cartesian impedance control): a scripted teacher turns the handwheel "
-        f"{turns} times through a virtual hand, the stiffness is the drilling profile "
+        f"{taught} times through a virtual hand, the stiffness is the drilling profile "
         "(k_max = 3000 N/m, k_min = 300 N/m) of the recorded poses, one Skill is fitted to "
         f"position, orientation and stiffness ({PAPER_TEXT}) and replayed for {turns} turns. "
         "Learned = `Skill.rollout`, executed = the robot.\n\n![Fig. 7](figures/fig7_drilling.png)\n"
@@ -1073,9 +1093,10 @@ def frames_arrays(frames: list[dict[str, Any]]) -> dict[str, Array]:
 
 def fig8(out: Path, report: Report, quick: bool) -> None:
     tasks = sim_api()
-    periods = 2 if quick else 6
+    taught_periods = 2 if quick else 4  # strokes demonstrated
+    periods = 2 if quick else 6  # strokes replayed
     hooks, frames = capture_hooks(tasks)
-    demo = tasks.teach_scripted("saw", periods, seed=0, hooks=hooks)
+    demo = tasks.teach_scripted("saw", taught_periods, seed=0, hooks=hooks)
     taught = frames_arrays(frames)
     skill = fit_skill(demo, paper=True)
     hooks2, frames2 = capture_hooks(tasks)
@@ -1117,18 +1138,24 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
     for a in ax.ravel():
         a.grid(alpha=0.3)
     fig.suptitle(
-        f"Collaborative sawing with the simulated partner ({periods} strokes at 0.5 Hz); "
+        f"Collaborative sawing with the simulated partner ({taught_periods} strokes taught, "
+        f"{periods} replayed, 0.5 Hz); "
         f"task frame 45 deg about z; skill {PAPER_TEXT}",
         fontsize=9,
     )
     save(fig, out, "fig8_sawing.png", report, "Fig. 8: collaborative sawing", bottom=0.07)
-    setting = f"simulated saw with partner, {periods} strokes, Skill {PAPER_TEXT}"
+    setting = (
+        f"simulated saw with partner, {taught_periods} strokes taught, {periods} replayed, "
+        f"Skill {PAPER_TEXT}"
+    )
     eig = np.linalg.eigvalsh(replay["K"])[:, 0]
     report.add(*stiffness_rows("8", setting, skill, skill_d, k_err, kd_err))
     report.add(
         Row("8", "stroke of the replay vs the table's: |ratio - 1|", setting, "",
-            abs(ratio - 1.0), None, None, 0.1,
-            "the learned stiffness saws as far as the table did (the paper shows plots)"),
+            abs(ratio - 1.0), None, None, 0.25 if quick else 0.1,
+            "the learned stiffness saws as far as the table did (the paper shows plots); "
+            + ("target 0.25 in the quick run: 2 strokes taught are not yet steady" if quick
+               else "target 10 %")),
         Row("8", "smallest stiffness eigenvalue in the replay", setting, "N/m",
             float(eig.min()), None, None, 0.0, "every commanded stiffness SPD (lower bound)"),
     )  # fmt: skip

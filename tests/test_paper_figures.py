@@ -12,6 +12,8 @@ import importlib.util
 import json
 import math
 import struct
+import subprocess
+import sys
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -89,7 +91,7 @@ def test_every_number_is_finite_and_within_its_target(
             off.append(f"{r['figure']} {r['quantity']}: {value:.4g} vs {r['target']:.4g}")
         assert r["ok"] == met
         if r["judged"] == "defaults":  # the paper setting missed: the reason must be given
-            assert "paper setting above the paper's number" in r["note"]
+            assert "the paper setting misses the target" in r["note"]
     assert not off, "off target:\n" + "\n".join(off)
 
 
@@ -123,3 +125,14 @@ def test_json_on_disk_is_the_returned_table(generated: tuple[Path, dict[str, Any
     md = (out / "paper.md").read_text()
     for r in doc["rows"]:
         assert r["quantity"] in md
+
+
+def test_the_library_and_the_service_do_not_import_matplotlib() -> None:
+    code = (
+        "import sys, rpdmp, rpdmp.baselines, rpdmp.collaboration, rpdmp.impedance, app.main, "
+        "app.sim.tasks; print('matplotlib' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == "False"
