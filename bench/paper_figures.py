@@ -132,6 +132,7 @@ class Report:
     figures: dict[str, str] = field(default_factory=dict)
     sections: list[str] = field(default_factory=list)
     timings: dict[str, float] = field(default_factory=dict)
+    cpu: dict[str, float] = field(default_factory=dict)
 
     def add(self, *rows: Row) -> None:
         self.rows.extend(rows)
@@ -373,8 +374,8 @@ COMP = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:bro
 
 
 # ============================================================================ Fig. 2 and 3
-def fig2_fig3(out: Path, report: Report) -> None:
-    q, dt = synthetic_orientation()
+def fig2_fig3(out: Path, report: Report, quick: bool) -> None:
+    q, dt = synthetic_orientation(500 if quick else 1000)
     n = len(q)
     s3 = UnitQuaternion()
     models = {
@@ -400,9 +401,7 @@ def fig2_fig3(out: Path, report: Report) -> None:
     w_demo = np.tile(angular_velocity(q, dt, True), (cycles, 1))
     a_demo = np.tile(derivative(angular_velocity(q, dt, True), dt, True), (cycles, 1))
     fig, ax = new_figure(2, 3, 13.0, 6.4)
-    for r, (key, label) in enumerate(
-        (("paper", "paper setting, LWR"), ("defaults", "library defaults, least squares"))
-    ):
+    for r, (key, label) in enumerate((("paper", "paper setting"), ("defaults", "defaults"))):
         rep = roll[key]
         w_rep = angular_velocity(rep, dt, False)
         a_rep = derivative(w_rep, dt, False)
@@ -423,7 +422,8 @@ def fig2_fig3(out: Path, report: Report) -> None:
             a_.grid(alpha=0.3)
         ax[r, 0].set_ylim(top=ax[r, 0].get_ylim()[1] + 0.3)
     fig.suptitle(
-        "Quat-pDMP on a synthetic orientation (1000 samples per period, dt = 2 ms, alpha_z = "
+        f"Quat-pDMP on a synthetic orientation ({n} samples per period, dt = {1e3 * dt:g} ms, "
+        "alpha_z = "
         "48, beta_z = 12, N = 20): demonstration dashed, reproduction solid, two periods.\n"
         "Paper setting: LWR, h = 2.5 N (its ripple shows in the derivatives); library "
         "defaults: least squares, h = N.",
@@ -460,10 +460,12 @@ def fig2_fig3(out: Path, report: Report) -> None:
     ax[0, 1].set_ylim(float(norm.min()) - 0.004, 1.0015)
     ax[0, 1].legend(fontsize=7, loc="lower center", ncol=2)
     ax[0, 1].grid(alpha=0.3)
-    fig.suptitle(f"Quat-pDMP vs the baseline ({PAPER_TEXT}, 1000 samples, dt = 2 ms)", fontsize=9)
+    fig.suptitle(
+        f"Quat-pDMP vs the baseline ({PAPER_TEXT}, {n} samples, dt = {1e3 * dt:g} ms)", fontsize=9
+    )
     save(fig, out, "fig3_quat_vs_baseline.png", report, "Fig. 3: Quat-pDMP vs the baseline")
 
-    setting = f"synthetic orientation, 1000 samples/period, {PAPER_TEXT}"
+    setting = f"synthetic orientation, {n} samples/period, {PAPER_TEXT}"
     metric = "S^3 distance arccos|q1.q2| (rad)"
     p_mean, p_max = err_stats(errs["paper"][0])
     d_mean, d_max = err_stats(errs["defaults"][0])
@@ -481,7 +483,8 @@ def fig2_fig3(out: Path, report: Report) -> None:
             0.047),
         paper_row("3", "classical pDMP + normalisation mean error", setting, metric, bm, 0.0091,
             float(bd_err.mean()), 0.0091),
-        paper_row("3", "baseline max | ||q|| - 1 | before normalisation", setting, "",
+        paper_row("3", "baseline: largest deviation of the norm from 1 before normalisation",
+            setting, "",
             float(np.max(np.abs(norm - 1.0))), None, None, None,
             "the classical DMP leaves S^3; normalisation hides it"),
         paper_row("3", "Quat-pDMP error cycle 2 / cycle 1", setting, "ratio",
@@ -492,8 +495,8 @@ def fig2_fig3(out: Path, report: Report) -> None:
     report.sections.append(
         "## Fig. 2 and Fig. 3: Quat-pDMP on a synthetic orientation\n\n"
         "The paper's synthetic orientation is not public. Ours is of the same kind: one period "
-        "of 1000 samples over 2 s (dt = 2 ms), three harmonics of a rotation vector (about 0.7 "
-        "rad either side) about a tilted mean orientation. "
+        f"of {n} samples over 2 s (dt = {1e3 * dt:g} ms), three harmonics of a rotation vector "
+        "(about 0.7 rad either side) about a tilted mean orientation. "
         f"Setting: {PAPER_TEXT}; errors over the first period of a rollout started at the "
         f"first demonstrated sample, in {metric}.\n\n"
         "![Fig. 2](figures/fig2_quat_pdmp.png)\n\n"
@@ -601,8 +604,8 @@ def fig4(out: Path, report: Report, quick: bool) -> None:
 
 
 # ============================================================================ Fig. 5
-def fig5(out: Path, report: Report) -> None:
-    q, dt = synthetic_orientation()
+def fig5(out: Path, report: Report, quick: bool) -> None:
+    q, dt = synthetic_orientation(500 if quick else 1000)
     n = len(q)
     rm = matrix_from_quat(q)
     so3 = SO3()
@@ -643,7 +646,7 @@ def fig5(out: Path, report: Report) -> None:
         ax.grid(alpha=0.3)
     fig.suptitle(f"Rot-pDMP on SO(3) ({PAPER_TEXT}), one period", fontsize=9)
     save(fig, out, "fig5_rot_pdmp.png", report, "Fig. 5: Rot-pDMP")
-    setting = f"synthetic orientation as rotation matrices, 1000 samples, {PAPER_TEXT}"
+    setting = f"synthetic orientation as rotation matrices, {n} samples, {PAPER_TEXT}"
     report.add(
         paper_row("5", "Rot-pDMP mean error, one period", setting, "rotation angle (rad)",
             float(e.mean()), None, float(ed.mean()), 0.016,
@@ -691,10 +694,10 @@ def ellipse(ax: Any, center: Array, s: Array, scale: float, **kw: Any) -> None:
 
 
 def fig6(out: Path, report: Report, quick: bool) -> None:
-    n = 1000
+    n = 500 if quick else 1000
     path = letter_b(n)
     s = spd_profile(n)
-    dt = 0.01  # 10 s per period
+    dt = 10.0 / n  # 10 s per period
     spd2 = SPD(2)
     cycles = 1 if quick else 3
     models: dict[str, Any] = {
@@ -715,12 +718,15 @@ def fig6(out: Path, report: Report, quick: bool) -> None:
     for i in range(0, n, n // 24):
         ellipse(ax, path[i], s[i], 0.35, color="tab:blue", **DEMO_STYLE)
         ellipse(ax, path[i], rep[i], 0.35, color="tab:red", **REPRO_STYLE)
+        ellipse(ax, path[i], roll["SPD-pDMP defaults"][i], 0.35, color="tab:green",
+                linestyle=":", linewidth=1.4)  # fmt: skip
     ax.set_aspect("equal")
     ax.set(title="letter-B-like path: SPD along it", xlabel="x (cm)", ylabel="y (cm)")
     ax.legend(
         handles=[
             plt.Line2D([], [], color="tab:blue", **DEMO_STYLE, label="demonstration"),
-            plt.Line2D([], [], color="tab:red", **REPRO_STYLE, label="SPD-pDMP"),
+            plt.Line2D([], [], color="tab:red", **REPRO_STYLE, label="SPD-pDMP (paper)"),
+            plt.Line2D([], [], color="tab:green", linestyle=":", label="SPD-pDMP (defaults)"),
         ],
         fontsize=7,
         loc="upper right",
@@ -736,20 +742,35 @@ def fig6(out: Path, report: Report, quick: bool) -> None:
     ax3.plot_wireframe(a_c, c_c, b_c, color="0.8", linewidth=0.4)
     ax3.plot(s[:, 0, 0], s[:, 1, 1], np.sqrt(2) * s[:, 0, 1], color="tab:blue", **DEMO_STYLE)
     ax3.plot(rep[:, 0, 0], rep[:, 1, 1], np.sqrt(2) * rep[:, 0, 1], color="tab:red",
-             **REPRO_STYLE)  # fmt: skip
+             **REPRO_STYLE, label="SPD-pDMP (paper setting)")  # fmt: skip
+    rd = roll["SPD-pDMP defaults"]
+    ax3.plot(rd[:, 0, 0], rd[:, 1, 1], np.sqrt(2) * rd[:, 0, 1], color="tab:green",
+             linestyle=":", linewidth=1.4, label="SPD-pDMP (defaults)")  # fmt: skip
+    ax3.plot([], [], color="tab:blue", **DEMO_STYLE, label="demonstration")
+    ax3.legend(fontsize=7, loc="upper left")
     ax3.set(xlabel="S11", ylabel="S22", zlabel="√2 S12", title="the profile in the SPD cone")
     ax = fig.add_subplot(1, 3, 3)
     tt = np.arange(n * cycles) * dt
-    for k in ("SPD-pDMP", "SPD-pDMP + transport", "Cholesky pDMP"):
-        ax.semilogy(tt, np.maximum(errs[k], 1e-9), label=k, linewidth=0.9)
-    ax.set(title=f"error over {cycles} period(s)", xlabel="time (s)",
-           ylabel="affine-invariant distance")  # fmt: skip
-    ax.legend(fontsize=7)
+    for k, kd, colour in (
+        ("SPD-pDMP", "SPD-pDMP defaults", "tab:red"),
+        ("SPD-pDMP + transport", "SPD-pDMP defaults + transport", "tab:orange"),
+        ("Cholesky pDMP", "Cholesky defaults", "tab:green"),
+    ):
+        ax.semilogy(tt, np.maximum(errs[k], 1e-7), color=colour, linewidth=1.0, label=k)
+        ax.semilogy(tt, np.maximum(errs[kd], 1e-7), color=colour, linewidth=1.2, linestyle=":")
+    ax.set_ylim(1e-5, 30.0)
+    ax.set(xlabel="time (s)", ylabel="affine-invariant distance")
+    ax.set_title(f"error over {cycles} period(s): paper setting solid, defaults dotted", fontsize=9)
+    ax.legend(fontsize=7, ncol=3, loc="upper center")
     ax.grid(alpha=0.3, which="both")
-    fig.suptitle(f"SPD-pDMP ({PAPER_TEXT}), 1000 samples per period", fontsize=9)
+    fig.suptitle(
+        f"SPD-pDMP (alpha_z = 48, beta_z = 12, N = 20), {n} samples per period; paper setting "
+        "LWR (h = 2.5 N), defaults least squares (h = N)",
+        fontsize=9,
+    )
     save(fig, out, "fig6_spd_pdmp.png", report, "Fig. 6: SPD-pDMP along a letter-B-like path")
 
-    setting = f"letter-B-like SPD(2) profile, 1000 samples, {cycles} periods, {PAPER_TEXT}"
+    setting = f"letter-B-like SPD(2) profile, {n} samples, {cycles} periods, {PAPER_TEXT}"
     metric = "affine-invariant distance"
     rows = [
         ("SPD-pDMP", "SPD-pDMP defaults", 0.008, 0.03),
@@ -844,7 +865,7 @@ def fig6(out: Path, report: Report, quick: bool) -> None:
         "## Fig. 6: SPD-pDMP along a Cartesian path\n\n"
         "The paper's letter-B covariance profile is not public (nor is a letter B among the "
         "public data). Ours is of the same kind: a closed letter-B-like path (spine, two bowls, "
-        "10 Fourier harmonics, 1000 samples, 10 s per period) with a 2 x 2 SPD matrix along it "
+        f"10 Fourier harmonics, {n} samples, 10 s per period) with a 2 x 2 SPD matrix along it "
         "(eigenvalues 0.3 to 2) whose long axis turns once per period, as the B's tangent does "
         f"(a variant exactly along the tangent is measured in the table). Errors over {cycles} "
         "period(s). "
@@ -874,6 +895,18 @@ def sim_api() -> Any:
     return tasks
 
 
+def stored_demo(scene: str) -> tuple[Any, str] | None:
+    """The sample recording of ``scene`` in ``recordings/`` (the studio's own MCAP), if any."""
+    from app.mcap_io import read_demo
+
+    for meta in sorted((REPO_ROOT / "recordings").glob("*.meta.json")):
+        info = json.loads(meta.read_text())
+        mcap = meta.with_name(meta.name.replace(".meta.json", ".mcap"))
+        if info.get("scene") == scene and mcap.is_file():
+            return read_demo(mcap), f"the sample recording '{info.get('name', mcap.name)}'"
+    return None
+
+
 def fit_skill(demo: Any, paper: bool) -> Skill:
     kw: dict[str, Any] = PAPER if paper else {}
     return Skill(**kw).fit(
@@ -900,9 +933,15 @@ def sym6(k: Array) -> dict[str, Array]:
 
 def fig7(out: Path, report: Report, quick: bool) -> None:
     tasks = sim_api()
-    taught = 2 if quick else 4  # turns demonstrated
     turns = 1 if quick else 10  # turns replayed
-    demo = tasks.teach_scripted("drill", taught, seed=0)
+    stored = stored_demo("drill") if quick else None
+    if stored is not None:  # the quick run replays the sample recording instead of teaching
+        demo, source = stored
+        taught = round(float(demo.duration_s) / 2.5)
+    else:
+        taught = 4  # turns demonstrated
+        demo = tasks.teach_scripted("drill", taught, seed=0)
+        source = f"a scripted teacher turns the handwheel {taught} times through a virtual hand"
     skill = fit_skill(demo, paper=True)
     ex, rep = tasks.replay_skill(skill, "drill", turns)
     skill_d = fit_skill(demo, paper=False)  # the defaults: fitted, not replayed (time)
@@ -958,7 +997,8 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     one_d = skill_d.rollout(n_per, dt=skill.period_ / n_per)
     phase = np.asarray(skill.demo_phase_)
     valid = np.flatnonzero(np.isfinite(phase))
-    cand = valid[-len(valid) // max(taught, 1) :]  # the last demonstrated cycle
+    cycles_used = max(int(skill.fit_report_["n_cycles"]), 1)
+    cand = valid[-len(valid) // cycles_used :]  # the last demonstrated cycle
     ax[1, 2].plot(one["position"][:, 0], one["position"][:, 2], color="0.5", linewidth=0.8)
     scale = 0.015 / 3000.0  # 3000 N/m drawn as 1.5 cm
     for j in range(8):
@@ -1025,8 +1065,8 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     report.sections.append(
         "## Fig. 7: drilling in the simulation\n\n"
         "The paper's drilling runs on a real robot; ours in the studio's simulation (Panda in "
-        "PyBullet under Cartesian impedance control): a scripted teacher turns the handwheel "
-        f"{taught} times through a virtual hand, the stiffness is the drilling profile "
+        f"PyBullet under Cartesian impedance control): {source}; the stiffness is the "
+        "drilling profile "
         "(k_max = 3000 N/m, k_min = 300 N/m) of the recorded poses, one Skill is fitted to "
         f"position, orientation and stiffness ({PAPER_TEXT}) and replayed for {turns} turns. "
         "Learned = `Skill.rollout`, executed = the robot.\n\n![Fig. 7](figures/fig7_drilling.png)\n"
@@ -1091,13 +1131,32 @@ def frames_arrays(frames: list[dict[str, Any]]) -> dict[str, Array]:
     }
 
 
+def recorded_saw(demo: Any) -> dict[str, Any]:
+    """Saw position along the task axis and stiffness of a stored sawing recording."""
+    from app.sim.scenes import SawParams
+
+    par = SawParams()
+    axis = np.array([math.cos(par.axis_angle), math.sin(par.axis_angle), 0.0])
+    s = (np.asarray(demo.position) - np.asarray(par.grip)) @ axis
+    t = np.asarray(demo.t, dtype=float)
+    return {"t": t, "s": s, "v": np.gradient(s, t), "force": None, "K": demo.stiffness}
+
+
 def fig8(out: Path, report: Report, quick: bool) -> None:
     tasks = sim_api()
     taught_periods = 2 if quick else 4  # strokes demonstrated
     periods = 2 if quick else 6  # strokes replayed
-    hooks, frames = capture_hooks(tasks)
-    demo = tasks.teach_scripted("saw", taught_periods, seed=0, hooks=hooks)
-    taught = frames_arrays(frames)
+    rate = 0.5  # the partner's rate (Hz)
+    stored = stored_demo("saw") if quick else None
+    if stored is not None:  # the quick run replays the sample recording instead of teaching
+        demo, source = stored
+        taught = recorded_saw(demo)
+        taught_periods = round(float(demo.duration_s) * rate)
+    else:
+        hooks, frames = capture_hooks(tasks)
+        demo = tasks.teach_scripted("saw", taught_periods, seed=0, hooks=hooks)
+        taught = frames_arrays(frames)
+        source = f"the robot sawing {taught_periods} strokes with the partner under the table"
     skill = fit_skill(demo, paper=True)
     hooks2, frames2 = capture_hooks(tasks)
     _, rep = tasks.replay_skill(skill, "saw", periods, hooks=hooks2)
@@ -1108,8 +1167,8 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
     k_err = spd_dist(k_learn[ok], np.asarray(demo.stiffness)[ok])
     kd_learn, okd = learned_at_demo_phase(skill_d, "stiffness")
     kd_err = spd_dist(kd_learn[okd], np.asarray(demo.stiffness)[okd])
-    dt_r = float(replay["t"][1] - replay["t"][0])
-    taught_rep = tasks.saw_report(taught["s"], taught["force"], dt_r, taught["K"])
+    dt_t = float(taught["t"][1] - taught["t"][0])
+    taught_rep = tasks.saw_report(taught["s"], np.zeros(1), dt_t, np.asarray(taught["K"]))
     ratio = rep["stroke_amplitude_m"] / taught_rep["stroke_amplitude_m"]
 
     fig, ax = new_figure(3, 2, 13.0, 8.0)
@@ -1122,7 +1181,11 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
             shade_phases(ax[r, col], run["t"], tr.zone, tr.direction)
         ax[0, col].plot(run["t"], run["s"], color="k")
         ax[0, col].set(title=title, ylabel="saw position along the task axis (m)")
-        ax[1, col].plot(run["t"], run["force"], color="tab:purple")
+        if run["force"] is None:
+            ax[1, col].text(0.5, 0.5, "not in the stored recording", ha="center",
+                            transform=ax[1, col].transAxes)  # fmt: skip
+        else:
+            ax[1, col].plot(run["t"], run["force"], color="tab:purple")
         ax[1, col].set(ylabel="partner's force on the saw (N)")
         for i, (name, v) in enumerate(sym6(run["K"]).items()):
             if name in ("Kxz", "Kyz"):
@@ -1139,7 +1202,7 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
         a.grid(alpha=0.3)
     fig.suptitle(
         f"Collaborative sawing with the simulated partner ({taught_periods} strokes taught, "
-        f"{periods} replayed, 0.5 Hz); "
+        f"{periods} replayed, {rate:g} Hz); "
         f"task frame 45 deg about z; skill {PAPER_TEXT}",
         fontsize=9,
     )
@@ -1151,7 +1214,7 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
     eig = np.linalg.eigvalsh(replay["K"])[:, 0]
     report.add(*stiffness_rows("8", setting, skill, skill_d, k_err, kd_err))
     report.add(
-        Row("8", "stroke of the replay vs the table's: |ratio - 1|", setting, "",
+        Row("8", "stroke of the replay vs the table's: deviation of the ratio from 1", setting, "",
             abs(ratio - 1.0), None, None, 0.25 if quick else 0.1,
             "the learned stiffness saws as far as the table did (the paper shows plots); "
             + ("target 0.25 in the quick run: 2 strokes taught are not yet steady" if quick
@@ -1163,8 +1226,8 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
     report.sections.append(
         "## Fig. 8: collaborative sawing\n\n"
         "The paper saws with a person; ours with the simulated partner of the studio (pulling "
-        "at 0.5 Hz). The demonstration is the robot sawing under the paper's state-to-action "
-        "table (shaded: saw near the robot or the human, moving toward either); the skill "
+        f"at {rate:g} Hz). The demonstration is {source}, the paper's state-to-action table "
+        "(shaded: saw near the robot or the human, moving toward either); the skill "
         "learns the table's stiffness profile with SPD-pDMP and is replayed with the partner. "
         "Only x/y stiffness is modulated (task frame 45 deg about z), z holds the contact."
         "\n\n![Fig. 8](figures/fig8_sawing.png)\n"
@@ -1269,7 +1332,9 @@ def cell(x: float | None, digits: int = 3) -> str:
     return f"{x:.2e}"
 
 
-def markdown(report: Report, speed_rows: list[list[str]], seconds: float) -> str:
+def markdown(
+    report: Report, speed_rows: list[list[str]], seconds: float, cpu_seconds: float
+) -> str:
     lines = [
         "# The paper, reproduced",
         "",
@@ -1279,7 +1344,9 @@ def markdown(report: Report, speed_rows: list[list[str]], seconds: float) -> str
         "",
         "Every figure and number below is regenerated by `make figures` "
         "(`bench/paper_figures.py`; "
-        f"this run took {seconds:.0f} s{' in --quick mode' if report.quick else ''}). "
+        f"this run took {seconds:.0f} s of wall time and {cpu_seconds:.0f} s of CPU time"
+        f"{' in --quick mode' if report.quick else ''}, load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores). "
         f"**Paper setting**: {PAPER_TEXT}. **Library defaults**: {DEFAULT_TEXT}. Errors are over "
         "a rollout started at the first demonstrated sample, with the demonstration's time "
         "step: unit quaternions in S^3 distance arccos|q1.q2| (half the rotation angle), "
@@ -1299,12 +1366,20 @@ def markdown(report: Report, speed_rows: list[list[str]], seconds: float) -> str
     ]
     for r in report.rows:
         tgt = "-" if r.target is None else (">= " if r.at_least else "<= ") + cell(r.target)
-        lines.append(
-            f"| {r.figure} | {r.quantity} | {r.setting} | {r.unit} | {cell(r.paper)} | "
-            f"{cell(r.ours)} | {cell(r.defaults)} | {tgt} | {'yes' if r.ok else 'NO'} | "
-            f"{r.note} |"
-        )
-    lines += ["", *report.sections]
+        judged = " (defaults)" if r.judged == "defaults" else ""
+        ok = ("yes" if r.ok else "NO") + (judged if r.target is not None else "")
+        setting = r.setting.replace(f", Skill {PAPER_TEXT}", "").replace(f", {PAPER_TEXT}", "")
+        note = r.note.replace(LWR_REASON, "(a)")
+        cells = [r.figure, r.quantity, setting, r.unit, cell(r.paper), cell(r.ours),
+                 cell(r.defaults), tgt, ok, note]  # fmt: skip
+        lines.append("| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |")
+    lines += [
+        "",
+        f"(a) {LWR_REASON[0].upper()}{LWR_REASON[1:]}: the row is judged on the defaults "
+        "column (the only differences are the regression and the basis width).",
+        "",
+        *report.sections,
+    ]
     lines += [
         "## Speed against the peers (same run, same data)",
         "",
@@ -1316,9 +1391,9 @@ def markdown(report: Report, speed_rows: list[list[str]], seconds: float) -> str
         "|---|---|---|---|",
         *(f"| {' | '.join(r)} |" for r in speed_rows),
         "",
-        "Time per part of this run (s): "
-        + ", ".join(f"{k} {v:.1f}" for k, v in report.timings.items())
-        + ".",
+        "Time per part of this run, wall / CPU (s): "
+        + ", ".join(f"{k} {v:.1f} / {report.cpu[k]:.1f}" for k, v in report.timings.items())
+        + ". On a shared machine the CPU time is the load-independent figure.",
         "",
     ]
     return "\n".join(lines)
@@ -1338,27 +1413,31 @@ def run(out: Path | str = "docs", quick: bool = False) -> dict[str, Any]:
     report = Report(quick=quick)
     t0 = time.perf_counter()
     parts: list[tuple[str, Callable[[], Any]]] = [
-        ("fig2-3", lambda: fig2_fig3(out, report)),
+        ("fig2-3", lambda: fig2_fig3(out, report, quick)),
         ("fig4", lambda: fig4(out, report, quick)),
-        ("fig5", lambda: fig5(out, report)),
+        ("fig5", lambda: fig5(out, report, quick)),
         ("fig6", lambda: fig6(out, report, quick)),
         ("fig7", lambda: fig7(out, report, quick)),
         ("fig8", lambda: fig8(out, report, quick)),
     ]
+    parts.append(("speed", lambda: speed_rows.extend(speed(report, quick))))
+    speed_rows: list[list[str]] = []
+    c0 = time.process_time()
     for name, fn in parts:
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         fn()
         report.timings[name] = time.perf_counter() - t1
-        logger.info("%s done in %.1f s", name, report.timings[name])
-    t1 = time.perf_counter()
-    speed_rows = speed(report, quick)
-    report.timings["speed"] = time.perf_counter() - t1
+        report.cpu[name] = time.process_time() - c1
+        logger.info("%s done in %.1f s (CPU %.1f s)", name, report.timings[name], report.cpu[name])
     seconds = time.perf_counter() - t0
+    cpu_seconds = time.process_time() - c0
     doc = {
         "format": "rpdmp.paper-figures",
         "version": 1,
         "quick": quick,
         "seconds": seconds,
+        "cpu_seconds": cpu_seconds,
+        "load_average": os.getloadavg()[0],
         "paper_setting": PAPER_TEXT,
         "defaults": DEFAULT_TEXT,
         "figures": report.figures,
@@ -1366,7 +1445,7 @@ def run(out: Path | str = "docs", quick: bool = False) -> dict[str, Any]:
         "speed": speed_rows,
     }
     write_atomic(out / "paper.json", json.dumps(doc, indent=1, allow_nan=True) + "\n")
-    write_atomic(out / "paper.md", markdown(report, speed_rows, seconds))
+    write_atomic(out / "paper.md", markdown(report, speed_rows, seconds, cpu_seconds))
     return doc
 
 

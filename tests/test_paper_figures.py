@@ -40,6 +40,7 @@ def load_script() -> ModuleType:
     spec = importlib.util.spec_from_file_location("paper_figures", SCRIPT)
     assert spec is not None and spec.loader is not None
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # dataclasses look their module up there
     spec.loader.exec_module(mod)
     return mod
 
