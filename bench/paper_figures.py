@@ -65,6 +65,8 @@ PAPER = {"n_basis": N_BASIS, "alpha_z": ALPHA_Z, "beta_z": BETA_Z, "regression":
 PAPER_TEXT = "alpha_z = 48, beta_z = 12, N = 20, LWR (h = 2.5 N)"
 DEFAULT_TEXT = "PeriodicDMP(manifold): alpha_z = 48, beta_z = 12, N = 20, least squares (h = N)"
 DPI = 100
+#: lines are drawn with at most about this many points (a figure is ~1500 pixels wide)
+PLOT_POINTS = 1500
 DEMO_STYLE = {"linestyle": "--", "linewidth": 1.6}
 REPRO_STYLE = {"linestyle": "-", "linewidth": 1.0}
 
@@ -527,8 +529,9 @@ def fig4(out: Path, report: Report, quick: bool) -> None:
     tt = np.arange(n * cycles) * dt
     qd = np.tile(q, (cycles, 1))
     for i, name in enumerate("wxyz"):
-        ax[0, 0].plot(tt, qd[:, i], color=COMP[i], **DEMO_STYLE, label=f"q_{name}")
-        ax[0, 0].plot(tt, r_paper[:, i], color=COMP[i], **REPRO_STYLE)
+        sp = max(1, len(tt) // PLOT_POINTS)
+        ax[0, 0].plot(tt[::sp], qd[::sp, i], color=COMP[i], **DEMO_STYLE, label=f"q_{name}")
+        ax[0, 0].plot(tt[::sp], r_paper[::sp, i], color=COMP[i], **REPRO_STYLE)
     for c in range(1, cycles):
         ax[0, 0].axvline(c * n * dt, color="0.7", linewidth=0.5)
     ax[0, 0].set(
@@ -956,25 +959,27 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     kd_err = spd_dist(kd_learn[okd], k_des[okd])
 
     fig, ax = new_figure(2, 3, 16.0, 7.6)
+    st = max(1, m // PLOT_POINTS)  # plot at most about PLOT_POINTS points per line
+    sd = max(1, len(demo.t) // PLOT_POINTS)
     for i, name in enumerate("xyz"):
-        ax[0, 0].plot(t, ref["position"][:, i], color=COMP[i], **DEMO_STYLE, label=name)
-        ax[0, 0].plot(t, ex.position[:, i], color=COMP[i], **REPRO_STYLE)
+        ax[0, 0].plot(t[::st], ref["position"][::st, i], color=COMP[i], **DEMO_STYLE, label=name)
+        ax[0, 0].plot(t[::st], ex.position[::st, i], color=COMP[i], **REPRO_STYLE)
     ax[0, 0].set(title=f"position, {turns} turn(s): learned dashed, executed solid",
                  xlabel="time (s)", ylabel="m")  # fmt: skip
     ax[0, 0].legend(fontsize=7, ncol=3, loc="center right")
     q_ref = ref["orientation"]
     q_ex = np.where(np.sum(ex.orientation * q_ref, -1, keepdims=True) < 0, -1, 1) * ex.orientation
     for i, name in enumerate("wxyz"):
-        ax[0, 1].plot(t, q_ref[:, i], color=COMP[i], **DEMO_STYLE, label=f"q_{name}")
-        ax[0, 1].plot(t, q_ex[:, i], color=COMP[i], **REPRO_STYLE)
+        ax[0, 1].plot(t[::st], q_ref[::st, i], color=COMP[i], **DEMO_STYLE, label=f"q_{name}")
+        ax[0, 1].plot(t[::st], q_ex[::st, i], color=COMP[i], **REPRO_STYLE)
     ax[0, 1].set(title="orientation: learned dashed, executed solid", xlabel="time (s)",
                  ylabel="quaternion component")  # fmt: skip
     ax[0, 1].legend(fontsize=7, ncol=4, loc="upper right")
     ax[0, 1].set_ylim(top=ax[0, 1].get_ylim()[1] + 0.1)
     pe = np.linalg.norm(ref["position"] - ex.position, axis=-1)
     oe = np.degrees(2.0 * quat_dist(q_ref, ex.orientation))
-    ax[0, 2].plot(t, 1e3 * pe, color="k", label="position (mm)")
-    ax[0, 2].plot(t, oe, color="tab:purple", label="orientation (deg)")
+    ax[0, 2].plot(t[::st], 1e3 * pe[::st], color="k", label="position (mm)")
+    ax[0, 2].plot(t[::st], oe[::st], color="tab:purple", label="orientation (deg)")
     ax[0, 2].set(title="tracking error, executed vs learned", xlabel="time (s)",
                  ylabel="mm / deg")  # fmt: skip
     ax[0, 2].legend(fontsize=7)
@@ -985,8 +990,9 @@ def fig7(out: Path, report: Report, quick: bool) -> None:
     ):  # fmt: skip
         a_ = ax[1, col]
         for i, (name, v) in enumerate(sym6(k_des).items()):
-            a_.plot(td, v, color=COMP[i], **DEMO_STYLE, label=name)
-            a_.plot(td[okl], sym6(kl)[name][okl], color=COMP[i], **REPRO_STYLE)
+            a_.plot(td[::sd], v[::sd], color=COMP[i], **DEMO_STYLE, label=name)
+            keep = np.flatnonzero(okl)[::sd]
+            a_.plot(td[keep], sym6(kl)[name][keep], color=COMP[i], **REPRO_STYLE)
         a_.set(title=f"stiffness ({label})",
                xlabel="demonstration time (s)", ylabel="N/m")  # fmt: skip
         a_.legend(fontsize=7, ncol=6, loc="upper center")
@@ -1355,6 +1361,21 @@ def markdown(
         "of the same kind is generated (said so under each figure) and the public Riemannian "
         "LASA data are run as well. The numbers are also in `paper.json`.",
         "",
+        "## The paper's numbers",
+        "",
+        "Each number the paper reports, ours on the same kind of setting at the paper's "
+        "setting (LWR) and at the library's defaults (least squares); the last column is how "
+        "many times lower than the paper's the defaults are.",
+        "",
+        "| fig. | quantity | paper | ours (paper setting) | ours (defaults) | paper / defaults |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {r.figure} | {r.quantity} | {cell(r.paper)} | {cell(r.ours)} | "
+            f"{cell(r.defaults)} | {cell(r.paper / r.defaults)} |"
+            for r in report.rows
+            if r.paper is not None and r.defaults
+        ),
+        "",
         "## The table",
         "",
         "`target` is what our number is held to: the paper's where it reports one, otherwise "
@@ -1404,6 +1425,7 @@ def write_atomic(path: Path, text: str) -> None:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
     with os.fdopen(fd, "w") as f:
         f.write(text)
+    os.chmod(tmp, 0o644)  # mkstemp creates 0600; the document is for everyone to read
     os.replace(tmp, path)
 
 
