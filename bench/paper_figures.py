@@ -510,7 +510,10 @@ def fig2_fig3(out: Path, report: Report, quick: bool) -> None:
 def fig4(out: Path, report: Report, quick: bool) -> None:
     shapes = rlasa_shapes("uq")
     if not shapes:
-        raise FileNotFoundError(f"{shared_data_dir()}: no R-LASA orientation data")
+        raise FileNotFoundError(
+            f"{shared_data_dir()}: no R-LASA orientation data (set RPDMP_SHARED_DATA to the "
+            "folder holding r-lasa/ and letter-c/)"
+        )
     stride = 8 if quick else 2  # every 2nd sample: 1000 per mirrored cycle
     shown = "GShape" if "GShape" in shapes else shapes[0]
     q, dt = load_uq(shown, stride)
