@@ -109,9 +109,9 @@ class Row:
 
 #: why the paper setting (LWR) can miss the paper's number on our data while the defaults meet it
 LWR_REASON = (
-    "the paper setting misses the target: with LWR (h = 2.5 N) the forcing term is a "
-    "per-basis weighted mean, which smooths it on our (not the paper's) data; the same run "
-    "with least squares (h = N, the library's default) is held to the target"
+    "the paper setting misses the target on our (not the paper's) data: LWR, a per-basis "
+    "weighted mean over narrow basis functions (h = 2.5 N), smooths the forcing term; the same "
+    "run with least squares and h = N (the library's default) is held to the target"
 )
 
 
@@ -333,6 +333,17 @@ def default_dmp(manifold: Manifold, transport: bool = False) -> PeriodicDMP:
     return PeriodicDMP(manifold, transport=transport)
 
 
+def lstsq_wide_dmp(manifold: Manifold) -> PeriodicDMP:
+    """The paper setting with only the regression changed: least squares, h = 2.5 N kept."""
+    return PeriodicDMP(manifold, N_BASIS, ALPHA_Z, BETA_Z, width=2.5 * N_BASIS, regression="lstsq")
+
+
+REASON_TEXT = (
+    "(a) measured in two steps: the paper setting with only the regression changed to least "
+    "squares (h = 2.5 N kept); the defaults column also widens the basis (h = N)"
+)
+
+
 def rollout_cycles(model: Any, n: int, cycles: int) -> Array:
     with np.errstate(all="ignore"):
         return np.asarray(model.rollout(n * cycles))
@@ -385,6 +396,7 @@ def fig2_fig3(out: Path, report: Report, quick: bool) -> None:
         "paper_transport": paper_dmp(s3, True).fit(q, dt),
         "defaults": default_dmp(s3).fit(q, dt),
         "defaults_transport": default_dmp(s3, True).fit(q, dt),
+        "lstsq_wide": lstsq_wide_dmp(s3).fit(q, dt),
     }
     cycles = 2
     roll = {k: rollout_cycles(m, n, cycles) for k, m in models.items()}
@@ -489,6 +501,8 @@ def fig2_fig3(out: Path, report: Report, quick: bool) -> None:
             setting, "",
             float(np.max(np.abs(norm - 1.0))), None, None, None,
             "the classical DMP leaves S^3; normalisation hides it"),
+        Row("2", "Quat-pDMP mean error, LWR replaced by least squares", setting, metric,
+            float(errs["lstsq_wide"][0].mean()), None, None, None, REASON_TEXT),
         paper_row("3", "Quat-pDMP error cycle 2 / cycle 1", setting, "ratio",
             float(errs["paper"][1].mean() / errs["paper"][0].mean()), None,
             float(errs["defaults"][1].mean() / errs["defaults"][0].mean()), 1.05,
@@ -500,7 +514,11 @@ def fig2_fig3(out: Path, report: Report, quick: bool) -> None:
         f"of {n} samples over 2 s (dt = {1e3 * dt:g} ms), three harmonics of a rotation vector "
         "(about 0.7 rad either side) about a tilted mean orientation. "
         f"Setting: {PAPER_TEXT}; errors over the first period of a rollout started at the "
-        f"first demonstrated sample, in {metric}.\n\n"
+        f"first demonstrated sample, in {metric}. On this smooth cycle the baseline's error "
+        f"after normalisation ({float(bd_err.mean()):.2g} at the defaults) is close to "
+        f"Quat-pDMP's ({d_mean:.2g}): normalisation hides how far the classical DMP left S^3 "
+        f"(its norm is off by up to {float(np.max(np.abs(norm_d - 1.0))):.2g} at the "
+        f"defaults, {float(np.max(np.abs(norm - 1.0))):.2g} at the paper setting).\n\n"
         "![Fig. 2](figures/fig2_quat_pdmp.png)\n\n"
         "![Fig. 3](figures/fig3_quat_vs_baseline.png)\n"
     )
@@ -712,6 +730,7 @@ def fig6(out: Path, report: Report, quick: bool) -> None:
         "Cholesky pDMP": CholeskySPDDMP(2, **PAPER).fit(s, dt),  # type: ignore[arg-type]
         "SPD-pDMP defaults": default_dmp(spd2).fit(s, dt),
         "SPD-pDMP defaults + transport": default_dmp(spd2, True).fit(s, dt),
+        "SPD-pDMP lstsq wide": lstsq_wide_dmp(spd2).fit(s, dt),
         "Cholesky defaults": CholeskySPDDMP(2).fit(s, dt),
     }
     roll = {k: rollout_cycles(m, n, cycles) for k, m in models.items()}
@@ -791,6 +810,10 @@ def fig6(out: Path, report: Report, quick: bool) -> None:
             ),
             paper_row("6", f"{k} max error over {cycles} periods", setting, metric, x1, px, x2, px),
         )
+    report.add(
+        Row("6", "SPD-pDMP mean error, LWR replaced by least squares", setting, metric,
+            float(errs["SPD-pDMP lstsq wide"].mean()), None, None, None, REASON_TEXT),
+    )  # fmt: skip
     st = spd_along_tangent(path)
     e_tan = spd_dist(paper_dmp(spd2).fit(st, dt).rollout(n), st)
     e_tand = spd_dist(default_dmp(spd2).fit(st, dt).rollout(n), st)
