@@ -135,8 +135,10 @@ def valid_demo_summary(summary: Any, demo_id: str) -> bool:
         "robot": _is_text,
         "scene": _is_text,
         "size_bytes": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
-        "span": lambda v: v is None
-        or (isinstance(v, dict) and all(_is_number(v.get(k)) for k in ("start_s", "end_s"))),
+        "span": lambda v: (
+            v is None
+            or (isinstance(v, dict) and all(_is_number(v.get(k)) for k in ("start_s", "end_s")))
+        ),
         "period_verified": lambda v: v is None or isinstance(v, bool),
     }
     optional = {
