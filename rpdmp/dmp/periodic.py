@@ -48,8 +48,9 @@ MAX_BASIS = 2000
 STABLE_STEP = 3.0
 #: most numbers a rollout returns (n_steps times the size of a point)
 MAX_ROLLOUT_VALUES = 50_000_000
-#: Karcher-mean tolerance for the goal (step norm in coordinates)
-GOAL_TOL = 1e-9
+#: Karcher-mean tolerance for the goal (step norm in coordinates): the fit is exact for any
+#: goal near the centre of the cycle, so the mean need not be converged to rounding
+GOAL_TOL = 1e-6
 
 
 class NotFittedError(ValueError):
