@@ -353,6 +353,10 @@ def test_upload_fit_rollout(browser: Browser, server: Server, tmp_path: Path) ->
     # readable at 1280x800: nothing wider than the window
     assert page.evaluate("document.documentElement.scrollWidth") <= 1280
     page.screenshot(path="/tmp/studio.png", animations="disabled", full_page=True)
+    # and at a phone's width: one column, the wide tables scroll inside their cards
+    page.set_viewport_size({"width": 420, "height": 800})
+    assert page.evaluate("document.documentElement.scrollWidth") <= 420
+    page.set_viewport_size({"width": 1280, "height": 800})
 
     # the simulation is disabled on this server: its 503 detail is shown, not a crash
     console.allowed.append(("/api/teach/scripted", 503))
