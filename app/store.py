@@ -39,7 +39,7 @@ import shutil
 import tempfile
 import threading
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
@@ -488,6 +488,7 @@ class DemoStore:
         move: bool = False,
         default_name: str | None = None,
         limits: ReadLimits | None = None,
+        check: Callable[[Demonstration], None] | None = None,
     ) -> dict[str, Any]:
         """Validate an MCAP file by reading it, then store it unchanged; return its summary.
 
@@ -495,9 +496,15 @@ class DemoStore:
         the file's stem. ``move=True`` renames ``source`` (a path inside this store, see
         :meth:`upload_file`) instead of copying it. Raises
         :class:`~app.mcap.DemoFormatError` (a ValueError) and leaves the store unchanged
-        when the file is no usable demonstration; ``limits`` bound the decoding work.
+        when the file is no usable demonstration; ``limits`` bound the decoding work, and
+        ``check`` (which raises ValueError) refuses a decoded demonstration before it is stored.
         """
         demo = read_demo(source, topic=topic, limits=limits)
+        if check is not None:
+            try:
+                check(demo)
+            except ValueError as exc:
+                raise DemoFormatError(str(exc)) from exc
         demo_id = new_id()
         path = self.demo_path(demo_id)
         if isinstance(source, bytes):

@@ -85,6 +85,28 @@ def test_unknown_demo_is_404(client: TestClient, path: str) -> None:
     assert client.delete("/api/demos/nope").status_code == 404
 
 
+def test_recording_too_short_for_a_cycle_is_422_and_store_unchanged(
+    client: TestClient, settings: Settings
+) -> None:
+    # 0.3 s of a 1.6 s cycle: no cycle can be learned from it
+    short = periodic_demo(n_cycles=0.3 / 1.6, period=1.6, rate=200.0)
+    before = store_files(settings)
+    r = upload(client, mcap_bytes(short))
+    assert r.status_code == 422
+    assert "too short to hold a cycle" in r.json()["detail"]
+    assert store_files(settings) == before
+    assert client.get("/api/demos").json() == []
+
+
+def test_still_recording_is_422(client: TestClient, settings: Settings) -> None:
+    demo = periodic_demo(n_cycles=3.0)
+    demo.position[:] = demo.position[0]
+    demo.orientation[:] = demo.orientation[0]
+    r = upload(client, mcap_bytes(demo))
+    assert r.status_code == 422
+    assert r.json()["detail"].endswith("the hand never moves; there is no cycle to learn")
+
+
 def test_not_mcap_is_415_and_store_unchanged(client: TestClient, settings: Settings) -> None:
     before = store_files(settings)
     r = upload(client, b"hello world")

@@ -13,6 +13,7 @@ from pydantic import BaseModel, Field
 from app.api.deps import SettingsDep, StoreDep
 from app.api.limits import too_large_detail
 from app.demo import clean_label
+from app.fitting import check_demo_usable
 from app.mcap import ReadLimits
 from app.store import storage_errors
 
@@ -128,8 +129,6 @@ def upload_demo(
                     raise HTTPException(413, detail=too_large_detail(limit))
                 out.write(chunk)
         default = clean_label(PurePath(file.filename).stem) if file.filename else None
-        # CALL SITE (pending): refuse a recording too short to hold a cycle with the check
-        # app.fitting is to provide, on the decoded demo, before it is stored (answer 422).
         return store.add_demo_file(
             tmp,
             name=clean_label(name),
@@ -137,6 +136,7 @@ def upload_demo(
             move=True,
             default_name=default,
             limits=ReadLimits.for_file(copied, upload_limit=limit),
+            check=check_demo_usable,
         )
 
 
