@@ -1,4 +1,4 @@
-"""Reproduction accuracy of rpdmp.PeriodicDMP on synthetic cycles: the figures of issue 2.
+"""Reproduction accuracy of rpdmp.PeriodicDMP on synthetic cycles.
 
 Run: ``.venv/bin/python bench/bench_library.py`` (about a minute on 2 cores).
 

@@ -1,4 +1,4 @@
-"""Skill figures of issue 3: period estimation, fit accuracy, fit time and the cost of one step.
+"""Skill figures: period estimation, fit accuracy, fit time and the cost of one step.
 
 Run: ``.venv/bin/python bench/bench_skill.py`` (about a minute on 2 cores; ``--quick`` for a
 smaller sweep).

@@ -10,7 +10,7 @@ frequency that steps from ``f1`` to ``f2`` after 40 s; the oscillator starts fro
 - *initial lock*: cycles of ``f1`` until the frequency estimate stays within 2 % of ``f1``;
 - *freq lock*: cycles of ``f2`` after the step until the frequency stays within 2 % of ``f2``;
 - *lock*: cycles of ``f2`` after the step until the frequency stays within 2 % **and** the phase
-  error within 0.1 rad (issue 3 target: < 5 cycles). The phase error is the wrapped difference
+  error within 0.1 rad (target: < 5 cycles). The phase error is the wrapped difference
   between the oscillator phase and the true phase of the input's fundamental, after removing
   the constant offset estimated over the last 20 s (the locked part);
 - *err after freq lock*: max phase error from the frequency lock on (the phase may still be

@@ -53,7 +53,7 @@ from rpdmp.baselines import CholeskySPDDMP, NormalizedQuaternionDMP
 N_BASIS = 20
 ALPHA_Z = 48.0
 BETA_Z = 12.0
-#: (fit seconds, step seconds) targets of issue 2
+#: (fit seconds, step seconds) targets
 TARGETS = {"UnitQuaternion": (5e-3, 20e-6), "SPD(3)": (20e-3, 40e-6)}
 
 
@@ -279,7 +279,7 @@ def main(argv: list[str] | None = None) -> int:
     ):
         print(
             "movement_primitives could not be imported (0.9.1 declares no dependencies but\n"
-            "needs pytransform3d); ../shared/ECOSYSTEM.md measured CartesianDMP on this kind of\n"
+            "needs pytransform3d); CartesianDMP measured earlier on this kind of\n"
             "machine: imitate 210 ms, step about 110 us (not measured in this run).\n"
         )
     print(f"numpy {np.__version__}; total time {time.perf_counter() - t0:.1f} s")

@@ -7,8 +7,8 @@ Synthetic cycles (one period each, sampled uniformly, sample 0 follows the last 
 - :func:`smooth_rotation_cycle`: the same cycle as rotation matrices;
 - :func:`wide_orientation_cycle`: an orientation cycle whose samples reach ``0.9 pi`` rad of
   rotation away from their (Frechet) mean;
-- :func:`drilling_stiffness_cycle`: the drilling (rotary handle) stiffness profile of METHOD.md
-  section 4, 3 x 3 SPD, eigenvalues ``k_min = 300`` to ``k_max = 3000`` N/m;
+- :func:`drilling_stiffness_cycle`: the drilling (rotary handle) stiffness profile of
+  docs/method.md#drilling, 3 x 3 SPD, eigenvalues ``k_min = 300`` to ``k_max = 3000`` N/m;
 - :func:`position_cycle`: a 3-D position cycle about 12 cm across.
 
 Public data (``$RPDMP_SHARED_DATA``, default ``<repo>/../shared/data``, see its README):
@@ -37,7 +37,7 @@ Array = NDArray[np.float64]
 REPO_ROOT = Path(__file__).resolve().parent.parent
 TWO_PI = 2.0 * math.pi
 
-#: drilling profile of METHOD.md section 4 (N/m)
+#: drilling profile of docs/method.md#drilling (N/m)
 K_MAX = 3000.0
 K_MIN = 300.0
 
@@ -164,7 +164,7 @@ def wide_orientation_cycle(
 def _drilling_profile_local(
     positions: Array, orientations: Array, center: Array, k_max: float, k_min: float
 ) -> Array:
-    """METHOD.md s.4: ``K_t = R_t blockdiag(R(theta_t) K0 R(theta_t)^T, k_max) R_t^T``."""
+    """docs/method.md#drilling: ``K_t = R_t blockdiag(R(theta_t) K0 R(theta_t)^T, k_max) R_t^T``."""
     rel = positions - center
     ang = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
     theta = ang - ang[0]
@@ -183,7 +183,7 @@ def _drilling_profile_local(
 def drilling_stiffness_cycle(
     n: int = 1000, k_max: float = K_MAX, k_min: float = K_MIN, period: float = 2.0
 ) -> Cycle:
-    """Stiffness of turning a rotary handle once per period (METHOD.md section 4).
+    """Stiffness of turning a rotary handle once per period (docs/method.md#drilling).
 
     The hand moves on a wheel of radius 10 cm while the end effector tilts slightly
     (a +-0.15 rad wobble); the stiff axis of the plane follows the handle angle. Uses

@@ -1,7 +1,7 @@
 """The state-to-action collaborative model: a rule table from task state to robot stiffness.
 
 After the sawing experiment of Abu-Dakka, Saveriano and Peternel (2024),
-doi:10.1016/j.robot.2024.104763 (METHOD.md section 4). A robot and a person pull a two-handed
+doi:10.1016/j.robot.2024.104763 (docs/method.md#sawing). A robot and a person pull a two-handed
 saw in turn. The *task state* is read along the **task axis** ``u``, a horizontal unit vector at
 ``axis_angle_deg`` about the base z axis, pointing from the robot toward the human:
 

@@ -1,6 +1,6 @@
 """Impedance pieces: damping by double diagonalisation, stiffness ellipsoids, drilling profile.
 
-Notation (METHOD.md section 4). A Cartesian impedance ``M x'' + D x' + K x = f_ext`` with
+Notation (docs/method.md#impedance). A Cartesian impedance ``M x'' + D x' + K x = f_ext`` with
 stiffness ``K`` and inertia ``M`` (both SPD, ``[..., m, m]``) is critically damped, mode by mode,
 when ``D`` is chosen by *double diagonalisation*: with ``K~ = M^-1/2 K M^-1/2 = V diag(l) V^T``,
 
@@ -405,7 +405,7 @@ def drilling_stiffness_profile(
     center: ArrayLike | None = None,
     axis: ArrayLike | None = None,
 ) -> Array:
-    """Stiffness profile of the rotary-handle (drilling) task, METHOD.md section 4.
+    """Stiffness profile of the rotary-handle (drilling) task, docs/method.md#drilling.
 
     .. math::
 
