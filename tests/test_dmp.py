@@ -1,6 +1,6 @@
 """Outcomes of the periodic DMP on every manifold: accuracy, constraints, stability, modulation.
 
-Thresholds are the ones the library promises (issue 2) at the paper's gains alpha_z = 48,
+Thresholds are the ones the library promises at the paper's gains alpha_z = 48,
 beta_z = 12 with the default basis width and integrator. The synthetic cycles come from
 :mod:`rpdmp.testing` (one smooth period each, sample 0 follows the last sample).
 """
@@ -40,7 +40,7 @@ DT = 0.01
 ALPHA_Z, BETA_Z = 48.0, 12.0
 #: how much the error of a later cycle may exceed the second one's
 CYCLE_GROWTH = 1.10
-#: tolerance of "unchanged" comparisons between equivalent settings (10 %, issue 2)
+#: tolerance of "unchanged" comparisons between equivalent settings (10 %)
 SAME_ERROR = 0.10
 
 
