@@ -28,7 +28,6 @@ import json
 import logging
 import math
 import os
-import statistics
 import sys
 import tempfile
 import time
@@ -1268,19 +1267,22 @@ def fig8(out: Path, report: Report, quick: bool) -> None:
 
 # ============================================================================ speed
 def best_time(fn: Callable[[], Any], repeats: int) -> float:
-    """Median wall time of ``fn()`` over ``repeats`` runs after one warm-up (seconds)."""
+    """Fastest wall time of ``fn()`` over ``repeats`` runs after one warm-up (seconds).
+
+    The fastest run is the one least disturbed by other load on a shared machine.
+    """
     fn()
     times = []
     for _ in range(repeats):
         t0 = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return min(times)
 
 
 def speed(report: Report, quick: bool) -> list[list[str]]:
     """Fit and step time of rpdmp and its peers on the same 1000-sample cycle, this run."""
-    repeats = 3 if quick else 9
+    repeats = 3 if quick else 15
     steps = 100 if quick else 300
     q, dt = synthetic_orientation()
     n = len(q)
@@ -1430,7 +1432,8 @@ def markdown(
     lines += [
         "## Speed against the peers (same run, same data)",
         "",
-        "Median wall time on this machine (a 1000-sample orientation cycle, 20 basis functions "
+        "Fastest of several runs on this machine, the figure least disturbed by other load "
+        "(a 1000-sample orientation cycle, 20 basis functions "
         "per degree of freedom, alpha_z = 48, beta_z = 12). movement_primitives has no "
         "periodic DMP; its discrete Cartesian DMP is the nearest peer.",
         "",
