@@ -153,10 +153,15 @@ class Settings(BaseSettings):
             return None
         return _flag(v)
 
-    @field_validator("allowed_hosts", "allowed_origins", mode="before")
+    @field_validator("allowed_hosts", mode="before")
     @classmethod
-    def _name_list(cls, v: Any) -> tuple[str, ...]:
+    def _host_list(cls, v: Any) -> tuple[str, ...]:
         return _names(v)
+
+    @field_validator("allowed_origins", mode="before")
+    @classmethod
+    def _origin_list(cls, v: Any) -> tuple[str, ...]:
+        return tuple(o.rstrip("/") for o in _names(v))
 
     @property
     def viewer_enabled(self) -> bool:

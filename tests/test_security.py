@@ -395,3 +395,25 @@ def test_docs_are_served_from_local_assets(client: TestClient) -> None:
     assert "cdn.jsdelivr" not in html and "unpkg" not in html
     js = client.get("/docs-assets/swagger-ui-bundle.js")
     assert js.status_code == 200 and len(js.content) > 100_000
+
+
+def test_the_decoding_limits_admit_a_long_recording_with_every_channel() -> None:
+    """A minute at 500 Hz with stiffness and joint states, as the simulator records."""
+    import numpy as np
+
+    demo = periodic_demo(n_cycles=60, rate=500.0)
+    n = len(demo.t)
+    demo.joint_t = demo.t.copy()
+    demo.joint_names = [f"j{i}" for i in range(9)]
+    demo.joint_positions = np.zeros((n, 9))
+    demo.joint_velocities = np.zeros((n, 9))
+    demo.joint_efforts = np.zeros((n, 9))
+    data = mcap_bytes(demo)
+    back = read_demo(data, limits=ReadLimits.for_file(len(data), upload_limit=len(data)))
+    assert back.n_samples == n
+    assert back.joint_positions is not None and back.joint_positions.shape == (n, 9)
+
+
+def test_allowed_origins_from_the_environment() -> None:
+    s = Settings.from_env({"RPDMP_ALLOWED_ORIGINS": "https://UI.lab/, http://x:8000"})
+    assert s.allowed_origins == ("https://ui.lab", "http://x:8000")
