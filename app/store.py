@@ -396,6 +396,10 @@ class DemoStore:
         except (DemoFormatError, OSError) as exc:
             self._quarantine(path, str(exc))
             return None
+        except Exception as exc:  # a file must never stop the store from opening
+            logger.exception("decoding %s failed", path)
+            self._quarantine(path, f"{type(exc).__name__}: {exc}")
+            return None
         summary = demo_summary(demo, demo_id, demo.name, path.stat().st_size)
         created = datetime.fromtimestamp(path.stat().st_mtime, timezone.utc)
         summary["created"] = created.isoformat(timespec="milliseconds").replace("+00:00", "Z")

@@ -42,15 +42,23 @@ _RAN: set[str] = set()
 @pytest.fixture(scope="module", autouse=True)
 def _stocked_store() -> Iterator[None]:
     """Start the app (store and simulation) and store one demo and one model."""
+    # Loading the schema from the app may have run its lifespan already (schemathesis keeps
+    # that client open): that simulation is stopped at the end too.
+    sims = [getattr(_APP.state, "sim", None)]
     with TestClient(_APP) as client:
         demo = client.post("/api/demos", files={"file": ("d.mcap", mcap_bytes(periodic_demo()))})
         assert demo.status_code == 201, demo.text
         model = client.post("/api/models", json={"demo_id": demo.json()["id"]})
         assert model.status_code == 201, model.text
         _IDS.update(demo_id=demo.json()["id"], model_id=model.json()["id"])
-        if client.app.state.sim is None:  # type: ignore[attr-defined]
+        sims.append(_APP.state.sim)
+        if sims[-1] is None:
             pytest.fail("the simulation did not start: its routes would only answer 503")
         yield
+        sims.append(_APP.state.sim)
+    for sim in sims:
+        if sim is not None:
+            sim.stop()
     shutil.rmtree(_ROOT, ignore_errors=True)
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import socket
+import struct
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request, WebSocket, status
@@ -83,6 +85,9 @@ async def _http_get(port: int, path: str, request: Request) -> tuple[int, dict[s
         reader, writer = await asyncio.wait_for(asyncio.open_connection("127.0.0.1", port), 5)
     except (OSError, asyncio.TimeoutError):
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, detail=_OFF) from None
+    sock = writer.get_extra_info("socket")
+    if sock is not None:  # close with a reset: no connection lingers on viser's port
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
     try:
         writer.write(head.encode("latin-1"))
         await writer.drain()
@@ -103,7 +108,6 @@ async def _http_get(port: int, path: str, request: Request) -> tuple[int, dict[s
                 length = int(value.strip())
             elif name in _PASSED:
                 headers[key.strip()] = value.strip()
-        # Read exactly the body and close first, so no connection lingers on viser's port.
         body = await asyncio.wait_for(
             reader.readexactly(length) if length is not None else reader.read(), 30
         )
