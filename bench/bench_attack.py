@@ -19,6 +19,7 @@ import asyncio
 import os
 import resource
 import socket
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -219,10 +220,14 @@ def main() -> None:
     print("| code | round | requests/s | errors |")
     print("| --- | --- | --- | --- |")
     trees = [("this tree", ROOT)] + ([("baseline", args.baseline)] if args.baseline else [])
+    rates: dict[str, list[float]] = {label: [] for label, _ in trees}
     for rnd in range(args.rounds):  # alternate, so load from elsewhere hits both alike
         for label, tree in trees:
             rate, errors = throughput(tree, args.seconds)
+            rates[label].append(rate)
             print(f"| {label} | {rnd + 1} | {rate:.0f} | {errors} |")
+    for label, values in rates.items():
+        print(f"| {label} | median | {statistics.median(values):.0f} | |")
 
 
 if __name__ == "__main__":
