@@ -96,6 +96,11 @@ class Server:
             self.stop()
             raise RuntimeError("server did not start")
 
+    def cpu_s(self) -> float:
+        """User plus system CPU time the server has used (seconds)."""
+        fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
     def rss_mb(self) -> float:
         return _mem_kb(self.proc.pid, "VmRSS") / 1024
 
@@ -196,14 +201,20 @@ async def _load(url: str, clients: int, seconds: float) -> tuple[float, int]:
     return done / (time.monotonic() - t0), errors
 
 
-def throughput(source: Path, seconds: float, clients: int = 50) -> tuple[float, int]:
+def throughput(source: Path, seconds: float, clients: int = 50) -> tuple[float, int, float]:
+    """Requests/s, errors and the server's CPU ms per request (less sensitive than the rate
+    to other load on the machine)."""
     with tempfile.TemporaryDirectory() as data:
         srv = Server(source, Path(data))
         try:
             for seed in range(10):
                 demo = mcap_bytes(periodic_demo(seed=seed, noise=0.001))
                 assert _upload(srv.url, demo).status_code == 201
-            return asyncio.run(_load(srv.url, clients, seconds))
+            cpu0 = srv.cpu_s()
+            t0 = time.monotonic()
+            rate, errors = asyncio.run(_load(srv.url, clients, seconds))
+            n = rate * (time.monotonic() - t0)
+            return rate, errors, 1000 * (srv.cpu_s() - cpu0) / max(n, 1)
         finally:
             srv.stop()
 
@@ -217,17 +228,20 @@ def main() -> None:
     print("## Refusing hostile inputs (fresh server each; RPDMP_MAX_UPLOAD_MB as noted)\n")
     run_attacks()
     print("\n## Throughput, 50 concurrent clients (GET /api/demos and /api/health, 10 demos)\n")
-    print("| code | round | requests/s | errors |")
-    print("| --- | --- | --- | --- |")
+    print("| code | round | requests/s | server CPU ms/request | errors |")
+    print("| --- | --- | --- | --- | --- |")
     trees = [("this tree", ROOT)] + ([("baseline", args.baseline)] if args.baseline else [])
     rates: dict[str, list[float]] = {label: [] for label, _ in trees}
+    cpus: dict[str, list[float]] = {label: [] for label, _ in trees}
     for rnd in range(args.rounds):  # alternate, so load from elsewhere hits both alike
         for label, tree in trees:
-            rate, errors = throughput(tree, args.seconds)
+            rate, errors, cpu = throughput(tree, args.seconds)
             rates[label].append(rate)
-            print(f"| {label} | {rnd + 1} | {rate:.0f} | {errors} |")
-    for label, values in rates.items():
-        print(f"| {label} | median | {statistics.median(values):.0f} | |")
+            cpus[label].append(cpu)
+            print(f"| {label} | {rnd + 1} | {rate:.0f} | {cpu:.2f} | {errors} |")
+    for label in rates:
+        rate, cpu = statistics.median(rates[label]), statistics.median(cpus[label])
+        print(f"| {label} | median | {rate:.0f} | {cpu:.2f} | |")
 
 
 if __name__ == "__main__":
