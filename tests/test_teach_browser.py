@@ -99,6 +99,10 @@ def test_dragging_the_gizmo_in_the_browser_moves_the_arm(
             # teach once the page is up (the 1 kHz session would slow the page's start)
             sim.teach_start("free")
             assert wait_until(lambda: bool(live.gizmo.visible))
+            assert wait_until(lambda: viewer.data.framed is not None)  # framed on the scene
+            # the "Loading the 3D scene" notice goes when the page has drawn the scene once (it
+            # sits over the left of the canvas until then, as a person would see)
+            assert wait_until(lambda: viewer.first_frames >= 1, 60.0)
             gizmo = np.array(live.gizmo.position, dtype=float)
             # look at the gizmo from the front right, with it left of the middle (the panel
             # floats over the right half of a small window)

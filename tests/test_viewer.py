@@ -516,6 +516,9 @@ def test_task_geometry_is_drawn_in_its_scene(tmp_path: Path, store: DemoStore) -
         np.testing.assert_allclose(live.knob.position, [0.62, 0.0, 0.25], atol=1e-6)
         assert live.body is not None  # the handwheel disc
         np.testing.assert_allclose(live.body.position, [0.5, 0.0, 0.3])
+        # a run in a new scene: the camera frames the knob's circle and the hand
+        assert service.data.framed is not None
+        np.testing.assert_allclose(service.data.framed[1], [0.5, 0.0, 0.3], atol=1e-6)
         saw = teach_snapshot(t=2.0)
         saw["scene_geometry"] = {
             "type": "saw",

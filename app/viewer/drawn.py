@@ -232,13 +232,16 @@ class DrawnData:
             self.frame_camera()
         return offset
 
-    def frame_camera(self) -> tuple[Array, Array] | None:
-        """Point the camera (new clients and connected ones) at everything shown."""
+    def frame_camera(self, extra: Array | None = None) -> tuple[Array, Array] | None:
+        """Point the camera (new clients and connected ones) at everything shown, and at the
+        ``extra`` points (N, 3) (the live task and hand)."""
         server = self.server
         if server is None:
             return None
         offset = self.model_offset() if self.offset_models else np.zeros(3)
         sets = [p + (offset if g.startswith("/models/") else 0.0) for g, p in self._extent.items()]
+        if extra is not None:
+            sets.append(np.asarray(extra, dtype=float).reshape(-1, 3))
         box = bounds(*sets)
         if box is None:
             return None

@@ -26,6 +26,8 @@ import logging
 import threading
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
+
 from app.settings import is_loopback
 
 from .drawn import (
@@ -39,7 +41,7 @@ from .drawn import (
     check_periods,
     rollout_grid,
 )
-from .geometry import thin_indices
+from .geometry import scene_polyline, thin_indices
 from .live import LIVE_COLOR, LIVE_POINTS, LiveView, Simulation, live_segments, scale3
 
 if TYPE_CHECKING:
@@ -110,6 +112,7 @@ class ViewerService:
         self.gui: ViewerGui | None = None
         self.errors = 0  # polling iterations that failed
         self.first_frames = 0  # clients that drew their first frame
+        self._framed_scene = ""  # the scene the camera was last framed on
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -275,6 +278,15 @@ class ViewerService:
             gui.show_status(snap)
         if live is not None:
             live.apply_snapshot(snap)
+        scene = snap.get("scene") if snap.get("mode", "idle") != "idle" else None
+        if scene and scene != self._framed_scene and "ee_position" in snap:
+            # a run in a new scene: frame its task and the hand with what is shown
+            self._framed_scene = str(scene)
+            points = [np.asarray(snap["ee_position"], dtype=float)]
+            line = scene_polyline(snap.get("scene_geometry") or {})
+            if line is not None:
+                points.append(line)
+            self.data.frame_camera(np.concatenate([np.reshape(p, (-1, 3)) for p in points]))
 
     # ------------------------------------------------------------------ the panel's interface
     def list_demos(self) -> list[dict[str, Any]]:
