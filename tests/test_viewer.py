@@ -374,7 +374,7 @@ def test_routes_show_and_clear_with_the_viewer_on(tmp_path: Path) -> None:
         assert r.status_code == 200 and f"/demos/{demo_id}/trail" in r.json()["shown"]
         assert r.json()["offset_m"] == [0.0, 0.0, 0.0]
         r = client.post("/api/viewer/show", json={"demo_id": demo_id, "offset": True})
-        assert r.status_code == 200 and r.json()["offset_m"][1] > 0.05
+        assert r.status_code == 200 and r.json()["offset_m"][1] < -0.05
         r = client.post("/api/viewer/show", json={"demo_id": "missing"})
         assert r.status_code == 404 and r.json() == {"detail": "demo 'missing' not found"}
         r = client.post("/api/viewer/show", json={"model_id": "missing"})
@@ -486,18 +486,20 @@ def test_comparison_reads_at_a_glance(viewer: ViewerService, store: DemoStore) -
         colors = np.asarray(viewer.node(f"{group}/frames").colors).reshape(-1, 3)
         shades = {tuple(int(v) for v in c) for c in colors}
         assert shades == {tuple(color), tuple(round(0.5 * v) for v in color)}
-    # the camera frames both: it looks at the middle of the drawn trails
+    # the camera frames both: the middle of the drawn trails is straight ahead of it, panned
+    # a little (left of the middle of the view, clear of the panel)
     framed = viewer.data.framed
     assert framed is not None
-    np.testing.assert_allclose(
-        framed[1], 0.5 * (demo.position.min(axis=0) + demo.position.max(axis=0)), atol=0.01
-    )
+    middle = 0.5 * (demo.position.min(axis=0) + demo.position.max(axis=0))
+    ahead = (framed[1] - framed[0]) / np.linalg.norm(framed[1] - framed[0])
+    to_middle = (middle - framed[0]) / np.linalg.norm(middle - framed[0])
+    assert 0.95 < float(ahead @ to_middle) < 0.999
     # the reproduction beside the demonstration: its group moves clear of the demo's extent
     offset = viewer.data.set_offset(True)
     root = viewer.data._groups[f"/models/{model_id}"]
     np.testing.assert_allclose(root.position, offset)
     span = float(np.ptp(demo.position[:, 1]))
-    assert offset[1] >= span + 0.05 and offset[0] == offset[2] == 0.0
+    assert offset[1] <= -(span + 0.05) and offset[0] == offset[2] == 0.0
     # a model shown while the offset is on lands beside too
     viewer.show_model(model_id, periods=2)
     np.testing.assert_allclose(viewer.data._groups[f"/models/{model_id}"].position, offset)
@@ -516,9 +518,12 @@ def test_task_geometry_is_drawn_in_its_scene(tmp_path: Path, store: DemoStore) -
         np.testing.assert_allclose(live.knob.position, [0.62, 0.0, 0.25], atol=1e-6)
         assert live.body is not None  # the handwheel disc
         np.testing.assert_allclose(live.body.position, [0.5, 0.0, 0.3])
-        # a run in a new scene: the camera frames the knob's circle and the hand
+        # a run in a new scene: the camera frames the knob's circle and the hand (panned right
+        # of them, so they show left of the panel)
+        assert wait_until(lambda: service.data.framed is not None)
         assert service.data.framed is not None
-        np.testing.assert_allclose(service.data.framed[1], [0.5, 0.0, 0.3], atol=1e-6)
+        look = service.data.framed[1] - np.array([0.5, 0.0, 0.3])
+        assert 0.01 < float(np.linalg.norm(look)) < 0.2 and abs(look[2]) < 1e-9
         saw = teach_snapshot(t=2.0)
         saw["scene_geometry"] = {
             "type": "saw",

@@ -9,7 +9,8 @@ Demonstrations are blue and reproductions orange (:data:`DEMO_COLOR`, :data:`MOD
 both as thick trails; pose frames are drawn in their series' shades (not RGB axes) and the
 stiffness ellipsoids at :data:`N_ELLIPSOIDS` phases of one cycle. Each demo or model is one
 group (a frame node at ``/demos/<id>`` or ``/models/<id>``): "offset" moves every model group
-beside the demonstrations without redrawing. After each change the camera frames what is shown.
+beside the demonstrations (along -y) without redrawing. After each change the camera frames
+what is shown.
 """
 
 from __future__ import annotations
@@ -205,15 +206,16 @@ class DrawnData:
 
     # ------------------------------------------------------------------ comparison layout
     def model_offset(self) -> Array:
-        """Where the model groups go when offset: beside the demos, along +y, clear of them."""
+        """Where the model groups go when offset: beside the demos along -y (to their left in
+        the default view, away from the panel), clear of them."""
         demos = [p for g, p in self._extent.items() if g.startswith("/demos/")]
         models = [p for g, p in self._extent.items() if g.startswith("/models/")]
         box_d, box_m = bounds(*demos), bounds(*models)
         if box_d is None or box_m is None:
             width = 0.25
-            return np.array([0.0, width + OFFSET_GAP, 0.0])
-        shift = float(box_d[1][1] - box_m[0][1]) + OFFSET_GAP
-        return np.array([0.0, max(shift, OFFSET_GAP), 0.0])
+            return np.array([0.0, -(width + OFFSET_GAP), 0.0])
+        shift = float(box_m[1][1] - box_d[0][1]) + OFFSET_GAP
+        return np.array([0.0, -max(shift, OFFSET_GAP), 0.0])
 
     def current_offset(self) -> Array:
         """The offset (m) applied to the model groups now (zeros when they sit on the demos)."""

@@ -175,15 +175,24 @@ def bounds(*point_sets: ArrayLike) -> tuple[Array, Array] | None:
     return allp.min(axis=0), allp.max(axis=0)
 
 
+#: How far (in radii of the framed box) the camera pans right of what it frames.
+PAN_RIGHT = 0.6
+
+
 def camera_framing(
     lower: ArrayLike, upper: ArrayLike, direction: ArrayLike = (1.0, 0.8, 0.55)
 ) -> tuple[Array, Array]:
     """Camera position and look-at point that frame the box ``lower``..``upper`` from
-    ``direction`` (a 50 deg field of view, with a margin)."""
+    ``direction`` (a 50 deg field of view, with a margin), the box left of the middle of the
+    view (the viewer's panel floats over the right)."""
     lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     center = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.08)
     d = np.asarray(direction, dtype=float)
     d = d / np.linalg.norm(d)
     distance = 1.3 * radius / np.tan(np.radians(25.0))
-    return center + distance * d, center
+    # pan so that the content sits left of the middle: the panel floats over the right
+    right = np.cross(-d, [0.0, 0.0, 1.0])
+    norm = float(np.linalg.norm(right))
+    pan = (PAN_RIGHT * radius / norm) * right if norm > 1e-9 else np.zeros(3)
+    return center + pan + distance * d, center + pan
