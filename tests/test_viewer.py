@@ -588,3 +588,20 @@ def test_panel_fits_the_saved_demo_and_compares(viewer: ViewerService, store: De
     assert gui.fit_message.content.startswith(f"Model {models[0]['id']} fitted (period ")
     assert "blue is the demonstration, orange the reproduction" in gui.fit_message.content
     assert gui.replay.disabled  # no simulation here to replay in
+
+
+def test_the_camera_faces_a_cycle_that_lies_in_a_plane() -> None:
+    from app.viewer.geometry import VIEW_DIRECTION, view_direction
+
+    # the drill's knob circle, in the plane whose normal is the wheel axis (tilted 45 deg)
+    axis = np.array([np.sqrt(0.5), 0.0, -np.sqrt(0.5)])
+    e1, e2 = np.array([np.sqrt(0.5), 0.0, np.sqrt(0.5)]), np.array([0.0, 1.0, 0.0])
+    a = np.linspace(0.0, 2.0 * np.pi, 100)
+    circle = 0.1 * (np.cos(a)[:, None] * e1 + np.sin(a)[:, None] * e2)
+    d = view_direction(circle)
+    default = np.asarray(VIEW_DIRECTION) / np.linalg.norm(VIEW_DIRECTION)
+    assert abs(float(default @ axis)) < 0.1  # the default view sees that circle edge-on
+    assert abs(float(d @ axis)) > 0.6 and d[2] > 0  # the chosen one sees it open, from above
+    # a straight stroke (the saw) has no plane to face: the default direction
+    line = np.outer(np.linspace(-0.2, 0.2, 50), [np.sqrt(0.5), np.sqrt(0.5), 0.0])
+    np.testing.assert_allclose(view_direction(line), default)

@@ -31,6 +31,7 @@ from .geometry import (
     nearest_indices,
     sample_times,
     trail_segments,
+    view_direction,
 )
 from .live import scale3
 
@@ -247,7 +248,7 @@ class DrawnData:
         box = bounds(*sets)
         if box is None:
             return None
-        position, look_at = camera_framing(*box)
+        position, look_at = camera_framing(*box, direction=view_direction(np.concatenate(sets)))
         server.initial_camera.position = position
         server.initial_camera.look_at = look_at
         for client in server.get_clients().values():

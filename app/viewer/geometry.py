@@ -175,22 +175,45 @@ def bounds(*point_sets: ArrayLike) -> tuple[Array, Array] | None:
     return allp.min(axis=0), allp.max(axis=0)
 
 
+#: The default view direction (from what is framed toward the camera): front, right, above.
+VIEW_DIRECTION = (1.0, 0.6, 0.9)
+
+
+def view_direction(points: ArrayLike, default: ArrayLike = VIEW_DIRECTION) -> Array:
+    """A direction to look at ``points`` (N, 3) from: for points that lie near a plane (a
+    handwheel's circle, a wiping ellipse), between the plane's normal (the side facing up) and
+    ``default``, so the cycle is seen open rather than edge-on; else ``default``."""
+    d = np.asarray(default, dtype=float)
+    d = d / np.linalg.norm(d)
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]
+    if len(p) < 3:
+        return d
+    w, v = np.linalg.eigh(np.cov((p - p.mean(axis=0)).T))
+    if not w[2] > 0 or w[1] < 0.1 * w[2] or w[0] > 0.3 * w[1]:
+        return d  # a line, a blob or a single point: no plane to face
+    n = v[:, 0] if v[2, 0] >= 0 else -v[:, 0]
+    out = 0.75 * n + 0.65 * d
+    return np.asarray(out / np.linalg.norm(out))
+
+
 #: How far (in radii of the framed box) the camera pans right of what it frames.
 PAN_RIGHT = 0.6
 
 
 def camera_framing(
-    lower: ArrayLike, upper: ArrayLike, direction: ArrayLike = (1.0, 0.8, 0.55)
+    lower: ArrayLike, upper: ArrayLike, direction: ArrayLike = VIEW_DIRECTION
 ) -> tuple[Array, Array]:
     """Camera position and look-at point that frame the box ``lower``..``upper`` from
-    ``direction`` (a 50 deg field of view, with a margin), the box left of the middle of the
-    view (the viewer's panel floats over the right)."""
+    ``direction`` (front, right and above: the drill's wheel, the saw's stroke and a wiping
+    ellipse all face it), for viser's 75 deg field of view with a margin, the box left of the
+    middle of the view (the viewer's panel floats over the right)."""
     lo, hi = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
     center = 0.5 * (lo + hi)
     radius = max(0.5 * float(np.linalg.norm(hi - lo)), 0.08)
     d = np.asarray(direction, dtype=float)
     d = d / np.linalg.norm(d)
-    distance = 1.3 * radius / np.tan(np.radians(25.0))
+    distance = 1.15 * radius / np.tan(np.radians(32.0))
     # pan so that the content sits left of the middle: the panel floats over the right
     right = np.cross(-d, [0.0, 0.0, 1.0])
     norm = float(np.linalg.norm(right))
