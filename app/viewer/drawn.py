@@ -9,7 +9,8 @@ Demonstrations are blue and reproductions orange (:data:`DEMO_COLOR`, :data:`MOD
 both as thick trails; pose frames are drawn in their series' shades (not RGB axes) and the
 stiffness ellipsoids at :data:`N_ELLIPSOIDS` phases of one cycle. Each demo or model is one
 group (a frame node at ``/demos/<id>`` or ``/models/<id>``): "offset" moves every model group
-beside the demonstrations without redrawing. After each change the camera frames what is shown.
+beside the demonstrations (along -y) without redrawing. After each change the camera frames
+what is shown.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from .geometry import (
     nearest_indices,
     sample_times,
     trail_segments,
+    view_direction,
 )
 from .live import scale3
 
@@ -205,15 +207,16 @@ class DrawnData:
 
     # ------------------------------------------------------------------ comparison layout
     def model_offset(self) -> Array:
-        """Where the model groups go when offset: beside the demos, along +y, clear of them."""
+        """Where the model groups go when offset: beside the demos along -y (to their left in
+        the default view, away from the panel), clear of them."""
         demos = [p for g, p in self._extent.items() if g.startswith("/demos/")]
         models = [p for g, p in self._extent.items() if g.startswith("/models/")]
         box_d, box_m = bounds(*demos), bounds(*models)
         if box_d is None or box_m is None:
             width = 0.25
-            return np.array([0.0, width + OFFSET_GAP, 0.0])
-        shift = float(box_d[1][1] - box_m[0][1]) + OFFSET_GAP
-        return np.array([0.0, max(shift, OFFSET_GAP), 0.0])
+            return np.array([0.0, -(width + OFFSET_GAP), 0.0])
+        shift = float(box_m[1][1] - box_d[0][1]) + OFFSET_GAP
+        return np.array([0.0, -max(shift, OFFSET_GAP), 0.0])
 
     def current_offset(self) -> Array:
         """The offset (m) applied to the model groups now (zeros when they sit on the demos)."""
@@ -232,17 +235,20 @@ class DrawnData:
             self.frame_camera()
         return offset
 
-    def frame_camera(self) -> tuple[Array, Array] | None:
-        """Point the camera (new clients and connected ones) at everything shown."""
+    def frame_camera(self, extra: Array | None = None) -> tuple[Array, Array] | None:
+        """Point the camera (new clients and connected ones) at everything shown, and at the
+        ``extra`` points (N, 3) (the live task and hand)."""
         server = self.server
         if server is None:
             return None
         offset = self.model_offset() if self.offset_models else np.zeros(3)
         sets = [p + (offset if g.startswith("/models/") else 0.0) for g, p in self._extent.items()]
+        if extra is not None:
+            sets.append(np.asarray(extra, dtype=float).reshape(-1, 3))
         box = bounds(*sets)
         if box is None:
             return None
-        position, look_at = camera_framing(*box)
+        position, look_at = camera_framing(*box, direction=view_direction(np.concatenate(sets)))
         server.initial_camera.position = position
         server.initial_camera.look_at = look_at
         for client in server.get_clients().values():
