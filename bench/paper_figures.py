@@ -925,7 +925,7 @@ def sim_api() -> Any:
 
 def stored_demo(scene: str) -> tuple[Any, str] | None:
     """The sample recording of ``scene`` in ``recordings/`` (the studio's own MCAP), if any."""
-    from app.mcap_io import read_demo
+    from app.mcap import read_demo
 
     for meta in sorted((REPO_ROOT / "recordings").glob("*.meta.json")):
         info = json.loads(meta.read_text())

@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 
 from app.demo import Demonstration
 from app.main import create_app
-from app.mcap_io import write_demo
+from app.mcap import write_demo
 from app.settings import Settings
 
 START_NS = 1_765_000_000_000_000_000

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from app.cli import main
-from app.mcap_io import read_demo, write_demo
+from app.mcap import read_demo, write_demo
 from rpdmp import Skill
 from tests.conftest import periodic_demo
 

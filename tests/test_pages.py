@@ -32,7 +32,7 @@ from playwright.sync_api import (
 
 from app.demo import Demonstration
 from app.main import create_app
-from app.mcap_io import write_demo
+from app.mcap import write_demo
 from app.settings import DEFAULT_STATIC_DIR, Settings
 
 CHROMIUM = Path("/usr/bin/chromium")

@@ -22,7 +22,7 @@ from app.fitting import (
     rollout_arrays,
     rollout_demo,
 )
-from app.mcap_io import DemoFormatError, write_demo
+from app.mcap import DemoFormatError, write_demo
 from app.store import NotFoundError
 
 logger = logging.getLogger(__name__)

@@ -6,7 +6,7 @@ Modules, bottom up:
   Jacobian, gravity/Coriolis torques, IK; the only place quaternions change order
   (``xyzw_from_wxyz``, ``wxyz_from_xyzw``);
 - :mod:`~app.sim.rotations`: small-array quaternion maths (w, x, y, z) for the 1 kHz loop;
-- :mod:`~app.sim.controller`: Cartesian impedance control (METHOD.md section 4);
+- :mod:`~app.sim.controller`: Cartesian impedance control (docs/method.md#impedance-control);
 - :mod:`~app.sim.scenes`: the drilling machine's handwheel and the two-person saw;
 - :mod:`~app.sim.world`: one PyBullet DIRECT client with robot and scene, and the run guard;
 - :mod:`~app.sim.teacher`: the virtual hand, the compliant arm, the scripted drill teacher;

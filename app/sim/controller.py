@@ -1,4 +1,4 @@
-"""Cartesian impedance control of the Panda (METHOD.md section 4) and its small-array maths.
+"""Cartesian impedance control of the Panda and its small-array maths (docs/method.md).
 
     f_p = K_p (x_d - x_a) + D_p (xd_d - xd_a)
     f_o = K_o Log(Q_d Q_a^-1) + D_o (w_d - w_a)

@@ -61,7 +61,7 @@ MAX_PERIODS = 50
 MAX_REPLAY_SECONDS = 600.0
 #: Default number of periods of a replay when none is given.
 DEFAULT_REPLAY_PERIODS = 3
-#: Drilling: stiffness range of the generated profile (N/m), METHOD.md section 4.
+#: Drilling: stiffness range of the generated profile (N/m), docs/method.md#drilling.
 DRILL_K_MAX = 3000.0
 DRILL_K_MIN = 300.0
 #: Sawing: where the robot's impedance pulls the saw (m along the task axis from its grip).

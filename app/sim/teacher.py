@@ -1,6 +1,6 @@
 """Kinesthetic teaching: a virtual hand pulls the compliant, gravity-compensated arm.
 
-The hand is a 6-DoF spring-damper from the end-effector to a target pose (ECOSYSTEM.md: about
+The hand is a 6-DoF spring-damper from the end-effector to a target pose (about
 300 N/m and 30 N s/m is a stable teaching model), with force and torque limits so that a
 target out of reach stretches the arm instead of throwing it. The arm itself only gets gravity
 and Coriolis compensation, joint damping (so it stops when the hand lets go) and a weak

@@ -35,7 +35,7 @@ MAX_TEACH_SECONDS = 600.0
 #: Cycles a demonstration should hold before fitting (the period and the cycle average need
 #: a few).
 MIN_FIT_CYCLES = 3
-#: Fewest pose samples the studio's MCAP reader accepts (``app.mcap_io.MIN_POSE_SAMPLES``).
+#: Fewest pose samples the studio's MCAP reader accepts (``app.mcap.MIN_POSE_SAMPLES``).
 MIN_SAMPLES = 16
 #: The period estimate is refreshed every this many seconds of simulated time ...
 CYCLE_EVERY_S = 2.0
