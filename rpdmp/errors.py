@@ -26,8 +26,9 @@ UNITS = {"position": "m", "orientation": "rad", "stiffness": "N/m"}
 SHAPE_FLAG_RATIO = 2.0
 #: a cycle-to-cycle spread this large a fraction of the cycle's size is flagged
 SPREAD_FLAG_FRACTION = 0.25
-#: ... unless it is below this fraction of the channel's size (rounding-level spreads)
-SHAPE_FLAG_FLOOR = 1e-3
+#: ... unless it is below this fraction of the cycle's size: on clean recordings the spread
+#: is near zero, and a shape error of 0.5 % of the motion is no sign of a wrong span or period
+SHAPE_FLAG_FLOOR = 5e-3
 
 NAMES = ("shape", "timing", "spread")
 

@@ -200,7 +200,8 @@ def _check_phase_plots(roll: Locator) -> None:
             expect(svg).to_contain_text("phase")
             demo_xy = _points(svg.locator("path.points.demo").get_attribute("d"))
             roll_xy = _polyline(svg.locator("polyline.line.rollout").get_attribute("points"))
-            assert len(demo_xy) >= 100  # three kept cycles of 125 samples, thinned
+            # three kept cycles of 125 pose samples; stiffness is recorded at every 4th
+            assert len(demo_xy) >= (90 if channel == "stiffness" else 360)
             assert len(roll_xy) >= 600  # one 1.25 s period at 2 ms
             # the dots cover the whole period: the fold puts them at every phase
             assert np.ptp(demo_xy[:, 0]) > 0.95 * np.ptp(roll_xy[:, 0])

@@ -201,3 +201,29 @@ def test_so3_orientation_reports_the_same_errors_as_quaternions() -> None:
     for kind in ("shape", "timing", "spread"):
         a, b = q["errors"][kind]["orientation"], r["errors"][kind]["orientation"]
         assert b["mean"] == pytest.approx(a["mean"], rel=0.1), kind
+
+
+def _clean_cycles(n_harmonics: int) -> tuple[np.ndarray, np.ndarray]:
+    """Four exactly repeated cycles of 1.25 s at 100 Hz: a circle with ``n_harmonics`` wiggles."""
+    t = np.arange(500) / 100.0
+    ph = 2 * np.pi * t / 1.25 + 1.0
+    wiggle = sum(0.02 * np.sin(k * ph) / k for k in range(2, n_harmonics + 1))
+    p = np.c_[0.5 + 0.1 * np.cos(ph), 0.1 * np.sin(ph) + wiggle, 0.4 + 0.03 * np.sin(2 * ph)]
+    return t, p
+
+
+def test_a_clean_recording_fitted_closely_is_not_flagged() -> None:
+    # the spread of exactly repeated cycles is near zero: a shape error of a tenth of a
+    # millimetre on a 20 cm circle is no sign of a bad fit
+    t, p = _clean_cycles(1)
+    rep = Skill(n_basis=15).fit(t, position=p).fit_report_
+    assert rep["errors"]["shape"]["position"]["mean"] < 1e-3
+    assert rep["warnings"] == []
+
+
+def test_a_model_too_coarse_for_the_recording_is_flagged() -> None:
+    # fifteen harmonics cannot be followed by four basis functions: the shape error is far
+    # above the (near zero) spread and above half a percent of the motion
+    t, p = _clean_cycles(15)
+    rep = Skill(n_basis=4, harmonics=3).fit(t, position=p).fit_report_
+    assert any(w.startswith("position: the shape error") for w in rep["warnings"])
