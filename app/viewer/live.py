@@ -136,10 +136,15 @@ class LiveView:
         from .robot import home_joints, joint_index, load_panda_urdf
 
         urdf = load_panda_urdf()
+        if cancelled.is_set():
+            return
+        # Built outside the lock: sending the meshes to connected browsers takes seconds
+        # under software rendering, and drawing demos or models (which take the lock) must
+        # not wait for it; the robot's nodes live under /robot, apart from theirs.
+        robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
         with self._lock:
             if cancelled.is_set():
                 return
-            robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
             self._joint_index = joint_index(list(robot.get_actuated_joint_names()))
             self.robot = robot
         self._set_joints(home_joints())
