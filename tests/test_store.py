@@ -11,6 +11,7 @@ import pytest
 
 from app.mcap import DemoFormatError, write_demo
 from app.store import DemoStore, NotFoundError, valid_id
+from rpdmp.collaboration import CollaborationTable
 from tests.conftest import mcap_bytes, periodic_demo
 
 
@@ -126,8 +127,9 @@ def test_models_and_table(tmp_path: Path) -> None:
     with pytest.raises(NotFoundError, match="model"):
         store.get_model(s["id"])
     assert store.get_table() is None
-    store.put_table({"rows": []})
-    assert DemoStore(tmp_path).get_table() == {"rows": []}
+    table = CollaborationTable.default().to_dict()
+    store.put_table(table)
+    assert DemoStore(tmp_path).get_table() == table
 
 
 def test_concurrent_writers_lose_nothing(tmp_path: Path) -> None:

@@ -15,7 +15,7 @@ from typing import Any
 import pytest
 from fastapi.testclient import TestClient
 
-import app.store as store_module
+import app.store.demo_store as demo_store_module
 from app.main import create_app
 from app.settings import Settings
 from app.store import DemoStore
@@ -130,18 +130,18 @@ def test_a_corrupt_mcap_is_quarantined_once(
     bad = tmp_path / "20261216T000000-deadbeef.mcap"
     bad.write_bytes(mcap_bytes(periodic_demo())[:-300])
     decoded: list[Path] = []
-    original = store_module.read_demo
+    original = demo_store_module.read_demo
 
     def counting(source: Any, *args: Any, **kwargs: Any) -> Any:
         decoded.append(Path(source))
         return original(source, *args, **kwargs)
 
-    store_module.read_demo = counting  # type: ignore[assignment]
+    demo_store_module.read_demo = counting  # type: ignore[assignment]
     try:
         for _ in range(5):
             assert store.list_demos() == []
     finally:
-        store_module.read_demo = original
+        demo_store_module.read_demo = original
     assert decoded == [bad]
     assert not bad.exists()
     assert (tmp_path / "quarantine" / bad.name).exists()
@@ -168,13 +168,13 @@ def test_a_refusing_disk_is_507_and_leaves_no_orphan(
 
         def failing_replace(src: Any, dst: Any) -> None:
             calls["n"] += 1
-            if str(dst).endswith(".json"):  # the MCAP lands, its sidecar or index does not
+            if str(dst).endswith(".json"):  # no sidecar and no index can land
                 raise OSError(code, os.strerror(code))
             real_replace(src, dst)
 
-        monkeypatch.setattr(store_module.os, "replace", failing_replace)
+        monkeypatch.setattr(os, "replace", failing_replace)
         r = c.post("/api/demos", files={"file": ("b.mcap", mcap_bytes(periodic_demo()))})
-        monkeypatch.setattr(store_module.os, "replace", real_replace)
+        monkeypatch.setattr(os, "replace", real_replace)
         assert r.status_code == 507
         assert r.json()["detail"].startswith("cannot store ")
         assert os.strerror(code) in r.json()["detail"]

@@ -15,51 +15,9 @@ from app.api.limits import too_large_detail
 from app.demo import clean_label
 from app.fitting import check_demo_usable
 from app.mcap import ReadLimits
-from app.store import storage_errors
+from app.store import DemoSummary, storage_errors
 
 router = APIRouter(prefix="/api/demos", tags=["demos"])
-
-_EXAMPLE: dict[str, Any] = {
-    "id": "20261214T101500-3fa2b9c1",
-    "name": "drill, 5 turns",
-    "created": "2026-12-14T10:15:00.123Z",
-    "duration_s": 10.0,
-    "n_samples": 5001,
-    "channels": ["position", "orientation", "stiffness"],
-    "period_s": 2.0,
-    "n_cycles": 5.0,
-    "source": "simulator",
-    "flavour": "json",
-    "topic": "/ee_pose",
-    "pose_topics": ["/ee_pose"],
-    "robot": "panda",
-    "scene": "drill",
-    "size_bytes": 512345,
-}
-
-
-class DemoSummary(BaseModel):
-    """What the store knows about one demonstration (listing decodes nothing)."""
-
-    model_config = {"json_schema_extra": {"examples": [_EXAMPLE]}}
-
-    id: str
-    name: str
-    created: str = Field(description="ISO 8601, UTC")
-    duration_s: float
-    n_samples: int = Field(description="pose samples")
-    channels: list[str] = Field(description="position, orientation, stiffness, joint_states")
-    period_s: float | None = Field(description="estimated period; null when there is none")
-    n_cycles: float | None = None
-    span: dict[str, float] | None = Field(default=None, description="start_s, end_s, n_cycles")
-    period_verified: bool | None = None
-    source: str = Field(description="studio, simulator, foxglove-json, foxglove-protobuf, ros2")
-    flavour: str = Field(description="message encoding of the pose channel: json, protobuf, ros2")
-    topic: str = Field(description="the pose channel used")
-    pose_topics: list[str] = Field(default_factory=list, description="every pose channel")
-    robot: str = ""
-    scene: str = ""
-    size_bytes: int = 0
 
 
 class DemoSamples(BaseModel):

@@ -14,11 +14,20 @@ from typing import Any
 
 import numpy as np
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
+from app.fitting import FitError
 from app.mcap import DecodeLimitError, DemoFormatError, NotMcapError
-from app.store import DamagedFileError, NotFoundError, StaleWriteError, StorageError
+from app.store import (
+    DamagedFileError,
+    NotFoundError,
+    StaleWriteError,
+    StorageError,
+    disk_refusal,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -44,6 +53,7 @@ STATUS_OF: dict[type[Exception], int] = {
     NotMcapError: 415,
     DecodeLimitError: 413,
     DemoFormatError: 422,
+    FitError: 422,
     InvalidInputError: 422,
     DamagedFileError: 409,
     StaleWriteError: 412,
@@ -100,9 +110,25 @@ async def _on_unexpected_error(request: Request, exc: Exception) -> JSONResponse
     )
 
 
+async def _on_http_error(request: Request, exc: Exception) -> Response:
+    """FastAPI's own answer, except that a body it could not spool because the disk (the
+    system's temporary folder) is full is 507, as a store that cannot write is."""
+    assert isinstance(exc, StarletteHTTPException)  # registered for this type only
+    if exc.status_code == 400 and disk_refusal(exc):
+        cause = exc.__cause__
+        reason = cause.strerror if isinstance(cause, OSError) and cause.strerror else str(cause)
+        logger.error("%s %s: body not received: %s", request.method, request.url.path, reason)
+        return JSONResponse(
+            {"detail": f"cannot receive the upload: {reason} (nothing was changed)"},
+            status_code=507,
+        )
+    return await http_exception_handler(request, exc)
+
+
 def install(app: FastAPI) -> None:
     """Register every handler on ``app``."""
     app.add_exception_handler(RequestValidationError, _on_validation_error)
+    app.add_exception_handler(StarletteHTTPException, _on_http_error)
     # Most specific first does not matter: Starlette walks each exception's MRO.
     for kind in STATUS_OF:
         app.add_exception_handler(kind, _on_domain_error)

@@ -13,9 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import StoreDep
 from app.fitting import (
-    FitError,
     compare_with_demo,
-    fit_skill,
     kept_span,
     max_stable_dt,
     phase0_time,
@@ -23,6 +21,7 @@ from app.fitting import (
     rollout_demo,
 )
 from app.mcap import DemoFormatError, write_demo
+from app.modelling import fit_and_store, load_skill
 from app.store import NotFoundError
 
 logger = logging.getLogger(__name__)
@@ -214,19 +213,7 @@ _NOT_FOUND: dict[int | str, dict[str, Any]] = {
 
 
 def _load_skill(store: StoreDep, model_id: str) -> tuple[Any, dict[str, Any]]:
-    from rpdmp import Skill
-
-    try:
-        summary = store.get_model_summary(model_id)
-        model = store.get_model(model_id)
-    except NotFoundError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
-    try:
-        return Skill.from_dict(model), summary
-    except (ValueError, KeyError, TypeError) as exc:
-        raise HTTPException(
-            status.HTTP_422_UNPROCESSABLE_CONTENT, detail=f"stored model is unreadable: {exc}"
-        ) from exc
+    return load_skill(store, model_id)
 
 
 @router.post(
@@ -242,29 +229,7 @@ def _load_skill(store: StoreDep, model_id: str) -> tuple[Any, dict[str, Any]]:
     },
 )
 def create_model(store: StoreDep, request: FitRequest) -> dict[str, Any]:
-    options = request.skill_options()
-    try:
-        summary = store.get_demo(request.demo_id)
-        demo = store.load_demo(request.demo_id)
-    except NotFoundError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
-    except DemoFormatError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
-    try:
-        result = fit_skill(demo, options)
-    except FitError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
-    metrics = dict(result.metrics)
-    meta = {
-        "name": request.name or summary["name"],
-        "demo_id": request.demo_id,
-        "options": options,
-        "channels": [c for c in demo.channels if c != "joint_states"],
-        "period_s": metrics.pop("period_s"),
-        "n_cycles": metrics.pop("n_cycles"),
-        "metrics": metrics,
-    }
-    return store.add_model(result.skill.to_dict(), meta)
+    return fit_and_store(store, request.demo_id, request.skill_options(), name=request.name)
 
 
 @router.get("", response_model=list[ModelSummary], summary="List models")

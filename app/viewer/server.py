@@ -317,18 +317,13 @@ class ViewerService:
         return self.data.set_offset(on)
 
     def fit_demo(self, demo_id: str) -> dict[str, Any]:
-        """Fit a stored demo with the default options, as ``POST /api/models`` does (the same
-        route function); returns the stored model's summary. ``ValueError`` with the API's
-        detail when the fit is refused."""
-        from fastapi import HTTPException
+        """Fit a stored demo with the default options and store the model, as
+        ``POST /api/models`` does (:func:`app.modelling.fit_and_store`); returns the stored
+        model's summary. Raises the store's and the fit's errors (``FitError`` is a
+        ``ValueError``) with a message naming the problem."""
+        from app.modelling import fit_and_store
 
-        from app.api.models import FitRequest, create_model
-
-        try:
-            summary: dict[str, Any] = create_model(self.store, FitRequest(demo_id=demo_id))
-        except HTTPException as exc:
-            raise ValueError(str(exc.detail)) from None
-        return summary
+        return fit_and_store(self.store, demo_id, {})
 
     def replay_model(self, model_id: str, scene: str) -> dict[str, Any]:
         """Replay a stored model in ``scene`` in real time (the 3D view shows it)."""
