@@ -115,12 +115,14 @@ def test_every_state_changing_route_refuses_a_foreign_origin(
 def test_same_origin_configured_origins_and_scripts_pass(tmp_path: Path) -> None:
     s = Settings(data_dir=tmp_path, simulation=False, allowed_origins=("https://ui.lab",))
     data = mcap_bytes(periodic_demo())
+    # distinct files: a re-upload of identical bytes answers with the stored demo
+    more = iter(mcap_bytes(periodic_demo(name=f"d{i}")) for i in range(3))
     with TestClient(create_app(s)) as c:
         assert upload(c, data, Origin="http://testserver").status_code == 201  # type: ignore[attr-defined]
-        r = upload(c, data, Origin="http://localhost:8000", Host="localhost:8000")
+        r = upload(c, next(more), Origin="http://localhost:8000", Host="localhost:8000")
         assert r.status_code == 201  # type: ignore[attr-defined]
-        assert upload(c, data, Origin="https://ui.lab").status_code == 201  # type: ignore[attr-defined]
-        assert upload(c, data).status_code == 201  # type: ignore[attr-defined]
+        assert upload(c, next(more), Origin="https://ui.lab").status_code == 201  # type: ignore[attr-defined]
+        assert upload(c, next(more)).status_code == 201  # type: ignore[attr-defined]
         # same host, other port: another origin
         r = upload(c, data, Origin="http://localhost:9999", Host="localhost:8000")
         assert r.status_code == 403  # type: ignore[attr-defined]

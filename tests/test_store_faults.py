@@ -173,7 +173,7 @@ def test_a_refusing_disk_is_507_and_leaves_no_orphan(
             real_replace(src, dst)
 
         monkeypatch.setattr(os, "replace", failing_replace)
-        r = c.post("/api/demos", files={"file": ("b.mcap", mcap_bytes(periodic_demo()))})
+        r = c.post("/api/demos", files={"file": ("b.mcap", mcap_bytes(periodic_demo(name="b")))})
         monkeypatch.setattr(os, "replace", real_replace)
         assert r.status_code == 507
         assert r.json()["detail"].startswith("cannot store ")

@@ -49,8 +49,11 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     description="Accepts the studio layout (foxglove.PoseInFrame JSON on /ee_pose), "
     "foxglove-sdk protobuf PoseInFrame/FrameTransform and ROS 2 PoseStamped/TransformStamped "
     "(CDR). With several pose channels, `topic` picks one; otherwise the choice is automatic and "
-    "reported in the summary. The file is stored unchanged.",
+    "reported in the summary. The file is stored unchanged (201). Uploading bytes identical to "
+    "a stored demo's file (and, when `topic` is given, read through the same channel) stores "
+    "nothing: the answer is 200 with the stored demo's summary (its id and name as stored).",
     responses={
+        200: {"description": "The same bytes are already stored: the stored demo's summary"},
         413: {"description": "Larger than RPDMP_MAX_UPLOAD_MB"},
         415: {
             "description": "Not an MCAP file",
@@ -71,6 +74,7 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 def upload_demo(
     store: StoreDep,
     settings: SettingsDep,
+    response: Response,
     file: Annotated[UploadFile, File(description="the .mcap file")],
     name: Annotated[str | None, Form(max_length=1000, description="display name")] = None,
     topic: Annotated[
@@ -87,7 +91,7 @@ def upload_demo(
                     raise HTTPException(413, detail=too_large_detail(limit))
                 out.write(chunk)
         default = clean_label(PurePath(file.filename).stem) if file.filename else None
-        return store.add_demo_file(
+        summary = store.add_demo_file(
             tmp,
             name=clean_label(name),
             topic=topic or None,
@@ -95,7 +99,11 @@ def upload_demo(
             default_name=default,
             limits=ReadLimits.for_file(copied, upload_limit=limit),
             check=check_demo_usable,
+            dedupe=True,
         )
+    if summary.pop("existing", False):
+        response.status_code = status.HTTP_200_OK
+    return summary
 
 
 @router.get("", response_model=list[DemoSummary], summary="List demonstrations")

@@ -86,12 +86,23 @@ def valid_demo_summary(summary: Any, demo_id: str) -> bool:
 
 
 def valid_model_summary(summary: Any, model_id: str) -> bool:
-    """Whether ``summary`` is a model summary (an id and a creation time; the rest is free)."""
-    return (
-        isinstance(summary, dict)
-        and summary.get("id") == model_id
-        and isinstance(summary.get("created"), str)
-    )
+    """Whether ``summary`` is a model summary for ``model_id``: an id, a name and a creation
+    time, and the parts every listing reads of the right type (the rest is free). A bare
+    ``{id, created}`` (what a fit cut short used to leave) is not: it is rebuilt from files."""
+    if not isinstance(summary, dict) or summary.get("id") != model_id:
+        return False
+    typed: dict[str, type] = {"name": str, "created": str}
+    optional: dict[str, type | tuple[type, ...]] = {
+        "demo_id": (str, type(None)),
+        "options": dict,
+        "channels": list,
+        "metrics": dict,
+        "period_s": (int, float, type(None)),
+        "n_cycles": (int, float, type(None)),
+    }
+    if not all(isinstance(summary.get(k), t) for k, t in typed.items()):
+        return False
+    return all(k not in summary or isinstance(summary[k], t) for k, t in optional.items())
 
 
 def iso_utc(moment: datetime) -> str:
