@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import json
+import shutil
 import tempfile
 import threading
 from pathlib import Path
@@ -326,3 +327,19 @@ def test_identical_uploads_at_once_store_one_demo(tmp_path: Path) -> None:
         assert sorted(statuses) == [200, 200, 200, 201]
         assert len(c.get("/api/demos").json()) == 1
     assert len(list(tmp_path.glob("*.mcap"))) == 1
+
+
+def test_a_folder_replaced_by_a_file_while_running_is_moved_aside_before_the_next_write(
+    tmp_path: Path,
+) -> None:
+    with _client(tmp_path) as c:
+        demo_id, _ = _fitted(c)
+        for folder in ("models", ".tmp"):
+            shutil.rmtree(tmp_path / folder)
+            (tmp_path / folder).write_text("in the way")
+        assert _upload(c, mcap_bytes(periodic_demo(name="later"))).status_code == 201
+        r = c.post("/api/models", json={"demo_id": demo_id, "n_basis": 15})
+        assert r.status_code == 201
+        assert [m["id"] for m in c.get("/api/models").json()] == [r.json()["id"]]
+    assert len(list(tmp_path.glob("models.broken-*"))) == 1
+    assert len(list(tmp_path.glob(".tmp.broken-*"))) == 1

@@ -251,10 +251,7 @@ def list_models(store: StoreDep) -> list[dict[str, Any]]:
     },
 )
 def get_model(model_id: str, store: StoreDep) -> Response:
-    try:
-        model = store.get_model(model_id)
-    except NotFoundError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
+    model = store.get_model(model_id)
     return Response(
         json.dumps(model),
         media_type="application/json",
@@ -269,10 +266,7 @@ def get_model(model_id: str, store: StoreDep) -> Response:
     responses=_NOT_FOUND,
 )
 def get_model_summary(model_id: str, store: StoreDep) -> dict[str, Any]:
-    try:
-        return store.get_model_summary(model_id)
-    except NotFoundError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
+    return store.get_model_summary(model_id)
 
 
 @router.delete(
@@ -282,10 +276,7 @@ def get_model_summary(model_id: str, store: StoreDep) -> dict[str, Any]:
     responses=_NOT_FOUND,
 )
 def delete_model(model_id: str, store: StoreDep) -> Response:
-    try:
-        store.delete_model(model_id)
-    except NotFoundError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
+    store.delete_model(model_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 

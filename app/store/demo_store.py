@@ -154,6 +154,14 @@ class DemoStore:
                         Path(e.path), f"a symbolic link (to {os.readlink(e.path)}), not followed"
                     )
 
+    def _ensure_folders(self) -> None:
+        """Before a write: redo :meth:`check_layout` if a folder was replaced while running."""
+        for folder in (self.models_dir, self.tmp_dir):
+            if folder.is_symlink() or not folder.is_dir():
+                with self._lock:
+                    self.check_layout()
+                return
+
     def _clean_tmp(self) -> None:
         for p in [
             *self.tmp_dir.iterdir(),
@@ -233,6 +241,7 @@ class DemoStore:
     def upload_file(self) -> Iterator[Path]:
         """A temporary (empty) file inside the store to stream an upload into; removed on exit
         unless :meth:`add_demo_file` moved it into place."""
+        self._ensure_folders()
         with storage_errors("the upload"):
             fd, name = tempfile.mkstemp(dir=self.tmp_dir, suffix=".upload")
         os.close(fd)
@@ -330,6 +339,7 @@ class DemoStore:
                 os.replace(source, path)
                 fsync_dir(self.root)
             else:
+                self._ensure_folders()
                 tmp = self.tmp_dir / f"{demo_id}.copy"
                 try:
                     shutil.copyfile(source, tmp)
@@ -411,6 +421,7 @@ class DemoStore:
         summary = {**meta, "id": model_id, "created": utc_now()}
         data = json_bytes(model, indent=None)
         with self._lock, storage_errors("the model"):
+            self._ensure_folders()
             self.models.write(model_id, summary, lambda p: atomic_write_bytes(p, data))
             try:
                 self._write_index()
