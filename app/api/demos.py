@@ -53,7 +53,11 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     "a stored demo's file (and, when `topic` is given, read through the same channel) stores "
     "nothing: the answer is 200 with the stored demo's summary (its id and name as stored).",
     responses={
-        200: {"description": "The same bytes are already stored: the stored demo's summary"},
+        201: {"description": "Stored: the new demo's summary"},
+        200: {
+            "description": "The same bytes are already stored: the stored demo's summary",
+            "model": DemoSummary,
+        },
         413: {"description": "Larger than RPDMP_MAX_UPLOAD_MB"},
         415: {
             "description": "Not an MCAP file",
