@@ -343,3 +343,28 @@ def test_a_folder_replaced_by_a_file_while_running_is_moved_aside_before_the_nex
         assert [m["id"] for m in c.get("/api/models").json()] == [r.json()["id"]]
     assert len(list(tmp_path.glob("models.broken-*"))) == 1
     assert len(list(tmp_path.glob(".tmp.broken-*"))) == 1
+
+
+@pytest.mark.parametrize(
+    "damage",
+    [
+        {"channels": [1, 2]},
+        {"metrics": "good"},
+        {"period_s": "one"},
+        {"metrics": {"shape": float("nan")}},
+        {"name": None},
+    ],
+)
+def test_a_model_sidecar_the_api_could_not_send_is_rebuilt(
+    tmp_path: Path, damage: dict[str, Any]
+) -> None:
+    store = DemoStore(tmp_path)
+    model = store.add_model({"format": "rpdmp.skill", "version": 1}, {"name": "m"})
+    (tmp_path / "index.json").unlink()
+    sidecar = tmp_path / "models" / f"{model['id']}.meta.json"
+    sidecar.write_text(json.dumps({**model, **damage}))
+    with _client(tmp_path) as c:
+        r = c.get("/api/models")
+        assert r.status_code == 200
+        assert [m["name"] for m in r.json()] == [f"recovered model {model['id']}"]
+    assert len(list((tmp_path / "models").glob("*.meta.json.broken-*"))) == 1

@@ -6,6 +6,7 @@ index and sidecars (validated strictly: a wrong type is a damaged entry, rebuilt
 
 from __future__ import annotations
 
+import json
 import re
 import secrets
 from datetime import datetime, timezone
@@ -102,7 +103,15 @@ def valid_model_summary(summary: Any, model_id: str) -> bool:
     }
     if not all(isinstance(summary.get(k), t) for k, t in typed.items()):
         return False
-    return all(k not in summary or isinstance(summary[k], t) for k, t in optional.items())
+    if not all(k not in summary or isinstance(summary[k], t) for k, t in optional.items()):
+        return False
+    if not all(isinstance(c, str) for c in summary.get("channels", [])):
+        return False
+    try:  # what the API cannot send (NaN, infinities) is not a summary it can serve
+        json.dumps(summary, allow_nan=False)
+    except ValueError:
+        return False
+    return True
 
 
 def iso_utc(moment: datetime) -> str:
