@@ -80,7 +80,7 @@ def keep_aside(path: Path, reason: str) -> Path | None:
     try:
         os.replace(path, aside)
     except OSError as exc:
-        logger.warning("%s is damaged (%s) and could not be kept aside: %s", path, reason, exc)
+        logger.warning("%s: %s; it could not be kept aside: %s", path, reason, exc)
         return None
-    logger.warning("%s is damaged (%s): kept aside as %s", path, reason, aside)
+    logger.warning("%s: %s; kept aside as %s", path, reason, aside.name)
     return aside
