@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import select
 import shutil
 import signal
 import sys
@@ -240,11 +241,15 @@ def test_a_writer_killed_at_random_moments_loses_nothing_it_reported(tmp_path: P
                 os._exit(1)
             os._exit(0)
         os.close(write_end)
-        time.sleep(rng.uniform(0.05, 0.6))
+        # the first write done (however loaded the machine), then a random moment after it
+        ready, _, _ = select.select([read_end], [], [], 60.0)
+        assert ready, "the writer did nothing in 60 s"
+        time.sleep(rng.uniform(0.0, 0.5))
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         with os.fdopen(read_end) as f:
             lines = [json.loads(x) for x in f.read().splitlines() if x.endswith("]")]
+        assert lines, "the first write was reported"
         reported += [("round", round_), *[("done", x) for x in lines]]
         store = DemoStore(root)
         listed = {s["id"]: s for s in store.list_demos()}
@@ -263,4 +268,3 @@ def test_a_writer_killed_at_random_moments_loses_nothing_it_reported(tmp_path: P
             p for p in root.rglob("*") if p.is_file() and p.name.endswith((".tmp", ".upload"))
         ]
         assert len({s["sha256"] for s in listed.values()}) == len(listed)  # no duplicate bytes
-    assert sum(1 for x in reported if x[0] == "done") >= 6  # the writer got work done

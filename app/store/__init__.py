@@ -3,7 +3,8 @@
 :class:`DemoStore` (``app.store.demo_store``) is the one entry point; it composes the index
 (:mod:`app.store.index`), one :class:`~app.store.collection.Collection` for demos and one for
 models, the table store (:mod:`app.store.table`) and the atomic-file helpers
-(:mod:`app.store.atomic`). The layout on disk is described in :mod:`app.store.demo_store`.
+(:mod:`app.store.atomic`); :mod:`app.store.layout` checks the folder before use. The layout on
+disk is described in :mod:`app.store.demo_store`.
 """
 
 from app.store.atomic import atomic_write_bytes, atomic_write_json, keep_aside

@@ -11,7 +11,7 @@ Layout under ``root`` (default ``recordings/``)::
     .tmp/                   uploads being received (emptied at start)
     quarantine/             files that could not be read, kept for inspection
 
-The folder is checked when the store opens (:meth:`DemoStore.check_layout`): a file where a
+The folder is checked when the store opens (:mod:`app.store.layout`): a file where a
 folder belongs, a folder where a file belongs and any symbolic link are moved aside as
 ``<name>.broken-<time>`` with a warning (listed in :attr:`DemoStore.repairs`), never followed
 and never a reason to refuse to start. ``index.json`` is a cache of the sidecars
@@ -45,12 +45,12 @@ from app.store.atomic import (
     fsync_dir,
     fsync_file,
     json_bytes,
-    keep_aside,
     read_json,
 )
 from app.store.collection import Collection
 from app.store.errors import DamagedFileError, NotFoundError, StorageError, storage_errors
 from app.store.index import StoreIndex
+from app.store.layout import Layout
 from app.store.summaries import (
     demo_summary,
     model_summary_from_document,
@@ -118,58 +118,30 @@ class DemoStore:
         )
         self.index = StoreIndex(self.root / "index.json", ("demos", "models"))
         self.table = TableStore(self.root / "collaboration.json", self._lock, table_check)
+        self.layout = Layout(
+            folders=(self.models_dir, self.tmp_dir),
+            optional_folders=(quarantine,),
+            files=(self.index.path, self.table.path),
+            scanned=(self.root, self.models_dir),
+            tmp=self.tmp_dir,
+        )
         self.root.mkdir(parents=True, exist_ok=True)
         self.check_layout()
-        self._clean_tmp()
+        self.layout.clean_tmp()
         self._load_index()
 
     # ---------------------------------------------------------------------------- layout
 
-    def _move_aside(self, path: Path, reason: str) -> None:
-        aside = keep_aside(path, reason)
-        self.repairs.append(f"{path.name}: {reason}" + (f" (now {aside.name})" if aside else ""))
-
     def check_layout(self) -> None:
-        """Move aside what stands where the store needs its own folders and files: a file (or
-        a link) instead of ``models/``, ``.tmp/`` or ``quarantine/``, a folder instead of
-        ``index.json`` or ``collaboration.json``, and every symbolic link among the stored
-        files (a link out of the data folder is never followed or served)."""
-        for folder in (self.models_dir, self.tmp_dir, self.root / QUARANTINE_DIR):
-            if folder.is_symlink():
-                self._move_aside(
-                    folder,
-                    f"a symbolic link (to {os.readlink(folder)}) where the store's folder belongs",
-                )
-            elif folder.exists() and not folder.is_dir():
-                self._move_aside(folder, "a file where the store's folder belongs")
-        for folder in (self.models_dir, self.tmp_dir):
-            folder.mkdir(exist_ok=True)
-        for name in (self.index.path, self.table.path):
-            if name.is_dir() and not name.is_symlink():
-                self._move_aside(name, "a folder where the store's file belongs")
-        for folder in (self.root, self.models_dir):
-            for e in os.scandir(folder):
-                if e.is_symlink():
-                    self._move_aside(
-                        Path(e.path), f"a symbolic link (to {os.readlink(e.path)}), not followed"
-                    )
+        """Move aside what stands where the store needs its own folders and files (see
+        :mod:`app.store.layout`); what was moved is added to :attr:`repairs`."""
+        self.repairs += self.layout.check()
 
     def _ensure_folders(self) -> None:
         """Before a write: redo :meth:`check_layout` if a folder was replaced while running."""
-        for folder in (self.models_dir, self.tmp_dir):
-            if folder.is_symlink() or not folder.is_dir():
-                with self._lock:
-                    self.check_layout()
-                return
-
-    def _clean_tmp(self) -> None:
-        for p in [
-            *self.tmp_dir.iterdir(),
-            *self.root.glob(".*.tmp"),
-            *self.models_dir.glob(".*.tmp"),
-        ]:
-            with contextlib.suppress(OSError):
-                p.unlink()
+        if not self.layout.intact():
+            with self._lock:
+                self.check_layout()
 
     # ---------------------------------------------------------------------------- index
 
