@@ -15,6 +15,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as `rpdmp serve` runs (bef
 import argparse
 import io
 import random
+import select
 import shutil
 import signal
 import statistics
@@ -31,6 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from app.demo import Demonstration
 from app.mcap import write_demo
 from app.store import DemoStore
+from rpdmp.collaboration import CollaborationTable
 
 MODEL = {"format": "rpdmp.skill", "version": 1, "period": 1.0, "channels": {}}
 
@@ -107,40 +109,58 @@ def bench_reupload(durations: list[float], repeats: int) -> None:
 
 
 def bench_kills(rounds: int) -> None:
-    """A child writes (upload, model, table) in a loop and is killed after a random delay;
-    the store is opened again and checked: every listed demo decodes, nothing is stray."""
+    """A child writes (upload, model, table) in a loop, reporting each write done through a
+    pipe, and is killed at a random moment (0-500 ms) after its first write; the store is
+    opened again and checked: every reported write is there, every listed demo decodes,
+    nothing is stray or half-written."""
     rng = random.Random(1)
-    datas = [mcap(demo(2.0, 100.0, seed=i)) for i in range(20)]
-    opens, lost = [], 0
+    datas = [mcap(demo(2.0, 100.0, seed=i)) for i in range(50)]
+    opens, reported, lost, stray = [], 0, 0, 0
+    table = CollaborationTable.default().to_dict()
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp) / "r"
         DemoStore(root)
-        for _ in range(rounds):
+        for r in range(rounds):
+            read_end, write_end = os.pipe()
             pid = os.fork()
             if pid == 0:
+                os.close(read_end)
                 store = DemoStore(root)
-                for i in range(10**6):
-                    store.add_demo_file(datas[i % len(datas)] + b"", name=f"n{i}", dedupe=False)
-                    store.add_model(MODEL, {"name": "m"})
+                for i in range(r * 50, r * 50 + 50):
+                    s = store.add_demo_file(datas[i % len(datas)], name=f"n{i}")
+                    m = store.add_model(MODEL, {"name": "m"})
+                    table["rules"][0]["rate"] = 1000.0 + i
+                    store.put_table(table)
+                    os.write(write_end, f"{s['id']} {m['id']}\n".encode())
                 os._exit(0)
-            time.sleep(rng.uniform(0.05, 0.5))
+            os.close(write_end)
+            select.select([read_end], [], [], 60.0)
+            time.sleep(rng.uniform(0.0, 0.5))
             os.kill(pid, signal.SIGKILL)
             os.waitpid(pid, 0)
+            with os.fdopen(read_end) as f:
+                done = [line.split() for line in f.read().splitlines() if line.count(" ") == 1]
             t0 = time.perf_counter()
             store = DemoStore(root)
-            listed = store.list_demos()
+            listed = {s["id"] for s in store.list_demos()}
+            CollaborationTable.from_dict(store.get_table() or table)
+            models = {s["id"] for s in store.list_models()}
             opens.append(time.perf_counter() - t0)
-            for s in listed:
-                store.load_demo(s["id"])
-            stray = [p for p in root.rglob("*") if p.is_file() and p.name.endswith(".tmp")]
-            lost += len(stray) + len(list(root.rglob("*.broken-*")))
-        n_demos = len(DemoStore(root).list_demos())
+            for demo_id in listed:
+                store.load_demo(demo_id)
+            reported += len(done)
+            lost += sum(1 for d, m in done if d not in listed or m not in models)
+            stray += len([p for p in root.rglob("*") if p.is_file() and p.name.endswith(".tmp")])
+            stray += len(list(root.rglob("*.broken-*")))
         shutil.rmtree(root)
-    print(f"\nKilled writers ({rounds} rounds, SIGKILL after 50-500 ms)")
-    print(f"{'demos stored':>13} {'open after kill (median, max)':>31} {'stray/broken files':>19}")
+    print(f"\nKilled writers ({rounds} rounds, SIGKILL 0-500 ms after the first write)")
     print(
-        f"{n_demos:>13} {statistics.median(opens) * 1e3:>17.1f} ms, {max(opens) * 1e3:.1f} ms"
-        f" {lost:>19}"
+        f"{'writes reported':>16} {'lost':>5} {'stray/broken files':>19} "
+        f"{'open after kill (median, max)':>31}"
+    )
+    print(
+        f"{reported:>16} {lost:>5} {stray:>19} {statistics.median(opens) * 1e3:>17.1f} ms, "
+        f"{max(opens) * 1e3:.1f} ms"
     )
 
 
