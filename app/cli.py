@@ -109,7 +109,7 @@ def _write_bytes(path: Path, data: bytes) -> None:
 
 
 def _read_demo(path: Path, topic: str | None = None) -> Any:
-    from app.mcap import read_demo
+    from app.recordings import read_demo
 
     if not path.is_file():
         raise UsageError(f"{path}: no such file")
@@ -135,7 +135,7 @@ def _load_skill(path: Path) -> Any:
 
 
 def _demo_bytes(demo: Any) -> bytes:
-    from app.mcap import write_demo
+    from app.recordings import write_demo
 
     buf = io.BytesIO()
     write_demo(demo, buf)

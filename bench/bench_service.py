@@ -29,7 +29,7 @@ from fastapi.testclient import TestClient
 from app.demo import Demonstration
 from app.fitting import fit_skill
 from app.main import create_app
-from app.mcap import read_demo, write_demo
+from app.recordings import read_demo, write_demo
 from app.settings import Settings
 from app.store import DemoStore, estimate_demo_period
 

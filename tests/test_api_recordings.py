@@ -15,7 +15,7 @@ from fastapi.testclient import TestClient
 from app.cli import main
 from app.demo import Demonstration
 from app.fitting import check_demo_usable, demo_period
-from app.mcap import write_demo
+from app.recordings import write_demo
 from rpdmp.testing import realistic_recording
 from tests.conftest import START_NS, mcap_bytes, periodic_demo
 

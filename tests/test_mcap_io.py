@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer
 
 from app.demo import Demonstration
-from app.mcap import (
+from app.recordings import (
     MIN_POSE_SAMPLES,
     CorruptMcapError,
     NotMcapError,
@@ -250,7 +250,7 @@ def test_transform_channel_with_several_child_frames_uses_the_most_frequent() ->
 def test_the_bounded_reader_agrees_with_the_mcap_library(compression: str) -> None:
     from mcap.writer import CompressionType
 
-    from app.mcap.reader import read_raw_from
+    from app.recordings.reader import read_raw_from
 
     demo = periodic_demo()
     buf = io.BytesIO()

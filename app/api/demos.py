@@ -14,7 +14,7 @@ from app.api.deps import SettingsDep, StoreDep
 from app.api.limits import too_large_detail
 from app.demo import clean_label
 from app.fitting import check_demo_usable
-from app.mcap import ReadLimits
+from app.recordings import ReadLimits
 from app.store import storage_errors
 
 router = APIRouter(prefix="/api/demos", tags=["demos"])

@@ -21,3 +21,11 @@ class UnusableDemoError(DemoFormatError):
 
 class DecodeLimitError(DemoFormatError):
     """Decoding the file would take more memory or messages than its size allows."""
+
+
+class UnknownFormatError(NotMcapError):
+    """The bytes are no recording format the studio reads (MCAP, ROS bag, CSV, C3D)."""
+
+
+class CorruptRecordingError(CorruptMcapError):
+    """A bag, CSV or C3D file that is truncated or corrupt; the message says what was read."""

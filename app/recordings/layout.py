@@ -36,9 +36,11 @@ POSE_SCHEMAS = {
     "geometry_msgs/TransformStamped": "transform",
 }
 ROS_JOINT_STATES = ("sensor_msgs/msg/JointState", "sensor_msgs/JointState")
+#: the message of /tf and /tf_static: transforms between named frames
+TF_SCHEMAS = ("tf2_msgs/msg/TFMessage", "tf2_msgs/TFMessage")
 #: schemas whose messages are kept while reading (everything else is skipped unparsed)
 WANTED_SCHEMAS = frozenset(
-    {*POSE_SCHEMAS, "rpdmp.Stiffness", "rpdmp.JointState", *ROS_JOINT_STATES}
+    {*POSE_SCHEMAS, "rpdmp.Stiffness", "rpdmp.JointState", *ROS_JOINT_STATES, *TF_SCHEMAS}
 )
 #: (channel message encoding, schema encoding) -> flavour
 FLAVOURS = {
@@ -46,7 +48,12 @@ FLAVOURS = {
     ("protobuf", "protobuf"): "protobuf",
     ("cdr", "ros2msg"): "ros2",
 }
-SOURCE_OF_FLAVOUR = {"json": "foxglove-json", "protobuf": "foxglove-protobuf", "ros2": "ros2"}
+SOURCE_OF_FLAVOUR = {
+    "json": "foxglove-json",
+    "protobuf": "foxglove-protobuf",
+    "ros2": "ros2",
+    "ros1": "ros1",
+}
 
 _TIME_SCHEMA: dict[str, Any] = {
     "type": "object",

@@ -26,8 +26,13 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 
-from app.mcap.errors import CorruptMcapError, DecodeLimitError, NotMcapError
-from app.mcap.layout import FLAVOURS, MCAP_MAGIC, WANTED_SCHEMAS
+from app.recordings.errors import (
+    CorruptMcapError,
+    DecodeLimitError,
+    NotMcapError,
+    UnusableDemoError,
+)
+from app.recordings.layout import FLAVOURS, MCAP_MAGIC, WANTED_SCHEMAS
 
 Source = str | Path | bytes | bytearray | memoryview | BinaryIO
 
@@ -40,6 +45,10 @@ DECODE_RATIO = 32
 MIN_DECODED_BYTES = 16 * 1024 * 1024
 #: messages allowed per MiB of the decoded-bytes budget (a pose message is ~200 bytes)
 MESSAGES_PER_MIB = 8192
+#: memory a read may hold at once (inflated chunk, decoded columns) per byte of file ...
+MEMORY_RATIO = 3
+#: ... plus this fixed allowance: the process stays under 4x the file + 200 MB above idle
+MEMORY_ALLOWANCE = 128 * 1024 * 1024
 
 
 @dataclass(frozen=True)
@@ -50,6 +59,8 @@ class ReadLimits:
     max_decoded_bytes: int
     max_chunk_bytes: int
     max_messages: int
+    #: bytes held at once (an inflated chunk plus the columns decoded so far); 0: no bound
+    max_memory_bytes: int = 0
 
     @classmethod
     def for_file(cls, file_size: int | None, upload_limit: int | None = None) -> ReadLimits:
@@ -58,11 +69,38 @@ class ReadLimits:
         budget = max(MIN_DECODED_BYTES, DECODE_RATIO * size)
         if upload_limit is not None:
             budget = min(budget, max(MIN_DECODED_BYTES, DECODE_RATIO * upload_limit))
+        memory = MEMORY_RATIO * size + MEMORY_ALLOWANCE
         return cls(
             max_decoded_bytes=budget,
-            max_chunk_bytes=budget,
+            max_chunk_bytes=min(budget, memory),
             max_messages=max(1, budget // (1024 * 1024)) * MESSAGES_PER_MIB,
+            max_memory_bytes=memory,
         )
+
+
+class MemoryBudget:
+    """Bytes held at once by one read, checked as they are taken (not measured afterwards)."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.used = 0
+        self.peak = 0
+
+    def take(self, n: int, what: str) -> None:
+        if self.limit and self.used + n > self.limit:
+            raise DecodeLimitError(
+                f"{what} would hold {self.used + n} bytes at once; reading this file may hold "
+                f"{self.limit} (3x its size + 128 MiB)"
+            )
+        self.used += n
+        self.peak = max(self.peak, self.used)
+
+    def give(self, n: int) -> None:
+        self.used = max(0, self.used - n)
+
+
+#: receives the messages of one channel, a chunk at a time: (topic, log times, payloads)
+Sink = Callable[["Topic", list[int], list[bytes]], None]
 
 
 @dataclass
@@ -74,6 +112,11 @@ class Topic:
     flavour: str | None
     log_ns: list[int] = field(default_factory=list)
     data: list[bytes] = field(default_factory=list)
+    #: every message of the channel, kept or not, and the first and last log time
+    count: int = 0
+    first_ns: int = 0
+    last_ns: int = 0
+    wanted: bool = False
 
     @property
     def schema_name(self) -> str:
@@ -91,40 +134,72 @@ class RawFile:
     topics: dict[int, Topic]
     metadata: dict[str, dict[str, str]]
     n_messages: int = 0
+    budget: MemoryBudget | None = None
 
 
 class _Collector:
-    """Gathers channels, schemas, metadata and the raw messages of the channels we can use."""
+    """Gathers channels, schemas and metadata, and hands the messages of the wanted channels to
+    a sink one chunk at a time, so that only one inflated chunk is held at once."""
 
-    def __init__(self, limits: ReadLimits) -> None:
+    def __init__(
+        self,
+        limits: ReadLimits,
+        sink: Sink | None = None,
+        wanted: Callable[[Topic], bool] | None = None,
+        budget: MemoryBudget | None = None,
+    ) -> None:
         self.limits = limits
+        self.budget = budget or MemoryBudget(limits.max_memory_bytes)
+        self.sink = sink or _keep
+        self.wanted = wanted or (lambda tp: tp.schema_name in WANTED_SCHEMAS)
         self.schemas: dict[int, Schema] = {}
         self.topics: dict[int, Topic] = {}
         self.metadata: dict[str, dict[str, str]] = {}
         self.n_messages = 0
         self.decoded_bytes = 0
+        self.loose: dict[int, tuple[list[int], list[bytes]]] = {}
+        self.loose_bytes = 0
 
     def record(self, record: Any) -> None:
         if isinstance(record, Message):
             self._count(1)
             self.message(record.channel_id, record.log_time, record.data)
         elif isinstance(record, Chunk):
+            self.flush()
             self.chunk(record)
         elif isinstance(record, Channel) and record.id not in self.topics:
             # The summary section repeats channels and schemas: keep the first.
             schema = self.schemas.get(record.schema_id)
             enc = (record.message_encoding, schema.encoding if schema else "")
-            self.topics[record.id] = Topic(record, schema, FLAVOURS.get(enc))
+            tp = Topic(record, schema, FLAVOURS.get(enc))
+            tp.wanted = bool(self.wanted(tp))
+            self.topics[record.id] = tp
         elif isinstance(record, Schema):
             self.schemas.setdefault(record.id, record)
         elif isinstance(record, Metadata):
             self.metadata[record.name] = dict(record.metadata)
 
     def message(self, channel_id: int, log_time: int, data: bytes) -> None:
+        """A message outside any chunk: kept until the next chunk or the end of the file."""
         tp = self.topics.get(channel_id)
-        if tp is not None and tp.schema_name in WANTED_SCHEMAS:
-            tp.log_ns.append(log_time)
-            tp.data.append(data)
+        if tp is None:
+            return
+        _seen(tp, 1, log_time, log_time)
+        if tp.wanted:
+            lists = self.loose.setdefault(channel_id, ([], []))
+            lists[0].append(log_time)
+            lists[1].append(data)
+            self.budget.take(len(data) + 64, "unchunked messages")
+            self.loose_bytes += len(data) + 64
+            if self.loose_bytes > CHUNK_FLUSH_BYTES:
+                self.flush()
+
+    def flush(self) -> None:
+        for cid, (log_ns, datas) in self.loose.items():
+            self.sink(self.topics[cid], log_ns, datas)
+        self.loose = {}
+        self.budget.give(self.loose_bytes)
+        self.loose_bytes = 0
 
     def _count(self, n: int) -> None:
         self.n_messages += n
@@ -134,16 +209,15 @@ class _Collector:
                 "this size (a limit derived from RPDMP_MAX_UPLOAD_MB and the file size)"
             )
 
-    def _kept(self) -> dict[int, tuple[list[int], list[bytes]]]:
-        return {
-            cid: (tp.log_ns, tp.data)
-            for cid, tp in self.topics.items()
-            if tp.schema_name in WANTED_SCHEMAS
-        }
-
     def chunk(self, chunk: Chunk) -> None:
         """Split a chunk without building a record object per message (the hot path)."""
         buf = self._inflate(chunk)
+        try:
+            self._split(buf)
+        finally:
+            self.budget.give(len(buf))
+
+    def _split(self, buf: bytes) -> None:
         length = len(buf)
         # Every record counts against the message limit, so a chunk of empty records (zeros)
         # cannot keep this loop busy either.
@@ -151,7 +225,8 @@ class _Collector:
         records = 0
         off = 0
         unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
-        kept = self._kept()
+        kept: dict[int, tuple[list[int], list[bytes]] | None] = {}
+        stats: dict[int, list[int]] = {}
         n = 0
         while off < length:
             records += 1
@@ -164,19 +239,37 @@ class _Collector:
                 raise EndOfFile(f"a record overruns its chunk ({end} > {length} bytes)")
             if opcode == Opcode.MESSAGE:
                 channel_id, _seq, log_time, _pub = unpack_message(buf, off)
-                lists = kept.get(channel_id)
+                lists = kept.get(channel_id, _MISSING)
+                if lists is _MISSING:
+                    tp = self.topics.get(channel_id)
+                    lists = kept[channel_id] = ([], []) if tp is not None and tp.wanted else None
+                    stats.setdefault(channel_id, [0, log_time, log_time])
                 if lists is not None:
                     lists[0].append(log_time)
                     lists[1].append(buf[off + 22 : end])
+                st = stats[channel_id]
+                st[0] += 1
+                if log_time > st[2]:
+                    st[2] = log_time
+                elif log_time < st[1]:
+                    st[1] = log_time
                 n += 1
             elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
                 sub = ReadDataStream(io.BytesIO(buf[off:end]))
                 self.record(Channel.read(sub) if opcode == Opcode.CHANNEL else Schema.read(sub))
-                kept = self._kept()
+                for cid in [c for c, v in kept.items() if v is None]:
+                    del kept[cid]  # a channel defined in this chunk: look it up again
             else:  # a chunk holds schemas, channels and messages only
                 raise CorruptMcapError(f"a chunk holds a record with opcode {opcode:#04x}")
             off = end
         self._count(n)
+        for cid, (count, first, last) in stats.items():
+            tp = self.topics.get(cid)
+            if tp is not None:
+                _seen(tp, count, first, last)
+        for cid, lists in kept.items():
+            if lists is not None and lists[1] and cid in self.topics:
+                self.sink(self.topics[cid], lists[0], lists[1])
 
     def _inflate(self, chunk: Chunk) -> bytes:
         """The chunk's records, inflated no further than its declared (and budgeted) size."""
@@ -185,19 +278,46 @@ class _Collector:
         if size > limits.max_chunk_bytes or self.decoded_bytes + size > limits.max_decoded_bytes:
             raise DecodeLimitError(
                 f"a chunk declares {size} uncompressed bytes; this file may inflate to "
-                f"{limits.max_decoded_bytes} bytes in all ({self.decoded_bytes} used), a limit "
-                "derived from RPDMP_MAX_UPLOAD_MB and the file size"
+                f"{limits.max_decoded_bytes} bytes in all ({self.decoded_bytes} used) and "
+                f"{limits.max_chunk_bytes} in one chunk, limits derived from "
+                "RPDMP_MAX_UPLOAD_MB and the file size"
             )
+        self.budget.take(size, "an inflated chunk")
         self.decoded_bytes += size
-        buf = _decompress(chunk.compression, chunk.data, size)
+        try:
+            buf = _decompress(chunk.compression, chunk.data, size)
+        except BaseException:
+            self.budget.give(size)
+            raise
         if len(buf) != size:
+            self.budget.give(size)
             raise CorruptMcapError(
                 f"a {chunk.compression or 'uncompressed'} chunk inflates to {len(buf)} bytes, "
                 f"its header says {size}"
             )
         if chunk.uncompressed_crc != 0 and zlib.crc32(buf) != chunk.uncompressed_crc:
+            self.budget.give(size)
             raise CorruptMcapError("a chunk fails its CRC check (the data is damaged)")
         return buf
+
+
+#: loose (unchunked) messages held before they go to the sink
+CHUNK_FLUSH_BYTES = 1 << 20
+_MISSING: Any = object()
+
+
+def _seen(tp: Topic, count: int, first: int, last: int) -> None:
+    if tp.count == 0:
+        tp.first_ns, tp.last_ns = first, last
+    else:
+        tp.first_ns, tp.last_ns = min(tp.first_ns, first), max(tp.last_ns, last)
+    tp.count += count
+
+
+def _keep(tp: Topic, log_ns: list[int], datas: list[bytes]) -> None:
+    """The default sink: every message kept on its topic (for tests and small tools)."""
+    tp.log_ns.extend(log_ns)
+    tp.data.extend(datas)
 
 
 def _decompress(compression: str, data: bytes, size: int) -> bytes:
@@ -255,16 +375,25 @@ _READERS: dict[int, Callable[[ReadDataStream, int], Any]] = {
 }
 
 
-def read_raw(stream: IO[bytes], limits: ReadLimits | None = None) -> RawFile:
+def read_raw(
+    stream: IO[bytes],
+    limits: ReadLimits | None = None,
+    sink: Sink | None = None,
+    wanted: Callable[[Topic], bool] | None = None,
+    budget: MemoryBudget | None = None,
+) -> RawFile:
     """Read every record of an MCAP file in file order, validating chunk CRCs and the closing
     magic; raise :class:`NotMcapError`, :class:`CorruptMcapError` (saying where the file was
-    cut) or :class:`DecodeLimitError`."""
+    cut) or :class:`DecodeLimitError`.
+
+    The messages of the channels ``wanted`` accepts (default: the schemas the studio reads)
+    go to ``sink`` a chunk at a time (default: kept on their :class:`Topic`)."""
     head = stream.read(len(MCAP_MAGIC))
     if head != MCAP_MAGIC:
         what = "an empty file" if not head else f"starts with {head[:8]!r}"
         raise NotMcapError(f"not an MCAP file: {what}, not the MCAP magic bytes")
     total = size_of(stream)
-    out = _Collector(limits or ReadLimits.for_file(total))
+    out = _Collector(limits or ReadLimits.for_file(total), sink, wanted, budget)
     pos = len(MCAP_MAGIC)
     try:
         while True:
@@ -292,7 +421,7 @@ def read_raw(stream: IO[bytes], limits: ReadLimits | None = None) -> RawFile:
             if read is not None:
                 out.record(read(ReadDataStream(io.BytesIO(body)), length))
             pos += 9 + length
-    except DecodeLimitError:
+    except (DecodeLimitError, UnusableDemoError):
         raise
     except (McapError, struct.error, ValueError, EOFError, OSError, RuntimeError) as exc:
         _raise_corrupt(exc, pos, total, out.n_messages)
@@ -300,13 +429,20 @@ def read_raw(stream: IO[bytes], limits: ReadLimits | None = None) -> RawFile:
         if type(exc).__module__.split(".")[0] not in ("zstandard", "lz4", "_zstd"):
             raise
         _raise_corrupt(exc, pos, total, out.n_messages)
-    return RawFile(out.topics, out.metadata, out.n_messages)
+    out.flush()
+    return RawFile(out.topics, out.metadata, out.n_messages, out.budget)
 
 
-def read_raw_from(source: Source, limits: ReadLimits | None = None) -> RawFile:
+def read_raw_from(
+    source: Source,
+    limits: ReadLimits | None = None,
+    sink: Sink | None = None,
+    wanted: Callable[[Topic], bool] | None = None,
+    budget: MemoryBudget | None = None,
+) -> RawFile:
     stream, owned = open_source(source)
     try:
-        return read_raw(stream, limits)
+        return read_raw(stream, limits, sink, wanted, budget)
     finally:
         if owned:
             stream.close()

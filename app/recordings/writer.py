@@ -11,8 +11,9 @@ from mcap.writer import CompressionType, Writer
 from numpy.typing import NDArray
 
 from app.demo import Demonstration
-from app.mcap import messages as m
-from app.mcap.layout import (
+from app.quaternions import xyzw_from_wxyz
+from app.recordings import messages as m
+from app.recordings.layout import (
     CHUNK_SIZE,
     JOINT_STATE_SCHEMA,
     JOINT_STATES_TOPIC,
@@ -22,7 +23,6 @@ from app.mcap.layout import (
     STIFFNESS_SCHEMA,
     STIFFNESS_TOPIC,
 )
-from app.quaternions import xyzw_from_wxyz
 
 Array = NDArray[np.float64]
 
