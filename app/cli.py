@@ -145,6 +145,87 @@ def _demo_bytes(demo: Any) -> bytes:
 # ------------------------------------------------------------------------------- commands
 
 
+def _recording_path(path: Path) -> Path:
+    """A file, or the storage file of a ROS 2 bag folder (metadata.yaml beside a .db3/.mcap)."""
+    if path.is_dir():
+        files = sorted(path.glob("*.mcap")) + sorted(path.glob("*.db3"))
+        if not files:
+            raise UsageError(f"{path}: a folder without a .mcap or .db3 file")
+        return files[0]
+    if not path.is_file():
+        raise UsageError(f"{path}: no such file")
+    return path
+
+
+def _import_options(args: argparse.Namespace, path: Path) -> Any:
+    from app.recordings import ImportOptions
+
+    markers = tuple(m.strip() for m in (args.markers or "").split(",") if m.strip())
+    if args.markers and len(markers) != 3:
+        raise UsageError(f"--markers: name three markers of a rigid cluster, got {len(markers)}")
+    return ImportOptions(
+        format=args.format,
+        topic=getattr(args, "topic", None),
+        parent_frame=getattr(args, "parent_frame", None),
+        child_frame=getattr(args, "child_frame", None),
+        markers=markers,
+        quaternion_order=getattr(args, "quaternion_order", "xyzw"),
+        units=getattr(args, "units", "") or "",
+        filename=path.name,
+    )
+
+
+def cmd_import(args: argparse.Namespace) -> int:
+    """Read a recording of any format and write it in the studio layout."""
+    from app.fitting import check_demo_usable
+    from app.recordings import as_stored, read_demo
+
+    path = _recording_path(args.file)
+    opts = _import_options(args, path)
+    try:
+        demo = read_demo(path, opts)
+        check_demo_usable(demo)
+    except ValueError as exc:
+        raise UsageError(f"{args.file}: {exc}") from exc
+    demo = as_stored(demo, path.name)
+    if args.name:
+        demo.name = args.name
+    _write_bytes(args.output, _demo_bytes(demo))
+    print(
+        f"{args.output}: {demo.n_samples} poses over {demo.duration_s:.3f} s from "
+        f"{demo.metadata.get('source_format', '?')} "
+        f"({demo.metadata.get('source_topic') or demo.metadata.get('tf_chain') or path.name})"
+    )
+    return 0
+
+
+def cmd_inspect(args: argparse.Namespace) -> int:
+    """List what a recording holds: topics, schemas, counts, rates, /tf frames."""
+    from app.recordings import inspect
+
+    path = _recording_path(args.file)
+    try:
+        info = inspect(path, _import_options(args, path))
+    except ValueError as exc:
+        raise UsageError(f"{args.file}: {exc}") from exc
+    if args.json:
+        print(json.dumps(info, indent=2))
+        return 0
+    print(f"{args.file}: {info['format']}")
+    for t in info.get("topics", []):
+        rate = f"{t['rate_hz']:.1f} Hz" if t.get("rate_hz") else "-"
+        pose = "pose" if t["gives_pose"] else ""
+        print(f"  {t['topic']:<30} {t['schema']:<36} {t['messages']:>8}  {rate:>10}  {pose}")
+    for f in info.get("frames", []):
+        kind = "static" if f["static"] else f"{f['transforms']} transforms"
+        print(f"  tf {f['parent']} -> {f['frame']} ({kind})")
+    if info.get("columns"):
+        print(f"  columns: {', '.join(info['columns'])}")
+    if info.get("markers"):
+        print(f"  markers: {', '.join(info['markers'])}")
+    return 0
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -517,6 +598,24 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="EXECUTED.mcap",
         help="file to write the executed run to",
     )
+
+    def recording_options(p: Any) -> None:
+        p.add_argument("file", type=Path, metavar="FILE", help=".mcap, .bag, .db3, .csv or .c3d")
+        p.add_argument("--format", choices=["mcap", "bag", "db3", "csv", "c3d"])
+        p.add_argument("--markers", help="C3D: three marker labels of a rigid cluster, a,b,c")
+
+    p = command("import", cmd_import, "Convert a recording (bag, CSV, C3D, MCAP) to a demo")
+    recording_options(p)
+    p.add_argument("--topic", help="pose channel to use")
+    p.add_argument("--parent-frame", help="/tf frame the pose is expressed in")
+    p.add_argument("--child-frame", help="/tf frame whose pose is learned")
+    p.add_argument("--quaternion-order", choices=["xyzw", "wxyz"], default="xyzw")
+    p.add_argument("--units", help="CSV units: mm, or t=ms,x=mm,...")
+    p.add_argument("--name", help="display name")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="DEMO.mcap")
+    p = command("inspect", cmd_inspect, "List a recording's topics, rates and /tf frames")
+    recording_options(p)
+    p.add_argument("--json", action="store_true", help="print JSON")
     return parser
 
 

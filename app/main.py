@@ -175,6 +175,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(session.router)
     for module in (demos, models, collaboration, schema):
         app.include_router(module.router, dependencies=[AuthDep])
+    app.include_router(demos.inspect_router, dependencies=[AuthDep])
     _include_sim_router(app)
 
     configured = settings or get_settings()

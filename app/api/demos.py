@@ -1,4 +1,5 @@
-"""Demonstrations: upload (MCAP), list, get, download and delete."""
+"""Demonstrations: upload (MCAP, ROS bags, CSV, C3D), list, get, download and delete; and
+``POST /api/recordings/inspect``, what a recording holds before it is imported."""
 
 from __future__ import annotations
 
@@ -14,10 +15,20 @@ from app.api.deps import SettingsDep, StoreDep
 from app.api.limits import too_large_detail
 from app.demo import clean_label
 from app.fitting import check_demo_usable
-from app.recordings import ReadLimits
+from app.recordings import (
+    FORMATS,
+    DemoFormatError,
+    ImportOptions,
+    ReadLimits,
+    as_stored,
+    inspect,
+    read_demo,
+)
+from app.recordings.formats import detect_format
 from app.store import storage_errors
 
 router = APIRouter(prefix="/api/demos", tags=["demos"])
+inspect_router = APIRouter(prefix="/api/recordings", tags=["demos"])
 
 _EXAMPLE: dict[str, Any] = {
     "id": "20261214T101500-3fa2b9c1",
@@ -87,11 +98,14 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=DemoSummary,
-    summary="Upload a demonstration (MCAP)",
+    summary="Upload a demonstration (MCAP, ROS 1 .bag, ROS 2 .db3, CSV, C3D)",
     description="Accepts the studio layout (foxglove.PoseInFrame JSON on /ee_pose), "
     "foxglove-sdk protobuf PoseInFrame/FrameTransform and ROS 2 PoseStamped/TransformStamped "
-    "(CDR). With several pose channels, `topic` picks one; otherwise the choice is automatic and "
-    "reported in the summary. The file is stored unchanged.",
+    "(CDR), in MCAP or ROS bags; CSV with a header naming t, x, y, z, qx, qy, qz, qw; C3D with "
+    "`markers` naming three markers of a rigid cluster. With several pose channels, `topic` "
+    "picks one; `parent_frame` and `child_frame` compose the pose from /tf and /tf_static. "
+    "An MCAP read as it is is stored unchanged; anything else is stored in the studio layout, "
+    "its source named in the metadata.",
     responses={
         413: {"description": "Larger than RPDMP_MAX_UPLOAD_MB"},
         415: {
@@ -113,31 +127,128 @@ _ERRORS: dict[int | str, dict[str, Any]] = {
 def upload_demo(
     store: StoreDep,
     settings: SettingsDep,
-    file: Annotated[UploadFile, File(description="the .mcap file")],
+    file: Annotated[UploadFile, File(description="the recording: .mcap, .bag, .db3, .csv, .c3d")],
     name: Annotated[str | None, Form(max_length=1000, description="display name")] = None,
     topic: Annotated[
         str | None, Form(max_length=1000, description="pose channel to use, e.g. /ee_pose")
     ] = None,
+    format: Annotated[
+        str | None,
+        Form(max_length=10, description=f"one of {', '.join(FORMATS)}; default: detected"),
+    ] = None,
+    parent_frame: Annotated[
+        str | None, Form(max_length=1000, description="/tf frame the pose is expressed in")
+    ] = None,
+    child_frame: Annotated[
+        str | None, Form(max_length=1000, description="/tf frame whose pose is learned")
+    ] = None,
+    markers: Annotated[
+        str | None,
+        Form(max_length=1000, description="C3D: three marker labels of a rigid cluster, a,b,c"),
+    ] = None,
+    quaternion_order: Annotated[
+        str | None, Form(max_length=4, description="CSV q0..q3 columns: xyzw or wxyz")
+    ] = None,
+    units: Annotated[
+        str | None, Form(max_length=100, description="CSV units: mm, or t=ms,x=mm,...")
+    ] = None,
 ) -> dict[str, Any]:
     limit = settings.max_upload_bytes
+    opts = _options(
+        file, topic, format, parent_frame, child_frame, markers, quaternion_order, units
+    )
     with store.upload_file() as tmp:
-        with open(tmp, "wb") as out, storage_errors("the upload"):
-            copied = 0
-            while chunk := file.file.read(1 << 20):
-                copied += len(chunk)
-                if copied > limit:
-                    raise HTTPException(413, detail=too_large_detail(limit))
-                out.write(chunk)
+        copied = _copy_upload(file, tmp, limit)
         default = clean_label(PurePath(file.filename).stem) if file.filename else None
-        return store.add_demo_file(
-            tmp,
-            name=clean_label(name),
-            topic=topic or None,
-            move=True,
-            default_name=default,
-            limits=ReadLimits.for_file(copied, upload_limit=limit),
-            check=check_demo_usable,
+        limits = ReadLimits.for_file(copied, upload_limit=limit)
+        with open(tmp, "rb") as f:
+            head = f.read(4096)
+        fmt = opts.format or detect_format(head, file.filename)
+        if fmt == "mcap" and not opts.converts:
+            return store.add_demo_file(
+                tmp,
+                name=clean_label(name),
+                topic=opts.topic,
+                move=True,
+                default_name=default,
+                limits=limits,
+                check=check_demo_usable,
+            )
+        # Any other format, or frames composed from /tf: stored in the studio's own layout.
+        demo = read_demo(tmp, ImportOptions(**{**opts.__dict__, "format": fmt}), limits=limits)
+        try:
+            check_demo_usable(demo)
+        except ValueError as exc:
+            raise DemoFormatError(str(exc)) from exc
+        demo = as_stored(demo, file.filename)
+        return store.add_demo(demo, name=clean_label(name) or default)
+
+
+def _options(
+    file: UploadFile,
+    topic: str | None,
+    format: str | None,
+    parent_frame: str | None,
+    child_frame: str | None,
+    markers: str | None,
+    quaternion_order: str | None,
+    units: str | None,
+) -> ImportOptions:
+    fmt = (format or "").strip().lower() or None
+    if fmt is not None and fmt not in FORMATS:
+        raise HTTPException(422, detail=f"format {fmt!r}: expected one of {', '.join(FORMATS)}")
+    names = tuple(m.strip() for m in (markers or "").split(",") if m.strip())
+    if markers and len(names) != 3:
+        raise HTTPException(
+            422, detail=f"markers: name three markers of a rigid cluster, got {len(names)}"
         )
+    order = quaternion_order or "xyzw"
+    if order not in ("xyzw", "wxyz"):
+        raise HTTPException(422, detail=f"quaternion_order {order!r}: expected xyzw or wxyz")
+    return ImportOptions(
+        format=fmt,
+        topic=topic or None,
+        parent_frame=parent_frame or None,
+        child_frame=child_frame or None,
+        markers=names,
+        quaternion_order=order,
+        units=units or "",
+        filename=file.filename,
+    )
+
+
+def _copy_upload(file: UploadFile, tmp: Any, limit: int) -> int:
+    with open(tmp, "wb") as out, storage_errors("the upload"):
+        copied = 0
+        while chunk := file.file.read(1 << 20):
+            copied += len(chunk)
+            if copied > limit:
+                raise HTTPException(413, detail=too_large_detail(limit))
+            out.write(chunk)
+    return copied
+
+
+@inspect_router.post(
+    "/inspect",
+    summary="What a recording holds (topics, schemas, counts, rates, /tf frames), unstored",
+    description="For MCAP and ROS bags: every topic with its schema, message count, rate and "
+    "whether it gives a pose, and the frames of /tf and /tf_static with their parents (pass "
+    "two of them as parent_frame and child_frame to the upload); for CSV the columns, for C3D "
+    "the marker labels. Nothing is stored.",
+)
+def inspect_recording(
+    store: StoreDep,
+    settings: SettingsDep,
+    file: Annotated[UploadFile, File(description="the recording")],
+    format: Annotated[
+        str | None, Form(max_length=10, description=f"one of {', '.join(FORMATS)}")
+    ] = None,
+) -> dict[str, Any]:
+    limit = settings.max_upload_bytes
+    opts = _options(file, None, format, None, None, None, None, None)
+    with store.upload_file() as tmp:
+        copied = _copy_upload(file, tmp, limit)
+        return inspect(tmp, opts, limits=ReadLimits.for_file(copied, upload_limit=limit))
 
 
 @router.get("", response_model=list[DemoSummary], summary="List demonstrations")

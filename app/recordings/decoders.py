@@ -16,7 +16,10 @@ from __future__ import annotations
 import json
 import re
 import struct
+from bisect import bisect_left
 from collections.abc import Callable, Iterator
+from itertools import accumulate, chain
+from operator import attrgetter
 from typing import Any
 
 import numpy as np
@@ -35,6 +38,20 @@ JSON_SLICE_BYTES = 1 << 20
 JSON_MAX_MESSAGE_BYTES = 1 << 20
 _INT64_MAX = 2**63 - 1
 _STRING = re.compile(rb'"(?:[^"\\]|\\.)*"')
+_TIMESTAMP, _SEC, _NSEC = attrgetter("timestamp"), attrgetter("sec"), attrgetter("nsec")
+_POSE, _POSITION, _ORIENTATION = (
+    attrgetter("pose"),
+    attrgetter("position"),
+    attrgetter("orientation"),
+)
+_TRANSLATION, _ROTATION = attrgetter("translation"), attrgetter("rotation")
+_FRAME, _PARENT, _CHILD = (
+    attrgetter("frame_id"),
+    attrgetter("parent_frame_id"),
+    attrgetter("child_frame_id"),
+)
+_X, _Y, _Z, _W = attrgetter("x"), attrgetter("y"), attrgetter("z"), attrgetter("w")
+_MATRIX = attrgetter("matrix")
 
 
 def stamp_ns(sec: Any, nsec: Any, topic: str) -> int:
@@ -57,14 +74,13 @@ def json_depth(data: bytes) -> int:
 
 
 def _slices(datas: list[bytes]) -> Iterator[list[bytes]]:
-    start, size = 0, 0
-    for i, d in enumerate(datas):
-        size += len(d)
-        if size >= JSON_SLICE_BYTES:
-            yield datas[start : i + 1]
-            start, size = i + 1, 0
-    if start < len(datas):
-        yield datas[start:]
+    ends = list(accumulate(map(len, datas)))
+    start = 0
+    while start < len(datas):
+        base = ends[start - 1] if start else 0
+        stop = max(start + 1, bisect_left(ends, base + JSON_SLICE_BYTES))
+        yield datas[start:stop]
+        start = stop
 
 
 def load_json(topic: str, schema: str, datas: list[bytes]) -> list[Any]:
@@ -100,33 +116,35 @@ def _rows(stamps: NDArray[np.int64], values: Any, parent: list[str], child: list
 def _json_pose_slice(topic: str, schema: str, kind: str, datas: list[bytes]) -> PoseRows:
     fast = messages.decode_many(schema, datas)
     if fast is not None:
-        stamps = np.fromiter(
-            (m.timestamp.sec * 1_000_000_000 + m.timestamp.nsec for m in fast),
-            dtype=np.int64,
-            count=len(fast),
-        )
+        n = len(fast)
+        ts = list(map(_TIMESTAMP, fast))
+        stamps = np.fromiter(map(_SEC, ts), np.int64, n) * 1_000_000_000
+        stamps += np.fromiter(map(_NSEC, ts), np.int64, n)
         if kind == "pose":
-            vs = [m.pose.position for m in fast]
-            rs = [m.pose.orientation for m in fast]
-            parent = [m.frame_id for m in fast]
-            child = [""] * len(fast)
+            poses = list(map(_POSE, fast))
+            vs = list(map(_POSITION, poses))
+            rs = list(map(_ORIENTATION, poses))
+            parent = list(map(_FRAME, fast))
+            child = [""] * n
         else:
-            vs = [m.translation for m in fast]
-            rs = [m.rotation for m in fast]
-            parent = [m.parent_frame_id for m in fast]
-            child = [m.child_frame_id for m in fast]
-        # one flat list per component: no per-message list objects to allocate and collect
-        vals = np.array(
-            [
-                [v.x for v in vs],
-                [v.y for v in vs],
-                [v.z for v in vs],
-                [r.x for r in rs],
-                [r.y for r in rs],
-                [r.z for r in rs],
-                [r.w for r in rs],
-            ]
-        ).T
+            vs = list(map(_TRANSLATION, fast))
+            rs = list(map(_ROTATION, fast))
+            parent = list(map(_PARENT, fast))
+            child = list(map(_CHILD, fast))
+        # one flat array per component: no per-message objects to allocate and collect
+        vals = np.empty((n, 7))
+        for c, (items, get) in enumerate(
+            (
+                (vs, _X),
+                (vs, _Y),
+                (vs, _Z),
+                (rs, _X),
+                (rs, _Y),
+                (rs, _Z),
+                (rs, _W),
+            )
+        ):
+            vals[:, c] = np.fromiter(map(get, items), np.float64, n)
         return _rows(stamps, vals, parent, child)
     msgs = load_json(topic, schema, datas)
     try:
@@ -236,8 +254,18 @@ def json_stiffness(topic: str, schema: str, datas: list[bytes]) -> tuple[NDArray
         try:
             fast = messages.decode_many(schema, part)
             if fast is not None:
-                stamps = [messages.stamp_ns(m.timestamp) for m in fast]
-                rows = [m.matrix for m in fast]
+                n = len(fast)
+                ts = list(map(_TIMESTAMP, fast))
+                st = np.fromiter(map(_SEC, ts), np.int64, n) * 1_000_000_000
+                st += np.fromiter(map(_NSEC, ts), np.int64, n)
+                mats = list(map(_MATRIX, fast))
+                if all(len(r) == 9 for r in mats):
+                    k = np.fromiter(chain.from_iterable(mats), np.float64, 9 * n).reshape(n, 9)
+                    st_parts.append(st)
+                    k_parts.append(k)
+                    continue
+                stamps = st.tolist()
+                rows = mats
             else:
                 msgs = load_json(topic, schema, part)
                 stamps = [

@@ -210,12 +210,12 @@ def tf_links(dec: Decoded) -> dict[str, tf.Link]:
         log, stamps, vals = s.rows()
         ns = np.where(stamps > 0, stamps, log)
         static = "static" in s.topic
-        parent = np.asarray(s.parent)
-        child = np.asarray(s.child)
-        pairs = parent.astype(object) + "\0" + child.astype(object)
-        uniq, inverse = np.unique(pairs, return_inverse=True)
-        for k, key in enumerate(uniq.tolist()):
-            par, chi = key.split("\0", 1)
+        pu, pi = np.unique(np.asarray(s.parent, dtype=str), return_inverse=True)
+        cu, ci = np.unique(np.asarray(s.child, dtype=str), return_inverse=True)
+        pair = pi.astype(np.int64) * len(cu) + ci
+        codes, inverse = np.unique(pair, return_inverse=True)
+        for k, code in enumerate(codes.tolist()):
+            par, chi = str(pu[code // len(cu)]), str(cu[code % len(cu)])
             sel = inverse == k
             rows.setdefault((par, chi), []).append((ns[sel], vals[sel], static, s.topic))
     links: dict[str, tf.Link] = {}

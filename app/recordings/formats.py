@@ -275,7 +275,7 @@ def inspect(
         s = got.series.get(topic)
         rate = None
         if s is not None and s.stamp and count > 1:
-            log, stamps, _ = s.rows()
+            log, stamps = np.concatenate(s.log), np.concatenate(s.stamp)
             ns = np.where(stamps > 0, stamps, log)
             span = float(ns.max() - ns.min()) / 1e9
             rate = round((s.n_messages - 1) / span, 3) if span > 0 else None
@@ -286,8 +286,9 @@ def inspect(
                 "schema": schema,
                 "messages": count,
                 "rate_hz": rate,
-                "gives_pose": kind in ("pose", "transform"),
+                "gives_pose": kind in ("pose", "transform", "tf"),
                 "kind": kind or "other",
+                "needs": "parent_frame, child_frame" if kind == "tf" else "",
             }
         )
     links = tf_links(got)

@@ -225,8 +225,8 @@ class _Collector:
         records = 0
         off = 0
         unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
-        kept: dict[int, tuple[list[int], list[bytes]] | None] = {}
-        stats: dict[int, list[int]] = {}
+        kept: dict[int, tuple[list[int], list[bytes]]] = {}
+        skipped: dict[int, list[int]] = {}  # channel -> [count, first, last log time]
         n = 0
         while off < length:
             records += 1
@@ -239,37 +239,38 @@ class _Collector:
                 raise EndOfFile(f"a record overruns its chunk ({end} > {length} bytes)")
             if opcode == Opcode.MESSAGE:
                 channel_id, _seq, log_time, _pub = unpack_message(buf, off)
-                lists = kept.get(channel_id, _MISSING)
-                if lists is _MISSING:
-                    tp = self.topics.get(channel_id)
-                    lists = kept[channel_id] = ([], []) if tp is not None and tp.wanted else None
-                    stats.setdefault(channel_id, [0, log_time, log_time])
+                lists = kept.get(channel_id)
                 if lists is not None:
                     lists[0].append(log_time)
                     lists[1].append(buf[off + 22 : end])
-                st = stats[channel_id]
-                st[0] += 1
-                if log_time > st[2]:
-                    st[2] = log_time
-                elif log_time < st[1]:
-                    st[1] = log_time
+                else:
+                    tp = self.topics.get(channel_id)
+                    if tp is not None and tp.wanted:
+                        kept[channel_id] = ([log_time], [buf[off + 22 : end]])
+                    else:
+                        st = skipped.get(channel_id)
+                        if st is None:
+                            skipped[channel_id] = [1, log_time, log_time]
+                        else:
+                            st[0] += 1
+                            st[1] = min(st[1], log_time)
+                            st[2] = max(st[2], log_time)
                 n += 1
             elif opcode in (Opcode.CHANNEL, Opcode.SCHEMA):
                 sub = ReadDataStream(io.BytesIO(buf[off:end]))
                 self.record(Channel.read(sub) if opcode == Opcode.CHANNEL else Schema.read(sub))
-                for cid in [c for c, v in kept.items() if v is None]:
-                    del kept[cid]  # a channel defined in this chunk: look it up again
             else:  # a chunk holds schemas, channels and messages only
                 raise CorruptMcapError(f"a chunk holds a record with opcode {opcode:#04x}")
             off = end
         self._count(n)
-        for cid, (count, first, last) in stats.items():
+        for cid, (count, first, last) in skipped.items():
             tp = self.topics.get(cid)
             if tp is not None:
                 _seen(tp, count, first, last)
-        for cid, lists in kept.items():
-            if lists is not None and lists[1] and cid in self.topics:
-                self.sink(self.topics[cid], lists[0], lists[1])
+        for cid, (log_ns, datas) in kept.items():
+            tp = self.topics[cid]
+            _seen(tp, len(log_ns), min(log_ns), max(log_ns))
+            self.sink(tp, log_ns, datas)
 
     def _inflate(self, chunk: Chunk) -> bytes:
         """The chunk's records, inflated no further than its declared (and budgeted) size."""
@@ -303,7 +304,6 @@ class _Collector:
 
 #: loose (unchunked) messages held before they go to the sink
 CHUNK_FLUSH_BYTES = 1 << 20
-_MISSING: Any = object()
 
 
 def _seen(tp: Topic, count: int, first: int, last: int) -> None:
