@@ -112,7 +112,7 @@ def messages(
     ts = _store(ros1)
     T = _types(ts)
     t = np.arange(round(duration_s * rate_hz)) / rate_hz
-    ns = (START_S * 10**9 + np.round(t * 1e9)).astype(np.int64)
+    ns = START_S * 10**9 + np.round(t * 1e9).astype(np.int64)
     motion = link_motion(t)
     out: list[tuple[str, str, int, Any]] = []
     sp, sr = STATIC[2], STATIC[3]
@@ -180,3 +180,56 @@ def write_ros1(path: Path, msgs: list[tuple[str, str, int, Any]], compression: s
 
 def storage_file(folder: Path) -> Path:
     return next(p for p in folder.iterdir() if p.suffix in (".db3", ".mcap"))
+
+
+def _u32(b: bytes, at: int) -> int:
+    return int.from_bytes(b[at : at + 4], "little")
+
+
+def _fields(header: bytes) -> dict[str, tuple[int, bytes]]:
+    """name -> (offset of the value in ``header``, value) of a ROS 1 record header."""
+    out, at = {}, 0
+    while at < len(header):
+        n = _u32(header, at)
+        name, _, value = header[at + 4 : at + 4 + n].partition(b"=")
+        out[name.decode()] = (at + 4 + len(name) + 1, value)
+        at += 4 + n
+    return out
+
+
+def ros1_bag_bomb(bag: bytes, n_bytes: int, lz4frame: Any, declared: int | None = None) -> bytes:
+    """``bag`` (one lz4 chunk) with its chunk replaced by ``n_bytes`` of zeros, lz4-compressed
+    (a few MB), the chunk header declaring ``declared`` (default: the truth) bytes."""
+    pos = len(b"#ROSBAG V2.0\n")
+    hl = _u32(bag, pos)
+    head = _fields(bag[pos + 4 : pos + 4 + hl])
+    assert int.from_bytes(head["chunk_count"][1], "little") == 1
+    index_at = pos + 4 + head["index_pos"][0]
+    chunk = pos + 4 + hl + 4 + _u32(bag, pos + 4 + hl)
+    chl = _u32(bag, chunk)
+    old_end = chunk + 4 + chl + 4 + _u32(bag, chunk + 4 + chl)
+    comp = lz4frame.LZ4FrameCompressor()
+    zeros = bytes(16 << 20)
+    parts, left = [comp.begin()], n_bytes
+    while left:
+        step = min(left, len(zeros))
+        parts.append(comp.compress(zeros[:step]))
+        left -= step
+    parts.append(comp.flush())
+    data = b"".join(parts)
+
+    def field(name: str, value: bytes) -> bytes:
+        text = name.encode() + b"=" + value
+        return len(text).to_bytes(4, "little") + text
+
+    header = (
+        field("op", b"\x05")
+        + field("compression", b"lz4")
+        + field("size", (declared if declared is not None else n_bytes).to_bytes(4, "little"))
+    )
+    record = len(header).to_bytes(4, "little") + header + len(data).to_bytes(4, "little") + data
+    delta = len(record) - (old_end - chunk)
+    out = bytearray(bag[:chunk] + record + bag[old_end:])
+    index_pos = int.from_bytes(bag[index_at : index_at + 8], "little")
+    out[index_at : index_at + 8] = (index_pos + delta).to_bytes(8, "little")
+    return bytes(out)

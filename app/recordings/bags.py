@@ -21,6 +21,8 @@ from app.recordings.series import SeriesSink
 
 SQLITE_MAGIC = b"SQLite format 3\x00"
 ROS1_MAGIC = b"#ROSBAG V2.0\n"
+#: fewest bytes of any pose, transform or joint state message in CDR (header, stamp, lengths)
+MIN_CDR_BYTES = 12
 #: rows fetched from sqlite at once
 BATCH_ROWS = 20_000
 #: longest a sqlite query may run before it is stopped (a view or a damaged file)
@@ -53,9 +55,11 @@ def read_db3(path: Path, limits: ReadLimits, sink: SeriesSink) -> list[tuple[str
                     f"{', '.join(sorted(tables)) or 'none'})"
                 )
         topics = conn.execute("SELECT id, name, type, serialization_format FROM topics").fetchall()
-        counts = dict(
-            conn.execute("SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id").fetchall()
-        )
+        stats = conn.execute(
+            "SELECT topic_id, COUNT(*), MIN(LENGTH(data)) FROM messages GROUP BY topic_id"
+        ).fetchall()
+        counts = {tid: n for tid, n, _ in stats}
+        shortest = {tid: m for tid, _, m in stats}
         _limit_messages(sum(counts.values()), limits)
         by_id: dict[int, tuple[str, str, str]] = {}
         listing: list[tuple[str, str, int]] = []
@@ -65,6 +69,12 @@ def read_db3(path: Path, limits: ReadLimits, sink: SeriesSink) -> list[tuple[str
                 if fmt != "cdr":
                     raise UnusableDemoError(
                         f"topic {name}: serialization {fmt!r}, only cdr is read"
+                    )
+                least = shortest.get(tid)
+                if least is not None and int(least) < MIN_CDR_BYTES:
+                    raise CorruptRecordingError(
+                        f"{name}: {counts[tid]} messages, the shortest of {least} bytes: no "
+                        f"{type_name} is shorter than {MIN_CDR_BYTES} bytes in CDR"
                     )
                 by_id[int(tid)] = (str(name), str(type_name), "ros2")
         if by_id:

@@ -320,7 +320,7 @@ def _inspect_c3d(source: Source) -> dict[str, Any]:
         size = size_of(stream) or 0
         tables._check_c3d_header(head, size)
         with _as_path(stream, source, ".c3d") as path:
-            c = ezc3d.c3d(str(path), ignore_data=True)
+            c = ezc3d.c3d(str(path))
     except (RuntimeError, ValueError, OSError) as exc:
         raise UnusableDemoError(f"the C3D file cannot be read ({exc})") from exc
     finally:
