@@ -235,6 +235,11 @@ def _copy_upload(file: UploadFile, tmp: Any, limit: int) -> int:
     "whether it gives a pose, and the frames of /tf and /tf_static with their parents (pass "
     "two of them as parent_frame and child_frame to the upload); for CSV the columns, for C3D "
     "the marker labels. Nothing is stored.",
+    responses={
+        413: {"description": "Larger than RPDMP_MAX_UPLOAD_MB, or than it may inflate to"},
+        415: {"description": "Not a recording format the studio reads"},
+        422: {"description": "A recording that cannot be read (truncated, corrupt, hostile)"},
+    },
 )
 def inspect_recording(
     store: StoreDep,

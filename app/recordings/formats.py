@@ -89,10 +89,9 @@ def detect_format(head: bytes, filename: str | None = None) -> str:
     if b"\0" not in first and first.count(b",") >= 7:
         return "csv"
     what = "an empty file" if not head else f"starts with {head[:8]!r}"
-    raise UnknownFormatError(
-        f"not an MCAP file: {what}, not the MCAP magic bytes, nor a ROS 1 .bag, ROS 2 .db3, "
-        "CSV (header t, x, y, z, qx, qy, qz, qw) or C3D (pass format to say which)"
-    )
+    # The message stays the one MCAP uploads always had; the route's description lists the
+    # other formats and the ``format`` field.
+    raise UnknownFormatError(f"not an MCAP file: {what}, not the MCAP magic bytes")
 
 
 @contextlib.contextmanager
