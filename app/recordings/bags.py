@@ -77,22 +77,13 @@ def read_db3(path: Path, limits: ReadLimits, sink: SeriesSink) -> list[tuple[str
                         f"{type_name} is shorter than {MIN_CDR_BYTES} bytes in CDR"
                     )
                 by_id[int(tid)] = (str(name), str(type_name), "ros2")
-        if by_id:
-            marks = ",".join("?" * len(by_id))
+        for tid, (name, type_name, flavour) in by_id.items():
             cur = conn.execute(
-                f"SELECT topic_id, timestamp, data FROM messages WHERE topic_id IN ({marks}) "
-                "ORDER BY timestamp, id",
-                list(by_id),
+                "SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY id", (tid,)
             )
             while rows := cur.fetchmany(BATCH_ROWS):
-                batches: dict[int, tuple[list[int], list[bytes]]] = {}
-                for tid, stamp, data in rows:
-                    b = batches.setdefault(tid, ([], []))
-                    b[0].append(int(stamp))
-                    b[1].append(bytes(data))
-                for tid, (log, datas) in batches.items():
-                    name, type_name, flavour = by_id[tid]
-                    sink.feed(name, type_name, flavour, log, datas)
+                log, datas = zip(*rows, strict=True)
+                sink.feed(name, type_name, flavour, list(log), list(datas))
     except sqlite3.OperationalError as exc:
         if "interrupted" in str(exc):
             raise DecodeLimitError(

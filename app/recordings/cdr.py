@@ -149,13 +149,68 @@ def layout(kind: str, buf: bytes, ros1: bool) -> Layout:
 
 @dataclass
 class PoseRows:
-    """Poses or transforms: one row per item. ``msg`` is the message index of each row."""
+    """Poses or transforms: one row per item. ``msg`` is the message index of each row,
+    ``codes`` the index of its (parent, child) frame names in ``pairs``."""
 
     msg: NDArray[np.int64]
     stamp_ns: NDArray[np.int64]
     values: NDArray[np.float64]  # (n, 7): x, y, z, qx, qy, qz, qw
-    parent: list[str]
-    child: list[str]
+    codes: NDArray[np.int32]
+    pairs: list[tuple[str, str]]
+
+    @classmethod
+    def empty(cls) -> PoseRows:
+        z = np.zeros(0, dtype=np.int64)
+        return cls(z, z, np.zeros((0, 7)), np.zeros(0, dtype=np.int32), [])
+
+    @classmethod
+    def from_lists(
+        cls,
+        stamps: NDArray[np.int64],
+        values: NDArray[np.float64],
+        parent: list[str],
+        child: list[str],
+    ) -> PoseRows:
+        """Rows with their frame names given per row (JSON, protobuf)."""
+        n = len(stamps)
+        if n and parent.count(parent[0]) == n and child.count(child[0]) == n:
+            codes = np.zeros(n, dtype=np.int32)
+            pairs = [(parent[0], child[0])]
+        else:
+            table: dict[tuple[str, str], int] = {}
+            codes = np.fromiter(
+                (table.setdefault(pc, len(table)) for pc in zip(parent, child, strict=True)),
+                np.int32,
+                n,
+            )
+            pairs = list(table)
+        return cls(np.arange(n, dtype=np.int64), stamps, values, codes, pairs)
+
+
+def concat(parts: list[PoseRows], renumber: bool = False) -> PoseRows:
+    """Rows of several parts, frame codes merged; ``renumber`` makes message indexes follow on
+    from one part to the next (parts of consecutive batches)."""
+    if not parts:
+        return PoseRows.empty()
+    if len(parts) == 1:
+        return parts[0]
+    table: dict[tuple[str, str], int] = {}
+    codes = []
+    msgs = []
+    offset = 0
+    for p in parts:
+        lut = np.array([table.setdefault(pc, len(table)) for pc in p.pairs] or [0], np.int32)
+        codes.append(lut[p.codes])
+        msgs.append(p.msg + offset if renumber else p.msg)
+        if renumber:
+            offset += int(p.msg.max(initial=-1)) + 1
+    return PoseRows(
+        np.concatenate(msgs),
+        np.concatenate([p.stamp_ns for p in parts]),
+        np.concatenate([p.values for p in parts]),
+        np.concatenate(codes),
+        list(table),
+    )
 
 
 def _column(buf: bytes, n: int, stride: int, off: int, dtype: str) -> NDArray[np.generic]:
@@ -177,29 +232,25 @@ def _same_layout(arr: NDArray[np.uint8], lay: Layout) -> NDArray[np.bool_]:
 
 
 def decode_poses(kind: str, datas: list[bytes], ros1: bool, topic: str) -> PoseRows:
-    """Every pose or transform in ``datas`` (PoseStamped, TransformStamped or TFMessage)."""
+    """Every pose or transform in ``datas`` (PoseStamped, TransformStamped or TFMessage),
+    rows in message order."""
+    if not datas:
+        return PoseRows.empty()
+    size = len(datas[0])
+    if all(len(d) == size for d in datas):  # the usual case: one layout for all
+        return _decode_group(kind, datas, np.arange(len(datas)), ros1, topic)
     lengths = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
-    parts: list[PoseRows] = []
     order = np.argsort(lengths, kind="stable")
     bounds = np.flatnonzero(np.diff(lengths[order])) + 1
-    for group in np.split(order, bounds):
-        if group.size:
-            parts.append(
-                _decode_group(kind, [datas[i] for i in group.tolist()], group, ros1, topic)
-            )
-    if not parts:
-        empty = np.zeros(0, dtype=np.int64)
-        return PoseRows(empty, empty, np.zeros((0, 7)), [], [])
-    msg = np.concatenate([p.msg for p in parts])
-    back = np.argsort(msg, kind="stable")
-    parent = [s for p in parts for s in p.parent]
-    child = [s for p in parts for s in p.child]
+    parts = [
+        _decode_group(kind, [datas[i] for i in group.tolist()], group, ros1, topic)
+        for group in np.split(order, bounds)
+        if group.size
+    ]
+    rows = concat(parts)
+    back = np.argsort(rows.msg, kind="stable")
     return PoseRows(
-        msg[back],
-        np.concatenate([p.stamp_ns for p in parts])[back],
-        np.concatenate([p.values for p in parts])[back],
-        [parent[i] for i in back.tolist()],
-        [child[i] for i in back.tolist()],
+        rows.msg[back], rows.stamp_ns[back], rows.values[back], rows.codes[back], rows.pairs
     )
 
 
@@ -210,6 +261,8 @@ def _malformed(topic: str, kind: str, exc: Exception) -> UnusableDemoError:
 def _decode_group(
     kind: str, datas: list[bytes], index: NDArray[np.int64], ros1: bool, topic: str
 ) -> PoseRows:
+    """Messages of one length: those sharing the first one's layout at once, others alone.
+    Rows are ordered by message, then by item within it."""
     try:
         lay = layout(kind, datas[0], ros1)
     except (ValueError, struct.error, UnicodeError) as exc:
@@ -219,47 +272,55 @@ def _decode_group(
     arr = np.frombuffer(buf, dtype=np.uint8).reshape(n, size)
     same = _same_layout(arr, lay)
     k = len(lay.stamps)
-    rows_msg: list[NDArray[np.int64]] = []
-    rows_stamp: list[NDArray[np.int64]] = []
-    rows_val: list[NDArray[np.float64]] = []
-    parent: list[str] = []
-    child: list[str] = []
+    parts: list[PoseRows] = []
     good = np.flatnonzero(same)
-    if good.size:
+    if good.size and k:
         sub = buf if good.size == n else arr[good].tobytes()
         m = good.size
+        stamps = np.empty((m, k), dtype=np.int64)
+        vals = np.empty((m, k, 7))
         for j in range(k):
-            rows_msg.append(index[good])
-            rows_stamp.append(_stamps(sub, m, size, lay.stamps[j], lay.end))
-            vals = np.empty((m, 7))
+            stamps[:, j] = _stamps(sub, m, size, lay.stamps[j], lay.end)
             for c in range(7):
-                vals[:, c] = _column(sub, m, size, lay.doubles[j] + 8 * c, lay.end + "f8")
-            rows_val.append(vals)
-            parent += [lay.frames[j][0]] * m
-            child += [lay.frames[j][1]] * m
+                vals[:, j, c] = _column(sub, m, size, lay.doubles[j] + 8 * c, lay.end + "f8")
+        parts.append(
+            PoseRows(
+                np.repeat(index[good], k),
+                stamps.reshape(-1),
+                vals.reshape(-1, 7),
+                np.tile(np.arange(k, dtype=np.int32), m),
+                list(lay.frames),
+            )
+        )
     for i in np.flatnonzero(~same).tolist():
         data = datas[i]
         try:
             one = layout(kind, data, ros1)
         except (ValueError, struct.error, UnicodeError) as exc:
             raise _malformed(topic, kind, exc) from exc
-        for j in range(len(one.stamps)):
-            rows_msg.append(index[i : i + 1])
-            rows_stamp.append(_stamps(data, 1, size, one.stamps[j], one.end))
-            vals = np.frombuffer(data, dtype=one.end + "f8", count=7, offset=one.doubles[j])
-            rows_val.append(vals.astype(np.float64)[None, :])
-            parent.append(one.frames[j][0])
-            child.append(one.frames[j][1])
-    if not rows_msg:
-        empty = np.zeros(0, dtype=np.int64)
-        return PoseRows(empty, empty, np.zeros((0, 7)), [], [])
-    return PoseRows(
-        np.concatenate(rows_msg),
-        np.concatenate(rows_stamp),
-        np.concatenate(rows_val).astype(np.float64, copy=False),
-        parent,
-        child,
-    )
+        kk = len(one.stamps)
+        if not kk:
+            continue
+        st = np.array([_stamps(data, 1, size, one.stamps[j], one.end)[0] for j in range(kk)])
+        vs = np.array(
+            [np.frombuffer(data, dtype=one.end + "f8", count=7, offset=o) for o in one.doubles]
+        ).astype(np.float64)
+        parts.append(
+            PoseRows(
+                np.full(kk, index[i], dtype=np.int64),
+                st.astype(np.int64),
+                vs,
+                np.arange(kk, dtype=np.int32),
+                list(one.frames),
+            )
+        )
+    rows = concat(parts)
+    if len(parts) > 1:
+        back = np.argsort(rows.msg, kind="stable")
+        rows = PoseRows(
+            rows.msg[back], rows.stamp_ns[back], rows.values[back], rows.codes[back], rows.pairs
+        )
+    return rows
 
 
 def decode_joints(

@@ -110,7 +110,7 @@ def load_json(topic: str, schema: str, datas: list[bytes]) -> list[Any]:
 def _rows(stamps: NDArray[np.int64], values: Any, parent: list[str], child: list[str]) -> PoseRows:
     n = len(stamps)
     vals = np.asarray(values, dtype=np.float64).reshape(n, 7)
-    return PoseRows(np.arange(n, dtype=np.int64), stamps, vals, parent, child)
+    return PoseRows.from_lists(np.asarray(stamps, dtype=np.int64), vals, parent, child)
 
 
 def _json_pose_slice(topic: str, schema: str, kind: str, datas: list[bytes]) -> PoseRows:
@@ -182,18 +182,7 @@ def json_poses(topic: str, schema: str, kind: str, datas: list[bytes]) -> PoseRo
 
 
 def concat_rows(parts: list[PoseRows]) -> PoseRows:
-    if len(parts) == 1:
-        return parts[0]
-    offsets = np.cumsum([0] + [int(p.msg.max(initial=-1)) + 1 for p in parts])
-    return PoseRows(
-        np.concatenate([p.msg + off for p, off in zip(parts, offsets, strict=False)])
-        if parts
-        else np.zeros(0, dtype=np.int64),
-        np.concatenate([p.stamp_ns for p in parts]) if parts else np.zeros(0, dtype=np.int64),
-        np.concatenate([p.values for p in parts]) if parts else np.zeros((0, 7)),
-        [s for p in parts for s in p.parent],
-        [s for p in parts for s in p.child],
-    )
+    return cdr.concat(parts, renumber=True)
 
 
 def protobuf_decoder(topic: str, schema: Any, encoding: str) -> Callable[[bytes], Any]:

@@ -210,13 +210,9 @@ def tf_links(dec: Decoded) -> dict[str, tf.Link]:
         log, stamps, vals = s.rows()
         ns = np.where(stamps > 0, stamps, log)
         static = "static" in s.topic
-        pu, pi = np.unique(np.asarray(s.parent, dtype=str), return_inverse=True)
-        cu, ci = np.unique(np.asarray(s.child, dtype=str), return_inverse=True)
-        pair = pi.astype(np.int64) * len(cu) + ci
-        codes, inverse = np.unique(pair, return_inverse=True)
-        for k, code in enumerate(codes.tolist()):
-            par, chi = str(pu[code // len(cu)]), str(cu[code % len(cu)])
-            sel = inverse == k
+        codes, pairs = s.frames()
+        for k, (par, chi) in enumerate(pairs):
+            sel = codes == k
             rows.setdefault((par, chi), []).append((ns[sel], vals[sel], static, s.topic))
     links: dict[str, tf.Link] = {}
     for (par, chi), parts in rows.items():
@@ -225,8 +221,9 @@ def tf_links(dec: Decoded) -> dict[str, tf.Link]:
         ns = np.concatenate([p[0] for p in parts])
         vals = np.concatenate([p[1] for p in parts])
         static = all(p[2] for p in parts)
-        order = np.argsort(ns, kind="stable")
-        ns, vals = ns[order], vals[order]
+        if len(parts) > 1 or not np.all(np.diff(ns) > 0):
+            order = np.argsort(ns, kind="stable")
+            ns, vals = ns[order], vals[order]
         keep = np.r_[True, np.diff(ns) > 0]  # repeated stamps: the first
         ns, vals = ns[keep], vals[keep]
         check_finite(vals, f"transform {par} -> {chi}", parts[0][3], MAX_ABS_POSITION_M)
@@ -292,15 +289,17 @@ def demo_from_decoded(
         s = choose_topic(dec, topic)
         name = s.topic
         log, stamps, vals = s.rows()
-        parent, child = s.parent, s.child
+        codes, pairs = s.frames()
         childname = ""
         if s.kind == "transform":
             # A transform channel may carry several child frames: keep the most frequent one.
-            names, inverse, counts = np.unique(child, return_inverse=True, return_counts=True)
-            keep = inverse == int(np.argmax(counts))
-            childname = str(names[int(np.argmax(counts))])
+            children = sorted({c for _, c in pairs})
+            of_row = np.array([children.index(c) for _, c in pairs], np.int32)[codes]
+            counts = np.bincount(of_row, minlength=len(children))
+            childname = children[int(np.argmax(counts))]
+            keep = of_row == int(np.argmax(counts))
             if not keep.all():
-                logger.info("%s carries %d child frames; using %r", name, len(names), childname)
+                logger.info("%s carries %d child frames; using %r", name, len(children), childname)
                 log, stamps, vals = log[keep], stamps[keep], vals[keep]
         if len(stamps) < MIN_POSE_SAMPLES:
             raise UnusableDemoError(
@@ -315,7 +314,8 @@ def demo_from_decoded(
         flavour = s.flavour
         if childname:
             extra["child_frame_id"] = childname
-        frame = parent[0] if s.kind == "pose" and parent and parent[0] else "world"
+        first = pairs[int(codes[0])][0] if len(codes) else ""
+        frame = first if s.kind == "pose" and first else "world"
         topic_name = name
     start_ns = int(ns[0])
     k_t, k = read_stiffness(dec, start_ns)

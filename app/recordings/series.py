@@ -42,8 +42,8 @@ class Series:
     log: list[NDArray[np.int64]] = field(default_factory=list)
     stamp: list[NDArray[np.int64]] = field(default_factory=list)
     values: list[NDArray[np.float64]] = field(default_factory=list)
-    parent: list[str] = field(default_factory=list)
-    child: list[str] = field(default_factory=list)
+    codes: list[NDArray[np.int32]] = field(default_factory=list)
+    pairs: dict[tuple[str, str], int] = field(default_factory=dict)
     joint_names: list[str] = field(default_factory=list)
     joint_cols: list[list[NDArray[np.float64] | None]] = field(default_factory=list)
 
@@ -53,6 +53,11 @@ class Series:
             z = np.zeros(0, dtype=np.int64)
             return z, z, np.zeros((0, 7 if self.kind != "stiffness" else 9))
         return np.concatenate(self.log), np.concatenate(self.stamp), np.concatenate(self.values)
+
+    def frames(self) -> tuple[NDArray[np.int32], list[tuple[str, str]]]:
+        """Per row the index of its (parent, child) frame names, and the names."""
+        codes = np.concatenate(self.codes) if self.codes else np.zeros(0, dtype=np.int32)
+        return codes, list(self.pairs)
 
 
 class SeriesSink:
@@ -94,8 +99,10 @@ class SeriesSink:
             s.log.append(log[rows.msg])
             s.stamp.append(rows.stamp_ns)
             s.values.append(rows.values)
-            s.parent += rows.parent
-            s.child += rows.child
+            lut = np.array(
+                [s.pairs.setdefault(pc, len(s.pairs)) for pc in rows.pairs] or [0], np.int32
+            )
+            s.codes.append(lut[rows.codes])
         elif kind == "stiffness":
             if flavour != "json":
                 return
@@ -133,6 +140,6 @@ class SeriesSink:
 
 def _held(s: Series) -> int:
     n = sum(a.nbytes for a in s.log) + sum(a.nbytes for a in s.stamp)
-    n += sum(a.nbytes for a in s.values) + 8 * (len(s.parent) + len(s.child))
+    n += sum(a.nbytes for a in s.values) + sum(a.nbytes for a in s.codes)
     n += sum(c.nbytes for cols in s.joint_cols for c in cols if c is not None)
     return n
