@@ -361,3 +361,33 @@ def test_a_ros1_bag_bomb_is_refused(bags: dict[str, Path], tmp_path: Path) -> No
     path.write_bytes(lying)
     with pytest.raises(DemoFormatError, match=r"inflates to 5001 bytes, its header says 5000"):
         read_demo(path)
+
+
+def test_links_at_other_rates_are_interpolated_slerp_and_linear() -> None:
+    from app.recordings import tf
+
+    def z_rot(a: np.ndarray) -> np.ndarray:
+        return np.c_[np.cos(a / 2), 0 * a, 0 * a, np.sin(a / 2)]
+
+    fast = np.arange(0, 2_000_000_001, 10_000_000, dtype=np.int64)  # 100 Hz, 2 s
+    slow = np.arange(0, 2_000_000_001, 40_000_000, dtype=np.int64)  # 25 Hz
+    s = slow / 1e9
+    f = fast / 1e9
+    links = {
+        # the slow link turns at a constant rate and moves in a straight line: slerp and
+        # linear interpolation are exact for it between its samples
+        "arm": tf.Link("base", "arm", False, slow, np.c_[s, 0 * s, 0 * s], z_rot(0.8 * s)),
+        "hand": tf.Link("arm", "hand", False, fast, np.c_[0 * f + 0.1, 0 * f, 0 * f], z_rot(0 * f)),
+    }
+    res = tf.resolve(links, "base", "hand")
+    np.testing.assert_array_equal(res.stamps, fast)  # the stamps of the child's last link
+    a = 0.8 * f
+    np.testing.assert_allclose(res.rotation, z_rot(a), atol=1e-12)
+    np.testing.assert_allclose(
+        res.position, np.c_[f + 0.1 * np.cos(a), 0.1 * np.sin(a), 0 * f], atol=1e-12
+    )
+    # stamps outside a link's span are dropped and counted
+    links["arm"] = tf.Link(
+        "base", "arm", False, slow[5:], links["arm"].position[5:], links["arm"].rotation[5:]
+    )
+    assert tf.resolve(links, "base", "hand").dropped == 20

@@ -236,8 +236,7 @@ def decode_poses(kind: str, datas: list[bytes], ros1: bool, topic: str) -> PoseR
     rows in message order."""
     if not datas:
         return PoseRows.empty()
-    size = len(datas[0])
-    if all(len(d) == size for d in datas):  # the usual case: one layout for all
+    if len(set(map(len, datas))) == 1:  # the usual case: one layout for all
         return _decode_group(kind, datas, np.arange(len(datas)), ros1, topic)
     lengths = np.fromiter(map(len, datas), dtype=np.int64, count=len(datas))
     order = np.argsort(lengths, kind="stable")

@@ -96,6 +96,8 @@ def sample(link: Link, t: NDArray[np.int64]) -> tuple[Array, Array]:
             np.broadcast_to(link.position[-1], (len(t), 3)),
             np.broadcast_to(link.rotation[-1], (len(t), 4)),
         )
+    if len(t) == n and np.array_equal(link.stamps, t):  # published together: no interpolation
+        return link.position, link.rotation
     i = np.clip(np.searchsorted(link.stamps, t, side="right") - 1, 0, n - 2)
     t0 = link.stamps[i]
     span = (link.stamps[i + 1] - t0).astype(np.float64)
