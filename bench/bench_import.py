@@ -338,7 +338,12 @@ def bench_hostile() -> None:
         fat_path = d / "fat.c3d"
         fat_path.write_bytes(bytes(fat))
         cases.append(
-            ("C3D header claiming 65000 frames", fat_path, {"markers": ["GloveR1", "GloveR2", "GloveR3"]}, "read")
+            (
+                "C3D header claiming 65000 frames",
+                fat_path,
+                {"markers": ["GloveR1", "GloveR2", "GloveR3"]},
+                "read",
+            )
         )
         for label, path, opts, via in cases:
             size = path.stat().st_size

@@ -26,7 +26,7 @@ MIN_CDR_BYTES = 12
 #: rows fetched from sqlite at once
 BATCH_ROWS = 20_000
 #: longest a sqlite query may run before it is stopped (a view or a damaged file)
-SQLITE_DEADLINE_S = 10.0
+SQLITE_DEADLINE_S = 60.0
 
 
 def _limit_messages(n: int, limits: ReadLimits) -> None:
