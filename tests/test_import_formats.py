@@ -310,7 +310,10 @@ def test_a_sqlite_file_with_a_million_empty_rows_is_refused(tmp_path: Path) -> N
     )
     conn.commit()
     conn.close()
-    with pytest.raises(DemoFormatError, match=r"/tf: 1000000 messages, the shortest of 0 bytes"):
+    with pytest.raises(
+        DemoFormatError,
+        match=r"/tf: a message of 0 bytes among rows 1-20000: no tf2_msgs/msg/TFMessage",
+    ):
         read_demo(path)
 
 

@@ -37,9 +37,12 @@ def _limit_messages(n: int, limits: ReadLimits) -> None:
         )
 
 
-def read_db3(path: Path, limits: ReadLimits, sink: SeriesSink) -> list[tuple[str, str, int]]:
+def read_db3(
+    path: Path, limits: ReadLimits, sink: SeriesSink, count_all: bool = False
+) -> list[tuple[str, str, int]]:
     """Feed the wanted topics of a ROS 2 sqlite3 bag to ``sink``; return every topic with its
-    type and message count."""
+    type and message count (-1 for topics not read, unless ``count_all``: counting them costs
+    a pass over the whole table)."""
     try:
         conn = sqlite3.connect(f"file:{path}?mode=ro&immutable=1", uri=True)
     except sqlite3.Error as exc:
@@ -55,35 +58,39 @@ def read_db3(path: Path, limits: ReadLimits, sink: SeriesSink) -> list[tuple[str
                     f"{', '.join(sorted(tables)) or 'none'})"
                 )
         topics = conn.execute("SELECT id, name, type, serialization_format FROM topics").fetchall()
-        stats = conn.execute(
-            "SELECT topic_id, COUNT(*), MIN(LENGTH(data)) FROM messages GROUP BY topic_id"
-        ).fetchall()
-        counts = {tid: n for tid, n, _ in stats}
-        shortest = {tid: m for tid, _, m in stats}
-        _limit_messages(sum(counts.values()), limits)
+        counts: dict[int, int] = {}
+        if count_all:
+            counts = dict(
+                conn.execute("SELECT topic_id, COUNT(*) FROM messages GROUP BY topic_id").fetchall()
+            )
         by_id: dict[int, tuple[str, str, str]] = {}
-        listing: list[tuple[str, str, int]] = []
         for tid, name, type_name, fmt in topics:
-            listing.append((str(name), str(type_name), int(counts.get(tid, 0))))
             if str(type_name) in WANTED_SCHEMAS:
                 if fmt != "cdr":
                     raise UnusableDemoError(
                         f"topic {name}: serialization {fmt!r}, only cdr is read"
                     )
-                least = shortest.get(tid)
-                if least is not None and int(least) < MIN_CDR_BYTES:
-                    raise CorruptRecordingError(
-                        f"{name}: {counts[tid]} messages, the shortest of {least} bytes: no "
-                        f"{type_name} is shorter than {MIN_CDR_BYTES} bytes in CDR"
-                    )
                 by_id[int(tid)] = (str(name), str(type_name), "ros2")
+        total = 0
         for tid, (name, type_name, flavour) in by_id.items():
             cur = conn.execute(
                 "SELECT timestamp, data FROM messages WHERE topic_id = ? ORDER BY id", (tid,)
             )
+            n = 0
             while rows := cur.fetchmany(BATCH_ROWS):
                 log, datas = zip(*rows, strict=True)
+                least = min(map(len, datas))
+                if least < MIN_CDR_BYTES:
+                    raise CorruptRecordingError(
+                        f"{name}: a message of {least} bytes among rows {n + 1}-{n + len(rows)}: "
+                        f"no {type_name} is shorter than {MIN_CDR_BYTES} bytes in CDR"
+                    )
+                n += len(rows)
+                total += len(rows)
+                _limit_messages(total, limits)
                 sink.feed(name, type_name, flavour, list(log), list(datas))
+            counts[tid] = n
+        listing = [(str(name), str(t), int(counts.get(tid, -1))) for tid, name, t, _ in topics]
     except sqlite3.OperationalError as exc:
         if "interrupted" in str(exc):
             raise DecodeLimitError(

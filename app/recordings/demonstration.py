@@ -57,7 +57,10 @@ def pose_series(dec: Decoded) -> dict[str, Series]:
 
 
 def _channel_list(dec: Decoded) -> str:
-    seen = sorted(f"{t} ({s or 'no schema'}, {n} messages)" for t, s, n in dec.channels)
+    seen = sorted(
+        f"{t} ({s or 'no schema'}, {n} messages)" if n >= 0 else f"{t} ({s or 'no schema'})"
+        for t, s, n in dec.channels
+    )
     return ", ".join(seen) or "none"
 
 

@@ -123,7 +123,7 @@ def _options(options: ImportOptions | str | None, topic: str | None) -> ImportOp
 
 
 def decode(
-    source: Source, opts: ImportOptions, limits: ReadLimits | None
+    source: Source, opts: ImportOptions, limits: ReadLimits | None, count_all: bool = False
 ) -> tuple[str, Decoded | tables.Poses]:
     """Read ``source`` into decoded channels (containers) or poses (CSV, C3D)."""
     stream, owned = open_source(source)
@@ -157,7 +157,7 @@ def decode(
                     if not files:
                         raise UnusableDemoError(f"{path}: a bag folder without a .db3 file")
                     path = files[0]
-                channels = bags.read_db3(path, lim, sink)
+                channels = bags.read_db3(path, lim, sink, count_all)
             return fmt, Decoded(sink.series, channels, {}, "ros2 .db3")
         if fmt == "bag":
             with _as_path(stream, source, ".bag") as path:
@@ -255,7 +255,7 @@ def inspect(
     ):
         return _inspect_c3d(source)
     try:
-        fmt, got = decode(source, opts, limits)
+        fmt, got = decode(source, opts, limits, count_all=True)
     except UnusableDemoError as exc:
         if "markers" in str(exc):
             return _inspect_c3d(source)
