@@ -56,28 +56,81 @@ async function deleteDemo(d, button) {
   await loadDemos();
 }
 
+/** Fill the "what to read" choices from what the server finds in the chosen file. */
+async function inspectChosen() {
+  const file = $("upload-file").files[0];
+  const box = $("upload-options");
+  box.hidden = true;
+  if (!file) return;
+  const form = new FormData();
+  form.append("file", file);
+  let info;
+  try {
+    info = await api("POST", "/api/recordings/inspect", form);
+  } catch {
+    return; // the upload itself says what is wrong with the file
+  }
+  const fill = (id, values, first) => {
+    $(id).replaceChildren(h("option", { value: "" }, first),
+      ...values.map((v) => h("option", { value: v }, v)));
+  };
+  fill("upload-topic", info.pose_topics || [], "automatic");
+  const frames = info.frame_names || [];
+  fill("upload-child", frames, "–");
+  fill("upload-parent", frames, "–");
+  $("upload-markers").value = (info.markers || []).slice(0, 3).join(",");
+  const topics = (info.topics || []).map((t) =>
+    `${t.topic} (${t.schema}, ${t.messages} messages${t.rate_hz ? `, ${fmt(t.rate_hz)} Hz` : ""})`);
+  const found = [`${info.format}:`, topics.join("; ")];
+  if (frames.length) found.push(`/tf frames: ${frames.join(", ")}`);
+  if (info.markers) found.push(`markers: ${info.markers.join(", ")}`);
+  if (info.columns) found.push(`columns: ${info.columns.join(", ")}`);
+  say("upload-found", found.filter(Boolean).join(" "));
+  box.hidden = !(info.pose_topics?.length > 1 || frames.length || info.markers);
+}
+
 export function setupUpload() {
+  // A bag, CSV or C3D is inspected when chosen; an MCAP file only when its upload is refused
+  // (most hold one pose channel and need no choice).
+  $("upload-file").addEventListener("change", () => {
+    const file = $("upload-file").files[0];
+    $("upload-options").hidden = true;
+    if (file && !file.name.toLowerCase().endsWith(".mcap")) inspectChosen();
+  });
   $("upload-form").addEventListener("submit", async (ev) => {
     ev.preventDefault();
     say("upload-status", "");
     const file = $("upload-file").files[0];
     if (!file) {
-      say("upload-error", "Choose an MCAP file first.");
+      say("upload-error", "Choose a recording first.");
       return;
     }
     const form = new FormData();
     form.append("file", file);
     const name = $("upload-name").value.trim();
     if (name) form.append("name", name);
+    if (!$("upload-options").hidden) {
+      const fields = { topic: "upload-topic", parent_frame: "upload-parent",
+        child_frame: "upload-child" };
+      for (const [key, id] of Object.entries(fields)) {
+        if ($(id).value) form.append(key, $(id).value);
+      }
+      if (file.name.toLowerCase().endsWith(".c3d") && $("upload-markers").value.trim()) {
+        form.append("markers", $("upload-markers").value.trim());
+      }
+    }
     say("upload-status", "Uploading…");
     const demo = await busy($("upload-submit"), () =>
       guarded("upload-error", () => api("POST", "/api/demos", form)));
     if (demo === undefined) {
       say("upload-status", "");
+      if ($("upload-options").hidden && /pose topics|frames found|parent_frame|markers/
+        .test($("upload-error").textContent)) await inspectChosen();
       return;
     }
     say("upload-status", `Uploaded "${demo.name}" (${demo.n_samples} samples).`);
     $("upload-form").reset();
+    $("upload-options").hidden = true;
     await loadDemos();
   });
 }
