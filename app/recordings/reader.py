@@ -37,7 +37,7 @@ from app.recordings.layout import FLAVOURS, MCAP_MAGIC, WANTED_SCHEMAS
 Source = str | Path | bytes | bytearray | memoryview | BinaryIO
 
 _RECORD_HEAD = struct.Struct("<BQ")
-_MESSAGE_HEAD = struct.Struct("<HIQQ")
+_RECORD_AND_MESSAGE = struct.Struct("<BQHIQ")
 
 #: decoded bytes allowed per byte of file (studio files inflate about 5x)
 DECODE_RATIO = 32
@@ -224,7 +224,9 @@ class _Collector:
         remaining = self.limits.max_messages - self.n_messages
         records = 0
         off = 0
-        unpack_record, unpack_message = _RECORD_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+        unpack_record, unpack_both = _RECORD_HEAD.unpack_from, _RECORD_AND_MESSAGE.unpack_from
+        message_op = int(Opcode.MESSAGE)
+        last_full = length - _RECORD_AND_MESSAGE.size
         kept: dict[int, tuple[list[int], list[bytes]]] = {}
         skipped: dict[int, list[int]] = {}  # channel -> [count, first, last log time]
         n = 0
@@ -232,13 +234,18 @@ class _Collector:
             records += 1
             if records > remaining:
                 self._count(records)
-            opcode, size = unpack_record(buf, off)
+            # one unpack for the record and message heads (a message is the usual record)
+            if off <= last_full:
+                opcode, size, channel_id, _seq, log_time = unpack_both(buf, off)
+            else:
+                opcode, size = unpack_record(buf, off)
             off += 9
             end = off + size
             if end > length:
                 raise EndOfFile(f"a record overruns its chunk ({end} > {length} bytes)")
-            if opcode == Opcode.MESSAGE:
-                channel_id, _seq, log_time, _pub = unpack_message(buf, off)
+            if opcode == message_op:
+                if size < 22:
+                    raise EndOfFile(f"a message record of {size} bytes is shorter than its head")
                 lists = kept.get(channel_id)
                 if lists is not None:
                     lists[0].append(log_time)
