@@ -166,11 +166,12 @@ def bench_tf_bag(minutes: float, repeats: int) -> None:
         db3, t = tf_bag(Path(tmp) / "bag", minutes, 1000.0)
         made = time.perf_counter() - t0
         opts = ImportOptions(parent_frame="world", child_frame="hand")
-        best = []
+        best, cpu = [], []
         for _ in range(repeats):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             d = read_demo(db3, opts)
             best.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
         p, q = rf.chain_truth(t, with_static=True)
         dp = float(np.abs(d.position - p).max())
         dq = float(np.abs(np.abs(np.sum(d.orientation * q, axis=1)) - 1.0).max())
@@ -182,6 +183,7 @@ def bench_tf_bag(minutes: float, repeats: int) -> None:
         [
             ("import world -> hand (median s)", statistics.median(best), "< 2 s"),
             ("import (min s)", min(best), ""),
+            ("import (CPU s, median)", statistics.median(cpu), "< 2 s"),
             ("poses", d.n_samples, ""),
             ("max |position - chain product| (m)", dp, "<= 1e-9"),
             ("max |1 - |<q, chain product>|| ", dq, "<= 1e-9"),
