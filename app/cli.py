@@ -214,8 +214,8 @@ def cmd_fit(args: argparse.Namespace) -> int:
     print(f"  {'channel':<12} {'shape':>22} {'timing':>22} {'spread':>22}")
     for name, shape in m["shape"].items():
         cells = [
-            f"{e['mean']:.3g} / {e['max']:.3g} {e['unit']}"
-            for e in (shape, m["timing"][name], m["spread"][name])
+            f"{e['mean']:.3g} / {e['max']:.3g} {e['unit']}" if e else "- (one period)"
+            for e in (shape, m["timing"][name], m["spread"].get(name))
         ]
         print(f"  {name:<12} " + " ".join(f"{c:>22}" for c in cells))
     print(

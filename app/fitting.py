@@ -141,7 +141,7 @@ def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
     ``options`` are the Skill's constructor options plus ``period_s``, ``start_s``,
     ``end_s`` (seconds from the recording's start) and ``one_period``.
     """
-    from rpdmp import Skill
+    from rpdmp import FitOptions, Skill
 
     check_fit_options(demo, options)
     arrays = demo_arrays(demo)
@@ -161,10 +161,12 @@ def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
             position=arrays.get("position"),
             orientation=arrays.get("orientation"),
             stiffness=arrays.get("stiffness"),
-            period=span["period_s"],
-            start=None if span["start_s"] is None else t0 + span["start_s"],
-            end=None if span["end_s"] is None else t0 + span["end_s"],
-            one_period=bool(span["one_period"]),
+            options=FitOptions(
+                period=span["period_s"],
+                start=None if span["start_s"] is None else t0 + span["start_s"],
+                end=None if span["end_s"] is None else t0 + span["end_s"],
+                one_period=bool(span["one_period"]),
+            ),
         )
     except ValueError as exc:
         raise FitError(f"the demonstration cannot be fitted: {exc}") from exc

@@ -127,7 +127,7 @@ def valid_demo_summary(summary: Any, demo_id: str) -> bool:
         "n_samples": lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
         "channels": lambda v: isinstance(v, list) and all(isinstance(c, str) for c in v),
         "period_s": lambda v: v is None or (_is_number(v) and v > 0),
-        "n_cycles": lambda v: v is None or _is_number(v),
+        "n_cycles": lambda v: v is None or (isinstance(v, int) and not isinstance(v, bool)),
         "source": _is_text,
         "flavour": _is_text,
         "topic": _is_text,

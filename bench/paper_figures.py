@@ -1114,8 +1114,8 @@ def stiffness_rows(
     smooth = fig == "7"  # the drilling profile is smooth; the table's has ramps with corners
     return [
         paper_row(fig, "stiffness: SPD-pDMP vs the demonstration's mean cycle, mean", setting,
-                  "affine-invariant distance", float(ch["fit_error_mean"]), None,
-                  float(ch_d["fit_error_mean"]), 0.008 if smooth else None,
+                  "affine-invariant distance", float(ch["cycle_fit_error_mean"]), None,
+                  float(ch_d["cycle_fit_error_mean"]), 0.008 if smooth else None,
                   ("held to the paper's SPD-pDMP 0.008" if smooth else
                    "the table's profile ramps linearly and jumps to compliant (corners in "
                    "time), not the paper's smooth kind: measured, no target")

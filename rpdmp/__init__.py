@@ -10,11 +10,13 @@ doi:10.1016/j.robot.2024.104763.
 from __future__ import annotations
 
 from .dmp import DMPState, NotFittedError, PeriodicDMP
+from .options import FitOptions
 from .period import PeriodError, estimate_period
 from .skill import Skill, SkillState
 
 __all__ = [
     "DMPState",
+    "FitOptions",
     "NotFittedError",
     "PeriodError",
     "PeriodicDMP",

@@ -7,6 +7,7 @@ once averages the noise away; one factorisation of the normal equations serves e
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,21 +53,48 @@ class CycleRegression:
     n_cycles : whole cycles the samples cover
     grid_n : points of the uniform phase grid the cycle is sampled on
     n_harmonics : Fourier harmonics of the cycle
-    drift_degree : degree of the polynomial drift of the mean
+    drift_degree : degree of the polynomial drift of the mean; with ``groups``, one degree
+        per group (or one for all)
+    groups : (n,) index of the recording each sample comes from (0, 1, ...): each recording
+        drifts on its own (its own polynomial over its own samples); default one recording
+    cycle_id : (n,) index of the cycle each sample belongs to (0 .. n_cycles - 1); default
+        from ``phase``
     """
 
     def __init__(
-        self, phase: Array, n_cycles: int, grid_n: int, n_harmonics: int, drift_degree: int
+        self,
+        phase: Array,
+        n_cycles: int,
+        grid_n: int,
+        n_harmonics: int,
+        drift_degree: int | Sequence[int],
+        *,
+        groups: Array | None = None,
+        cycle_id: Array | None = None,
     ) -> None:
         self.phase = phase
         self.n_cycles = n_cycles
         self.design = fourier_design(phase, n_harmonics)
-        self.drift = drift_design(np.linspace(-1.0, 1.0, phase.size), drift_degree)
+        group = np.zeros(phase.size, dtype=int) if groups is None else np.asarray(groups, dtype=int)
+        n_groups = int(group.max()) + 1 if group.size else 1
+        degrees = (
+            [int(drift_degree)] * n_groups
+            if isinstance(drift_degree, (int, np.integer))
+            else [int(d) for d in drift_degree]
+        )
+        blocks = []
+        for g in range(n_groups):
+            rows = np.flatnonzero(group == g)
+            block = np.zeros((phase.size, degrees[g]))
+            block[rows] = drift_design(np.linspace(-1.0, 1.0, rows.size), degrees[g])
+            blocks.append(block)
+        self.drift = np.concatenate(blocks, axis=1) if blocks else np.zeros((phase.size, 0))
         self.full = np.concatenate([self.design, self.drift], axis=1)
         self.grid_phase = TWO_PI * np.arange(grid_n) / grid_n
         self.grid_design = fourier_design(self.grid_phase, n_harmonics)
-        cycle_id = np.floor(phase / TWO_PI + 1e-9).astype(int)
-        self.cycle_id = np.clip(cycle_id, 0, max(n_cycles - 1, 0))
+        if cycle_id is None:
+            cycle_id = np.floor(phase / TWO_PI + 1e-9).astype(int)
+        self.cycle_id = np.clip(np.asarray(cycle_id, dtype=int), 0, max(n_cycles - 1, 0))
         # the Fourier and drift columns are near-orthogonal: the normal equations are well
         # conditioned
         gram = self.full.T @ self.full

@@ -6,6 +6,11 @@
   start at the learned period (the rate wobble counts);
 - ``spread``: each kept sample against the recording's own mean cycle at its phase (with the
   slow drift of the mean removed): the cycle-to-cycle variation, the floor a model can reach.
+  A single period has nothing to compare with: its spread is None. Fitted to several
+  recordings, the spread includes their differences from each other.
+
+Not one of the three: ``fit_report_["channels"][name]["cycle_fit_error_mean"/"_max"]`` is the
+DMP's rollout against the mean cycle it was fitted to (the regression error of the basis).
 
 Distances: position and extra channels Euclidean (m for position), orientation the rotation
 angle (rad, q and -q alike), stiffness the Frobenius norm of the difference (N/m).
@@ -13,6 +18,7 @@ angle (rad, q and -q alike), stiffness the Frobenius norm of the difference (N/m
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -94,12 +100,15 @@ def interpolate_cycle(name: str, cycle: Array, phase: Array) -> Array:
     return np.asarray(out)
 
 
-def flag_shape(errors: dict[str, dict[str, dict[str, Any]]], scale: dict[str, float]) -> list[str]:
-    """Warnings for channels whose shape error is far above the recording's own spread."""
+def flag_shape(
+    errors: Mapping[str, Mapping[str, Mapping[str, Any] | None]], scale: Mapping[str, float]
+) -> list[str]:
+    """Warnings for channels whose shape error is far above the recording's own spread (none
+    for a channel without a spread: a single period)."""
     out = []
     for name, shape in errors.get("shape", {}).items():
         spread = errors.get("spread", {}).get(name)
-        if spread is None:
+        if spread is None or shape is None:
             continue
         size = scale.get(name, 0.0)
         if size > 0.0 and spread["mean"] > SPREAD_FLAG_FRACTION * size:

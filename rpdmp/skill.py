@@ -21,20 +21,21 @@ from __future__ import annotations
 import copy
 import logging
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from . import errors as fit_errors
-from ._checks import TWO_PI, check_int, check_number, check_positive
+from ._checks import TWO_PI, check_int, check_positive
 from ._document import check_header
-from .cycle import CycleRegression
+from .cycle import CycleRegression, fourier_design
 from .dmp import DMPState, NotFittedError, PeriodicDMP
 from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
 from .manifolds.base import Array
+from .options import FitOptions
 from .oscillator import AdaptiveOscillator
 from .period import PeriodError
 from .rotations import matrix_from_quaternion, quaternion_from_matrix
@@ -65,7 +66,122 @@ MAX_HARMONICS = 500
 #: degree of the slow drift of the mean modelled while fitting the mean cycle
 DRIFT_DEGREE = 2
 
-__all__ = ["FORMAT", "VERSION", "PeriodError", "Skill", "SkillState", "skill_schema"]
+#: most recordings one fit takes
+MAX_RECORDINGS = 100
+#: channel names with a fixed meaning (any other is an extra Euclidean channel)
+KNOWN_CHANNELS = ("position", "orientation", "stiffness")
+RESERVED = (*KNOWN_CHANNELS, "rotation_matrix")
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "FitOptions",
+    "PeriodError",
+    "Recording",
+    "Skill",
+    "SkillState",
+    "skill_schema",
+]
+
+#: one demonstration as :meth:`Skill.fit` takes it in a list: ``(t, {"position": P, ...})``
+Recording = tuple[ArrayLike, Mapping[str, ArrayLike]]
+
+
+def is_recording_list(t: Any) -> bool:
+    """Whether ``t`` is a list of ``(t, channels)`` recordings rather than one array of times."""
+    if isinstance(t, np.ndarray) or not isinstance(t, (list, tuple)):
+        return False
+    return len(t) == 0 or any(
+        isinstance(item, (tuple, list)) and len(item) == 2 and isinstance(item[1], Mapping)
+        for item in t
+    )
+
+
+@dataclass
+class _Recording:
+    """One validated recording: all its times, the thinned times and channels, chart coords."""
+
+    t_full: Array
+    t: Array
+    stride: int
+    data: dict[str, tuple[Manifold, Array]]
+    coords: dict[str, Array] = field(default_factory=dict)
+
+
+def _largest_finite(values: Sequence[float]) -> float | None:
+    finite = [float(v) for v in values if np.isfinite(v)]
+    return max(finite) if finite else None
+
+
+def _align(
+    recs: Sequence[_Recording],
+    spans: Sequence[Span],
+    means: Mapping[str, Array],
+    grid_n: int,
+    n_harm: int,
+) -> tuple[list[float], list[dict[str, Array]]]:
+    """Phase offsets that put every recording's cycle on the first one's phase, and each
+    recording's own mean cycle on the common phase grid.
+
+    Each recording's mean cycle is fitted on its own; recording k's offset d is the circular
+    shift that best matches its cycle (centred, each channel scaled by the first recording's
+    within-cycle motion) to the first's: its sample at phase p is at p - d of the first.
+    """
+    kinematic = [n for n in recs[0].data if n in ("position", "orientation")]
+    keys = kinematic or list(recs[0].data)
+    grid_phase = TWO_PI * np.arange(grid_n) / grid_n
+    # each recording's Fourier coefficients per channel (its drift left out)
+    coefs: list[tuple[int, dict[str, Array]]] = []
+    for r, s in zip(recs, spans, strict=True):
+        ph = s.phase[s.start : s.stop]
+        nh = min(n_harm, max(1, (ph.size - 1) // 4))
+        reg = CycleRegression(ph, s.n_cycles, grid_n, nh, DRIFT_DEGREE if s.n_cycles >= 2 else 0)
+        coefs.append(
+            (
+                nh,
+                {
+                    name: reg.solve(c[s.start : s.stop])[: 1 + 2 * nh]
+                    for name, c in r.coords.items()
+                },
+            )
+        )
+
+    def cycle_coords(k: int, name: str, shift: float = 0.0) -> Array:
+        nh, c = coefs[k]
+        return np.asarray(fourier_design(grid_phase + shift, nh) @ c[name])
+
+    weights = {}
+    for name in keys:
+        var = float(np.sum(np.var(cycle_coords(0, name), axis=0)))
+        weights[name] = 1.0 / math.sqrt(max(var, 1e-300))
+
+    def features(k: int) -> Array:
+        cols = [cycle_coords(k, n) for n in keys]
+        return np.concatenate(
+            [(g - g.mean(axis=0)) * weights[n] for g, n in zip(cols, keys, strict=True)], axis=1
+        )
+
+    f0 = np.fft.rfft(features(0), axis=0)
+    offsets = [0.0]
+    for k in range(1, len(recs)):
+        fk = np.fft.rfft(features(k), axis=0)
+        # corr[s] = sum over the grid of cycle_k(phi + s) . cycle_0(phi)
+        corr = np.fft.irfft(np.sum(fk * np.conj(f0), axis=1), n=grid_n)
+        i = int(np.argmax(corr))
+        # parabola through the peak and its neighbours: a sub-sample shift
+        a, b, c = corr[i - 1], corr[i], corr[(i + 1) % grid_n]
+        den = a - 2.0 * b + c
+        frac = 0.5 * (a - c) / den if den < 0 else 0.0
+        d = TWO_PI * (i + frac) / grid_n
+        offsets.append(float((d + math.pi) % TWO_PI - math.pi))
+    own = [
+        {
+            name: m.exp_coords(cycle_coords(k, name, d), means[name])
+            for name, (m, _) in recs[0].data.items()
+        }
+        for k, d in enumerate(offsets)
+    ]
+    return offsets, own
 
 
 def skill_schema() -> dict[str, Any]:
@@ -239,24 +355,14 @@ class Skill:
                 )
         return m, m.make_continuous(arr)
 
-    def _prepare(
+    def _given(
         self,
-        t: ArrayLike,
         position: ArrayLike | None,
         orientation: ArrayLike | None,
         stiffness: ArrayLike | None,
         extra: Mapping[str, ArrayLike] | None,
-    ) -> tuple[
-        Array, Array, int, dict[str, tuple[Manifold, Array]], dict[str, Array], dict[str, Array]
-    ]:
-        """Validate, thin and chart the channels: (t_full, t, stride, data, coords, means)."""
-        tt = np.asarray(t, dtype=float)
-        if tt.ndim != 1 or tt.size < 8:
-            raise ValueError(f"t: expected a 1-D array of at least 8 times, got shape {tt.shape}")
-        if not np.all(np.isfinite(tt)):
-            raise ValueError("t: contains NaN or infinite values")
-        if np.any(np.diff(tt) <= 0):
-            raise ValueError("t: timestamps must be strictly increasing")
+    ) -> dict[str, Any]:
+        """The channels given by keyword, by name (extra names must not be reserved)."""
         given: dict[str, Any] = {}
         for name, value in (
             ("position", position),
@@ -266,30 +372,136 @@ class Skill:
             if value is not None:
                 given[name] = value
         for name, value in (extra or {}).items():
-            if name in ("position", "orientation", "stiffness", "rotation_matrix"):
+            if name in RESERVED:
                 raise ValueError(f"extra: channel name {name!r} is reserved")
             given[str(name)] = value
         if not given:
             raise ValueError("channels: give at least one of position, orientation, stiffness")
+        return given
+
+    def _validate(self, t: ArrayLike, given: Mapping[str, Any], stride: int | None) -> _Recording:
+        """Check one recording's times and channels, then thin it (``stride`` None: to
+        MAX_FIT_SAMPLES samples)."""
+        tt = np.asarray(t, dtype=float)
+        if tt.ndim != 1 or tt.size < 8:
+            raise ValueError(f"t: expected a 1-D array of at least 8 times, got shape {tt.shape}")
+        if not np.all(np.isfinite(tt)):
+            raise ValueError("t: contains NaN or infinite values")
+        if np.any(np.diff(tt) <= 0):
+            raise ValueError("t: timestamps must be strictly increasing")
         data = {name: self._check_channel(name, v, tt.size) for name, v in given.items()}
         # Long, fast recordings (a minute at 500 Hz) hold far more samples than the mean cycle
         # needs: thin them evenly (validation and sign continuity used every sample).
-        t_full = tt
-        stride = max(1, math.ceil(tt.size / MAX_FIT_SAMPLES))
+        if stride is None:
+            stride = max(1, math.ceil(tt.size / MAX_FIT_SAMPLES))
+        rec = _Recording(tt, tt, stride, data)
         if stride > 1:
-            tt = tt[::stride]
-            data = {name: (m, y[::stride]) for name, (m, y) in data.items()}
+            rec.t = tt[::stride]
+            rec.data = {name: (m, y[::stride]) for name, (m, y) in data.items()}
+        return rec
 
+    def _recordings(
+        self,
+        t: ArrayLike | Sequence[Recording],
+        position: ArrayLike | None,
+        orientation: ArrayLike | None,
+        stiffness: ArrayLike | None,
+        extra: Mapping[str, ArrayLike] | None,
+    ) -> tuple[list[_Recording], dict[str, Array]]:
+        """Validate, thin and chart one recording or several: (recordings, chart centres).
+
+        Several recordings must hold the same channels; they share each channel's chart
+        centre (the Frechet mean over all of them)."""
+        if not is_recording_list(t):
+            given = self._given(position, orientation, stiffness, extra)
+            recs = [self._validate(cast(ArrayLike, t), given, None)]
+        else:
+            recs = self._validate_many(t, position, orientation, stiffness, extra)
         # Chart coordinates at each channel's Frechet mean: for the phase estimate and the fit.
-        coords: dict[str, Array] = {}
         means: dict[str, Array] = {}
-        for name, (m, y) in data.items():
+        for name, (m, _) in recs[0].data.items():
+            pooled = np.concatenate([r.data[name][1] for r in recs])
             # the chart centre needs no more than a few thousand samples to be well placed
-            g = m.mean(y[:: max(1, y.shape[0] // CHART_SAMPLES)], tol=CHART_TOL)
-            means[name] = g
-            coords[name] = m.log_coords(y, g)
+            means[name] = m.mean(pooled[:: max(1, pooled.shape[0] // CHART_SAMPLES)], tol=CHART_TOL)
+        for r in recs:
+            r.coords = {name: m.log_coords(y, means[name]) for name, (m, y) in r.data.items()}
+        return recs, means
 
-        return t_full, tt, stride, data, coords, means
+    def _validate_many(
+        self,
+        demos: Any,
+        position: ArrayLike | None,
+        orientation: ArrayLike | None,
+        stiffness: ArrayLike | None,
+        extra: Mapping[str, ArrayLike] | None,
+    ) -> list[_Recording]:
+        """Several ``(t, channels)`` recordings of one skill, validated and thinned alike."""
+        for name, value in (
+            ("position", position),
+            ("orientation", orientation),
+            ("stiffness", stiffness),
+            ("extra", extra),
+        ):
+            if value is not None:
+                raise ValueError(
+                    f"{name}: with a list of (t, channels) recordings, give the channels inside "
+                    "each recording"
+                )
+        items = list(demos)
+        if not items:
+            raise ValueError("t: the list of recordings is empty; give at least one (t, channels)")
+        if len(items) > MAX_RECORDINGS:
+            raise ValueError(f"t: at most {MAX_RECORDINGS} recordings, got {len(items)}")
+        givens: list[tuple[ArrayLike, dict[str, Any]]] = []
+        for i, item in enumerate(items):
+            if not (isinstance(item, (tuple, list)) and len(item) == 2):
+                raise ValueError(
+                    f"t[{i}]: expected a (t, channels) pair, got {type(item).__name__}"
+                )
+            ti, chans = item
+            if not isinstance(chans, Mapping):
+                raise ValueError(
+                    f"t[{i}]: channels must be a mapping name -> samples, got "
+                    f"{type(chans).__name__}"
+                )
+            extra_i = {k: v for k, v in chans.items() if k not in KNOWN_CHANNELS}
+            try:
+                given = self._given(
+                    chans.get("position"),
+                    chans.get("orientation"),
+                    chans.get("stiffness"),
+                    extra_i or None,
+                )
+            except ValueError as exc:
+                raise ValueError(f"t[{i}].{exc}") from exc
+            if givens and sorted(given) != sorted(givens[0][1]):
+                raise ValueError(
+                    f"t[{i}]: channels {sorted(given)} differ from the first recording's "
+                    f"{sorted(givens[0][1])}; every recording of one skill needs the same channels"
+                )
+            givens.append((ti, given))
+        total = sum(int(np.size(ti)) for ti, _ in givens)
+        stride = max(1, math.ceil(total / MAX_FIT_SAMPLES))
+        recs = []
+        for i, (ti, given) in enumerate(givens):
+            try:
+                recs.append(self._validate(ti, given, stride))
+            except ValueError as exc:
+                raise ValueError(f"t[{i}].{exc}") from exc
+        first = recs[0]
+        for i, r in enumerate(recs[1:], start=1):
+            for name, (m, y) in r.data.items():
+                if m != first.data[name][0]:
+                    raise ValueError(
+                        f"t[{i}].{name}: {m!r} differs from the first recording's "
+                        f"{first.data[name][0]!r}"
+                    )
+                if isinstance(m, UnitQuaternion):
+                    # q and -q are one rotation: put every recording on the first one's side
+                    ref = first.data[name][1][first.data[name][1].shape[0] // 2]
+                    if float(np.mean(y @ ref)) < 0.0:
+                        r.data[name] = (m, -y)
+        return recs
 
     def find_span(
         self,
@@ -299,16 +511,15 @@ class Skill:
         orientation: ArrayLike | None = None,
         stiffness: ArrayLike | None = None,
         extra: Mapping[str, ArrayLike] | None = None,
-        period: float | None = None,
-        start: float | None = None,
-        end: float | None = None,
-        one_period: bool = False,
+        options: FitOptions | None = None,
     ) -> Span:
         """The periodic part :meth:`fit` would use (see :class:`rpdmp.span.Span`), without
         fitting. Its ``start``/``stop`` index the samples of ``t`` (thinned recordings are
-        mapped back)."""
-        t_full, tt, stride, _, coords, _ = self._prepare(t, position, orientation, stiffness, extra)
-        span = self._span(tt, coords, period, start, end, one_period)
+        mapped back). ``options`` (:class:`~rpdmp.FitOptions`) as for :meth:`fit`."""
+        recs, _ = self._recordings(t, position, orientation, stiffness, extra)
+        rec = recs[0]
+        t_full, tt, stride = rec.t_full, rec.t, rec.stride
+        span = self._span(tt, rec.coords, options or FitOptions())
         if stride == 1:
             return span
         lo = int(np.searchsorted(t_full, tt[span.start]))
@@ -335,41 +546,34 @@ class Skill:
         orientation: ArrayLike | None = None,
         stiffness: ArrayLike | None = None,
         extra: Mapping[str, ArrayLike] | None = None,
+        options: FitOptions | None = None,
     ) -> float:
         """The period (s) :meth:`fit` would find for this demonstration, without fitting."""
-        _, tt, _, _, coords, _ = self._prepare(t, position, orientation, stiffness, extra)
-        return self._span(tt, coords, None, None, None, False).period
+        recs, _ = self._recordings(t, position, orientation, stiffness, extra)
+        return self._span(recs[0].t, recs[0].coords, options or FitOptions()).period
 
     @staticmethod
-    def _span(
-        tt: Array,
-        coords: Mapping[str, Array],
-        period: float | None,
-        start: float | None,
-        end: float | None,
-        one_period: bool,
-    ) -> Span:
-        per = None if period is None else check_positive(period, "period")
+    def _span(tt: Array, coords: Mapping[str, Array], options: FitOptions) -> Span:
+        per = options.period
         step = float(np.median(np.diff(tt)))
         if per is not None and per < MIN_PERIOD_SAMPLES * step:
             raise ValueError(
                 f"period: {per:.3g} s holds fewer than {MIN_PERIOD_SAMPLES} samples (one every "
                 f"{step:.3g} s); a period must be at least {MIN_PERIOD_SAMPLES * step:.3g} s"
             )
-        if not isinstance(one_period, (bool, np.bool_)):
-            raise ValueError(f"one_period: expected true or false, got {one_period!r}")
         t0 = float(tt[0])
-        start_s = None if start is None else check_number(start, "start") - t0
-        end_s = None if end is None else check_number(end, "end") - t0
-        if start_s is not None and end_s is not None and end_s <= start_s:
-            raise ValueError(f"start, end: end ({end}) must be after start ({start})")
         return find_span(
-            tt, coords, period=per, start_s=start_s, end_s=end_s, one_period=bool(one_period)
+            tt,
+            coords,
+            period=per,
+            start_s=None if options.start is None else options.start - t0,
+            end_s=None if options.end is None else options.end - t0,
+            one_period=options.one_period,
         )
 
     def fit(
         self,
-        t: ArrayLike,
+        t: ArrayLike | Sequence[Recording],
         *,
         position: ArrayLike | None = None,
         orientation: ArrayLike | None = None,
@@ -379,66 +583,119 @@ class Skill:
         start: float | None = None,
         end: float | None = None,
         one_period: bool = False,
+        options: FitOptions | None = None,
     ) -> Skill:
-        """Fit the skill to a demonstration of one or more cycles.
+        """Fit the skill to a demonstration of one or more cycles, or to several.
 
         Parameters
         ----------
-        t : (T,) sample times in seconds, strictly increasing
+        t : (T,) sample times in seconds, strictly increasing; or a list of recordings of the
+            same skill, ``[(t1, {"position": P1, "orientation": Q1}), (t2, {...}), ...]``,
+            each a ``(t, channels)`` pair with the same channel names (``position``,
+            ``orientation``, ``stiffness`` and any extra Euclidean channel)
         position : (T, 3) metres
         orientation : (T, 4) unit quaternions w, x, y, z, or (T, 3, 3) rotation matrices
         stiffness : (T, m, m) SPD matrices, m = 3 or 2 (a task plane), N/m
         extra : more Euclidean channels, name -> (T,) or (T, n)
-        period : the period in seconds, if known; otherwise estimated from the motion
-            repeating (two whole cycles at least)
-        start, end : the window to use, in the time of ``t``; by default the periodic part
-            is found (rest, approach and retreat are left out)
-        one_period : the window (the whole recording by default) is exactly one period:
-            its first sample follows its last (period = samples x sample interval)
+        period, start, end, one_period : shorthand for the fields of ``options``
+            (:class:`~rpdmp.FitOptions`: the period if known, the window to use, a window of
+            exactly one period); given ones override the fields of ``options``
+        options : a :class:`~rpdmp.FitOptions`
+
+        Several recordings: each one's periodic part is found on its own (``period`` applies
+        to all; a window does not), their cycles are aligned on one phase (the first
+        recording's), one mean cycle is fitted to all of them and the period is their mean
+        period weighted by cycles.
 
         ``fit_report_`` says what was used and how well it fits: the kept span
-        (``span``: ``start_s``, ``end_s`` from ``t[0]``, ``n_cycles``), ``period_verified``,
-        the ``shape``, ``timing`` and ``spread`` errors per channel (see :mod:`rpdmp.errors`)
-        and ``warnings``.
+        (``span``: ``start_s``, ``end_s`` from ``t[0]``, ``n_cycles``; of the first recording),
+        ``demos`` (per recording: its ``span``, ``n_cycles``, ``period_s``,
+        ``period_verified``, ``phase_offset``), ``period_verified``, the ``shape``, ``timing``
+        and ``spread`` errors per channel (see :mod:`rpdmp.errors`; ``spread`` is None per
+        channel for a single period), ``demo_spread`` (how far each recording's own mean cycle
+        lies from the common one; None for one recording) and ``warnings``.
         """
-        t_full, tt, stride, data, coords, means = self._prepare(
-            t, position, orientation, stiffness, extra
+        opts = (options if options is not None else FitOptions()).updated(
+            period=period, start=start, end=end, one_period=one_period or None
         )
-        span = self._span(tt, coords, period, start, end, one_period)
-        per, phase, start_i, stop = span.period, span.phase, span.start, span.stop
-        n_cycles = span.n_cycles
-        for name, (m, y) in data.items():
-            # a cycle the goal attractor cannot encode (a full turn) is refused before any work
-            first = min(int(np.searchsorted(phase, TWO_PI)), stop) if n_cycles > 1 else stop
-            m.check_cycle(y[start_i:first], means[name], name)
-        start = start_i
-        sl = slice(start, stop)
-        ph_used = phase[sl]
-        if ph_used.size < max(2 * self.n_basis, 8):
+        recs, means = self._recordings(t, position, orientation, stiffness, extra)
+        if len(recs) > 1 and opts.windowed:
             raise ValueError(
-                f"t: only {ph_used.size} samples in the full cycles; need at least "
-                f"{max(2 * self.n_basis, 8)}"
+                "options: start, end and one_period choose the window of one recording; with "
+                "several recordings the periodic part of each is found (cut them beforehand)"
             )
-
+        spans = [self._span(r.t, r.coords, opts) for r in recs]
+        for i, (r, span) in enumerate(zip(recs, spans, strict=True)):
+            label = "" if len(recs) == 1 else f"t[{i}]."
+            # a cycle the goal attractor cannot encode (a full turn) is refused before any work
+            phase, start_i, stop = span.phase, span.start, span.stop
+            first = min(int(np.searchsorted(phase, TWO_PI)), stop) if span.n_cycles > 1 else stop
+            for name, (m, y) in r.data.items():
+                m.check_cycle(y[start_i:first], means[name], label + name)
+            used = stop - start_i
+            if used < max(2 * self.n_basis, 8):
+                raise ValueError(
+                    f"{label}t: only {used} samples in the full cycles; need at least "
+                    f"{max(2 * self.n_basis, 8)}"
+                )
+        n_cycles = sum(s.n_cycles for s in spans)
+        per = float(sum(s.n_cycles * s.period for s in spans) / n_cycles)
         grid_n = self.samples_per_cycle or int(np.clip(round(per / GRID_DT), MIN_GRID, MAX_GRID))
         grid_n = max(grid_n, 2 * self.n_basis)
+        n_used = sum(s.stop - s.start for s in spans)
         n_harm = self.harmonics or max(5, self.n_basis // 2)
-        n_harm = min(n_harm, max(1, (ph_used.size - 1) // 4))
-        regression = CycleRegression(
-            ph_used, n_cycles, grid_n, n_harm, DRIFT_DEGREE if n_cycles >= 2 else 0
-        )
+        n_harm = min(n_harm, max(1, (n_used - 1) // 4))
         dt_grid = per / grid_n
+
+        # one phase for every recording: the first recording's (the others shifted onto it)
+        offsets = [0.0] * len(recs)
+        own_cycles: list[dict[str, Array]] = []
+        if len(recs) > 1:
+            offsets, own_cycles = _align(recs, spans, means, grid_n, n_harm)
+        phases = [s.phase[s.start : s.stop] - off for s, off in zip(spans, offsets, strict=True)]
+        groups = np.concatenate([np.full(p.size, k) for k, p in enumerate(phases)])
+        cycle_base = np.cumsum([0] + [s.n_cycles for s in spans])
+        cycle_id = np.concatenate(
+            [
+                cycle_base[k]
+                + np.clip(np.floor(s.phase[s.start : s.stop] / TWO_PI + 1e-9), 0, s.n_cycles - 1)
+                for k, s in enumerate(spans)
+            ]
+        ).astype(int)
+        ph_used = np.concatenate(phases)
+        regression = CycleRegression(
+            ph_used,
+            n_cycles,
+            grid_n,
+            n_harm,
+            [DRIFT_DEGREE if s.n_cycles >= 2 else 0 for s in spans],
+            groups=groups,
+            cycle_id=cycle_id,
+        )
 
         channels: dict[str, PeriodicDMP] = {}
         cycles: dict[str, Array] = {}
         report_channels: dict[str, dict[str, Any]] = {}
-        errors: dict[str, dict[str, dict[str, Any]]] = {k: {} for k in fit_errors.NAMES}
+        errors: dict[str, dict[str, dict[str, Any] | None]] = {k: {} for k in fit_errors.NAMES}
+        demo_spread: dict[str, dict[str, Any]] = {}
         scale: dict[str, float] = {}
-        # the model run forward in time from the span's start, at the learned period (its
+        # the model run forward in time from each span's start, at the learned period (its
         # rollout from phase 0 repeats every period, so one period of it serves every cycle)
-        time_phase = TWO_PI * (tt[sl] - tt[start]) / per
-        for name, (m, y) in data.items():
-            mc = regression.fit(m, y[sl], coords[name][sl], means[name])
+        time_phase = np.concatenate(
+            [
+                TWO_PI * (r.t[s.start : s.stop] - r.t[s.start]) / per - off
+                for r, s, off in zip(recs, spans, offsets, strict=True)
+            ]
+        )
+        single_period = n_cycles < 2
+        for name, (m, _) in recs[0].data.items():
+            kept = np.concatenate(
+                [r.data[name][1][s.start : s.stop] for r, s in zip(recs, spans, strict=True)]
+            )
+            kept_coords = np.concatenate(
+                [r.coords[name][s.start : s.stop] for r, s in zip(recs, spans, strict=True)]
+            )
+            mc = regression.fit(m, kept, kept_coords, means[name])
             cycle, dist, per_cycle = mc.grid, mc.dist, mc.per_cycle
             dmp = PeriodicDMP(
                 m,
@@ -453,65 +710,113 @@ class Skill:
             err = m.dist(rep, cycle)
             channels[name] = dmp
             cycles[name] = rep
-            kept = y[sl]
-            for kind, model in (
-                ("shape", fit_errors.interpolate_cycle(name, rep, ph_used)),
-                ("timing", fit_errors.interpolate_cycle(name, rep, time_phase)),
-                ("spread", mc.at_phase),
-            ):
-                errors[kind][name] = fit_errors.summary(
-                    name, fit_errors.channel_distance(name, kept, model)
-                )
+            errors["shape"][name] = fit_errors.summary(
+                name,
+                fit_errors.channel_distance(
+                    name, kept, fit_errors.interpolate_cycle(name, rep, ph_used)
+                ),
+            )
+            errors["timing"][name] = fit_errors.summary(
+                name,
+                fit_errors.channel_distance(
+                    name, kept, fit_errors.interpolate_cycle(name, rep, time_phase)
+                ),
+            )
+            # one period has nothing to compare with: no cycle-to-cycle spread
+            errors["spread"][name] = (
+                None
+                if single_period
+                else fit_errors.summary(name, fit_errors.channel_distance(name, kept, mc.at_phase))
+            )
             # the cycle's size: RMS distance of its samples from their mean, in the errors' unit
             centre = np.broadcast_to(means[name], kept.shape)
             size = fit_errors.channel_distance(name, kept, centre)
             scale[name] = float(np.sqrt(np.mean(size**2)))
             report_channels[name] = {
                 "manifold": m.to_dict(),
-                "spread_mean": float(np.sqrt(np.mean(dist**2))),
-                "spread_max_cycle": float(per_cycle.max()) if per_cycle.size else 0.0,
-                "fit_error_mean": float(err.mean()),
-                "fit_error_max": float(err.max()),
+                "spread_mean": None if single_period else float(np.sqrt(np.mean(dist**2))),
+                "spread_max_cycle": None if single_period else float(per_cycle.max()),
+                "cycle_fit_error_mean": float(err.mean()),
+                "cycle_fit_error_max": float(err.max()),
             }
+            if own_cycles:
+                # each recording's own mean cycle against the common one, RMS over the cycle
+                rms = [
+                    float(
+                        np.sqrt(np.mean(fit_errors.channel_distance(name, own[name], cycle) ** 2))
+                    )
+                    for own in own_cycles
+                ]
+                demo_spread[name] = {
+                    "mean": float(np.mean(rms)),
+                    "max": float(np.max(rms)),
+                    "per_demo": rms,
+                    "unit": fit_errors.UNITS.get(name, ""),
+                }
 
         self.channels_ = channels
         # phase of every demonstrated sample (rad, unwrapped; phase 0 = the learned cycle's
         # start), NaN outside the full cycles used: compares a demo with the skill sample by
         # sample even when its rate wavers
-        inside = (t_full >= tt[start]) & (t_full <= tt[stop - 1])
-        demo_phase = np.full(t_full.size, np.nan)
-        demo_phase[inside] = np.interp(t_full[inside], tt[sl], ph_used)
-        self.demo_phase_ = demo_phase
+        self.demo_phases_ = []
+        for r, s, off in zip(recs, spans, offsets, strict=True):
+            tf, tt = r.t_full, r.t
+            inside = (tf >= tt[s.start]) & (tf <= tt[s.stop - 1])
+            demo_phase = np.full(tf.size, np.nan)
+            demo_phase[inside] = np.interp(
+                tf[inside], tt[s.start : s.stop], s.phase[s.start : s.stop] - off
+            )
+            self.demo_phases_.append(demo_phase)
+        self.demo_phase_ = self.demo_phases_[0]
         self.cycle_ = cycles
-        self.period_ = float(per)
+        self.period_ = per
         self.omega_ = TWO_PI / self.period_
         self.n_cycles_ = int(n_cycles)
         self.dt_ = dt_grid
-        self.span_ = span
-        warnings = list(span.warnings) + fit_errors.flag_shape(errors, scale)
-        if span.source == "one_period":
-            warnings.append(
-                "the period is the declared single period; it is not verified by repetition"
+        self.span_ = spans[0]
+        self.spans_ = spans
+        warnings: list[str] = []
+        demos: list[dict[str, Any]] = []
+        for i, (r, s, off) in enumerate(zip(recs, spans, offsets, strict=True)):
+            label = "" if len(recs) == 1 else f"recording {i}: "
+            warnings += [label + w for w in s.warnings]
+            if s.source == "one_period":
+                warnings.append(
+                    "the period is the declared single period; it is not verified by repetition"
+                )
+            t_start = float(r.t[s.start] - r.t[0])
+            demos.append(
+                {
+                    "span": {
+                        "start_s": t_start,
+                        "end_s": t_start + s.n_cycles * s.period,
+                        "n_cycles": int(s.n_cycles),
+                    },
+                    "n_cycles": int(s.n_cycles),
+                    "period_s": float(s.period),
+                    "period_verified": bool(s.verified),
+                    "t_phase0_s": t_start,
+                    "phase_offset": float(off),
+                }
             )
-        t_start = float(tt[start] - tt[0])
+        warnings += fit_errors.flag_shape(errors, scale)
         self.fit_report_: dict[str, Any] = {
             "period_s": self.period_,
             "n_cycles": self.n_cycles_,
-            "period_given": period is not None,
-            "period_source": span.source,
-            "period_verified": bool(span.verified),
-            "repeat_error": float(span.repeat_error) if np.isfinite(span.repeat_error) else None,
-            "span": {
-                "start_s": t_start,
-                "end_s": t_start + self.n_cycles_ * self.period_,
-                "n_cycles": self.n_cycles_,
-            },
-            "t_phase0_s": t_start,
-            "samples_thinned_by": int(stride),
+            "n_demos": len(recs),
+            "period_given": opts.period is not None,
+            "period_source": spans[0].source,
+            "period_verified": all(bool(s.verified) for s in spans),
+            "repeat_error": _largest_finite([s.repeat_error for s in spans]),
+            "span": dict(demos[0]["span"]),
+            "demos": demos,
+            "t_phase0_s": demos[0]["t_phase0_s"],
+            "samples_thinned_by": int(recs[0].stride),
             "samples_used": int(ph_used.size),
             "samples_per_cycle": int(grid_n),
             "harmonics": int(n_harm),
             "errors": errors,
+            "demo_spread": demo_spread or None,
             "warnings": warnings,
             "channels": report_channels,
         }

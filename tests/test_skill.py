@@ -348,7 +348,7 @@ def test_fit_report_gives_period_cycles_and_spread(demo5: Demo, skill5: Skill) -
     )
     for c in chans.values():
         assert c["spread_max_cycle"] >= c["spread_mean"] * 0.8
-        assert 0.0 <= c["fit_error_mean"] <= c["fit_error_max"]
+        assert 0.0 <= c["cycle_fit_error_mean"] <= c["cycle_fit_error_max"]
 
 
 def test_explicit_period_is_used_as_given() -> None:

@@ -27,7 +27,7 @@ _EXAMPLE: dict[str, Any] = {
     "n_samples": 5001,
     "channels": ["position", "orientation", "stiffness"],
     "period_s": 2.0,
-    "n_cycles": 5.0,
+    "n_cycles": 5,
     "source": "simulator",
     "flavour": "json",
     "topic": "/ee_pose",
@@ -50,7 +50,7 @@ class DemoSummary(BaseModel):
     n_samples: int = Field(description="pose samples")
     channels: list[str] = Field(description="position, orientation, stiffness, joint_states")
     period_s: float | None = Field(description="estimated period; null when there is none")
-    n_cycles: float | None = None
+    n_cycles: int | None = None
     span: dict[str, float] | None = Field(default=None, description="start_s, end_s, n_cycles")
     period_verified: bool | None = None
     source: str = Field(description="studio, simulator, foxglove-json, foxglove-protobuf, ros2")

@@ -159,7 +159,7 @@ class ModelSummary(BaseModel):
     options: dict[str, Any] = Field(default_factory=dict)
     channels: list[str] = Field(default_factory=list)
     period_s: float | None = None
-    n_cycles: float | None = None
+    n_cycles: int | None = None
     metrics: dict[str, Any] = Field(
         default_factory=dict,
         description="what the fit used and how well it fits: span (start_s, end_s from the "
