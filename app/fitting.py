@@ -11,7 +11,9 @@ matches the demonstration's positions (and orientations when there is no positio
 from __future__ import annotations
 
 import logging
+import re
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -141,35 +143,83 @@ def fit_skill(demo: Demonstration, options: dict[str, Any]) -> FitResult:
     ``options`` are the Skill's constructor options plus ``period_s``, ``start_s``,
     ``end_s`` (seconds from the recording's start) and ``one_period``.
     """
+    return fit_skill_to_demos([demo], options)
+
+
+def fit_skill_to_demos(
+    demos: Sequence[Demonstration], options: dict[str, Any], labels: Sequence[str] | None = None
+) -> FitResult:
+    """Fit one :class:`rpdmp.Skill` to several demonstrations of it; raise :class:`FitError`.
+
+    Every demo must hold the same channels. ``options`` as for :func:`fit_skill`, except that
+    with several demos the window options (``start_s``, ``end_s``, ``one_period``) are refused:
+    the periodic part of each demo is found on its own. ``labels`` name the demos in errors
+    (default ``demo 0``, ``demo 1``, ...). ``metrics["demos"]`` holds each demo's kept span.
+    """
     from rpdmp import FitOptions, Skill
 
-    check_fit_options(demo, options)
-    arrays = demo_arrays(demo)
+    if not demos:
+        raise FitError("demos: give at least one demonstration")
+    names = list(labels) if labels is not None else [f"demo {i}" for i in range(len(demos))]
     options = dict(options)
     span = {k: options.pop(k, None) for k in SPAN_OPTIONS}
-    t0 = float(demo.t[0])
-    started = time.perf_counter()
+    if len(demos) > 1:
+        window = [k for k in ("start_s", "end_s", "one_period") if span[k]]
+        if window:
+            raise FitError(
+                f"{', '.join(window)}: a window is chosen in one demonstration; with several "
+                "the periodic part of each is found (fit them one by one to choose windows)"
+            )
+    arrays = [demo_arrays(d) for d in demos]
+    for name, arr in zip(names[1:], arrays[1:], strict=True):
+        if sorted(arr) != sorted(arrays[0]):
+            raise FitError(
+                f"demo_ids: {name} has the channels {sorted(arr)} but {names[0]} has "
+                f"{sorted(arrays[0])}; demonstrations fitted together need the same channels"
+            )
+    for name, demo in zip(names, demos, strict=True):
+        try:
+            check_fit_options(demo, {**span, **options})
+        except FitError as exc:
+            raise FitError(str(exc) if len(demos) == 1 else f"{name}: {exc}") from exc
     try:
         skill = Skill(**options)
     except TypeError as exc:
         raise FitError(f"options: {exc}") from exc
     except ValueError as exc:
         raise FitError(f"options: {exc}") from exc
+    started = time.perf_counter()
     try:
-        skill.fit(
-            demo.t,
-            position=arrays.get("position"),
-            orientation=arrays.get("orientation"),
-            stiffness=arrays.get("stiffness"),
-            options=FitOptions(
-                period=span["period_s"],
-                start=None if span["start_s"] is None else t0 + span["start_s"],
-                end=None if span["end_s"] is None else t0 + span["end_s"],
-                one_period=bool(span["one_period"]),
-            ),
-        )
+        if len(demos) == 1:
+            demo, arr = demos[0], arrays[0]
+            t0 = float(demo.t[0])
+            skill.fit(
+                demo.t,
+                position=arr.get("position"),
+                orientation=arr.get("orientation"),
+                stiffness=arr.get("stiffness"),
+                options=FitOptions(
+                    period=span["period_s"],
+                    start=None if span["start_s"] is None else t0 + span["start_s"],
+                    end=None if span["end_s"] is None else t0 + span["end_s"],
+                    one_period=bool(span["one_period"]),
+                ),
+            )
+        else:
+            skill.fit(
+                [(d.t, a) for d, a in zip(demos, arrays, strict=True)],
+                options=FitOptions(period=span["period_s"]),
+            )
     except ValueError as exc:
-        raise FitError(f"the demonstration cannot be fitted: {exc}") from exc
+        if len(demos) == 1:
+            raise FitError(f"the demonstration cannot be fitted: {exc}") from exc
+        # the library numbers the recordings t[0], t[1], ...: say which demo instead
+        text = re.sub(
+            r"\bt\[(\d+)\](\.)?",
+            lambda m: names[int(m.group(1))] + (": " if m.group(2) else ""),
+            str(exc),
+        )
+        raise FitError(f"the demonstrations cannot be fitted together: {text}") from exc
     fit_s = time.perf_counter() - started
     metrics = fit_metrics(skill)
     metrics.update(fit_time_s=fit_s, fit_report=_jsonable(dict(skill.fit_report_)))
@@ -181,7 +231,10 @@ def fit_metrics(skill: Skill) -> dict[str, Any]:
 
     ``shape``, ``timing``, ``spread``: per channel ``{mean, max, unit}`` (see
     :mod:`rpdmp.errors`); ``errors`` is ``shape`` under its older name; ``span``:
-    ``{start_s, end_s, n_cycles}`` (seconds from the recording's start); ``period_s``,
+    ``{start_s, end_s, n_cycles}`` (seconds from the recording's start); ``demos``: per
+    demonstration its kept span, ``n_cycles``, ``period_s``, ``period_verified`` and phase
+    offset; ``demo_spread``: per channel how far each demonstration's own mean cycle lies from
+    the common one (None for one demonstration); ``period_s``,
     ``n_cycles``, ``period_verified``, ``period_source``, ``repeat_error`` and ``warnings``.
     """
     rep = skill.fit_report_
@@ -193,6 +246,8 @@ def fit_metrics(skill: Skill) -> dict[str, Any]:
         "period_source": rep.get("period_source", "estimated"),
         "repeat_error": rep.get("repeat_error"),
         "span": rep.get("span"),
+        "demos": rep.get("demos"),
+        "demo_spread": rep.get("demo_spread"),
         "shape": errors.get("shape", {}),
         "timing": errors.get("timing", {}),
         "spread": errors.get("spread", {}),

@@ -267,3 +267,46 @@ def test_model_download_is_named_after_the_model(
     assert json.loads(Path(download.value.path()).read_text())["format"] == "rpdmp.skill"
     assert console.errors == []
     page.context.close()
+
+
+def test_several_demos_are_chosen_and_fitted_together(
+    browser: Browser,  # noqa: F811
+    server: Server,
+) -> None:
+    """The fit form's multi-select adds other demos; the fit sends them all as demo_ids and the
+    result lists the span each one kept."""
+    upload = httpx.post(
+        server.url + "/api/demos",
+        files={"file": ("again.mcap", _demo_mcap(), "application/octet-stream")},
+        data={"name": "four more rounds"},
+        timeout=30.0,
+    )
+    assert upload.status_code == 201, upload.text
+    other = upload.json()["id"]
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    sent: list[dict[str, Any]] = []
+    page.on(
+        "request",
+        lambda r: (
+            sent.append(json.loads(r.post_data or "{}"))
+            if r.method == "POST" and r.url.endswith("/api/models")
+            else None
+        ),
+    )
+    _open_fit(page)
+    choices = page.locator("#fit-more-demos option")
+    expect(choices).to_have_count(1)  # every demo but the one the form is open for
+    expect(choices).to_have_text("four more rounds")
+    page.locator("#fit-more-demos").select_option([other])
+    page.get_by_role("button", name="Fit model").click()
+    expect(page.locator("#fit-status")).to_have_text(
+        'Fitted model "four circles and 1 more".', timeout=20_000
+    )
+    assert len(sent) == 1 and sent[0]["demo_ids"][1] == other and len(sent[0]["demo_ids"]) == 2
+    assert "demo_id" not in sent[0]
+    rows = page.locator("#fit-result table.demo-spans tbody tr")
+    expect(rows).to_have_count(2)
+    expect(rows.nth(1)).to_contain_text("four more rounds")
+    expect(rows.nth(1)).to_contain_text(" s to ")
+    assert console.errors == []
+    page.context.close()

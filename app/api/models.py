@@ -16,6 +16,7 @@ from app.fitting import (
     FitError,
     compare_with_demo,
     fit_skill,
+    fit_skill_to_demos,
     kept_span,
     max_stable_dt,
     phase0_time,
@@ -29,6 +30,8 @@ logger = logging.getLogger(__name__)
 
 router = APIRouter(prefix="/api/models", tags=["models"])
 
+#: most demos one fit takes
+MAX_DEMOS_PER_FIT = 20
 #: longest rollout served (samples: 100 s at 500 Hz), so one request cannot exhaust memory
 MAX_ROLLOUT_STEPS = 50_000
 
@@ -92,6 +95,10 @@ class FitRequest(FitOptions):
             "examples": [
                 {"demo_id": "20261214T101500-3fa2b9c1", "n_basis": 30},
                 {
+                    "demo_ids": ["20261214T101500-3fa2b9c1", "20261214T102200-77d0e4b2"],
+                    "name": "drill skill from two demos",
+                },
+                {
                     "demo_id": "20261214T101500-3fa2b9c1",
                     "name": "drill skill",
                     "options": {"n_basis": 40, "orientation": "so3"},
@@ -100,9 +107,45 @@ class FitRequest(FitOptions):
         },
     )
 
-    demo_id: str = Field(max_length=100)
+    demo_id: str | None = Field(default=None, max_length=100, description="the demo to fit")
+    demo_ids: list[str] | None = Field(
+        default=None,
+        max_length=MAX_DEMOS_PER_FIT,
+        description="several demos of one skill, fitted together (instead of demo_id): their "
+        "cycles are aligned on one phase and one mean cycle is fitted; each demo's kept span "
+        "is in metrics.demos; they need the same channels, and no window options",
+    )
     name: str | None = Field(default=None, max_length=200, description="display name")
     options: FitOptions | None = None
+
+    def demo_list(self) -> list[str]:
+        """The demo ids to fit, checked: one of demo_id, demo_ids; no duplicates (422)."""
+        if self.demo_id is not None and self.demo_ids is not None:
+            raise HTTPException(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                detail="demo_id, demo_ids: give one of them, not both",
+            )
+        if self.demo_ids is None:
+            if self.demo_id is None:
+                raise HTTPException(
+                    status.HTTP_422_UNPROCESSABLE_CONTENT,
+                    detail="demo_id: give the demo to fit (or demo_ids: several demos)",
+                )
+            return [self.demo_id]
+        if not self.demo_ids:
+            raise HTTPException(
+                status.HTTP_422_UNPROCESSABLE_CONTENT,
+                detail="demo_ids: the list is empty; give at least one demo id",
+            )
+        seen: set[str] = set()
+        for demo_id in self.demo_ids:
+            if demo_id in seen:
+                raise HTTPException(
+                    status.HTTP_422_UNPROCESSABLE_CONTENT,
+                    detail=f"demo_ids: {demo_id!r} is listed twice; give each demo once",
+                )
+            seen.add(demo_id)
+        return list(self.demo_ids)
 
     def skill_options(self) -> dict[str, Any]:
         nested = self.options.model_dump(exclude_none=True) if self.options else {}
@@ -155,7 +198,12 @@ class ModelSummary(BaseModel):
     id: str
     name: str = ""
     created: str
-    demo_id: str | None = None
+    demo_id: str | None = Field(
+        default=None, description="the demo fitted (the first one when several were)"
+    )
+    demo_ids: list[str] | None = Field(
+        default=None, description="every demo fitted, when several were fitted together"
+    )
     options: dict[str, Any] = Field(default_factory=dict)
     channels: list[str] = Field(default_factory=list)
     period_s: float | None = None
@@ -233,9 +281,12 @@ def _load_skill(store: StoreDep, model_id: str) -> tuple[Any, dict[str, Any]]:
     "",
     status_code=status.HTTP_201_CREATED,
     response_model=ModelSummary,
-    summary="Fit a skill to a stored demonstration",
+    summary="Fit a skill to a stored demonstration, or to several",
     description="Fits every channel of the demo (stiffness is interpolated onto the pose "
-    "times) and reports the period, the cycles used and the mean and max error per channel.",
+    "times) and reports the period, the cycles used and the mean and max error per channel. "
+    "`demo_ids` instead of `demo_id` fits one skill to several demos of it (same channels): "
+    "`metrics.demos` gives each one's kept span, `metrics.demo_spread` how far each one's own "
+    "mean cycle lies from the common one.",
     responses={
         **_NOT_FOUND,
         422: {"description": "Bad options, or the library refused the demonstration"},
@@ -243,27 +294,41 @@ def _load_skill(store: StoreDep, model_id: str) -> tuple[Any, dict[str, Any]]:
 )
 def create_model(store: StoreDep, request: FitRequest) -> dict[str, Any]:
     options = request.skill_options()
+    demo_ids = request.demo_list()
+    summaries, demos = [], []
+    for demo_id in demo_ids:
+        try:
+            summaries.append(store.get_demo(demo_id))
+            demos.append(store.load_demo(demo_id))
+        except NotFoundError as exc:
+            raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
+        except DemoFormatError as exc:
+            raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
     try:
-        summary = store.get_demo(request.demo_id)
-        demo = store.load_demo(request.demo_id)
-    except NotFoundError as exc:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=str(exc)) from exc
-    except DemoFormatError as exc:
-        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
-    try:
-        result = fit_skill(demo, options)
+        if request.demo_ids is None:
+            result = fit_skill(demos[0], options)
+        else:
+            labels = [f"demo {i!r}" for i in demo_ids]
+            result = fit_skill_to_demos(demos, options, labels)
     except FitError as exc:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail=str(exc)) from exc
     metrics = dict(result.metrics)
+    for demo_id, kept in zip(demo_ids, metrics.get("demos") or [], strict=False):
+        kept["demo_id"] = demo_id
+    default_name = summaries[0]["name"]
+    if len(demo_ids) > 1:
+        default_name = f"{default_name} and {len(demo_ids) - 1} more"
     meta = {
-        "name": request.name or summary["name"],
-        "demo_id": request.demo_id,
+        "name": request.name or default_name,
+        "demo_id": demo_ids[0],
         "options": options,
-        "channels": [c for c in demo.channels if c != "joint_states"],
+        "channels": [c for c in demos[0].channels if c != "joint_states"],
         "period_s": metrics.pop("period_s"),
         "n_cycles": metrics.pop("n_cycles"),
         "metrics": metrics,
     }
+    if request.demo_ids is not None:
+        meta["demo_ids"] = demo_ids
     return store.add_model(result.skill.to_dict(), meta)
 
 

@@ -93,6 +93,9 @@ export async function openFit(d) {
   $("fit-title").textContent = `Fit a model to "${d.name || d.id}"`;
   for (const id of ["fit-start", "fit-end"]) $(id).value = "";
   $("fit-one-period").checked = false;
+  // the other demonstrations, to fit together with this one
+  $("fit-more-demos").replaceChildren(...state.demos.filter((o) => o.id !== d.id)
+    .map((o) => h("option", { value: o.id }, o.name || o.id)));
   say("fit-status", "");
   say("fit-error", "");
   $("fit-result").replaceChildren();
@@ -158,6 +161,29 @@ export function fitOptions() {
   return out;
 }
 
+/** Ids of the other demonstrations chosen to be fitted together with the form's one. */
+export function moreDemoIds() {
+  return Array.from($("fit-more-demos").selectedOptions, (o) => o.value);
+}
+
+/** Each demonstration's kept span, when several were fitted together (else null). */
+function demoSpans(m) {
+  if (!Array.isArray(m.demos) || m.demos.length < 2) return null;
+  const name = (id) => {
+    const d = state.demos.find((o) => o.id === id);
+    return d ? d.name || d.id : id;
+  };
+  return h("table", { class: "demo-spans" },
+    h("caption", {}, "Demonstrations fitted together: the span each one kept"),
+    h("thead", {}, h("tr", {}, ["Demonstration", "Kept span", "Cycles", "Period"]
+      .map((c) => h("th", { scope: "col" }, c)))),
+    h("tbody", {}, m.demos.map((d) => h("tr", { "data-demo": d.demo_id || "" },
+      h("th", { scope: "row" }, name(d.demo_id)),
+      h("td", { class: "num" }, d.span ? `${fmt(d.span.start_s)} s to ${fmt(d.span.end_s)} s` : "–"),
+      h("td", { class: "num" }, d.n_cycles),
+      h("td", { class: "num" }, `${fmt(d.period_s)} s`)))));
+}
+
 /** The result of a fit: facts, warnings, the named errors and the next steps. */
 export function fitResultView(model, demo) {
   const m = model.metrics || {};
@@ -166,6 +192,7 @@ export function fitResultView(model, demo) {
   return [
     fitFacts(model),
     warningsList(warningsOf(m)),
+    demoSpans(m),
     kinds.length ? errorsTable(kinds, "How well the model reproduces the demonstration") : null,
     h("div", { class: "buttons" },
       h("button", {
@@ -203,7 +230,10 @@ export async function submitFit() {
   const demo = fit.demo;
   $("fit-result").replaceChildren();
   say("fit-status", "Fitting…");
-  const body = { demo_id: $("fit-demo-id").value, ...fitOptions() };
+  const more = moreDemoIds();
+  const body = more.length
+    ? { demo_ids: [$("fit-demo-id").value, ...more], ...fitOptions() }
+    : { demo_id: $("fit-demo-id").value, ...fitOptions() };
   const model = await busy($("fit-submit"), () =>
     guarded("fit-error", () => api("POST", "/api/models", body)));
   if (model === undefined) {
