@@ -18,9 +18,17 @@ from .manifolds.base import Array, Manifold
 
 def fourier_design(phase: Array, n_harmonics: int) -> Array:
     """Columns ``1, cos(k phi), sin(k phi)`` for k = 1 .. n_harmonics."""
-    k = np.arange(1, n_harmonics + 1)
-    a = np.outer(phase, k)
-    return np.concatenate([np.ones((phase.size, 1)), np.cos(a), np.sin(a)], axis=1)
+    phase = np.asarray(phase, dtype=float)
+    out = np.empty((phase.size, 1 + 2 * n_harmonics))
+    out[:, 0] = 1.0
+    if n_harmonics:
+        # e^{ik phi} as powers of e^{i phi}: one sine and cosine per sample instead of one per
+        # harmonic (the product's rounding grows like k eps, negligible for a few hundred)
+        z = np.exp(1j * phase)
+        powers = np.cumprod(np.broadcast_to(z[:, None], (phase.size, n_harmonics)), axis=1)
+        out[:, 1 : 1 + n_harmonics] = powers.real
+        out[:, 1 + n_harmonics :] = powers.imag
+    return out
 
 
 def drift_design(s: Array, degree: int) -> Array:

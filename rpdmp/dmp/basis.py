@@ -28,7 +28,8 @@ def default_width(n_basis: int, regression: str = "lstsq") -> float:
 def activations(phase: ArrayLike, c: Array, h: float) -> Array:
     """``psi_i(phi) = exp(h (cos(phi - c_i) - 1))``, shape ``[..., N]``."""
     phi = np.asarray(phase, dtype=float)[..., None]
-    return np.exp(h * (np.cos(phi - c) - 1.0))
+    # cos(phi - c) = cos phi cos c + sin phi sin c: two cosines per phase, not one per basis
+    return np.exp(h * (np.cos(phi) * np.cos(c) + np.sin(phi) * np.sin(c) - 1.0))
 
 
 def features(phase: ArrayLike, c: Array, h: float) -> Array:

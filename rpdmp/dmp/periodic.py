@@ -48,9 +48,14 @@ MAX_BASIS = 2000
 STABLE_STEP = 3.0
 #: most numbers a rollout returns (n_steps times the size of a point)
 MAX_ROLLOUT_VALUES = 50_000_000
-#: Karcher-mean tolerance for the goal (step norm in coordinates): the fit is exact for any
-#: goal near the centre of the cycle, so the mean need not be converged to rounding
-GOAL_TOL = 1e-6
+#: Karcher-mean tolerance for the goal (step norm in coordinates: 1e-3 rad, or 0.1 % of a
+#: stiffness): the fit is exact for any goal near the centre of the cycle, so the mean need
+#: not be converged to rounding
+GOAL_TOL = 1e-3
+#: samples of the cycle the goal's mean is taken over (evenly spaced, at least): for the same
+#: reason a hundred or so place it as well as every sample, and on SPD each Karcher iteration
+#: costs a batched eigendecomposition of the samples it averages
+GOAL_SAMPLES = 128
 
 
 class NotFittedError(ValueError):
@@ -234,7 +239,7 @@ class PeriodicDMP:
         # The goal only has to be a fixed point near the centre of the cycle (the fit is exact
         # for whichever goal it uses), so the mean need not be converged to rounding error.
         g = (
-            self.manifold.mean(y, tol=GOAL_TOL)
+            self.manifold.mean(y[:: max(1, n // GOAL_SAMPLES)], tol=GOAL_TOL)
             if goal is None
             else self.manifold.check_point(goal, "goal")
         )
@@ -418,9 +423,22 @@ class PeriodicDMP:
         out = np.empty((n_steps, *self.manifold.point_shape))
         y, z, frame = state.y, state.z, None
         m, g, a, b, tr = self.manifold, self.goal_, self.alpha_z, self.beta_z, self.transport
+        if tr and not m.velocity_coords_parallel:
+            for k in range(n_steps):
+                out[k] = y
+                y, z, _, frame = integrate_step(m, y, z, forcing[k], g, h, a, b, tr, frame)
+            return out
+        # integrate_step without transport, inlined (the same operations in the same order, so
+        # the same numbers): the per-step call overhead is a third of a long rollout's time
+        c = 0.5 * h * a
+        keep, gain, den = 1.0 - c, a * b, 1.0 + c
+        frame1, log1, exp1 = m.frame1, m.log1, m.exp1
         for k in range(n_steps):
             out[k] = y
-            y, z, _, frame = integrate_step(m, y, z, forcing[k], g, h, a, b, tr, frame)
+            fr = frame1(y)
+            u = (z * keep + h * (gain * log1(g, y, fr) + forcing[k])) / den
+            y = exp1(h * u, y, fr)
+            z = u
         return out
 
     # ------------------------------------------------------------------ serialisation

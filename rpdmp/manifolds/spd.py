@@ -9,6 +9,8 @@ not depend on the unit of stiffness.
 
 from __future__ import annotations
 
+import threading
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -23,9 +25,9 @@ def _mT(a: Array) -> Array:
     return np.swapaxes(a, -1, -2)
 
 
-def sym_funcm(s: Array, func: Any) -> Array:
-    """``V f(L) V^T`` for symmetric ``s = V L V^T``."""
-    lam, vec = np.linalg.eigh(s)
+def sym_funcm(s: Array, func: Any, remember: bool = False) -> Array:
+    """``V f(L) V^T`` for symmetric ``s = V L V^T`` (``remember``: see :func:`eigh`)."""
+    lam, vec = eigh(s, remember)
     return (vec * func(lam)[..., None, :]) @ _mT(vec)
 
 
@@ -41,10 +43,58 @@ def _eigh1(a: Array) -> tuple[Array, Array]:
     return lam, vec
 
 
+#: batched eigendecompositions remembered (a fit decomposes the same samples several times)
+CACHE_SIZE = 4
+#: arrays smaller than this many matrices are decomposed again rather than looked up
+CACHE_MIN = 64
+_cache: OrderedDict[tuple[tuple[int, ...], bytes], tuple[Array, Array]] = OrderedDict()
+_cache_lock = threading.Lock()
+
+
+def eigh(a: Array, remember: bool = False) -> tuple[Array, Array]:
+    """``np.linalg.eigh`` of symmetric matrices ``[..., m, m]``; ``remember`` large batches.
+
+    Validating a fit's samples, their log-Euclidean mean and whitening at them decompose the
+    same array: those calls remember it. The last CACHE_SIZE batches are kept (by content, so a
+    changed array is decomposed again) and returned read-only.
+    """
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 2:
+        return _eigh1(a)
+    if not remember or a.ndim < 3 or a.shape[0] < CACHE_MIN:
+        return np.linalg.eigh(a)  # type: ignore[return-value]
+    key = (a.shape, a.tobytes())
+    with _cache_lock:
+        hit = _cache.get(key)
+        if hit is not None:
+            _cache.move_to_end(key)
+            return hit
+    lam, vec = np.linalg.eigh(a)
+    lam.flags.writeable = False
+    vec.flags.writeable = False
+    with _cache_lock:
+        _cache[key] = (lam, vec)
+        while len(_cache) > CACHE_SIZE:
+            _cache.popitem(last=False)
+    return lam, vec
+
+
+def clear_cache() -> None:
+    """Forget every remembered decomposition (benchmarks time a fit from cold)."""
+    with _cache_lock:
+        _cache.clear()
+
+
 def _sqrt_and_invsqrt(s: Array) -> tuple[Array, Array]:
-    lam, vec = np.linalg.eigh(s)
+    lam, vec = eigh(s, remember=True)
     r = np.sqrt(lam)
     return (vec * r[..., None, :]) @ _mT(vec), (vec / r[..., None, :]) @ _mT(vec)
+
+
+def _invsqrt(s: Array) -> Array:
+    """``s^-1/2`` alone (whitening needs no ``s^1/2``)."""
+    lam, vec = eigh(s, remember=True)
+    return (vec / np.sqrt(lam)[..., None, :]) @ _mT(vec)
 
 
 class SPD(Manifold):
@@ -74,13 +124,18 @@ class SPD(Manifold):
 
     # ---------------------------------------------------------------- validation
     def _check_constraint(self, arr: Array, name: str) -> None:
-        asym = np.abs(arr - _mT(arr)).max(axis=(-1, -2))
-        size = np.abs(arr).max(axis=(-1, -2))
+        flat = arr.reshape(*arr.shape[:-2], self.m * self.m)
+        off = self._flat[self.m :]  # upper entries against their mirrors below the diagonal
+        low = self._cols[self.m :] * self.m + self._rows[self.m :]
+        asym = np.abs(flat[..., off] - flat[..., low]).max(axis=-1, initial=0.0)
+        size = np.abs(flat).max(axis=-1)
         if np.any(asym > self.sym_tol * np.maximum(size, np.finfo(float).tiny)):
             raise ValueError(
                 f"{name}: matrix is not symmetric (relative asymmetry > {self.sym_tol:g})"
             )
-        lam = np.linalg.eigvalsh(0.5 * (arr + _mT(arr)))
+        # the same decomposition as the symmetrised matrices' later ones (see eigh)
+        clean = self._clean(arr)
+        lam = eigh(clean, remember=True)[0] if arr.ndim == 3 else np.linalg.eigvalsh(clean)
         bad = lam[..., 0] <= self.m * np.finfo(float).eps * np.abs(lam[..., -1])
         if np.any(bad):
             raise ValueError(
@@ -127,18 +182,26 @@ class SPD(Manifold):
         half, _ = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
         return half @ self.unmandel(coords) @ half
 
+    def _mandel_funcm(self, sym: Array, func: Any) -> Array:
+        """``mandel(V f(L) V^T)`` of symmetric ``sym = V L V^T``, building only the m(m+1)/2
+        entries the Mandel vector holds."""
+        lam, vec = eigh(sym)
+        fv = vec * func(lam)[..., None, :]
+        entries = np.einsum("...ik,...ik->...i", fv[..., self._rows, :], vec[..., self._cols, :])
+        return entries * self._scale
+
     def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
-        _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        ihalf = _invsqrt(np.asarray(base_point, dtype=float))
         inner = ihalf @ np.asarray(point, dtype=float) @ ihalf
-        return self.mandel(sym_funcm(0.5 * (inner + _mT(inner)), np.log))
+        return self._mandel_funcm(0.5 * (inner + _mT(inner)), np.log)
 
     def log_coords_many(self, points: tuple[ArrayLike, ...], base_point: ArrayLike) -> list[Array]:
         # one eigendecomposition of the base points serves every point array
-        _, ihalf = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
+        ihalf = _invsqrt(np.asarray(base_point, dtype=float))
         out = []
         for p in points:
             inner = ihalf @ np.asarray(p, dtype=float) @ ihalf
-            out.append(self.mandel(sym_funcm(0.5 * (inner + _mT(inner)), np.log)))
+            out.append(self._mandel_funcm(0.5 * (inner + _mT(inner)), np.log))
         return out
 
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
@@ -209,7 +272,7 @@ class SPD(Manifold):
 
     def _initial_mean(self, pts: Array, w: Array) -> Array:
         # The log-Euclidean mean is close to the affine-invariant one and always SPD.
-        return sym_funcm(np.einsum("n,nij->ij", w, sym_funcm(pts, np.log)), np.exp)
+        return sym_funcm(np.einsum("n,nij->ij", w, sym_funcm(pts, np.log, True)), np.exp)
 
     def random_point(
         self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
