@@ -112,6 +112,8 @@ def test_one_skill_is_fitted_to_several_demos_with_a_kept_span_each(client: Test
         assert abs(kept["span"]["start_s"] - rec.start_s) <= rec.period
         assert abs(kept["span"]["end_s"] - rec.end_s) <= rec.period
     assert model["n_cycles"] == sum(d["n_cycles"] for d in m["demos"])
+    listed = client.get(f"/api/demos/{ids[0]}").json()  # whole cycles are integers everywhere
+    assert isinstance(listed["n_cycles"], int) and isinstance(listed["span"]["n_cycles"], int)
     assert set(m["demo_spread"]) == {"position", "orientation", "stiffness"}
     assert m["demo_spread"]["position"]["unit"] == "m"
     for kind in ("shape", "timing", "spread"):

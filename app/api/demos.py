@@ -51,7 +51,9 @@ class DemoSummary(BaseModel):
     channels: list[str] = Field(description="position, orientation, stiffness, joint_states")
     period_s: float | None = Field(description="estimated period; null when there is none")
     n_cycles: int | None = None
-    span: dict[str, float] | None = Field(default=None, description="start_s, end_s, n_cycles")
+    span: dict[str, int | float] | None = Field(
+        default=None, description="start_s, end_s (s), n_cycles (a whole number)"
+    )
     period_verified: bool | None = None
     source: str = Field(description="studio, simulator, foxglove-json, foxglove-protobuf, ros2")
     flavour: str = Field(description="message encoding of the pose channel: json, protobuf, ros2")
