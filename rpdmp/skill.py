@@ -22,7 +22,7 @@ import copy
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, cast
 
 import numpy as np
@@ -526,17 +526,7 @@ class Skill:
         hi = int(np.searchsorted(t_full, tt[span.stop - 1])) + 1
         phase = np.interp(t_full, tt, np.where(np.isfinite(span.phase), span.phase, np.nan))
         phase[t_full < tt[0]] = -1.0
-        return Span(
-            span.period,
-            phase,
-            lo,
-            hi,
-            span.n_cycles,
-            span.verified,
-            span.source,
-            span.repeat_error,
-            span.warnings,
-        )
+        return replace(span, phase=phase, start=lo, stop=hi)
 
     def estimate_period(
         self,
