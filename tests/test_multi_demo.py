@@ -157,3 +157,15 @@ def test_a_single_period_reports_no_cycle_to_cycle_spread() -> None:
         assert "fit_error_mean" not in ch
     assert rep["errors"]["shape"]["position"]["mean"] >= 0.0
     assert rep["demo_spread"] is None
+
+
+def test_a_recording_given_on_the_other_quaternion_hemisphere_fits_the_same(
+    recs: list[object], joint: Skill
+) -> None:
+    flipped = [
+        (r.t, {"position": r.position, "orientation": sign * r.orientation})  # type: ignore[attr-defined]
+        for r, sign in zip(recs, (1.0, -1.0), strict=True)
+    ]
+    skill = Skill(n_basis=25).fit(flipped)
+    assert skill.fit_report_["errors"] == joint.fit_report_["errors"]
+    assert skill.fit_report_["demos"] == joint.fit_report_["demos"]
