@@ -99,8 +99,10 @@ def demo_forcing(
     step, att = manifold.log_coords_many((nxt, goal), samples)
     u = step / h  # velocity from t to t+1, at Y_t
     prev_u = np.roll(u, 1, axis=0)
-    prev_y = np.roll(samples, 1, axis=0)
-    z_in = manifold.transport_coords(prev_u, prev_y, samples) if transport else prev_u
+    if transport:
+        z_in = manifold.transport_coords(prev_u, np.roll(samples, 1, axis=0), samples)
+    else:
+        z_in = prev_u
     c = 0.5 * h * alpha_z
     f = (u * (1.0 + c) - z_in * (1.0 - c)) / h - alpha_z * beta_z * att
     return f, z_in

@@ -200,8 +200,9 @@ class SPD(Manifold):
         ihalf = _invsqrt(np.asarray(base_point, dtype=float))
         out = []
         for p in points:
+            # eigh reads one triangle only: the whitened matrix needs no symmetrising
             inner = ihalf @ np.asarray(p, dtype=float) @ ihalf
-            out.append(self._mandel_funcm(0.5 * (inner + _mT(inner)), np.log))
+            out.append(self._mandel_funcm(inner, np.log))
         return out
 
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
