@@ -9,9 +9,10 @@ that the API maps to statuses in one table (``app/api/errors.py``); nothing here
 from __future__ import annotations
 
 import logging
+from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from app.fitting import fit_skill
+from app.fitting import fit_skill, fit_skill_to_demos
 from app.store import DamagedFileError, DemoStore
 
 if TYPE_CHECKING:
@@ -21,28 +22,44 @@ logger = logging.getLogger(__name__)
 
 
 def fit_and_store(
-    store: DemoStore, demo_id: str, options: dict[str, Any], name: str | None = None
+    store: DemoStore,
+    demo_id: str | Sequence[str],
+    options: dict[str, Any],
+    name: str | None = None,
 ) -> dict[str, Any]:
-    """Fit a skill to stored demo ``demo_id`` with ``options`` (those of
-    :func:`app.fitting.fit_skill`) and store it; return the stored model's summary.
+    """Fit a skill to stored demo ``demo_id`` (or to several demos of one skill, a sequence of
+    ids) with ``options`` (those of :func:`app.fitting.fit_skill`) and store it; return the
+    stored model's summary. With a sequence, ``metrics.demos`` gives each demo's kept span
+    (with its ``demo_id``) and the summary lists ``demo_ids``.
 
     Raises ``NotFoundError`` (no such demo), ``DemoFormatError`` (its file no longer reads),
-    ``FitError`` (the options or the demonstration are refused) or ``StorageError``."""
-    summary = store.get_demo(demo_id)
-    demo = store.load_demo(demo_id)
-    result = fit_skill(demo, options)
+    ``FitError`` (the options or the demonstrations are refused) or ``StorageError``."""
+    several = not isinstance(demo_id, str)
+    demo_ids = list(demo_id) if several else [str(demo_id)]
+    summaries = [store.get_demo(i) for i in demo_ids]
+    demos = [store.load_demo(i) for i in demo_ids]
+    if several:
+        result = fit_skill_to_demos(demos, options, [f"demo {i!r}" for i in demo_ids])
+    else:
+        result = fit_skill(demos[0], options)
     metrics = dict(result.metrics)
+    for kept_id, kept in zip(demo_ids, metrics.get("demos") or [], strict=False):
+        kept["demo_id"] = kept_id
+    default_name = summaries[0]["name"]
+    if len(demo_ids) > 1:
+        default_name = f"{default_name} and {len(demo_ids) - 1} more"
     meta = {
-        "name": name or summary["name"],
-        "demo_id": demo_id,
+        "name": name or default_name,
+        "demo_id": demo_ids[0],
         "options": options,
-        "channels": [c for c in demo.channels if c != "joint_states"],
+        "channels": [c for c in demos[0].channels if c != "joint_states"],
         "period_s": metrics.pop("period_s"),
         "n_cycles": metrics.pop("n_cycles"),
         "metrics": metrics,
     }
+    meta["demo_ids"] = demo_ids if several else None
     stored = store.add_model(result.skill.to_dict(), meta)
-    logger.info("fitted demo %s: model %s", demo_id, stored["id"])
+    logger.info("fitted demos %s: model %s", ", ".join(demo_ids), stored["id"])
     return stored
 
 

@@ -27,7 +27,7 @@ _EXAMPLE: dict[str, Any] = {
     "n_samples": 5001,
     "channels": ["position", "orientation", "stiffness"],
     "period_s": 2.0,
-    "n_cycles": 5.0,
+    "n_cycles": 5,
     "source": "simulator",
     "flavour": "json",
     "topic": "/ee_pose",
@@ -51,8 +51,10 @@ class DemoSummary(BaseModel):
     n_samples: int = Field(ge=0, description="pose samples")
     channels: list[str] = Field(description="position, orientation, stiffness, joint_states")
     period_s: float | None = Field(gt=0, description="estimated period; null when there is none")
-    n_cycles: float | None = None
-    span: dict[str, float] | None = Field(default=None, description="start_s, end_s, n_cycles")
+    n_cycles: int | None = None
+    span: dict[str, int | float] | None = Field(
+        default=None, description="start_s, end_s (s), n_cycles (a whole number)"
+    )
     period_verified: bool | None = None
     source: str = Field(description="studio, simulator, foxglove-json, foxglove-protobuf, ros2")
     flavour: str = Field(description="message encoding of the pose channel: json, protobuf, ros2")
