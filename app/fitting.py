@@ -128,6 +128,8 @@ def check_fit_options(demo: Demonstration, options: dict[str, Any]) -> None:
             raise FitError(
                 f"{name}: {value:.4g} s is outside the recording (0 to {duration:.4g} s)"
             )
+    if start is not None and end is not None and end <= start:
+        raise FitError(f"end_s: {end:.4g} s is before the start ({start:.4g} s)")
     if start is not None and end is not None and end - start < MIN_SAMPLES_PER_PERIOD * step:
         raise FitError(
             f"start_s, end_s: the window {start:.4g} to {end:.4g} s is too short (at least "

@@ -1,7 +1,8 @@
 """Service settings: command-line options override the environment, which overrides defaults.
 
 One typed object (pydantic-settings), read once per process through :func:`get_settings`.
-Environment variables: ``RPDMP_DATA_DIR`` (demo store folder, default ``recordings``),
+Environment variables: ``RPDMP_DATA_DIR`` (demo store folder, default the user's data folder
+``$XDG_DATA_HOME/rpdmp``, else ``~/.local/share/rpdmp``: never the bundled ``recordings/``),
 ``RPDMP_HOST`` (default ``127.0.0.1``), ``RPDMP_PORT`` (default 8000), ``RPDMP_TOKEN`` (access
 token; required to bind anything but a loopback address), ``RPDMP_MAX_UPLOAD_MB`` (default 256),
 ``RPDMP_VISER_PORT`` (the 3D viewer's internal loopback port, default 8080), ``RPDMP_SIM``
@@ -49,6 +50,15 @@ ENV_NAMES = {
     "allowed_origins": "RPDMP_ALLOWED_ORIGINS",
 }
 _EXPECTED = {int: "an integer", float: "a number"}
+
+
+def default_data_dir(env: Mapping[str, str] | None = None) -> Path:
+    """The user's data folder for the studio: ``$XDG_DATA_HOME/rpdmp``, else
+    ``~/.local/share/rpdmp`` (the XDG base directory default)."""
+    env = os.environ if env is None else env
+    base = env.get("XDG_DATA_HOME", "")
+    root = Path(base) if base and Path(base).is_absolute() else Path.home() / ".local" / "share"
+    return root / "rpdmp"
 
 
 class SettingsError(ValueError):
@@ -109,7 +119,7 @@ class Settings(BaseSettings):
         env_prefix="RPDMP_", frozen=True, extra="forbid", validate_default=False
     )
 
-    data_dir: Path = Path("recordings")
+    data_dir: Path = Field(default_factory=default_data_dir)
     host: str = DEFAULT_HOST
     port: int = DEFAULT_PORT
     token: str | None = None

@@ -206,7 +206,7 @@ def test_upload_over_the_limit_is_413_and_nothing_is_written(tmp_path: Path) -> 
 
 def test_missing_file_field_is_422(client: TestClient) -> None:
     r = client.post("/api/demos", data={"name": "x"})
-    assert r.status_code == 422 and r.json() == {"detail": "body.file: Field required"}
+    assert r.status_code == 422 and r.json() == {"detail": "File is required"}
 
 
 def test_fit_model_reports_metrics(client: TestClient, model: dict[str, Any], demo_id: str) -> None:
@@ -240,11 +240,9 @@ def test_fit_options_nested_flat_and_invalid(client: TestClient, demo_id: str) -
     assert Skill.from_dict(client.get(f"/api/models/{r.json()['id']}").json()).orientation == "so3"
     r = client.post("/api/models", json={"demo_id": demo_id, "n_basis": 1})
     assert r.status_code == 422
-    assert r.json() == {"detail": "body.n_basis: Input should be greater than or equal to 2"}
+    assert r.json() == {"detail": "Number of basis functions must be at least 2"}
     r = client.post("/api/models", json={"demo_id": demo_id, "bogus": 1})
-    assert r.status_code == 422 and r.json() == {
-        "detail": "body.bogus: Extra inputs are not permitted"
-    }
+    assert r.status_code == 422 and r.json() == {"detail": "Bogus is not a setting here"}
     r = client.post("/api/models", json={"demo_id": "nope"})
     assert r.status_code == 404 and r.json() == {"detail": "demo 'nope' not found"}
 
@@ -286,11 +284,13 @@ def test_rollout_refusals(client: TestClient, model: dict[str, Any]) -> None:
     r = client.post("/api/models/nope/rollout", json={"periods": 1})
     assert r.status_code == 404 and r.json() == {"detail": "model 'nope' not found"}
     r = client.post(f"/api/models/{model['id']}/rollout", json={"periods": 0})
-    assert r.status_code == 422 and r.json() == {
-        "detail": "body.periods: Input should be greater than 0"
-    }
+    assert r.status_code == 422 and r.json() == {"detail": "Periods must be greater than 0"}
+    # more than the limit: the step and then the periods are chosen to fit, and said
     r = client.post(f"/api/models/{model['id']}/rollout", json={"periods": 1000, "dt": 0.0001})
-    assert r.status_code == 422 and r.json()["detail"].startswith("rollout too long: ")
+    assert r.status_code == 200
+    out = r.json()
+    assert len(out["t"]) <= 50_000 and out["dt"] > 0.0001 and out["note"]
+    assert out["periods"] * out["period_s"] == pytest.approx(out["t"][-1], abs=2 * out["dt"])
 
 
 def test_rollout_without_its_demo_has_no_errors(

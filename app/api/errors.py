@@ -69,13 +69,104 @@ def _detail(exc: BaseException) -> str:
     return str(exc) or type(exc).__name__
 
 
+#: Field names in words, where the name alone does not say it (others: underscores to spaces).
+FIELD_WORDS: dict[str, str] = {
+    "n_basis": "number of basis functions",
+    "alpha_z": "alpha z",
+    "beta_z": "beta z",
+    "start_s": "start",
+    "end_s": "end",
+    "period_s": "period",
+    "dt": "time step",
+    "demo_id": "demonstration",
+    "demo_ids": "demonstrations",
+    "model_id": "model",
+    "one_period": "one period",
+    "partner_rate": "partner's rate",
+    "max_points": "number of points",
+    "file": "file",
+}
+
+#: Where a value comes from: not shown (the page knows it sent a body or a query).
+_LOCATIONS = frozenset({"body", "query", "path", "header", "cookie"})
+
+
+def field_words(loc: tuple[Any, ...] | list[Any]) -> str:
+    """A field's place in words: ``("body", "rules", 4, "zone")`` -> ``rule 5, zone``."""
+    parts: list[str] = []
+    for item in loc:
+        if isinstance(item, int):
+            if parts:
+                name = parts.pop()
+                single = name[:-1] if name.endswith("s") else name
+                parts.append(f"{single} {item + 1}")
+            else:
+                parts.append(f"item {item + 1}")
+        elif str(item) not in _LOCATIONS:
+            key = str(item)
+            parts.append(FIELD_WORDS.get(key, key.replace("_", " ")))
+    return ", ".join(parts)
+
+
+def _expected(ctx: dict[str, Any]) -> str:
+    text = str(ctx.get("expected", ""))
+    return text.replace("'", "")
+
+
+def _problem(err: dict[str, Any]) -> str:
+    """What is wrong with one value, in words (``must be a whole number``)."""
+    kind = str(err.get("type", ""))
+    ctx = err.get("ctx") or {}
+    limit = next((ctx[k] for k in ("gt", "ge", "lt", "le") if k in ctx), None)
+    if isinstance(limit, (int, float)) and not isinstance(limit, bool):
+        limit = f"{limit:g}"
+    words = {
+        "missing": "is required",
+        "int_parsing": "must be a whole number",
+        "int_type": "must be a whole number",
+        "int_from_float": "must be a whole number",
+        "float_parsing": "must be a number",
+        "float_type": "must be a number",
+        "finite_number": "must be a finite number",
+        "bool_parsing": "must be true or false",
+        "bool_type": "must be true or false",
+        "string_type": "must be text",
+        "list_type": "must be a list",
+        "dict_type": "must be an object",
+        "model_type": "must be an object",
+        "model_attributes_type": "must be an object",
+        "extra_forbidden": "is not a setting here",
+        "greater_than": f"must be greater than {limit}",
+        "greater_than_equal": f"must be at least {limit}",
+        "less_than": f"must be less than {limit}",
+        "less_than_equal": f"must be at most {limit}",
+        "literal_error": f"must be {_expected(ctx)}",
+        "enum": f"must be {_expected(ctx)}",
+        "string_too_short": f"must have at least {ctx.get('min_length')} characters",
+        "string_too_long": f"must have at most {ctx.get('max_length')} characters",
+        "too_short": f"must hold at least {ctx.get('min_length')} values",
+        "too_long": f"must hold at most {ctx.get('max_length')} values",
+        "json_invalid": "is not valid JSON",
+    }
+    if kind in words:
+        return words[kind]
+    msg = str(err.get("msg", "is invalid"))
+    if msg.startswith("Value error, "):
+        msg = msg[len("Value error, ") :]
+    return msg[:1].lower() + msg[1:]
+
+
 def validation_detail(exc: RequestValidationError) -> str:
-    """Pydantic's error list as one line: ``body.periods: Input should be greater than 0``."""
+    """Pydantic's error list in a person's words: ``Periods must be a whole number``."""
     parts = []
     for err in exc.errors():
-        loc = ".".join(str(p) for p in err.get("loc", ()))
-        parts.append(f"{loc}: {err.get('msg', 'invalid')}" if loc else str(err.get("msg")))
-    return "; ".join(parts) or "invalid request"
+        where = field_words(err.get("loc", ()))
+        problem = _problem(err)
+        if err.get("type") == "json_invalid":
+            where = "the request"
+        text = f"{where} {problem}" if where else f"the request {problem}"
+        parts.append(text[:1].upper() + text[1:])
+    return "; ".join(parts) or "The request is invalid"
 
 
 async def _on_validation_error(request: Request, exc: Exception) -> JSONResponse:

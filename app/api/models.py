@@ -23,6 +23,7 @@ from app.fitting import (
     rollout_demo,
 )
 from app.mcap import DemoFormatError, write_demo
+from app.rollout_plan import RolloutPlan, plan_rollout
 from app.store import NotFoundError
 
 logger = logging.getLogger(__name__)
@@ -31,6 +32,8 @@ router = APIRouter(prefix="/api/models", tags=["models"])
 
 #: longest rollout served (samples: 100 s at 500 Hz), so one request cannot exhaust memory
 MAX_ROLLOUT_STEPS = 50_000
+#: samples of a rollout whose step the server widens to fit (enough to draw and compare)
+DRAWN_ROLLOUT_STEPS = 20_000
 
 
 class FitOptions(BaseModel):
@@ -181,8 +184,9 @@ class Rollout(BaseModel):
 
     model_id: str
     demo_id: str | None
-    periods: float
-    dt: float
+    periods: float = Field(description="periods rolled out (fewer than asked when more do not fit)")
+    dt: float = Field(description="time step used (s; larger than asked when the steps do not fit)")
+    note: str = Field(default="", description="what was chosen instead of the request, in words")
     period_s: float
     t: list[float]
     position: list[list[float]] | None = None
@@ -332,16 +336,10 @@ def _fit_summary(summary: dict[str, Any]) -> dict[str, Any] | None:
     return {k: m[k] for k in keys if k in m} or None
 
 
-def _rollout_steps(skill: Any, body: RolloutRequest) -> int:
-    """Steps of the requested rollout, refused (422) before any work when too many or when
-    ``dt`` is too coarse for the skill's integration to stay stable."""
-    n_steps = round(body.periods * float(skill.period_) / body.dt) + 1
-    if n_steps > MAX_ROLLOUT_STEPS:
-        raise HTTPException(
-            status.HTTP_422_UNPROCESSABLE_CONTENT,
-            detail=f"rollout too long: {n_steps} steps, at most {MAX_ROLLOUT_STEPS} "
-            "(fewer periods or a larger dt)",
-        )
+def _rollout_steps(skill: Any, body: RolloutRequest) -> RolloutPlan:
+    """The rollout to run for ``body``: the step and the periods chosen to fit
+    MAX_ROLLOUT_STEPS (see :mod:`app.rollout_plan`); refused (422) before any work when ``dt``
+    is too coarse for the skill's integration to stay stable or one period cannot be drawn."""
     dt_max = max_stable_dt(skill)
     if body.dt > dt_max:
         raise HTTPException(
@@ -349,12 +347,24 @@ def _rollout_steps(skill: Any, body: RolloutRequest) -> int:
             detail=f"dt: {body.dt:g} s is too coarse for this skill (period "
             f"{float(skill.period_):.3g} s): its integration is stable up to {dt_max:.3g} s",
         )
-    return max(2, n_steps)
+    try:
+        return plan_rollout(
+            float(skill.period_),
+            body.periods,
+            body.dt,
+            max_steps=MAX_ROLLOUT_STEPS,
+            dt_max=dt_max,
+            target_steps=DRAWN_ROLLOUT_STEPS,
+        )
+    except ValueError as exc:
+        raise HTTPException(
+            status.HTTP_422_UNPROCESSABLE_CONTENT, detail=f"rollout too long: {exc}"
+        ) from None
 
 
 def _mcap_response(skill: Any, model_id: str, body: RolloutRequest) -> Response:
-    _rollout_steps(skill, body)
-    demo = rollout_demo(skill, body.periods, body.dt, name=f"rollout of {model_id}")
+    plan = _rollout_steps(skill, body)
+    demo = rollout_demo(skill, plan.periods, plan.dt, name=f"rollout of {model_id}")
     buf = io.BytesIO()
     write_demo(demo, buf)
     return Response(
@@ -388,8 +398,9 @@ def rollout(
     skill, summary = _load_skill(store, model_id)
     if format == "mcap":
         return _mcap_response(skill, model_id, body)
-    n_steps = _rollout_steps(skill, body)
-    roll = rollout_arrays(skill, n_steps, body.dt)
+    plan = _rollout_steps(skill, body)
+    n_steps = plan.n_steps
+    roll = rollout_arrays(skill, n_steps, plan.dt)
     period = float(skill.period_)
     comparison = None
     demo_id = summary.get("demo_id")
@@ -398,17 +409,18 @@ def rollout(
             demo = store.load_demo(demo_id)
             t0 = phase0_time(skill)
             comparison = compare_with_demo(
-                roll, body.dt, period, demo, t_phase0_s=t0, span=kept_span(skill)
+                roll, plan.dt, period, demo, t_phase0_s=t0, span=kept_span(skill)
             )
         except (NotFoundError, DemoFormatError):
             logger.info("model %s: demo %s is gone; rollout without errors", model_id, demo_id)
     out: dict[str, Any] = {
         "model_id": model_id,
         "demo_id": demo_id,
-        "periods": body.periods,
-        "dt": body.dt,
+        "periods": plan.periods,
+        "dt": plan.dt,
+        "note": plan.note,
         "period_s": period,
-        "t": (np.arange(n_steps) * body.dt).tolist(),
+        "t": (np.arange(n_steps) * plan.dt).tolist(),
         "errors": comparison["errors"] if comparison else None,
         "phase_shift_s": comparison["phase_shift_s"] if comparison else None,
         "span": skill.fit_report_.get("span"),

@@ -36,6 +36,45 @@ export function authHeaders() {
   return t ? { Authorization: `Bearer ${t}` } : {};
 }
 
+/** Field names in words, where underscores to spaces do not say it. */
+const FIELD_WORDS = {
+  n_basis: "number of basis functions",
+  start_s: "start",
+  end_s: "end",
+  period_s: "period",
+  dt: "time step",
+  demo_id: "demonstration",
+  demo_ids: "demonstrations",
+  model_id: "model",
+  partner_rate: "partner's rate",
+  max_points: "number of points",
+};
+
+function pieceWords(piece) {
+  const row = /^([a-z_]+?)s?\[(\d+)\]$/.exec(piece);
+  if (row) return `${row[1].replaceAll("_", " ")} ${Number(row[2]) + 1}`;
+  return FIELD_WORDS[piece] || piece.replaceAll("_", " ");
+}
+
+/**
+ * A server message in the page's words: a leading field path (`body.periods: `,
+ * `start_s, end_s: `, `rules[4].zone/direction: `) becomes words (`Periods: `, `Start and
+ * end: `, `Rule 5, zone and direction: `), and row indices in the text count from 1.
+ */
+export function inWords(detail) {
+  if (typeof detail !== "string") return detail;
+  const m = /^([a-z_][a-z0-9_.[\]/, ]*?): ([\s\S]*)$/.exec(detail);
+  let text = detail;
+  if (m && /[_.[\]]|^[a-z]+$/.test(m[1])) {
+    const where = m[1].replace(/^(body|query|path)\./, "").split(/,\s*/)
+      .map((part) => part.split(".").map((p) => p.split("/").map(pieceWords).join(" and "))
+        .join(", "))
+      .join(" and ");
+    text = `${where.charAt(0).toUpperCase()}${where.slice(1)}: ${m[2]}`;
+  }
+  return text.replace(/\b([a-z]+?)s\[(\d+)\]/g, (_, name, i) => `${name} ${Number(i) + 1}`);
+}
+
 function detailText(body, status) {
   if (body && body.detail !== undefined) {
     return typeof body.detail === "string" ? body.detail : JSON.stringify(body.detail);
@@ -71,7 +110,7 @@ export async function request(method, path, body, extraHeaders = {}) {
     }
   }
   if (res.status === 401) onUnauthorized(detailText(data, res.status), hasBearerToken());
-  if (!res.ok) throw new ApiError(res.status, detailText(data, res.status));
+  if (!res.ok) throw new ApiError(res.status, inWords(detailText(data, res.status)));
   return { data, status: res.status, headers: res.headers };
 }
 

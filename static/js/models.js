@@ -86,7 +86,8 @@ async function runRollout() {
     return;
   }
   say("rollout-status", `${roll.t.length} samples: ${fmt(roll.periods)} periods of ` +
-    `${fmt(roll.period_s)} s at ${fmt(roll.dt * 1000)} ms steps.`);
+    `${fmt(roll.period_s)} s at ${fmt(roll.dt * 1000)} ms steps.` +
+    (roll.note ? ` Chosen to fit: ${roll.note}.` : ""));
   const span = keptSpan(roll) || keptSpan(summary.metrics);
   const kinds = errorKinds({ errors: roll.errors }, ROLLOUT_ERRORS);
   if (kinds.length) {
