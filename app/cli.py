@@ -14,6 +14,7 @@ import logging
 import math
 import os
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -99,6 +100,16 @@ def _positive_int(text: str) -> int:
     return value
 
 
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}")
+    return value
+
+
 def _write_bytes(path: Path, data: bytes) -> None:
     from app.store import atomic_write_bytes
 
@@ -163,6 +174,15 @@ def cmd_serve(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc
+    try:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        probe = settings.data_dir / ".rpdmp-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as exc:
+        raise UsageError(
+            f"--data: cannot use {settings.data_dir} as the data folder: {exc.strerror or exc}"
+        ) from exc
     auth = "token required" if settings.token else "no token"
     print(
         f"rpdmp studio on http://{settings.host}:{settings.port} (data in {settings.data_dir}, "
@@ -227,10 +247,30 @@ def cmd_fit(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Most samples ``rpdmp rollout`` writes (about an hour at 500 Hz).
+MAX_CLI_ROLLOUT_STEPS = 2_000_000
+
+
 def cmd_rollout(args: argparse.Namespace) -> int:
-    from app.fitting import rollout_demo
+    from app.fitting import max_stable_dt, rollout_demo
 
     skill = _load_skill(args.model)
+    period = float(skill.period_)
+    dt_max = max_stable_dt(skill)
+    if args.dt > dt_max:
+        raise UsageError(
+            f"--dt: {args.dt:g} s is too coarse for this model (period {period:.3g} s): its "
+            f"integration is stable up to {dt_max:.3g} s"
+        )
+    n_steps = round(args.periods * period / args.dt) + 1
+    if n_steps > MAX_CLI_ROLLOUT_STEPS:
+        # the command line says exactly what to write: refuse rather than choose
+        plural = "" if args.periods == 1 else "s"
+        raise UsageError(
+            f"the rollout would be {n_steps:,} samples ({args.periods:g} period{plural} of "
+            f"{period:.4g} s at {args.dt:g} s steps); at most {MAX_CLI_ROLLOUT_STEPS:,}: "
+            "fewer --periods or a larger --dt"
+        )
     demo = rollout_demo(skill, args.periods, args.dt, name=f"rollout of {args.model.stem}")
     _write_bytes(args.output, _demo_bytes(demo))
     print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
@@ -294,67 +334,25 @@ def cmd_teach(args: argparse.Namespace) -> int:
             progress(f"{float(snap.get('time', 0.0)):.1f} {unit}")
 
     hooks = RunHooks(publish=show, publish_every=100)
-    demo = teach_scripted(args.scene, args.periods, seed=args.seed, hooks=hooks)
+    try:
+        demo = teach_scripted(args.scene, args.periods, seed=args.seed, hooks=hooks)
+    except ValueError as exc:
+        raise UsageError(_option_words(str(exc))) from exc
     progress.done(f"recorded {demo.n_samples} samples, {demo.duration_s:.1f} s")
     _write_bytes(args.output, _demo_bytes(demo))
     print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
     return 0
 
 
-#: Replay report entries in words: key -> (label, scale, unit, format).
-REPORT_LABELS: dict[str, tuple[str, float, str, str]] = {
-    "scene": ("scene", 1.0, "", "s"),
-    "periods": ("periods run", 1.0, "", "d"),
-    "period_s": ("period", 1.0, "s", ".4g"),
-    "duration_s": ("duration", 1.0, "s", ".3f"),
-    "n_samples": ("samples recorded", 1.0, "", "d"),
-    "dt": ("sample interval", 1000.0, "ms", ".3g"),
-    "start_residual_m": ("start pose reached within", 1000.0, "mm", ".2f"),
-    "start_grip_distance_m": ("hand to the task object at the start", 1000.0, "mm", ".1f"),
-    "mean_position_error_m": ("mean position error", 1000.0, "mm", ".2f"),
-    "max_position_error_m": ("max position error", 1000.0, "mm", ".2f"),
-    "mean_orientation_error_deg": ("mean orientation error", 1.0, "deg", ".2f"),
-    "max_orientation_error_deg": ("max orientation error", 1.0, "deg", ".2f"),
-    "mean_grip_force_n": ("mean grip force", 1.0, "N", ".1f"),
-    "max_grip_force_n": ("max grip force", 1.0, "N", ".1f"),
-    "min_stiffness_eigenvalue": ("smallest stiffness eigenvalue", 1.0, "N/m", ".4g"),
-    "stiffness_source": ("stiffness from", 1.0, "", "s"),
-    "grip_held_at_start": ("hand on the task object at the start", 1.0, "", "yesno"),
-    "grip_held": ("hand on the task object at the end", 1.0, "", "yesno"),
-    "wheel_turns": ("wheel turns done", 1.0, "turns", ".3f"),
-    "commanded_turns": ("wheel turns commanded", 1.0, "turns", ".3f"),
-    "all_turns_completed": ("all commanded turns done", 1.0, "", "yesno"),
-    "drill_depth_m": ("drill depth", 1000.0, "mm", ".2f"),
-    "stroke_amplitude_m": ("saw stroke (last cycles)", 1000.0, "mm", ".1f"),
-    "period_measured_s": ("sawing period measured", 1.0, "s", ".3f"),
-    "steady_from_cycle": ("steady strokes from cycle", 1.0, "", "d"),
-    "max_partner_force_n": ("max partner force", 1.0, "N", ".1f"),
-    "all_stiffness_spd": ("stiffness always positive definite", 1.0, "", "yesno"),
-    "status": ("status", 1.0, "", "s"),
-    "reason": ("why", 1.0, "", "s"),
-}
-
-
 def report_lines(report: dict[str, Any]) -> list[str]:
-    """The replay report as ``label: value unit`` lines (lists and unknown keys left out)."""
-    lines = []
-    for key, (label, scale, unit, fmt) in REPORT_LABELS.items():
-        value = report.get(key)
-        if value is None or value == "":
-            continue
-        if fmt == "yesno":
-            text = "yes" if value else "no"
-        elif fmt in ("s", "d") or not isinstance(value, (int, float)):
-            text = str(value)
-        elif isinstance(value, float) and not math.isfinite(value):
-            text = "n/a"
-        else:
-            text = format(value * scale, fmt)
-        lines.append(f"  {label + ':':<36} {text}{' ' + unit if unit else ''}")
-    return lines
+    """The replay report as aligned ``label: value unit`` lines (the words the page shows)."""
+    from app.sim.reports import report_text
+
+    return report_text(report)
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
+    from app.sim.reports import DONE_STATUSES
     from app.sim.tasks import RunHooks, replay_skill
 
     skill = _load_skill(args.model)
@@ -369,14 +367,14 @@ def cmd_replay(args: argparse.Namespace) -> int:
             skill, args.scene, args.periods, hooks=RunHooks(publish=show, publish_every=100)
         )
     except ValueError as exc:
-        raise UsageError(str(exc)) from exc
+        raise UsageError(_option_words(str(exc))) from exc
     progress.done(f"{report.get('status')} after {report.get('duration_s', 0.0):.1f} s")
     if demo.n_samples:
         _write_bytes(args.output, _demo_bytes(demo))
         print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
     print("\n".join(report_lines(report)))
     status = report.get("status", "completed")
-    if status != "completed":
+    if status not in DONE_STATUSES:
         kept = (
             f"; the {demo.n_samples} samples recorded are in {args.output}"
             if demo.n_samples
@@ -415,7 +413,12 @@ def build_parser() -> argparse.ArgumentParser:
         "non-loopback address needs RPDMP_TOKEN",
     )
     p.add_argument("--port", type=int, help="API port (default RPDMP_PORT or 8000)")
-    p.add_argument("--data", type=Path, help="data folder (default RPDMP_DATA_DIR or recordings)")
+    p.add_argument(
+        "--data",
+        type=Path,
+        help="data folder (default RPDMP_DATA_DIR, else $XDG_DATA_HOME/rpdmp or "
+        "~/.local/share/rpdmp)",
+    )
     p.add_argument(
         "--max-upload-mb",
         type=_positive_float,
@@ -490,7 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--scripted", action="store_true", help="use the built-in scripted teacher (required)"
     )
     p.add_argument("--periods", type=_positive_int, default=5, help="cycles to teach (default 5)")
-    p.add_argument("--seed", type=int, default=0, help="random seed of the teacher (default 0)")
+    p.add_argument(
+        "--seed", type=_non_negative_int, default=0, help="random seed of the teacher (default 0)"
+    )
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="DEMO.mcap", help="file to write"
     )
@@ -527,12 +532,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), format="%(levelname)s %(name)s: %(message)s")
+    if args.log_level != "debug":
+        # numpy's overflow warnings on absurd options say nothing the one-line error does not
+        warnings.simplefilter("ignore", RuntimeWarning)
     try:
         code: int = args.func(args)
     except UsageError as exc:
         sys.stderr.write(f"rpdmp {args.command}: error: {exc}\n")
         return EXIT_BAD_INPUT
+    except (ValueError, OverflowError, MemoryError) as exc:
+        # a value no check above caught: still one line, never a traceback
+        logger.debug("rpdmp %s failed", args.command, exc_info=True)
+        text = str(exc) or type(exc).__name__
+        sys.stderr.write(f"rpdmp {args.command}: error: {_option_words(text)}\n")
+        return EXIT_BAD_INPUT
     return code
+
+
+_OPTION_NAMES = frozenset(
+    {"periods", "period", "dt", "n_basis", "alpha_z", "beta_z", "start", "end", "seed", "scene"}
+)
+
+
+def _option_words(message: str) -> str:
+    """A library message (``periods: ...``) with the argument named as the CLI option
+    (``--periods: ...``)."""
+    head, sep, rest = message.partition(":")
+    if sep and head in _OPTION_NAMES:
+        return f"--{head.replace('_', '-')}:{rest}"
+    return message
 
 
 if __name__ == "__main__":

@@ -127,7 +127,57 @@ def test_teach_fit_replay_in_the_simulator(
         main(["replay", str(model), "--scene", "drill", "--periods", "1", "-o", str(executed)]) == 0
     )
     out = capsys.readouterr().out
-    assert f"wrote {executed}" in out and "max position error:" in out
+    assert f"wrote {executed}" in out and "Max position error:" in out
+    assert re.search(r"Task done: +\+[01]\.\d\d of \+1\.00 turns \((9[7-9]|100) %\)", out), out
     skill = Skill.from_dict(json.loads(model.read_text()))
     run = read_demo(executed)
     assert run.duration_s == pytest.approx(skill.period_, abs=0.01)
+
+
+@pytest.fixture
+def model_path(demo_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Path:
+    path = tmp_path / "model.json"
+    assert main(["fit", str(demo_path), "-o", str(path), "--n-basis", "15"]) == 0
+    capsys.readouterr()
+    return path
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["rollout", "{model}", "--periods", "100000"], "(100000 periods of 0.8"),
+        (["rollout", "{model}", "--dt", "1e-9"], "at most 2,000,000"),
+        (["rollout", "{model}", "--dt", "5"], "--dt: 5 s is too coarse for this model"),
+        (["teach", "--scene", "drill", "--scripted", "--periods", "100000"], "--periods: "),
+        (["teach", "--scene", "free", "--scripted", "--seed", "-1"], "expected an integer >= 0"),
+        (["replay", "{model}", "--scene", "free", "--periods", "100000"], "--periods: "),
+        (["fit", "{demo}", "--n-basis", "100000"], "n_basis: at most 2000"),
+        (["fit", "{demo}", "--period", "1e9"], "longer than the recording"),
+        (["fit", "{demo}", "--start", "3", "--end", "1"], "1 s is before the start (3 s)"),
+        (["fit", "{demo}", "--start", "1e300"], "outside the recording"),
+        (["fit", "{demo}", "--alpha-z", "1e300"], "error: "),
+        (["serve", "--port", "99999"], "error: "),
+        (["serve", "--viser-port", "-5"], "error: "),
+        (["serve", "--data", "/proc/no/such/folder"], "--data: cannot use /proc/no/such/folder"),
+    ],
+)
+def test_no_option_ends_in_a_traceback(
+    argv: list[str],
+    says: str,
+    demo_path: Path,
+    model_path: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = tmp_path / "out.file"
+    argv = [a.format(model=model_path, demo=demo_path) for a in argv]
+    if argv[0] != "serve":
+        argv += ["-o", str(out)]
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own refusals
+        code = int(exc.code or 0)
+    assert code == 2
+    line = one_line_error(capsys)
+    assert line.startswith(f"rpdmp {argv[0]}") and says in line, line
+    assert "Traceback" not in line and not out.exists()

@@ -202,7 +202,8 @@ def test_shutdown_frees_the_thread_and_interrupts_a_run(skill: Skill) -> None:
     assert not worker.is_alive()
     assert not sim.running
     assert not any(t.name == "sim" and t.is_alive() for t in threading.enumerate())
-    assert out["result"]["report"]["status"] == "stopped"
+    report = out["result"]["report"]
+    assert report["status"] == "task_not_done" and report["reason"].startswith("stopped on request")
     sim.stop()  # idempotent
     with pytest.raises(SimUnavailableError, match="not running"):
         sim.teach_start("drill")

@@ -8,8 +8,17 @@ import numpy as np
 import pytest
 
 from app.demo import Demonstration
+from app.sim.reports import ReplayReport
 from app.sim.scenes import DrillScene, SawScene
-from app.sim.tasks import REPLAY_DT, replay_skill, saw_report, teach_scripted
+from app.sim.tasks import (
+    REPLAY_DT,
+    RunHooks,
+    drill_progress,
+    replay_skill,
+    saw_progress,
+    saw_report,
+    teach_scripted,
+)
 from app.sim.world import World
 from rpdmp import Skill
 
@@ -78,6 +87,88 @@ def test_drill_replay_tracks_and_turns_the_wheel(drill_skill: Skill) -> None:
     err = np.linalg.norm(demo.position - ref["position"], axis=1)
     assert err.mean() == pytest.approx(rep["mean_position_error_m"], rel=1e-6)
     assert err[0] < 1e-3
+
+
+@pytest.fixture(scope="module")
+def reversed_drill_skill(drill_demo: Demonstration) -> Skill:
+    """The drill taught the other way round: the same recording played backwards."""
+    d = drill_demo
+    assert d.stiffness is not None
+    return Skill(n_basis=30).fit(
+        d.t,
+        position=d.position[::-1].copy(),
+        orientation=d.orientation[::-1].copy(),
+        stiffness=d.stiffness[::-1].copy(),
+    )
+
+
+@pytest.mark.parametrize(("which", "sign"), [("forward", 1.0), ("reversed", -1.0)])
+def test_drill_skills_taught_either_way_round_report_signed_turns(
+    drill_skill: Skill, reversed_drill_skill: Skill, which: str, sign: float
+) -> None:
+    skill = drill_skill if which == "forward" else reversed_drill_skill
+    _, rep = replay_skill(skill, "drill", 2)
+    assert rep["status"] == "completed", rep["reason"]
+    assert rep["commanded_turns"] == pytest.approx(2.0 * sign, abs=0.05)
+    assert rep["wheel_turns"] == pytest.approx(rep["commanded_turns"], abs=0.05)
+    task = rep["task"]
+    assert task["unit"] == "turns" and task["completed"]
+    assert task["done"] * sign > 1.9 and rep["fraction_done"] >= 0.97
+    assert rep["all_turns_completed"]
+    words = {line["key"]: line["text"] for line in rep["lines"]}
+    assert words["task"].endswith("turns (100 %)") or words["task"].endswith("turns (99 %)")
+    assert words["task"].startswith("+" if sign > 0 else "-")
+
+
+def test_a_replay_stopped_half_way_is_task_not_done_with_its_fraction(
+    reversed_drill_skill: Skill,
+) -> None:
+    skill = reversed_drill_skill
+    steps = [0]
+
+    def half_way() -> bool:  # polled every 10 steps of 1 ms
+        steps[0] += 10
+        return steps[0] * 1e-3 >= skill.period_
+
+    demo, rep = replay_skill(skill, "drill", 2, hooks=RunHooks(should_stop=half_way))
+    assert rep["status"] == "task_not_done"
+    assert rep["reason"].startswith("stopped on request after")
+    # all the commanded turns count, not only those of the part that ran
+    assert rep["commanded_turns"] == pytest.approx(-2.0, abs=0.05)
+    assert rep["wheel_turns"] == pytest.approx(-1.0, abs=0.1)
+    assert rep["fraction_done"] == pytest.approx(0.5, abs=0.05)
+    assert not rep["all_turns_completed"] and not rep["task"]["completed"]
+    assert "of the -2.00 turns commanded done (5" in rep["reason"] or "(4" in rep["reason"]
+    assert demo.n_samples == pytest.approx(skill.period_ / REPLAY_DT, rel=0.02)
+
+
+def test_turns_the_wrong_way_or_half_done_are_not_done() -> None:
+    # the report a person saw: -1.49 of -3 commanded turns, reported as all done
+    half = drill_progress(-1.49, -3.0)
+    assert not half.completed and half.fraction_done == pytest.approx(0.497, abs=1e-3)
+    assert "-1.49 of the -3.00 turns commanded (50 %)" in half.note
+    wrong = drill_progress(1.5, -3.0)
+    assert not wrong.completed and wrong.fraction_done == 0.0
+    assert "the other way" in wrong.note
+    assert drill_progress(-2.95, -3.0).completed
+    assert not drill_progress(-3.0, -3.0, held=False).completed
+    rep = ReplayReport(
+        scene="drill",
+        periods=3,
+        period_s=2.5,
+        dt=REPLAY_DT,
+        status="task_not_done",
+        reason=half.note,
+        task=half,
+        fraction_done=half.fraction_done,
+        wheel_turns=-1.49,
+        commanded_turns=-3.0,
+        all_turns_completed=False,
+    ).as_dict()
+    words = {line["key"]: line["text"] for line in rep["lines"]}
+    assert words["task"] == "-1.49 of -3.00 turns (50 %)"
+    assert words["all_turns_completed"] == "no"
+    assert words["status"] == "task not done"
 
 
 def shifted_skill(skill: Skill, offset: np.ndarray, scale: float = 1.0) -> Skill:
@@ -192,6 +283,32 @@ def test_replaying_the_learned_stiffness_keeps_the_stroke(saw_demo: Demonstratio
     assert rep["all_stiffness_spd"]
     assert rep["stroke_amplitude_m"] == pytest.approx(rep_table["stroke_amplitude_m"], rel=0.1)
     assert rep["max_partner_force_n"] > 0.0
+    # strokes: the saw travelled nearly all the commanded strokes (the first starts from rest)
+    assert rep["commanded_strokes"] == pytest.approx(5.0, abs=0.1)
+    assert 4.5 <= rep["strokes_done"] <= 5.1 and rep["task"]["completed"]
+    assert rep["task"]["unit"] == "strokes"
+
+
+def test_a_saw_that_makes_half_its_strokes_is_not_done() -> None:
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 10.0, REPLAY_DT)
+    reference = 0.12 * np.sin(2.0 * math.pi * t / 2.0)
+    executed = np.where(t < 5.0, reference, reference[np.searchsorted(t, 5.0)])
+    executed = executed + 0.0005 * rng.standard_normal(len(t))
+    progress, figures = saw_progress(executed, reference, 5)
+    assert figures["commanded_strokes"] == pytest.approx(5.0, abs=0.05)
+    assert progress.done == pytest.approx(2.5, abs=0.3)
+    assert not progress.completed and progress.fraction_done == pytest.approx(0.5, abs=0.06)
+    assert "strokes commanded" in progress.note
+    full, _ = saw_progress(reference, reference, 5)
+    assert full.completed and full.fraction_done == pytest.approx(1.0)
+
+
+def test_a_saw_report_without_a_full_cycle_has_no_steady_cycle() -> None:
+    rep = saw_report(np.linspace(0.0, 0.1, 50), np.zeros(50), REPLAY_DT, np.zeros((0, 3, 3)))
+    assert rep["steady_from_cycle"] is None
+    lines = ReplayReport(scene="saw", periods=1, period_s=2.0, dt=REPLAY_DT, **rep).as_dict()
+    assert all("steady" not in line["label"].lower() for line in lines["lines"])
 
 
 def test_stroke_cycles_measure_a_noisy_stroke() -> None:

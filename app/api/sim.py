@@ -28,6 +28,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Request, status
 from pydantic import BaseModel, Field
 
+from app.sim.reports import ReplayResult, SimSnapshot, TeachFeedback
 from app.sim.service import SimError, SimService
 from app.sim.tasks import MAX_PERIODS
 
@@ -108,7 +109,7 @@ class ScriptedRequest(BaseModel):
     )
 
 
-@router.get("/api/sim/state", summary="Latest simulation snapshot")
+@router.get("/api/sim/state", response_model=SimSnapshot, summary="Latest simulation snapshot")
 def sim_state(sim: SimDep) -> dict[str, Any]:
     """Mode, status, joint angles, end-effector pose (w, x, y, z), stiffness, scene state."""
     out: dict[str, Any] = _clean(sim.snapshot())
@@ -117,6 +118,7 @@ def sim_state(sim: SimDep) -> dict[str, Any]:
 
 @router.post(
     "/api/sim/replay",
+    response_model=ReplayResult,
     summary="Replay a stored model in a scene",
     responses={
         404: {"description": "no such model"},
@@ -127,7 +129,9 @@ def sim_state(sim: SimDep) -> dict[str, Any]:
 )
 def sim_replay(body: ReplayRequest, sim: SimDep) -> dict[str, Any]:
     """Runs the model under Cartesian impedance control; returns the report (tracking
-    errors, task figures, status) and the id of the stored executed demo."""
+    errors, the task's work commanded and done, status; ``task_not_done`` with
+    ``fraction_done`` when the run did less than its commanded work) and the id of the
+    stored executed demo."""
     out: dict[str, Any] = _call(
         sim.replay, body.model_id, body.scene, body.periods, paced=body.paced
     )
@@ -150,6 +154,7 @@ def teach_start(body: TeachStartRequest, sim: SimDep) -> dict[str, Any]:
 
 @router.post(
     "/api/teach/target",
+    response_model=TeachFeedback,
     summary="Move the dragged target; answers with the live feedback",
     responses={
         409: {"description": "busy, or not in the needed state"},

@@ -31,7 +31,7 @@ import numpy as np
 
 from .robot import Array
 from .rotations import orientation_error_single, quat_from_rotvec_single, quat_multiply_single
-from .scenes import DrillScene, FreeScene, SawScene, Scene
+from .scenes import DrillScene, SawScene, Scene
 
 #: The box (m, world frame, robot base at the origin) a hand target must lie in. It holds the
 #: Panda's whole reach (0.855 m from the shoulder at z = 0.333 m) above the floor.
@@ -214,11 +214,5 @@ class SlideGuide(Guide):
 
 
 def guide_for(scene: Scene, position: Array, orientation: Array) -> Guide:
-    """The guide of ``scene``, starting at the hand's pose."""
-    if isinstance(scene, DrillScene):
-        return CrankGuide(scene, position, orientation)
-    if isinstance(scene, SawScene):
-        return SlideGuide(scene, position, orientation)
-    if isinstance(scene, FreeScene):
-        return FreeGuide(position, orientation)
-    raise ValueError(f"scene: no teaching guide for {type(scene).__name__}")
+    """The guide of ``scene``, starting at the hand's pose (the scene chooses it)."""
+    return scene.guide(position, orientation)

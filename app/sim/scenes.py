@@ -13,16 +13,23 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
 
 from app.quaternions import xyzw_from_wxyz
 
+from .metrics import MIN_DRILL_TURNS, MIN_SAW_STROKE, drill_progress, saw_progress, saw_report
 from .robot import EE_LINK, Array, RobotState
 from .rotations import quat_from_rotvec_single, quat_multiply_single
 
+if TYPE_CHECKING:
+    from .guide import Guide
+    from .reference import Reference
+
 SCENES: tuple[str, ...] = ("drill", "saw", "free")
+#: Sample interval of executed replays (s), as ``app.sim.tasks.REPLAY_DT``.
+REPLAY_SAMPLE_DT = 0.002
 
 
 def check_scene(scene: object) -> str:
@@ -71,10 +78,29 @@ class GripSpring:
         return f
 
 
+class ScriptedTeacher(Protocol):
+    """A scripted person: the hand target every 1 ms step, and the cycles done so far."""
+
+    @property
+    def cycles(self) -> float: ...
+
+    def target(self, dt: float) -> tuple[Array, Array]: ...
+
+
 class Scene(ABC):
-    """A task object coupled to the robot's hand. Built into an existing PyBullet client."""
+    """A task object coupled to the robot's hand. Built into an existing PyBullet client.
+
+    Each scene also owns its task: where a hand starts (:meth:`start_pose`), what a drag
+    means (:meth:`guide`), the scripted person who teaches it (:meth:`scripted_teacher`),
+    what a replay did (:meth:`replay_figures`, :meth:`task_problem`) and the outline viewers
+    draw (:meth:`describe`), so the teaching and replay loops need not know which scene runs.
+    """
 
     name: str = ""
+    #: the task's object in words, for reports ("the knob"); "" when there is none
+    held_object: str = ""
+    #: whether a run in this scene takes its stiffness from the state-to-action table
+    uses_table: bool = False
     #: PyBullet body id of the task object (set by the subclass with :meth:`_joint_body`)
     uid: int
     #: Nullspace rest posture of the arm for this scene (7,)
@@ -115,7 +141,84 @@ class Scene(ABC):
 
     @abstractmethod
     def describe(self) -> dict[str, Any]:
-        """Static geometry (JSON types, SI units, world frame) for viewers."""
+        """Static geometry (JSON types, SI units, world frame) for viewers: the outline."""
+
+    # the task ------------------------------------------------------------
+    @abstractmethod
+    def start_pose(self) -> tuple[Array, Array]:
+        """Where a hand starts in this scene: position (3,), orientation (4,) w, x, y, z."""
+
+    def nominal_orientation(self) -> Array:
+        """The hand's usual orientation in this scene (w, x, y, z)."""
+        return self.start_pose()[1]
+
+    @abstractmethod
+    def guide(self, position: Array, orientation: Array) -> Guide:
+        """What a person's drag means here (:mod:`app.sim.guide`), starting at the hand."""
+
+    def scripted_teacher(self, rng: np.random.Generator) -> ScriptedTeacher | None:
+        """A scripted person who teaches the task through the virtual hand; None when the
+        robot does the scripted run itself (the saw, with the table)."""
+        return None
+
+    def taught_cycles(self, teacher: ScriptedTeacher) -> float:
+        """Cycles of the task a scripted teacher has done so far."""
+        return float(teacher.cycles)
+
+    def advance(self, dt: float) -> None:
+        """Advance the scene's own clock (the saw's partner) by one step."""
+        return None
+
+    def taught_stiffness(self, positions: Array, orientations: Array) -> Array | None:
+        """The stiffness profile a taught recording gets from its poses, if the task has one."""
+        return None
+
+    def prepare_replay(self, ref: Reference, period: float) -> None:
+        """Adapt the scene (and the reference's set point) before a replay of ``ref``."""
+        return None
+
+    def replay_sample(self) -> tuple[float, ...]:
+        """The task's figures at one recorded replay sample (see :meth:`replay_figures`)."""
+        return ()
+
+    def replay_figures(
+        self, ref: Reference, samples: Array, periods: int, dt: float, stiffness: Array
+    ) -> dict[str, Any]:
+        """The task's figures of a replay of ``periods`` periods of ``ref``, from the
+        :meth:`replay_sample` rows ``samples`` (m, k); ``task`` and ``fraction_done`` among
+        them when the scene has a task."""
+        return {}
+
+    def task_problem(self, report: dict[str, Any]) -> str:
+        """Why a replay that ran to its end did not do the task ("" when it did): the hand
+        never held the task object, lost it, or did less than the commanded work."""
+        if not self.held_object:
+            return ""
+        task = report.get("task")
+        done = ""
+        if isinstance(task, dict):
+            done = (
+                f"; {task['done']:+.2f} of the {task['commanded']:+.2f} {task['unit']} "
+                f"commanded done ({task['fraction_done'] * 100:.0f} %)"
+            )
+        if not report.get("grip_held_at_start", True):
+            away = float(report.get("start_grip_distance_m", float("nan")))
+            return (
+                f"the hand was never on {self.held_object}: the skill starts {away * 100:.0f} cm "
+                f"from it (a skill taught for another scene?)"
+            )
+        if not report.get("grip_held", True):
+            return f"the hand lost {self.held_object} during the run (pulled off it){done}"
+        problem = self._work_problem(report)
+        if problem:
+            return problem
+        if isinstance(task, dict) and not task.get("completed", True):
+            return str(task.get("note") or "the commanded work was not done")
+        return ""
+
+    def _work_problem(self, report: dict[str, Any]) -> str:
+        """A skill that does not do this task at all ("" when it does)."""
+        return ""
 
     def apply_grip(self, robot: RobotState) -> None:
         """Spring-couple the end-effector to the grip point for the next physics step."""
@@ -201,6 +304,13 @@ class Scene(ABC):
 
 
 # ---------------------------------------------------------------------- drilling
+#: Drilling: stiffness range of the generated profile (N/m), docs/method.md#drilling.
+DRILL_K_MAX = 3000.0
+DRILL_K_MIN = 300.0
+#: Sawing: where the robot's impedance pulls the saw (m along the task axis from its grip).
+SAW_HOME = -0.06
+
+
 @dataclass
 class DrillParams:
     """The drilling machine's handwheel. Axis tilted 45 deg down toward the robot's front."""
@@ -322,6 +432,75 @@ class DrillScene(Scene):
             "e1": self.e1.tolist(),
             "e2": self.e2.tolist(),
         }
+
+    # the task ------------------------------------------------------------
+    held_object = "the knob"
+
+    def start_pose(self) -> tuple[Array, Array]:
+        return self.grip_at(self.start_angle), self.hand_orientation(self.start_angle)
+
+    def guide(self, position: Array, orientation: Array) -> Guide:
+        from .guide import CrankGuide
+
+        return CrankGuide(self, position, orientation)
+
+    def scripted_teacher(self, rng: np.random.Generator) -> ScriptedTeacher:
+        from .teacher import ScriptedDrillTeacher
+
+        return ScriptedDrillTeacher(self, rng=rng, period=float(rng.uniform(2.3, 2.7)))
+
+    def taught_cycles(self, teacher: ScriptedTeacher) -> float:
+        return self.turns()  # the wheel's own turns, not the hand's
+
+    def taught_stiffness(self, positions: Array, orientations: Array) -> Array | None:
+        from rpdmp.impedance import drilling_stiffness_profile
+
+        if len(positions) < 2:
+            return None
+        return np.asarray(
+            drilling_stiffness_profile(
+                positions,
+                orientations,
+                k_max=DRILL_K_MAX,
+                k_min=DRILL_K_MIN,
+                center=self.hub,
+                axis=self.axis,
+            )
+        )
+
+    @property
+    def hub(self) -> Array:
+        """The centre of the knob's circle (the wheel's centre moved out by the handle)."""
+        return self.center - self.params.handle_offset * self.axis
+
+    def replay_figures(
+        self, ref: Reference, samples: Array, periods: int, dt: float, stiffness: Array
+    ) -> dict[str, Any]:
+        """The wheel's turns, signed about its axis: done by the run, and commanded by the
+        whole reference (a run stopped half way commanded all of them)."""
+        from rpdmp.impedance import wheel_angle
+
+        commanded = float(wheel_angle(ref.position, center=self.hub, axis=self.axis)[-1])
+        turns_cmd = commanded / (2.0 * math.pi)
+        done = self.turns()
+        progress = drill_progress(done, turns_cmd, held=self.attached and len(samples) > 0)
+        return {
+            "wheel_turns": done,
+            "commanded_turns": turns_cmd,
+            "all_turns_completed": progress.completed,
+            "drill_depth_m": self.depth(),
+            "task": progress.model_dump(),
+            "fraction_done": progress.fraction_done,
+        }
+
+    def _work_problem(self, report: dict[str, Any]) -> str:
+        turns = float(report.get("commanded_turns", 0.0))
+        if abs(turns) < MIN_DRILL_TURNS:
+            return (
+                f"the skill does not turn the handwheel: it commands {turns:.2f} turns in "
+                f"{report.get('periods')} periods (a drilling skill turns about one per period)"
+            )
+        return ""
 
     def metrics(self) -> dict[str, float]:
         return {
@@ -459,6 +638,70 @@ class SawScene(Scene):
             "stroke_center": p.stroke_center,
         }
 
+    # the task ------------------------------------------------------------
+    held_object = "the saw's handle"
+    uses_table = True
+
+    @property
+    def home(self) -> Array:
+        """Where the robot's impedance pulls the saw (its end of the stroke)."""
+        return self.origin + SAW_HOME * self.axis
+
+    def start_pose(self) -> tuple[Array, Array]:
+        return self.home, self.orientation.copy()
+
+    def guide(self, position: Array, orientation: Array) -> Guide:
+        from .guide import SlideGuide
+
+        return SlideGuide(self, position, orientation)
+
+    def advance(self, dt: float) -> None:
+        self.partner.advance(dt)  # the partner saws along on its own clock
+
+    def prepare_replay(self, ref: Reference, period: float) -> None:
+        """Partner at the skill's rate, starting its pull when the reference leaves the
+        robot's end (a person sawing with the robot pulls as soon as the saw starts toward
+        them; in the taught run that is where the saw is nearest the robot).
+
+        The state-to-action scheme moves the saw by modulating stiffness against an
+        equilibrium at the robot's end of the stroke (as in the taught run), not by moving
+        the set point: along the task axis the equilibrium stays there; the skill's
+        positions set the other two axes.
+        """
+        s = (ref.position - self.origin) @ self.axis
+        n_period = max(2, min(len(s), round(period / REPLAY_SAMPLE_DT)))
+        i_min = int(np.argmin(s[:n_period]))
+        self.partner.rate = 1.0 / period
+        self.partner.phase = (-(i_min * REPLAY_SAMPLE_DT) / period) % 1.0
+        u = self.axis
+        ref.setpoint = ref.position - np.outer((ref.position - self.home) @ u, u)
+        ref.setpoint_velocity = ref.velocity - np.outer(ref.velocity @ u, u)
+
+    def replay_sample(self) -> tuple[float, ...]:
+        return self.slide()[0], self.partner_force
+
+    def replay_figures(
+        self, ref: Reference, samples: Array, periods: int, dt: float, stiffness: Array
+    ) -> dict[str, Any]:
+        """Strokes, period, forces, all-SPD flag, and the strokes done against those
+        commanded (:func:`app.sim.metrics.saw_progress`)."""
+        if not len(samples):
+            return {}
+        out = saw_report(samples[:, 0], samples[:, 1], dt, stiffness)
+        s_ref = (ref.position - self.origin) @ self.axis
+        progress, figures = saw_progress(samples[:, 0], s_ref, periods, held=self.attached)
+        out.update(figures, task=progress.model_dump(), fraction_done=progress.fraction_done)
+        return out
+
+    def _work_problem(self, report: dict[str, Any]) -> str:
+        stroke = float(report.get("stroke_amplitude_m", 0.0))
+        if not stroke >= MIN_SAW_STROKE:
+            return (
+                f"the saw hardly moved: {stroke * 1000:.0f} mm per stroke (at least "
+                f"{MIN_SAW_STROKE * 1000:.0f} mm is a sawing stroke)"
+            )
+        return ""
+
     def metrics(self) -> dict[str, float]:
         s, v = self.slide()
         return {
@@ -512,6 +755,21 @@ class FreeScene(Scene):
 
     def describe(self) -> dict[str, Any]:
         return {"type": "free", "home": self.home.tolist()}
+
+    def start_pose(self) -> tuple[Array, Array]:
+        return self.home.copy(), self.orientation.copy()
+
+    def guide(self, position: Array, orientation: Array) -> Guide:
+        from .guide import FreeGuide
+
+        return FreeGuide(position, orientation)
+
+    def scripted_teacher(self, rng: np.random.Generator) -> ScriptedTeacher:
+        from .teacher import ScriptedWipeTeacher
+
+        return ScriptedWipeTeacher(
+            self.home, self.orientation, rng=rng, period=float(rng.uniform(1.8, 2.2))
+        )
 
     def metrics(self) -> dict[str, float]:
         return {}

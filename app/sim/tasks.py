@@ -30,23 +30,25 @@ import numpy as np
 from app.demo import Demonstration
 
 from .controller import CartesianImpedanceController, Command, ImpedanceGains
-from .metrics import saw_report
+from .metrics import (
+    MIN_DRILL_TURNS,
+    MIN_SAW_STROKE,
+    drill_progress,
+    saw_progress,
+    saw_report,
+    swing_travel,
+)
 from .recorder import Recorder
 from .reference import Reference, skill_reference
+from .reports import ReplayReport
 from .robot import Array
 from .rotations import (
     orientation_error,
     quat_from_rotvec_single,
     quat_multiply_single,
 )
-from .scenes import DrillScene, FreeScene, SawScene, check_scene
-from .teacher import (
-    ScriptedDrillTeacher,
-    ScriptedWipeTeacher,
-    SmoothNoise,
-    TeachingArm,
-    VirtualHand,
-)
+from .scenes import DRILL_K_MAX, DRILL_K_MIN, SAW_HOME, SawScene, ScriptedTeacher, check_scene
+from .teacher import SmoothNoise, TeachingArm, VirtualHand
 from .world import DT, RunGuard, World
 
 logger = logging.getLogger(__name__)
@@ -61,11 +63,6 @@ MAX_PERIODS = 50
 MAX_REPLAY_SECONDS = 600.0
 #: Default number of periods of a replay when none is given.
 DEFAULT_REPLAY_PERIODS = 3
-#: Drilling: stiffness range of the generated profile (N/m), docs/method.md#drilling.
-DRILL_K_MAX = 3000.0
-DRILL_K_MIN = 300.0
-#: Sawing: where the robot's impedance pulls the saw (m along the task axis from its grip).
-SAW_HOME = -0.06
 #: Sawing: wrist pitch (rad) per 0.1 m of stroke while sawing with the table.
 SAW_WRIST_PITCH = 0.08
 
@@ -177,9 +174,8 @@ class TeachSession:
         self.arm = TeachingArm() if arm is None else arm
         self.every = max(1, round(record_dt / DT))
         scene = world.scene
-        self.is_saw = isinstance(scene, SawScene)
-        self.table_ctl = load_table(table).controller() if self.is_saw else None
-        self.recorder = Recorder(self.every * DT, stiffness=self.is_saw)
+        self.table_ctl = load_table(table).controller() if scene.uses_table else None
+        self.recorder = Recorder(self.every * DT, stiffness=scene.uses_table)
         self.guard = RunGuard(lost_error=math.inf)  # a hand may be anywhere while teaching
         self.k = 0
         self.stiffness: Array | None = None
@@ -205,8 +201,7 @@ class TeachSession:
             return False
         if self.table_ctl is not None:
             self.stiffness = table_stiffness(self.table_ctl, w.scene, DT)
-            if isinstance(w.scene, SawScene):
-                w.scene.partner.advance(DT)  # the partner saws along on its own clock
+        w.scene.advance(DT)  # the scene's own clock (the saw's partner saws along)
         if self.k % self.every == 0:
             self.recorder.add(st, tau, self.stiffness)
         w.step(st, tau)
@@ -215,18 +210,7 @@ class TeachSession:
 
     def demonstration(self, name: str, source: str = "simulator") -> Demonstration:
         scene = self.world.scene
-        k = None
-        if isinstance(scene, DrillScene) and self.recorder.n >= 2:
-            from rpdmp.impedance import drilling_stiffness_profile
-
-            k = drilling_stiffness_profile(
-                self.recorder.positions,
-                self.recorder.orientations,
-                k_max=DRILL_K_MAX,
-                k_min=DRILL_K_MIN,
-                center=scene.center - scene.params.handle_offset * scene.axis,
-                axis=scene.axis,
-            )
+        k = scene.taught_stiffness(self.recorder.positions, self.recorder.orientations)
         demo = self.recorder.demonstration(name=name, scene=scene.name, source=source, stiffness=k)
         demo.metadata.update(scene_metrics(scene))
         return demo
@@ -272,60 +256,35 @@ def teach_scripted(
     rng = np.random.default_rng(seed)
     hooks = hooks or RunHooks()
     with World(scene) as world:
-        if isinstance(world.scene, DrillScene):
-            demo = _teach_drill(world, periods, rng, hooks)
-        elif isinstance(world.scene, FreeScene):
-            demo = _teach_free(world, periods, rng, hooks)
-        else:
+        teacher = world.scene.scripted_teacher(rng)
+        if teacher is not None:
+            demo = _teach_by_hand(world, teacher, periods, hooks)
+        else:  # the robot does the task itself, its stiffness from the table
             demo = _saw_with_table(world, periods, rng, hooks, load_table(table), partner_rate)
     demo.name = f"{scene}-scripted-{periods}x"
     demo.metadata.update({"seed": str(seed), "periods": str(periods), "teacher": "scripted"})
     return demo
 
 
-def _teach_drill(
-    world: World, periods: int, rng: np.random.Generator, hooks: RunHooks
+def _teach_by_hand(
+    world: World, teacher: ScriptedTeacher, periods: int, hooks: RunHooks
 ) -> Demonstration:
+    """A scripted person moves the virtual hand until the scene counts ``periods`` cycles."""
     scene = world.scene
-    assert isinstance(scene, DrillScene)
-    teacher = ScriptedDrillTeacher(scene, rng=rng, period=float(rng.uniform(2.3, 2.7)))
-    start = scene.grip_at(scene.start_angle)
-    world.place(start, scene.hand_orientation(scene.start_angle))
+    world.place(*scene.start_pose())
     session = TeachSession(world)
     hooks.start()
-    limit = int((periods * 2.0 / teacher.rate + 10.0) / DT)
+    rate = float(getattr(teacher, "rate", 0.5))
+    limit = int((periods * 2.0 / rate + 10.0) / DT)
     for k in range(limit):
         p, q = teacher.target(DT)
         if not session.step(p, q):
             raise RuntimeError(f"scripted teaching failed: {session.guard.reason}")
-        if scene.turns() >= periods:
+        if scene.taught_cycles(teacher) >= periods:
             break
         if not hooks.tick(k, world.time, partial(snapshot_of, world, None, "teaching", "teach")):
             break
-    return session.demonstration("drill")
-
-
-def _teach_free(
-    world: World, periods: int, rng: np.random.Generator, hooks: RunHooks
-) -> Demonstration:
-    scene = world.scene
-    assert isinstance(scene, FreeScene)
-    teacher = ScriptedWipeTeacher(
-        scene.home, scene.orientation, rng=rng, period=float(rng.uniform(1.8, 2.2))
-    )
-    world.place(scene.home, scene.orientation)
-    session = TeachSession(world)
-    hooks.start()
-    limit = int((periods * 2.0 / teacher.rate + 10.0) / DT)
-    for k in range(limit):
-        p, q = teacher.target(DT)
-        if not session.step(p, q):
-            raise RuntimeError(f"scripted teaching failed: {session.guard.reason}")
-        if teacher.cycles >= periods:
-            break
-        if not hooks.tick(k, world.time, partial(snapshot_of, world, None, "teaching", "teach")):
-            break
-    return session.demonstration("free")
+    return session.demonstration(scene.name)
 
 
 # ---------------------------------------------------------------------- sawing with the table
@@ -338,11 +297,12 @@ def _saw_with_table(
     partner_rate: float,
 ) -> Demonstration:
     scene = world.scene
-    assert isinstance(scene, SawScene)
+    if not isinstance(scene, SawScene):  # only the saw has a partner and a table
+        raise ValueError(f"scene: the robot saws by itself only in 'saw', not {scene.name!r}")
     rate = check_partner_rate(partner_rate)
     scene.partner.rate = rate
     scene.partner.phase = 0.0
-    home = scene.origin + SAW_HOME * scene.axis
+    home = scene.home
     world.place(home, scene.orientation)
     ctl = CartesianImpedanceController(ImpedanceGains(), rest=world.robot.read().q[:7])
     table_ctl = table.controller()
@@ -429,21 +389,19 @@ def replay_skill(
     }
     with World(scene) as world:
         try:
-            ref = skill_reference(skill, n, REPLAY_DT, ctl, nominal_orientation(world.scene))
+            ref = skill_reference(skill, n, REPLAY_DT, ctl, world.scene.nominal_orientation())
         except (FloatingPointError, np.linalg.LinAlgError) as exc:
             report.update(status="invalid_reference", reason=f"{type(exc).__name__}: {exc}")
             empty = Demonstration(
                 t=np.zeros(0), position=np.zeros((0, 3)), orientation=np.zeros((0, 4))
             )
-            return empty, report
+            return empty, ReplayReport(**report).as_dict()
         return _replay(world, ref, periods, period, ctl, hooks, report, table)
 
 
 def nominal_orientation(scene: Any) -> Array:
     """The hand's usual orientation in a scene (w, x, y, z)."""
-    if isinstance(scene, DrillScene):
-        return scene.hand_orientation(scene.start_angle)
-    return np.asarray(scene.orientation, dtype=float)
+    return np.asarray(scene.nominal_orientation(), dtype=float)
 
 
 def _replay(
@@ -462,7 +420,7 @@ def _replay(
     ctl.rest = world.robot.read().q[:7].copy()
     report["start_residual_m"] = residual
     held_at_start = bool(scene.attached)
-    if not isinstance(scene, FreeScene):
+    if scene.held_object:
         grip_point, _ = scene.grip_state()
         report["start_grip_distance_m"] = float(
             np.linalg.norm(grip_point - world.robot.read().position)
@@ -471,24 +429,14 @@ def _replay(
     n = len(ref)
     rec = Recorder(REPLAY_DT, stiffness=True, capacity=n)
     guard = RunGuard()
+    scene.prepare_replay(ref, period)
     table_ctl = None
-    if isinstance(scene, SawScene):
-        _sync_partner(scene, ref, period)
-        # The state-to-action scheme moves the saw by modulating stiffness against an
-        # equilibrium at the robot's end of the stroke (as in the taught run), not by moving
-        # the set point: along the task axis the equilibrium stays there; the skill's
-        # positions set the other two axes.
-        home = scene.origin + SAW_HOME * scene.axis
-        u = scene.axis
-        ref.setpoint = ref.position - np.outer((ref.position - home) @ u, u)
-        ref.setpoint_velocity = ref.velocity - np.outer(ref.velocity @ u, u)
-        if not ref.has_stiffness:
-            table_ctl = load_table(table).controller()
+    if scene.uses_table and not ref.has_stiffness:
+        table_ctl = load_table(table).controller()
     stiff_min = math.inf
     pos_err = np.full(n, np.nan)
     ori_err = np.full(n, np.nan)
-    saw_s = np.full(n, np.nan)
-    partner_f = np.zeros(n)
+    task_rows: list[tuple[float, ...]] = []
     grip_f = np.zeros(n)
     hooks.start()
     cmd = ref.command(0, 0.0)
@@ -513,11 +461,8 @@ def _replay(
             ori_err[i] = float(np.linalg.norm(orientation_error(cmd.orientation, st.orientation)))
             stiff_min = min(stiff_min, float(np.linalg.eigvalsh(cmd.stiffness)[0]))
             grip_f[i] = float(np.linalg.norm(scene.grip_force))
-            if isinstance(scene, SawScene):
-                saw_s[i] = scene.slide()[0]
-                partner_f[i] = scene.partner_force
-        if isinstance(scene, SawScene):
-            scene.partner.advance(DT)
+            task_rows.append(scene.replay_sample())
+        scene.advance(DT)
         world.step(st, tau)
         if not hooks.tick(
             k, world.time, partial(snapshot_of, world, cmd.stiffness, "replaying", "replay")
@@ -551,101 +496,65 @@ def _replay(
             max_grip_force_n=float(np.max(grip_f[:m])),
             min_stiffness_eigenvalue=stiff_min,
         )
-    if isinstance(scene, DrillScene):
-        report.update(_drill_report(scene, ref, m))
-    elif isinstance(scene, SawScene) and m:
-        report.update(saw_report(saw_s[:m], partner_f[:m], REPLAY_DT, rec.stiffness))
+    rows = task_rows[:m]
+    samples = np.array(rows, dtype=float)
+    if samples.ndim != 2:  # no rows, or rows without figures
+        samples = samples.reshape(len(rows), 0)
+    report.update(scene.replay_figures(ref, samples, periods, REPLAY_DT, rec.stiffness))
     if status == "completed":
         undone = task_not_done(scene, report)
         if undone:
             report["status"], report["reason"] = "task_not_done", undone
             status = "task_not_done"
+    elif report.get("task"):
+        t = report["task"]
+        done = (
+            f"{t['done']:+.2f} of the {t['commanded']:+.2f} {t['unit']} commanded done "
+            f"({t['fraction_done'] * 100:.0f} %)"
+        )
+        if status == "stopped":
+            # stopped before its end: the work was not done, and the report says how much was
+            status = report["status"] = "task_not_done"
+            report["reason"] = (
+                f"stopped on request after {report['duration_s']:.1f} of "
+                f"{len(ref) * REPLAY_DT:.1f} s; {done}"
+            )
+        else:
+            report["reason"] += f"; {done}"
+    report = ReplayReport(**report).as_dict()
     demo = rec.demonstration(name="replay", scene=scene.name, source="simulator")
     demo.metadata.update(scene_metrics(scene))
     demo.metadata.update({"replay_status": status, "periods": str(periods), "dt": f"{REPLAY_DT:g}"})
     return demo, report
 
 
-#: A drilling replay that commands fewer turns than this does not drill.
-MIN_DRILL_TURNS = 0.5
-#: A sawing replay whose strokes are shorter than this (m) does not saw.
-MIN_SAW_STROKE = 0.02
-
-
 def task_not_done(scene: Any, report: dict[str, Any]) -> str:
     """Why a replay that ran to its end did not do the scene's task ("" when it did): the hand
-    never held the task object, the skill turns no crank, the saw did not move."""
-    if isinstance(scene, FreeScene):
-        return ""
-    what = "the knob" if isinstance(scene, DrillScene) else "the saw's handle"
-    if not report.get("grip_held_at_start", True):
-        away = float(report.get("start_grip_distance_m", float("nan")))
-        return (
-            f"the hand was never on {what}: the skill starts {away * 100:.0f} cm from it (a "
-            f"skill taught for another scene?)"
-        )
-    if not report.get("grip_held", True):
-        return f"the hand lost {what} during the run (pulled off it)"
-    if isinstance(scene, DrillScene):
-        turns = float(report.get("commanded_turns", 0.0))
-        if abs(turns) < MIN_DRILL_TURNS:
-            return (
-                f"the skill does not turn the handwheel: it commands {turns:.2f} turns in "
-                f"{report.get('periods')} periods (a drilling skill turns about one per period)"
-            )
-    if isinstance(scene, SawScene):
-        stroke = float(report.get("stroke_amplitude_m", 0.0))
-        if not stroke >= MIN_SAW_STROKE:
-            return (
-                f"the saw hardly moved: {stroke * 1000:.0f} mm per stroke (at least "
-                f"{MIN_SAW_STROKE * 1000:.0f} mm is a sawing stroke)"
-            )
-    return ""
-
-
-def _sync_partner(scene: SawScene, ref: Reference, period: float) -> None:
-    """Partner at the skill's rate, starting its pull when the reference leaves the robot's end.
-
-    A person sawing with the robot pulls as soon as the saw starts toward them; in the taught
-    run that is where the saw is nearest the robot.
-    """
-    s = (ref.position - scene.origin) @ scene.axis
-    n_period = max(2, min(len(s), round(period / REPLAY_DT)))
-    i_min = int(np.argmin(s[:n_period]))
-    scene.partner.rate = 1.0 / period
-    scene.partner.phase = (-(i_min * REPLAY_DT) / period) % 1.0
-
-
-def _drill_report(scene: DrillScene, ref: Reference, m: int) -> dict[str, Any]:
-    from rpdmp.impedance import wheel_angle
-
-    hub = scene.center - scene.params.handle_offset * scene.axis
-    upto = max(m, 1)
-    commanded = float(wheel_angle(ref.position[:upto], center=hub, axis=scene.axis)[-1])
-    turns_cmd = commanded / (2.0 * math.pi)
-    done = scene.turns()
-    return {
-        "wheel_turns": done,
-        "commanded_turns": turns_cmd,
-        "all_turns_completed": bool(
-            scene.attached and abs(turns_cmd) >= MIN_DRILL_TURNS and done >= turns_cmd - 0.02
-        ),
-        "drill_depth_m": scene.depth(),
-    }
+    never held the task object, the skill turns no crank, the saw did not move, or less than
+    the commanded work was done (:meth:`app.sim.scenes.Scene.task_problem`)."""
+    return str(scene.task_problem(report))
 
 
 __all__ = [
     "DEFAULT_REPLAY_PERIODS",
+    "DRILL_K_MAX",
+    "DRILL_K_MIN",
     "MAX_PERIODS",
+    "MIN_DRILL_TURNS",
+    "MIN_SAW_STROKE",
     "REPLAY_DT",
+    "SAW_HOME",
     "TEACH_DT",
     "Reference",
     "RunHooks",
     "TeachSession",
     "check_partner_rate",
     "check_periods",
+    "drill_progress",
     "replay_skill",
+    "saw_progress",
     "saw_report",
     "skill_reference",
+    "swing_travel",
     "teach_scripted",
 ]

@@ -126,6 +126,11 @@ class ScriptedDrillTeacher:
         # The hand leads the knob slightly: it has to pull the wheel against its load.
         self.lead = 0.15
 
+    @property
+    def cycles(self) -> float:
+        """Turns the hand has made so far (the wheel's own turns lag them)."""
+        return self.turned / (2.0 * math.pi)
+
     def current_rate(self) -> float:
         t, (a, b) = self.time, self.phase_offsets
         ramp = min(1.0, self.time / 0.8)  # a person starts gently

@@ -67,25 +67,10 @@ LEGEND_HTML = (
 
 
 def report_lines(report: dict[str, Any]) -> list[str]:
-    """A replay report in words with units (the labels a person reads)."""
-    lines = [
-        f"status: {report.get('status')}"
-        + (f" ({report['reason']})" if report.get("reason") else "")
-    ]
+    """A replay report in words with units: the short form of :mod:`app.sim.reports`."""
+    from app.sim.reports import SUMMARY_KEYS, report_text
 
-    def add(label: str, key: str, scale: float, unit: str, digits: int = 1) -> None:
-        value = report.get(key)
-        if isinstance(value, (int, float)) and not isinstance(value, bool):
-            lines.append(f"{label}: {value * scale:.{digits}f} {unit}")
-
-    add("mean position error", "mean_position_error_m", 1000.0, "mm")
-    add("max position error", "max_position_error_m", 1000.0, "mm")
-    add("mean orientation error", "mean_orientation_error_deg", 1.0, "deg")
-    add("wheel turns done", "wheel_turns", 1.0, "turns", 2)
-    add("wheel turns commanded", "commanded_turns", 1.0, "turns", 2)
-    add("stroke", "stroke_amplitude_m", 1000.0, "mm")
-    add("duration", "duration_s", 1.0, "s")
-    return lines
+    return report_text(report, indent="", keys=SUMMARY_KEYS)
 
 
 class Panel(Protocol):

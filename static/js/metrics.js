@@ -232,6 +232,7 @@ export function valueText(value, unit) {
 /** A replay report: its status (with the reason), the tracking errors, the task's figures. */
 export function reportView(report) {
   const r = report || {};
+  const lines = Array.isArray(r.lines) ? r.lines : null;
   const tracking = new Map();
   const facts = [];
   for (const [key, value] of Object.entries(r)) {
@@ -245,17 +246,29 @@ export function reportView(report) {
       tracking.get(row)[m[1]] = value;
       continue;
     }
-    if (value !== null && typeof value === "object" && !Array.isArray(value)) continue;
+    if (lines) continue; // the server's words below
+    if (value === null) continue;
+    if (typeof value === "object" && !Array.isArray(value)) continue;
     if (Array.isArray(value) && (!value.length || typeof value[0] !== "number")) continue;
     const [label, unit] = wordsFor(key);
     facts.push(h("dt", {}, label), h("dd", { "data-key": key }, valueText(value, unit)));
   }
+  const said = new Map((lines || []).map((l) => [l.key, l]));
+  for (const line of lines || []) {
+    if (["status", "reason", "task"].includes(line.key) || TRACKING.test(line.key)) continue;
+    facts.push(h("dt", {}, line.label), h("dd", { "data-key": line.key }, line.text));
+  }
   const status = r.status || "unknown";
   const ok = status === "completed";
+  const statusText = said.has("status") ? said.get("status").text : status;
   const parts = [
-    h("p", { class: ok ? "ok" : "warn" }, h("strong", {}, "Status: "), status,
-      r.reason ? ` (${r.reason})` : ""),
+    h("p", { class: ok ? "ok" : "warn", "data-status": status }, h("strong", {}, "Status: "),
+      statusText, r.reason ? ` (${r.reason})` : ""),
   ];
+  if (said.has("task")) {
+    parts.push(h("p", { class: r.task && r.task.completed ? "ok" : "warn", "data-key": "task" },
+      h("strong", {}, `${said.get("task").label}: `), said.get("task").text));
+  }
   if (tracking.size) {
     parts.push(h("table", { class: "errors" },
       h("caption", {}, "Tracking: the simulated hand against the model's command"),

@@ -15,17 +15,39 @@ const MAX_POINTS = 700; // demo points drawn per panel
 /** Smallest y range drawn per unit, so a constant channel shows flat, not amplified noise. */
 const MIN_SPAN = { m: 2e-3, rad: 2e-3, "N/m": 2 };
 
-/** About `n` round tick values covering [lo, hi]. */
-export function niceTicks(lo, hi, n = 4) {
-  if (!(hi > lo)) return [lo];
-  const raw = (hi - lo) / n;
-  const mag = 10 ** Math.floor(Math.log10(raw));
-  const step = [1, 2, 2.5, 5, 10].map((f) => f * mag).find((v) => v >= raw) || 10 * mag;
+const NICE = [1, 2, 2.5, 5];
+
+function ticksAt(lo, hi, step) {
   const out = [];
-  for (let v = Math.ceil(lo / step) * step; v <= hi + step * 1e-9; v += step) {
+  for (let v = Math.ceil(lo / step - 1e-9) * step; v <= hi + step * 1e-9; v += step) {
     out.push(Math.abs(v) < step * 1e-9 ? 0 : v);
   }
   return out;
+}
+
+/** About `n` round tick values covering [lo, hi], never fewer than two. */
+export function niceTicks(lo, hi, n = 4) {
+  if (!(hi > lo)) return [lo];
+  const raw = (hi - lo) / n;
+  let e = Math.floor(Math.log10(raw));
+  let i = NICE.findIndex((f) => f * 10 ** e >= raw);
+  if (i < 0) [e, i] = [e + 1, 0];
+  let out = ticksAt(lo, hi, NICE[i] * 10 ** e);
+  // a range just short of two steps holds one tick only (a lone "0"): take finer steps
+  for (let k = 0; out.length < 2 && k < 8; k += 1) {
+    if (i === 0) [e, i] = [e - 1, NICE.length - 1];
+    else i -= 1;
+    out = ticksAt(lo, hi, NICE[i] * 10 ** e);
+  }
+  return out;
+}
+
+/** A tick's label with as many decimals as its step needs (0.0005, not 5.00e-4). */
+export function tickLabel(v, step) {
+  if (v === 0) return "0";
+  if (!(step > 0) || Math.abs(v) >= 1e5 || Math.abs(v) < 1e-6) return fmt(v);
+  const digits = Math.max(0, Math.ceil(-Math.log10(step) - 1e-9) + (/25/.test(String(step)) ? 1 : 0));
+  return v.toFixed(Math.min(digits, 8));
 }
 
 function extent(arrays, minSpan) {
@@ -82,11 +104,13 @@ export function panel({
     x: M.left, y: M.top, width: width - M.left - M.right, height: height - M.top - M.bottom,
     class: "panel",
   }));
-  for (const v of niceTicks(lo, hi, 3)) {
+  const yTicks = niceTicks(lo, hi, 3);
+  const yStep = yTicks.length > 1 ? yTicks[1] - yTicks[0] : 0;
+  for (const v of yTicks) {
     const y = Y(v).toFixed(1);
     svg.append(s("line", { x1: M.left, x2: width - M.right, y1: y, y2: y, class: "grid" }));
     svg.append(s("text", { x: M.left - 4, y: Number(y) + 3.5, "text-anchor": "end", class: "tick" },
-      fmt(v)));
+      tickLabel(v, yStep)));
   }
   for (const [v, text] of xTicks) {
     const x = X(v).toFixed(1);
