@@ -101,3 +101,23 @@ def test_a_half_done_replay_says_task_not_done(browser: Browser, server: Server)
     )
     assert console.errors == [] or all("422" in e for e in console.errors), console.errors
     page.context.close()
+
+
+def test_small_ranges_get_readable_ticks(browser: Browser, server: Server) -> None:  # noqa: F811
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    labels = page.evaluate(
+        """async () => {
+          const { niceTicks, tickLabel } = await import("./js/plot.js");
+          return [[-0.0009, 0.0009], [0, 0.0107], [2950, 3050], [-0.03, 0.05]].map(([lo, hi]) => {
+            const t = niceTicks(lo, hi, 3);
+            return t.map((v) => tickLabel(v, t[1] - t[0]));
+          });
+        }"""
+    )
+    # an orientation a few mrad wide: more than a lone "0", in decimals, not exponents
+    assert labels[0] == ["-0.0005", "0", "0.0005"]
+    assert labels[1] == ["0", "0.005", "0.010"]
+    assert labels[2] == ["2950", "3000", "3050"]
+    assert all(len(ticks) >= 2 for ticks in labels)
+    assert console.errors == []
+    page.context.close()

@@ -386,14 +386,14 @@ def test_collaboration_table_editor(browser: Browser, server: Server) -> None:
     field.fill("-5")
     page.get_by_role("button", name="Save table").click()
     error = page.locator("#collab-error")
-    expect(error).to_contain_text("lateral_stiffness")
+    expect(error).to_contain_text("Lateral stiffness")  # the field in the page's words
     expect(field).to_have_attribute("aria-invalid", "true")
     expect(field).to_have_value("-5")  # the user's edit is kept
 
     page.get_by_label("Rule 2 rate (N/m/s)").fill("0")
     field.fill("1234.5")
     page.get_by_role("button", name="Save table").click()
-    expect(error).to_contain_text("rules[1].rate")
+    expect(error).to_contain_text("Rule 2, rate")
     expect(page.get_by_label("Rule 2 rate (N/m/s)")).to_have_attribute("aria-invalid", "true")
 
     page.get_by_label("Rule 2 rate (N/m/s)").fill("6000")

@@ -384,7 +384,7 @@ def test_routes_show_and_clear_with_the_viewer_on(tmp_path: Path) -> None:
         r = client.post("/api/viewer/show", json={})
         assert r.status_code == 422 and "demo_id" in r.json()["detail"]
         r = client.post("/api/viewer/show", json={"model_id": "m", "periods": 0})
-        assert r.status_code == 422 and "periods" in r.json()["detail"]
+        assert r.status_code == 422 and "Periods must be" in r.json()["detail"]
         r = client.post("/api/viewer/clear")
         assert r.status_code == 200 and f"/demos/{demo_id}/trail" in r.json()["cleared"]
         port = info["port"]

@@ -109,7 +109,12 @@ class ScriptedRequest(BaseModel):
     )
 
 
-@router.get("/api/sim/state", response_model=SimSnapshot, summary="Latest simulation snapshot")
+@router.get(
+    "/api/sim/state",
+    response_model=SimSnapshot,
+    response_model_exclude_unset=True,  # a field the state does not carry is left out
+    summary="Latest simulation snapshot",
+)
 def sim_state(sim: SimDep) -> dict[str, Any]:
     """Mode, status, joint angles, end-effector pose (w, x, y, z), stiffness, scene state."""
     out: dict[str, Any] = _clean(sim.snapshot())
@@ -155,6 +160,7 @@ def teach_start(body: TeachStartRequest, sim: SimDep) -> dict[str, Any]:
 @router.post(
     "/api/teach/target",
     response_model=TeachFeedback,
+    response_model_exclude_unset=True,
     summary="Move the dragged target; answers with the live feedback",
     responses={
         409: {"description": "busy, or not in the needed state"},

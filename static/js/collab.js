@@ -58,7 +58,7 @@ async function save() {
     }
     // keep the user's edits; point at the field the message names
     say("collab-error", err instanceof ApiError ? err.detail : String(err));
-    if (err instanceof ApiError) markInvalid(err.detail);
+    if (err instanceof ApiError) markInvalid(err.raw); // the field path names the input
   }
 }
 

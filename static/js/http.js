@@ -10,10 +10,12 @@ import { h } from "./dom.js";
 const TOKEN_KEY = "rpdmp-token";
 
 export class ApiError extends Error {
-  constructor(status, detail) {
+  /** `detail`: the server's message in the page's words; `raw`: as the server sent it. */
+  constructor(status, detail, raw = detail) {
     super(detail);
     this.status = status;
     this.detail = detail;
+    this.raw = raw;
   }
 }
 
@@ -110,7 +112,10 @@ export async function request(method, path, body, extraHeaders = {}) {
     }
   }
   if (res.status === 401) onUnauthorized(detailText(data, res.status), hasBearerToken());
-  if (!res.ok) throw new ApiError(res.status, inWords(detailText(data, res.status)));
+  if (!res.ok) {
+    const raw = detailText(data, res.status);
+    throw new ApiError(res.status, inWords(raw), raw);
+  }
   return { data, status: res.status, headers: res.headers };
 }
 
