@@ -368,7 +368,7 @@ def cmd_replay(args: argparse.Namespace) -> int:
         )
     except ValueError as exc:
         raise UsageError(_option_words(str(exc))) from exc
-    progress.done(f"{report.get('status')} after {report.get('duration_s', 0.0):.1f} s")
+    progress.done(f"{report.get('status')} after {report.get('duration_s') or 0.0:.1f} s")
     if demo.n_samples:
         _write_bytes(args.output, _demo_bytes(demo))
         print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")

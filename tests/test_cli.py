@@ -181,3 +181,45 @@ def test_no_option_ends_in_a_traceback(
     line = one_line_error(capsys)
     assert line.startswith(f"rpdmp {argv[0]}") and says in line, line
     assert "Traceback" not in line and not out.exists()
+
+
+def test_a_replay_that_did_half_its_turns_exits_1_and_says_so(
+    model_path: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from app.demo import Demonstration
+    from app.sim import tasks
+    from app.sim.metrics import drill_progress
+    from app.sim.reports import ReplayReport
+
+    half = drill_progress(-1.49, -3.0)
+    report = ReplayReport(
+        scene="drill",
+        periods=3,
+        period_s=2.5,
+        dt=0.002,
+        status="task_not_done",
+        reason=half.note,
+        task=half,
+        fraction_done=half.fraction_done,
+        wheel_turns=-1.49,
+        commanded_turns=-3.0,
+        all_turns_completed=False,
+    ).as_dict()
+    t = np.arange(10) * 0.002
+    run = Demonstration(
+        t=t, position=np.zeros((10, 3)), orientation=np.tile([1.0, 0, 0, 0], (10, 1))
+    )
+    monkeypatch.setattr(tasks, "replay_skill", lambda *a, **k: (run, report))
+    out = tmp_path / "x.mcap"
+    assert main(["replay", str(model_path), "--scene", "drill", "-o", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert re.search(r"Status: +task not done", captured.out)
+    assert re.search(r"Task done: +-1\.49 of -3\.00 turns \(50 %\)", captured.out)
+    assert re.search(r"All commanded turns done: +no", captured.out)
+    assert (
+        "the task was not done (task_not_done): the wheel turned -1.49 of the -3.00" in captured.err
+    )
+    assert out.exists()  # what was recorded is kept

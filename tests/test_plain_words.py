@@ -113,3 +113,47 @@ def test_the_data_folder_is_the_users_not_the_samples(
     assert default_data_dir() == tmp_path / "home" / ".local" / "share" / "rpdmp"
     monkeypatch.setenv("RPDMP_DATA_DIR", str(tmp_path / "mine"))
     assert Settings.from_env().data_dir == tmp_path / "mine"
+
+
+class _HalfDoneSim:
+    """A simulation whose replays turn half the commanded turns (the route's answer only)."""
+
+    running = True
+
+    def replay(self, model_id: str, scene: str, periods: int | None = None, **_: object) -> dict:  # type: ignore[type-arg]
+        from app.sim.metrics import drill_progress
+        from app.sim.reports import ReplayReport
+
+        half = drill_progress(-1.49, -3.0)
+        report = ReplayReport(
+            scene=scene,
+            periods=periods or 3,
+            period_s=2.5,
+            dt=0.002,
+            status="task_not_done",
+            reason=half.note,
+            task=half,
+            fraction_done=half.fraction_done,
+            wheel_turns=-1.49,
+            commanded_turns=-3.0,
+            all_turns_completed=False,
+            min_stiffness_eigenvalue=float("nan"),
+        ).as_dict()
+        return {"report": report, "demo": None, "demo_id": None}
+
+    def stop(self) -> None:
+        return None
+
+
+def test_the_replay_answer_carries_the_status_and_the_fraction(client: TestClient) -> None:
+    client.app.state.sim = _HalfDoneSim()  # type: ignore[attr-defined]
+    r = client.post("/api/sim/replay", json={"model_id": "m", "scene": "drill", "periods": 3})
+    assert r.status_code == 200, r.text
+    report = r.json()["report"]
+    assert report["status"] == "task_not_done"
+    assert report["fraction_done"] == pytest.approx(0.497, abs=1e-3)
+    assert report["task"]["done"] == -1.49 and not report["task"]["completed"]
+    assert report["min_stiffness_eigenvalue"] is None  # JSON has no NaN
+    words = {line["key"]: line["text"] for line in report["lines"]}
+    assert words["task"] == "-1.49 of -3.00 turns (50 %)"
+    assert words["status"] == "task not done"

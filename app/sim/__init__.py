@@ -7,7 +7,11 @@ Modules, bottom up:
   (``xyzw_from_wxyz``, ``wxyz_from_xyzw``);
 - :mod:`~app.sim.rotations`: small-array quaternion maths (w, x, y, z) for the 1 kHz loop;
 - :mod:`~app.sim.controller`: Cartesian impedance control (docs/method.md#impedance-control);
-- :mod:`~app.sim.scenes`: the drilling machine's handwheel and the two-person saw;
+- :mod:`~app.sim.scenes`: the drilling machine's handwheel, the two-person saw and free space,
+  each owning its task (start pose, drag guide, scripted teacher, replay figures and check);
+- :mod:`~app.sim.metrics`: task figures of recorded runs (strokes, signed progress);
+- :mod:`~app.sim.reports`: the typed snapshot, live feedback and replay report, and the
+  report's words (shared by the API, the page, the 3D viewer and the CLI);
 - :mod:`~app.sim.world`: one PyBullet DIRECT client with robot and scene, and the run guard;
 - :mod:`~app.sim.teacher`: the virtual hand, the compliant arm, the scripted drill teacher;
 - :mod:`~app.sim.recorder`: runs recorded as :class:`~app.demo.Demonstration`;
