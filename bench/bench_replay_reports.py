@@ -10,9 +10,12 @@ strokes), the fraction done and the mean tracking error.
 from __future__ import annotations
 
 import os
+import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.rollout_plan import plan_rollout
 from app.sim.tasks import RunHooks, replay_skill, teach_scripted
