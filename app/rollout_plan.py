@@ -59,8 +59,8 @@ def plan_rollout(
         n = _steps(periods, period_s, wide)
         if n <= max_steps:
             note = (
-                f"{_ms(wide)} ms steps instead of {_ms(dt)} ms: {periods:g} periods of "
-                f"{period_s:.3g} s fit the {max_steps}-sample limit so"
+                f"{_ms(wide)} ms steps instead of {_ms(dt)} ms, so that {periods:g} periods of "
+                f"{period_s:.3g} s are drawn in {n:,} samples (at most {max_steps:,})"
             )
             return RolloutPlan(periods, wide, n, note)
     # then fewer periods, at the stable step
@@ -74,8 +74,8 @@ def plan_rollout(
         )
     n = _steps(fit, period_s, step)
     note = (
-        f"{fit} of the {periods:g} periods asked, at {_ms(step)} ms steps: more do not fit the "
-        f"{max_steps}-sample limit"
+        f"{fit} of the {periods:g} periods asked, at {_ms(step)} ms steps: more do not fit in "
+        f"{max_steps:,} samples"
     )
     return RolloutPlan(float(fit), step, n, note)
 
