@@ -127,7 +127,99 @@ def test_teach_fit_replay_in_the_simulator(
         main(["replay", str(model), "--scene", "drill", "--periods", "1", "-o", str(executed)]) == 0
     )
     out = capsys.readouterr().out
-    assert f"wrote {executed}" in out and "max position error:" in out
+    assert f"wrote {executed}" in out and "Max position error:" in out
+    assert re.search(r"Task done: +\+[01]\.\d\d of \+1\.00 turns \((9[7-9]|100) %\)", out), out
     skill = Skill.from_dict(json.loads(model.read_text()))
     run = read_demo(executed)
     assert run.duration_s == pytest.approx(skill.period_, abs=0.01)
+
+
+@pytest.fixture
+def model_path(demo_path: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Path:
+    path = tmp_path / "model.json"
+    assert main(["fit", str(demo_path), "-o", str(path), "--n-basis", "15"]) == 0
+    capsys.readouterr()
+    return path
+
+
+@pytest.mark.parametrize(
+    ("argv", "says"),
+    [
+        (["rollout", "{model}", "--periods", "100000"], "(100000 periods of 0.8"),
+        (["rollout", "{model}", "--dt", "1e-9"], "at most 2,000,000"),
+        (["rollout", "{model}", "--dt", "5"], "--dt: 5 s is too coarse for this model"),
+        (["teach", "--scene", "drill", "--scripted", "--periods", "100000"], "--periods: "),
+        (["teach", "--scene", "free", "--scripted", "--seed", "-1"], "expected an integer >= 0"),
+        (["replay", "{model}", "--scene", "free", "--periods", "100000"], "--periods: "),
+        (["fit", "{demo}", "--n-basis", "100000"], "n_basis: at most 2000"),
+        (["fit", "{demo}", "--period", "1e9"], "longer than the recording"),
+        (["fit", "{demo}", "--start", "3", "--end", "1"], "1 s is before the start (3 s)"),
+        (["fit", "{demo}", "--start", "1e300"], "outside the recording"),
+        (["fit", "{demo}", "--alpha-z", "1e300"], "error: "),
+        (["serve", "--port", "99999"], "error: "),
+        (["serve", "--viser-port", "-5"], "error: "),
+        (["serve", "--data", "/proc/no/such/folder"], "--data: cannot use /proc/no/such/folder"),
+    ],
+)
+def test_no_option_ends_in_a_traceback(
+    argv: list[str],
+    says: str,
+    demo_path: Path,
+    model_path: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = tmp_path / "out.file"
+    argv = [a.format(model=model_path, demo=demo_path) for a in argv]
+    if argv[0] != "serve":
+        argv += ["-o", str(out)]
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse's own refusals
+        code = int(exc.code or 0)
+    assert code == 2
+    line = one_line_error(capsys)
+    assert line.startswith(f"rpdmp {argv[0]}") and says in line, line
+    assert "Traceback" not in line and not out.exists()
+
+
+def test_a_replay_that_did_half_its_turns_exits_1_and_says_so(
+    model_path: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from app.demo import Demonstration
+    from app.sim import tasks
+    from app.sim.metrics import drill_progress
+    from app.sim.reports import ReplayReport
+
+    half = drill_progress(-1.49, -3.0)
+    report = ReplayReport(
+        scene="drill",
+        periods=3,
+        period_s=2.5,
+        dt=0.002,
+        status="task_not_done",
+        reason=half.note,
+        task=half,
+        fraction_done=half.fraction_done,
+        wheel_turns=-1.49,
+        commanded_turns=-3.0,
+        all_turns_completed=False,
+    ).as_dict()
+    t = np.arange(10) * 0.002
+    run = Demonstration(
+        t=t, position=np.zeros((10, 3)), orientation=np.tile([1.0, 0, 0, 0], (10, 1))
+    )
+    monkeypatch.setattr(tasks, "replay_skill", lambda *a, **k: (run, report))
+    out = tmp_path / "x.mcap"
+    assert main(["replay", str(model_path), "--scene", "drill", "-o", str(out)]) == 1
+    captured = capsys.readouterr()
+    assert re.search(r"Status: +task not done", captured.out)
+    assert re.search(r"Task done: +-1\.49 of -3\.00 turns \(50 %\)", captured.out)
+    assert re.search(r"All commanded turns done: +no", captured.out)
+    assert (
+        "the task was not done (task_not_done): the wheel turned -1.49 of the -3.00" in captured.err
+    )
+    assert out.exists()  # what was recorded is kept
