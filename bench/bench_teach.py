@@ -192,20 +192,27 @@ CHROMIUM_ARGS = [
 
 def view_timing(width: int = 480, height: int = 360, *, load_robot: bool = True) -> list[list[str]]:
     """Time a headless Chromium from launch to the first frame with the scene drawn."""
+    import contextlib
     import tempfile
 
     from playwright.sync_api import sync_playwright
 
+    from app.api.viewer_proxy import standalone_app
     from app.settings import Settings
     from app.store import DemoStore
     from app.viewer import ViewerService
+    from tests.conftest import serve
 
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         settings = Settings(data_dir=Path(tmp), simulation=False, viser_port=0)
-        viewer = ViewerService(settings, DemoStore(Path(tmp)), None, load_robot=load_robot)
+        store = DemoStore(Path(tmp))
+        viewer = ViewerService(settings, store, None, load_robot=load_robot)
         t0 = time.perf_counter()
         viewer.start()
+        # a browser reaches viser only through a studio's /viewer/ (its own port refuses it)
+        front = contextlib.ExitStack()
+        page_url = front.enter_context(serve(standalone_app(viewer, settings, store))) + "/viewer/"
         live = viewer.live
         assert live is not None and viewer.server is not None and viewer.url is not None
         while load_robot and live.robot is None and time.perf_counter() - t0 < 60:
@@ -224,7 +231,7 @@ def view_timing(width: int = 480, height: int = 360, *, load_robot: bool = True)
                 t_launch = time.perf_counter() - t0
                 page = browser.new_page(viewport={"width": width, "height": height})
                 t1 = time.perf_counter()
-                page.goto(viewer.url, wait_until="load")
+                page.goto(page_url, wait_until="load")
                 t_load = time.perf_counter() - t1
                 while not viewer.server.get_clients() and time.perf_counter() - t1 < 120:
                     time.sleep(0.02)
@@ -243,6 +250,7 @@ def view_timing(width: int = 480, height: int = 360, *, load_robot: bool = True)
                 )
                 browser.close()
         finally:
+            front.close()
             viewer.stop()
     rows += [
         ["Chromium launch", f"{t_launch:.2f} s", "not part of the page"],

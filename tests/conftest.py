@@ -1,4 +1,5 @@
-"""Shared fixtures: synthetic periodic demonstrations and an API client on a temporary store."""
+"""Shared fixtures: synthetic periodic demonstrations, an API client on a temporary store, a
+real uvicorn server on loopback (:func:`serve`) and headless Chromium (``browser``)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,13 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import io
+import socket
+import threading
+import time
 from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -78,3 +85,61 @@ def settings(tmp_path) -> Settings:  # type: ignore[no-untyped-def]
 def client(settings: Settings) -> Iterator[TestClient]:
     with TestClient(create_app(settings)) as c:
         yield c
+
+
+CHROMIUM = Path("/usr/bin/chromium")
+#: Debian's Chromium driven by Playwright, offline and without a GPU
+CHROMIUM_ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port: int = sock.getsockname()[1]
+        return port
+
+
+@contextmanager
+def serve(app: Any, port: int | None = None, **options: Any) -> Iterator[str]:
+    """``app`` on a real uvicorn server on 127.0.0.1 (in a thread, lifespan on) with the
+    options ``rpdmp serve`` uses (see :func:`app.api.connections.uvicorn_options`) unless
+    ``options`` override them; yields the base URL."""
+    import uvicorn
+
+    from app.api.connections import uvicorn_options
+
+    port = free_port() if port is None else port
+    kwargs = {**uvicorn_options(), "log_level": "warning", "lifespan": "on", **options}
+    srv = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, **kwargs))
+    thread = threading.Thread(target=srv.run, name=f"uvicorn-{port}", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30.0
+    while not srv.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            raise RuntimeError(f"uvicorn did not start on port {port}")
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        srv.should_exit = True
+        thread.join(10.0)
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[Any]:
+    """Headless Debian Chromium (one per test module)."""
+    if not CHROMIUM.is_file():
+        pytest.fail(f"{CHROMIUM} is missing (apt-get install -y chromium)", pytrace=False)
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()

@@ -15,11 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from app.api.viewer_proxy import standalone_app
 from app.settings import Settings
 from app.sim.service import SimService
 from app.store import DemoStore
 from app.viewer import ViewerService
 from app.viewer.live import GIZMO_SCALE
+from tests.conftest import serve
 
 playwright = pytest.importorskip("playwright.sync_api")
 
@@ -69,7 +71,9 @@ def project(camera: object, point: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture
-def teaching(tmp_path: Path) -> Iterator[tuple[SimService, ViewerService]]:
+def teaching(tmp_path: Path) -> Iterator[tuple[SimService, ViewerService, str]]:
+    """The simulation, the viewer and the address of its page (only a studio's /viewer/
+    reaches viser's websocket)."""
     settings = Settings(data_dir=tmp_path / "recordings", simulation=True, viser_port=0)
     store = DemoStore(tmp_path / "recordings")
     sim = SimService(store=store, settings=settings)
@@ -77,23 +81,24 @@ def teaching(tmp_path: Path) -> Iterator[tuple[SimService, ViewerService]]:
     viewer = ViewerService(settings, store, sim, load_robot=False, poll_hz=25.0)
     viewer.start()
     try:
-        yield sim, viewer
+        with serve(standalone_app(viewer, settings, store)) as url:
+            yield sim, viewer, f"{url}/viewer/"
     finally:
         viewer.stop()
         sim.stop()
 
 
 def test_dragging_the_gizmo_in_the_browser_moves_the_arm(
-    teaching: tuple[SimService, ViewerService],
+    teaching: tuple[SimService, ViewerService, str],
 ) -> None:
-    sim, viewer = teaching
+    sim, viewer, page_url = teaching
     live, server = viewer.live, viewer.server
     assert live is not None and server is not None and viewer.url is not None
     with playwright.sync_playwright() as p:
         browser = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         try:
             page = browser.new_page(viewport={"width": W, "height": H})
-            page.goto(viewer.url)
+            page.goto(page_url)
             assert wait_until(lambda: bool(server.get_clients()))
             client = next(iter(server.get_clients().values()))
             # teach once the page is up (the 1 kHz session would slow the page's start)

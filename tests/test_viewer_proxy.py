@@ -121,3 +121,123 @@ def test_the_websocket_refuses_without_credentials(viewer_client: TestClient) ->
         _handshake(viewer_client, Origin="http://testserver")
     assert err.value.code == 1008
     assert err.value.reason == "missing or invalid access token"
+
+
+def _direct(port: int, **headers: str) -> int:
+    """Open viser's internal port directly, as another process or page would; the HTTP status
+    of the refusal (or 101 if a websocket was accepted)."""
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    protocol = f"{VISER_PROTOCOL}{_viser_version()}"
+    try:
+        with connect(
+            f"ws://127.0.0.1:{port}/",
+            subprotocols=[protocol],  # type: ignore[list-item]
+            additional_headers=headers,
+            open_timeout=10,
+            **({"origin": headers.pop("Origin")} if "Origin" in headers else {}),  # type: ignore[arg-type]
+        ) as ws:
+            ws.recv(timeout=10)
+            return 101
+    except InvalidStatus as exc:
+        return int(exc.response.status_code)
+
+
+def _raw_handshake(port: int, key: str, host: str) -> int:
+    """A websocket handshake naming ``host`` in its Host header; the answer's status."""
+    import socket
+
+    request = (
+        f"GET / HTTP/1.1\r\nHost: {host}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+        "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+        f"Sec-WebSocket-Protocol: {VISER_PROTOCOL}{_viser_version()}\r\n"
+        f"X-Rpdmp-Viewer-Key: {key}\r\n\r\n"
+    )
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(request.encode())
+        status_line = sock.recv(4096).split(b"\r\n", 1)[0]
+    return int(status_line.split()[1])
+
+
+@pytest.mark.parametrize(
+    "headers",
+    [
+        {},
+        {"Origin": "http://evil.example"},
+        {"Origin": "null"},
+        {"Origin": "http://127.0.0.1:abc"},
+        {"Origin": "http://127.0.0.1:99999"},
+        {"X-Rpdmp-Viewer-Key": "guessed"},
+    ],
+    ids=["no-origin", "foreign-origin", "null-origin", "bad-port", "huge-port", "wrong-key"],
+)
+def test_the_internal_port_refuses_every_handshake_but_the_studios(
+    viewer_client: TestClient, headers: dict[str, str]
+) -> None:
+    viewer = viewer_client.app.state.viewer  # type: ignore[attr-defined]
+    before = viewer.guard.accepted
+    assert _direct(viewer.port, **dict(headers)) == 403
+    assert viewer.guard.accepted == before
+
+
+def test_the_key_alone_with_a_foreign_origin_or_host_is_refused(viewer_client: TestClient) -> None:
+    viewer = viewer_client.app.state.viewer  # type: ignore[attr-defined]
+    key = {"X-Rpdmp-Viewer-Key": viewer.handshake_key}
+    assert _direct(viewer.port, **key, Origin="http://evil.example") == 403
+    assert _raw_handshake(viewer.port, viewer.handshake_key, "evil.example") == 403
+    assert _raw_handshake(viewer.port, viewer.handshake_key, f"127.0.0.1:{viewer.port}") == 101
+    # the key with viser's own origin is what the studio's proxy (and only it) can send
+    assert _direct(viewer.port, **key) == 101
+
+
+def test_a_page_of_the_internal_port_gets_no_websocket(viewer_client: TestClient) -> None:
+    """The static client page is served, but it cannot open the scene's websocket."""
+    viewer = viewer_client.app.state.viewer  # type: ignore[attr-defined]
+    assert _direct(viewer.port, Origin=f"http://127.0.0.1:{viewer.port}") == 403
+
+
+def test_a_name_typed_in_the_viewer_is_cleaned_and_bounded(viewer_client: TestClient) -> None:
+    """An 8,000,000-character name with escape codes, sent as a client's GUI update through
+    the proxy, is cut to the API's limit and cleaned like the API's names."""
+    import time
+
+    import msgspec
+    from viser import _messages
+
+    from app.demo import MAX_LABEL_CHARS
+
+    viewer = viewer_client.app.state.viewer  # type: ignore[attr-defined]
+    gui = viewer.gui
+    viewer_client.cookies.clear()
+    viewer_client.post("/api/session", json={"token": TOKEN})
+    protocol = f"{VISER_PROTOCOL}{_viser_version()}"
+    typed = "\x1b[31mdrill\x07\n" + "x" * 8_000_000
+    # a client counts as connected once it has sent its camera (as the browser does first)
+    camera = _messages.ViewerCameraMessage(
+        wxyz=(1.0, 0.0, 0.0, 0.0),
+        position=(1.0, 1.0, 1.0),
+        fov=1.0,
+        near=0.01,
+        far=100.0,
+        image_height=48,
+        image_width=64,
+        look_at=(0.0, 0.0, 0.0),
+        up_direction=(0.0, 0.0, 1.0),
+    )
+    update = _messages.GuiUpdateMessage(gui.name._impl.uuid, {"value": typed})
+    with viewer_client.websocket_connect(
+        "/viewer", subprotocols=[protocol], headers={"Origin": "http://testserver"}
+    ) as ws:
+        ws.receive_bytes()
+        ws.send_bytes(msgspec.msgpack.encode(camera.as_serializable_dict()))
+        deadline = time.monotonic() + 20
+        while not viewer.server.get_clients() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        ws.send_bytes(msgspec.msgpack.encode(update.as_serializable_dict()))
+        while not 0 < len(gui.name.value) <= MAX_LABEL_CHARS and time.monotonic() < deadline:
+            time.sleep(0.05)
+    viewer_client.cookies.clear()
+    value = gui.name.value
+    assert len(value) == MAX_LABEL_CHARS
+    assert value.startswith("[31mdrill") and not any(c in value for c in "\x1b\x07\n")

@@ -1,10 +1,12 @@
 """The 3D viewer under the studio's own origin: ``/viewer/`` (page) and its websocket.
 
 The viser server binds loopback on an internal port (``RPDMP_VISER_PORT``); nothing outside
-this machine reaches it. The studio forwards ``GET /viewer/...`` to it and relays the
-websocket the viser client opens at ``/viewer`` (the client derives it from the page address:
-``ws(s)://<host>/viewer``), behind the same token as ``/api`` (Bearer header or the session
-cookie, see :mod:`app.api.session`) and the Origin and Host rules of :mod:`app.api.security`.
+this machine reaches it, and on this machine its websocket accepts only requests carrying the
+key drawn at each start, which only this proxy sends (:mod:`app.viewer.guard`). The studio
+forwards ``GET /viewer/...`` to it and relays the websocket the viser client opens at
+``/viewer`` (the client derives it from the page address: ``ws(s)://<host>/viewer``), behind
+the same token as ``/api`` (Bearer header or the session cookie, see :mod:`app.api.session`)
+and the Origin and Host rules of :mod:`app.api.security`.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from starlette.websockets import WebSocketDisconnect
 
 from app.api.deps import app_settings, token_ok
 from app.api.security import SESSION_COOKIE
+from app.viewer.guard import KEY_HEADER
 
 logger = logging.getLogger(__name__)
 
@@ -33,12 +36,13 @@ _PASSED = {"content-type", "content-encoding", "cache-control", "last-modified",
 _OFF = "the 3D viewer is disabled"
 
 
-def _viewer_port(app: Any) -> int:
+def _viewer_port(app: Any) -> tuple[int, str]:
+    """viser's loopback port and the key of this start (see :mod:`app.viewer.guard`)."""
     viewer = getattr(app.state, "viewer", None)
     port = None if viewer is None or not viewer.running else viewer.port
     if port is None:
         raise HTTPException(status.HTTP_503_SERVICE_UNAVAILABLE, detail=_OFF)
-    return int(port)
+    return int(port), str(getattr(viewer, "handshake_key", ""))
 
 
 def _bearer(header: str | None) -> str | None:
@@ -67,18 +71,20 @@ async def viewer_page(path: str, request: Request) -> Response:
             status.HTTP_401_UNAUTHORIZED,
             detail="missing access token: sign in on the studio page first (POST /api/session)",
         )
-    port = _viewer_port(request.app)
-    status_code, headers, body = await _http_get(port, "/" + path, request)
+    port, key = _viewer_port(request.app)
+    status_code, headers, body = await _http_get(port, key, "/" + path, request)
     return Response(body, status_code=status_code, headers=headers)
 
 
-async def _http_get(port: int, path: str, request: Request) -> tuple[int, dict[str, str], bytes]:
+async def _http_get(
+    port: int, key: str, path: str, request: Request
+) -> tuple[int, dict[str, str], bytes]:
     """A plain HTTP/1.1 GET to viser's loopback server (its client is one small page)."""
     if any(c in path for c in "\r\n ") or not path.startswith("/"):
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail="no such viewer asset")
     accept = request.headers.get("accept-encoding", "")
     head = (
-        f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n"
+        f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n{KEY_HEADER}: {key}\r\n"
         f"Accept-Encoding: {'gzip' if 'gzip' in accept else 'identity'}\r\n\r\n"
     )
     try:
@@ -128,7 +134,7 @@ async def viewer_socket(websocket: WebSocket) -> None:
         await websocket.close(code=1008, reason="missing or invalid access token")
         return
     try:
-        port = _viewer_port(websocket.app)
+        port, key = _viewer_port(websocket.app)
     except HTTPException:
         await websocket.close(code=1013, reason=_OFF)
         return
@@ -144,6 +150,7 @@ async def viewer_socket(websocket: WebSocket) -> None:
         upstream = await connect(
             f"ws://127.0.0.1:{port}/",
             subprotocols=offered or None,  # type: ignore[arg-type]
+            additional_headers={KEY_HEADER: key},  # no Origin: viser refuses foreign ones
             max_size=MAX_MESSAGE_BYTES,
             compression=None,
             open_timeout=10,
@@ -185,3 +192,24 @@ async def viewer_socket(websocket: WebSocket) -> None:
             await websocket.close()
         except RuntimeError:
             pass  # already closed by the client
+
+
+def standalone_app(viewer: Any, settings: Any, store: Any) -> Any:
+    """An application serving only ``viewer`` (an already started
+    :class:`app.viewer.ViewerService`) under ``/viewer/``, with the same checks as the studio:
+    the way to put a browser on a viewer that runs without the rest of the studio (the
+    viewer's own port accepts no browser)."""
+    from fastapi import FastAPI
+
+    from app.api.security import RequestGuardMiddleware
+
+    app = FastAPI(docs_url=None, redoc_url=None, openapi_url=None)
+    app.state.settings, app.state.store, app.state.viewer, app.state.sim = (
+        settings,
+        store,
+        viewer,
+        viewer.sim,
+    )
+    app.include_router(router)
+    app.add_middleware(RequestGuardMiddleware, settings=lambda: settings)
+    return app

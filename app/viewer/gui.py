@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 from viser import Icon
 
+from app.demo import MAX_LABEL_CHARS, clean_label
 from app.sim.scenes import SCENES
 
 from .drawn import DEMO_COLOR, MODEL_COLOR
@@ -128,7 +129,8 @@ class ViewerGui:
         self.loading = gui.add_markdown(LOADING)
         with gui.add_folder("Teaching"):
             self.scene = gui.add_dropdown("Scene", SCENES)
-            self.name = gui.add_text("Name", "")
+            self.name = gui.add_text("Name", "", hint=f"at most {MAX_LABEL_CHARS} characters")
+            self.name.on_update(lambda _: self._bound_name())
             self.teach_start = gui.add_button("Start teaching", icon=Icon.PLAYER_PLAY)
             self.teach_stop = gui.add_button("Stop and save", icon=Icon.DEVICE_FLOPPY)
             self.status = gui.add_markdown("")
@@ -167,6 +169,14 @@ class ViewerGui:
                 handle.disabled = True
             self.teach_message.content = "Simulation off: teaching is unavailable."
         self.refresh()
+
+    def _bound_name(self) -> None:
+        """A typed name is cleaned and cut as the API cleans names (control characters
+        dropped, at most :data:`~app.demo.MAX_LABEL_CHARS`), so no client can store more."""
+        value = str(self.name.value)
+        clean = clean_label(value) or ""
+        if clean != value.strip() or len(value) > MAX_LABEL_CHARS:
+            self.name.value = clean  # type: ignore[misc]
 
     # ------------------------------------------------------------------ list
     def refresh(self) -> None:
@@ -310,7 +320,7 @@ class ViewerGui:
         self.teach_stop.disabled = True
         self.teach_message.content = "Saving the recording ..."
         try:
-            summary = sim.teach_stop(name=str(self.name.value).strip() or None)
+            summary = sim.teach_stop(name=clean_label(str(self.name.value)))
         except Exception as exc:
             self.teach_message.content = f"Cannot stop teaching: {exc}"
             self.teach_stop.disabled = sim.mode != "teach"

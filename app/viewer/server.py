@@ -16,8 +16,9 @@ daemon thread, ``viewer-poll``, that loads the robot model once and then polls
 ``sim.snapshot()`` at :data:`POLL_HZ`.
 
 Security: viser has no authentication of its own. The server binds the studio's host
-(``settings.host``, 127.0.0.1 by default); the settings refuse a non-loopback host without a
-token, but that token protects the HTTP API only, not the viewer's port.
+(``settings.host``; the studio passes 127.0.0.1) and refuses every websocket handshake that
+lacks the key drawn at each start (:attr:`ViewerService.handshake_key`, sent by the studio's
+proxy) or names a foreign Host or Origin (:mod:`app.viewer.guard`).
 """
 
 from __future__ import annotations
@@ -42,6 +43,7 @@ from .drawn import (
     rollout_grid,
 )
 from .geometry import scene_polyline, thin_indices
+from .guard import HandshakeGuard, guarded_viser, new_key
 from .live import LIVE_COLOR, LIVE_POINTS, LiveView, Simulation, live_segments, scale3
 
 if TYPE_CHECKING:
@@ -113,6 +115,9 @@ class ViewerService:
         self.errors = 0  # polling iterations that failed
         self.first_frames = 0  # clients that drew their first frame
         self._framed_scene = ""  # the scene the camera was last framed on
+        #: the per-start key the studio's proxy sends to viser (see :mod:`app.viewer.guard`)
+        self.handshake_key = ""
+        self.guard: HandshakeGuard | None = None
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -124,9 +129,15 @@ class ViewerService:
                 return
             host = str(self.settings.host)
             requested = int(self.settings.viser_port)
-            server = viser.ViserServer(host=host, port=requested, verbose=False)
+            # a fresh key per start: only the studio's proxy, which sends it, gets a websocket
+            self.handshake_key = new_key()
+            bound: list[int] = []
+            self.guard = HandshakeGuard(self.handshake_key, lambda: bound[0] if bound else -1)
+            with guarded_viser(self.guard):
+                server = viser.ViserServer(host=host, port=requested, verbose=False)
             self.server = server
             port = server.get_port()
+            bound.append(int(port))
             if requested and port != requested:
                 logger.warning("3D viewer: port %d was busy, using %d", requested, port)
             if host in WILDCARD_HOSTS or not is_loopback(host):
