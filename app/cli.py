@@ -169,11 +169,16 @@ def cmd_serve(args: argparse.Namespace) -> int:
         f"{auth})",
         file=sys.stderr,
     )
+    from app.api.connections import install_log_limits, raise_descriptor_limit, uvicorn_options
+
+    raise_descriptor_limit()
+    install_log_limits()
     uvicorn.run(
         create_app(settings),
         host=settings.host,
         port=settings.port,
         log_level=args.serve_log_level or args.log_level,
+        **uvicorn_options(),  # slow clients bounded: timeouts and a connection cap
     )
     return 0
 

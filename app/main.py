@@ -42,7 +42,7 @@ from app.api import (
     viewer_proxy,
 )
 from app.api.deps import AuthDep, ensure_state, resolve_settings
-from app.api.limits import BodySizeLimitMiddleware
+from app.api.limits import BodySizeLimitMiddleware, HeavyWorkLimitMiddleware
 from app.api.security import RequestGuardMiddleware
 from app.settings import Settings, get_settings
 from app.store import DemoStore
@@ -166,6 +166,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     def limit_bytes() -> int:
         return current_settings().max_upload_bytes
 
+    app.add_middleware(HeavyWorkLimitMiddleware, slots=lambda: current_settings().heavy_slots)
     app.add_middleware(BodySizeLimitMiddleware, limit_bytes=limit_bytes)
     # added last, so it runs first: refuse foreign hosts and origins before anything else
     app.add_middleware(RequestGuardMiddleware, settings=current_settings)

@@ -11,7 +11,8 @@ simulation does), ``RPDMP_STATIC_DIR`` (the browser pages, default ``static/`` b
 ``app`` package), ``RPDMP_ALLOWED_HOSTS`` (comma-separated host names the server answers to
 besides the loopback names and the bind address) and ``RPDMP_ALLOWED_ORIGINS``
 (comma-separated origins, e.g. ``https://studio.example``, that may send state-changing
-requests besides the server's own).
+requests besides the server's own). ``RPDMP_HEAVY_WORKERS``: fits and rollouts run at once
+(default the number of cores; one more is answered 503 with ``Retry-After``).
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ ENV_NAMES = {
     "static_dir": "RPDMP_STATIC_DIR",
     "allowed_hosts": "RPDMP_ALLOWED_HOSTS",
     "allowed_origins": "RPDMP_ALLOWED_ORIGINS",
+    "heavy_workers": "RPDMP_HEAVY_WORKERS",
 }
 _EXPECTED = {int: "an integer", float: "a number"}
 
@@ -124,6 +126,8 @@ class Settings(BaseSettings):
     allowed_hosts: Annotated[tuple[str, ...], NoDecode] = ()
     #: origins (scheme://host[:port]) allowed to send state-changing requests besides our own
     allowed_origins: Annotated[tuple[str, ...], NoDecode] = ()
+    #: fits and rollouts at once; None: the number of cores this process may use
+    heavy_workers: int | None = None
 
     @classmethod
     def settings_customise_sources(
@@ -169,6 +173,16 @@ class Settings(BaseSettings):
         return self.simulation if self.viewer is None else self.viewer
 
     @property
+    def heavy_slots(self) -> int:
+        """Fits and rollouts allowed at once (``heavy_workers``, else the usable cores)."""
+        if self.heavy_workers is not None:
+            return self.heavy_workers
+        try:
+            return max(1, len(os.sched_getaffinity(0)))
+        except AttributeError:  # not on Linux
+            return max(1, os.cpu_count() or 1)
+
+    @property
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
 
@@ -192,6 +206,8 @@ class Settings(BaseSettings):
         for name, port in (("port", self.port), ("viser_port", self.viser_port)):
             if not 0 <= port <= 65535:
                 raise SettingsError(f"{name}: expected 0..65535, got {port}")
+        if self.heavy_workers is not None and self.heavy_workers < 1:
+            raise SettingsError(f"RPDMP_HEAVY_WORKERS: expected >= 1, got {self.heavy_workers}")
         if not self.max_upload_mb > 0:
             raise SettingsError(f"RPDMP_MAX_UPLOAD_MB: expected > 0, got {self.max_upload_mb}")
         if not is_loopback(self.host) and not self.token:

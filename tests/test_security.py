@@ -175,6 +175,89 @@ def test_session_without_a_configured_token(client: TestClient) -> None:
     assert "set-cookie" not in r.headers
 
 
+def test_the_session_cookie_rotates_per_start_and_expires(tmp_path: Path) -> None:
+    from app.api.security import SESSION_MAX_AGE_S, session_ok, session_value
+
+    s = Settings(data_dir=tmp_path / "r", simulation=False, token=TOKEN)
+    cookies = []
+    for _start in range(2):
+        with TestClient(create_app(s)) as c:
+            r = c.post("/api/session", json={"token": TOKEN})
+            assert f"Max-Age={SESSION_MAX_AGE_S}" in r.headers["set-cookie"]
+            assert "Secure" not in r.headers["set-cookie"]  # plain HTTP, no TLS proxy
+            cookies.append(c.cookies["rpdmp_session"])
+            assert c.get("/api/demos").status_code == 200
+    assert cookies[0] != cookies[1]
+    with TestClient(create_app(s)) as c:  # a third start: neither earlier cookie counts
+        c.cookies.set("rpdmp_session", cookies[0])
+        assert c.get("/api/demos").status_code == 401
+    secret = b"k" * 32
+    old = session_value(TOKEN, secret, issued=1_000_000)
+    assert not session_ok(TOKEN, secret, old, now=1_000_000 + SESSION_MAX_AGE_S + 1)
+    assert session_ok(TOKEN, secret, old, now=1_000_000 + SESSION_MAX_AGE_S - 1)
+
+
+@pytest.mark.parametrize(
+    ("headers", "secure"),
+    [({"X-Forwarded-Proto": "https"}, True), ({"X-Forwarded-Proto": "http"}, False), ({}, False)],
+)
+def test_the_session_cookie_is_secure_behind_tls(
+    tmp_path: Path, headers: dict[str, str], secure: bool
+) -> None:
+    s = Settings(data_dir=tmp_path / "r", simulation=False, token=TOKEN)
+    # the TLS proxy runs on this machine: the request comes from a loopback peer
+    with TestClient(create_app(s), client=("127.0.0.1", 50000)) as c:
+        r = c.post("/api/session", json={"token": TOKEN}, headers=headers)
+        assert ("Secure" in r.headers["set-cookie"]) is secure
+    with TestClient(create_app(s), base_url="https://testserver") as c:
+        assert "Secure" in c.post("/api/session", json={"token": TOKEN}).headers["set-cookie"]
+
+
+def test_a_forwarded_proto_from_a_remote_peer_is_not_trusted(tmp_path: Path) -> None:
+    s = Settings(data_dir=tmp_path / "r", simulation=False, token=TOKEN)
+    with TestClient(create_app(s), client=("10.0.0.9", 50000)) as c:
+        r = c.post("/api/session", json={"token": TOKEN}, headers={"X-Forwarded-Proto": "https"})
+        assert "Secure" not in r.headers["set-cookie"]
+
+
+@pytest.mark.parametrize(
+    "origin", ["http://127.0.0.1:abc", "http://127.0.0.1:99999", "http://[::1"]
+)
+def test_a_malformed_origin_port_is_403_not_500(client: TestClient, origin: str) -> None:
+    r = client.put("/api/collaboration/table", json={}, headers={"Origin": origin})
+    assert r.status_code == 403
+    assert r.json()["detail"].startswith("cross-origin request refused")
+    from starlette.testclient import WebSocketDenialResponse
+
+    with pytest.raises(WebSocketDenialResponse) as err:
+        with client.websocket_connect("/viewer", headers={"Origin": origin}):
+            pass
+    assert err.value.status_code == 403
+
+
+def test_names_with_control_characters_are_cleaned_at_the_api(client: TestClient) -> None:
+    demo_id = upload(client, mcap_bytes(periodic_demo())).json()["id"]  # type: ignore[attr-defined]
+    r = client.post("/api/models", json={"demo_id": demo_id, "name": "\x1b[2Jdrill\x07\nskill\r"})
+    assert r.status_code == 201, r.text
+    assert r.json()["name"] == "[2Jdrillskill"
+    assert [m["name"] for m in client.get("/api/models").json()] == ["[2Jdrillskill"]
+    r = client.post("/api/models", json={"demo_id": demo_id, "name": "x" * 8_000_000})
+    assert r.status_code == 413  # refused before parsing: far above the JSON body limit
+    r = client.post("/api/models", json={"demo_id": demo_id, "name": "x" * 201})
+    assert r.status_code == 422 and "name" in r.text
+
+
+def test_a_teaching_name_is_cleaned_at_the_api() -> None:
+    from pydantic import ValidationError
+
+    from app.api.sim import TeachStopRequest
+
+    assert TeachStopRequest(name="\x1b[31mwipe\x07\n").name == "[31mwipe"
+    assert TeachStopRequest(name="\x07\n\t").name is None
+    with pytest.raises(ValidationError, match="name"):
+        TeachStopRequest(name="x" * 201)
+
+
 # ------------------------------------------------------------------------------ decoding
 
 

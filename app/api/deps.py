@@ -14,8 +14,10 @@ from typing import Annotated
 
 from fastapi import Depends, FastAPI, HTTPException, Request, Security, status
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from pydantic import AfterValidator, Field
 
-from app.api.security import SESSION_COOKIE, session_value
+from app.api.security import SESSION_COOKIE, new_session_secret, session_ok
+from app.demo import MAX_LABEL_CHARS, clean_label
 from app.settings import Settings, get_settings
 from app.store import DemoStore
 
@@ -64,20 +66,40 @@ def app_store(request: Request) -> DemoStore:
 
 
 SettingsDep = Annotated[Settings, Depends(app_settings)]
+
+#: a display name in a JSON body: at most MAX_LABEL_CHARS characters (longer is refused with
+#: 422), control characters (escape codes, bells, newlines) dropped, blank -> None
+CleanName = Annotated[
+    Annotated[str, Field(max_length=MAX_LABEL_CHARS), AfterValidator(clean_label)] | None,
+    Field(description=f"display name (at most {MAX_LABEL_CHARS} characters)"),
+]
 StoreDep = Annotated[DemoStore, Depends(app_store)]
 
 
-def token_ok(settings: Settings, bearer_token: str | None, cookie: str | None) -> bool:
-    """Whether a request with this Bearer token and session cookie may pass."""
+def session_secret(app: FastAPI) -> bytes:
+    """The secret this application's session cookies are signed with (one per start)."""
+    secret: bytes | None = getattr(app.state, "session_secret", None)
+    if secret is None:
+        with _init_lock:
+            secret = getattr(app.state, "session_secret", None)
+            if secret is None:
+                secret = new_session_secret()
+                app.state.session_secret = secret
+    return secret
+
+
+def token_ok(
+    settings: Settings, bearer_token: str | None, cookie: str | None, secret: bytes = b""
+) -> bool:
+    """Whether a request with this Bearer token and session cookie (signed with ``secret``,
+    see :func:`session_secret`) may pass."""
     if not settings.token:
         return True
     if bearer_token is not None and secrets.compare_digest(
         bearer_token.encode(), settings.token.encode()
     ):
         return True
-    return cookie is not None and secrets.compare_digest(
-        cookie.encode(), session_value(settings.token).encode()
-    )
+    return cookie is not None and bool(secret) and session_ok(settings.token, secret, cookie)
 
 
 def require_token(
@@ -91,7 +113,7 @@ def require_token(
         return
     cookie = request.cookies.get(SESSION_COOKIE)
     given = credentials.credentials if credentials is not None else None
-    if token_ok(settings, given, cookie):
+    if token_ok(settings, given, cookie, session_secret(request.app)):
         return
     if credentials is None and cookie is None:
         raise HTTPException(

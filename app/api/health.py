@@ -7,7 +7,8 @@ from typing import Any
 from fastapi import APIRouter, Request
 
 import rpdmp
-from app.api.deps import SettingsDep
+from app.api.deps import ensure_state
+from app.settings import Settings
 
 router = APIRouter(prefix="/api", tags=["health"])
 
@@ -32,7 +33,11 @@ router = APIRouter(prefix="/api", tags=["health"])
         }
     },
 )
-def health(request: Request, settings: SettingsDep) -> dict[str, Any]:
+async def health(request: Request) -> dict[str, Any]:
+    # On the event loop, with no dependency in the thread pool: a probe never waits behind
+    # fits and rollouts (which run in that pool, see app.api.limits).
+    ensure_state(request.app)
+    settings: Settings = request.app.state.settings
     sim = getattr(request.app.state, "sim", None)
     if sim is not None:
         simulation = "running"

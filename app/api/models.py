@@ -11,7 +11,7 @@ import numpy as np
 from fastapi import APIRouter, Body, HTTPException, Query, Response, status
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.api.deps import StoreDep
+from app.api.deps import CleanName, StoreDep
 from app.fitting import (
     FitError,
     compare_with_demo,
@@ -101,7 +101,7 @@ class FitRequest(FitOptions):
     )
 
     demo_id: str = Field(max_length=100)
-    name: str | None = Field(default=None, max_length=200, description="display name")
+    name: CleanName = None
     options: FitOptions | None = None
 
     def skill_options(self) -> dict[str, Any]:

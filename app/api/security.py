@@ -12,15 +12,20 @@
   ``Origin`` on every cross-site form post and websocket, so a foreign page cannot upload,
   clear the viewer or drive it. Scripts that send no ``Origin`` are unaffected.
 - **Session cookie**: ``POST /api/session {"token": ...}`` checks the token and sets
-  :data:`SESSION_COOKIE` (HttpOnly, SameSite=Strict), which then counts as the token for the
-  page and the viewer; ``DELETE /api/session`` clears it. The cookie holds a keyed hash of the
-  token, never the token.
+  :data:`SESSION_COOKIE` (HttpOnly, SameSite=Strict, Max-Age :data:`SESSION_MAX_AGE_S`;
+  Secure when the request came over HTTPS, directly or through a reverse proxy on this
+  machine that sets ``X-Forwarded-Proto``), which then counts as the token for the page and
+  the viewer; ``DELETE /api/session`` clears it. The cookie holds its issue time and a keyed
+  hash of the token, the time and a secret drawn at each start, never the token: it expires,
+  and a restart signs everyone out.
 """
 
 from __future__ import annotations
 
 import hashlib
 import hmac
+import secrets
+import time
 from collections.abc import Callable
 from urllib.parse import urlsplit
 
@@ -37,9 +42,44 @@ WILDCARD_HOSTS = frozenset({"0.0.0.0", "::", ""})
 SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
 
 
-def session_value(token: str) -> str:
-    """The cookie value for ``token``: a keyed hash, so the cookie never reveals the token."""
-    return hmac.new(token.encode(), b"rpdmp-studio-session", hashlib.sha256).hexdigest()
+#: how long a session cookie is valid (s); the browser forgets it then too (Max-Age)
+SESSION_MAX_AGE_S = 12 * 3600
+
+
+def new_session_secret() -> bytes:
+    """A random secret drawn at each start: cookies of an earlier start no longer count."""
+    return secrets.token_bytes(32)
+
+
+def session_value(token: str, secret: bytes, issued: int | None = None) -> str:
+    """The cookie value for ``token``: ``<issued>.<keyed hash>`` over this start's secret and
+    the issue time, so the cookie never reveals the token, changes at each start and
+    expires after :data:`SESSION_MAX_AGE_S`."""
+    issued = int(time.time()) if issued is None else int(issued)
+    mac = hmac.new(token.encode(), secret + b"." + str(issued).encode(), hashlib.sha256)
+    return f"{issued}.{mac.hexdigest()}"
+
+
+def session_ok(token: str, secret: bytes, cookie: str, now: float | None = None) -> bool:
+    """Whether ``cookie`` was issued by this start for ``token`` and has not expired."""
+    issued_text, _, _mac = cookie.partition(".")
+    if not issued_text.isdigit() or len(issued_text) > 12:
+        return False
+    issued = int(issued_text)
+    age = (time.time() if now is None else now) - issued
+    if not -60 <= age <= SESSION_MAX_AGE_S:
+        return False
+    expected = session_value(token, secret, issued)
+    return hmac.compare_digest(cookie.encode(), expected.encode())
+
+
+def served_over_tls(scheme: str, forwarded_proto: str | None, peer: str | None) -> bool:
+    """Whether the client reached the studio over HTTPS: the request's own scheme, or
+    ``X-Forwarded-Proto: https`` set by a reverse proxy on this machine (a loopback peer)."""
+    if scheme in ("https", "wss"):
+        return True
+    proto = (forwarded_proto or "").split(",")[0].strip().lower()
+    return proto == "https" and peer is not None and is_loopback(peer)
 
 
 def split_host(host_header: str) -> tuple[str, str]:
@@ -76,11 +116,12 @@ def same_origin(origin: str, host_header: str) -> bool:
     """Whether ``origin`` names the host and port the request was sent to."""
     try:
         parts = urlsplit(origin.strip().lower())
+        port = parts.port  # ValueError for ":abc" or ":99999"
     except ValueError:
         return False
     if parts.scheme not in ("http", "https") or not parts.hostname:
         return False
-    o_port = str(parts.port) if parts.port is not None else _default_port(parts.scheme)
+    o_port = str(port) if port is not None else _default_port(parts.scheme)
     h_host, h_port = split_host(host_header)
     return parts.hostname == h_host and o_port == (h_port or _default_port(parts.scheme))
 

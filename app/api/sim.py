@@ -28,6 +28,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, HTTPException, Request, status
 from pydantic import BaseModel, Field
 
+from app.api.deps import CleanName
 from app.sim.service import SimError, SimService
 from app.sim.tasks import MAX_PERIODS
 
@@ -96,7 +97,7 @@ class HandTarget(BaseModel):
 
 
 class TeachStopRequest(BaseModel):
-    name: str | None = Field(default=None, max_length=200)
+    name: CleanName = None
 
 
 class ScriptedRequest(BaseModel):

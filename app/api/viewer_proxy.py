@@ -21,7 +21,7 @@ from fastapi import APIRouter, HTTPException, Request, WebSocket, status
 from fastapi.responses import RedirectResponse, Response
 from starlette.websockets import WebSocketDisconnect
 
-from app.api.deps import app_settings, token_ok
+from app.api.deps import app_settings, session_secret, token_ok
 from app.api.security import SESSION_COOKIE
 from app.viewer.guard import KEY_HEADER
 
@@ -54,7 +54,10 @@ def _bearer(header: str | None) -> str | None:
 def _authorised(conn: Request | WebSocket) -> bool:
     settings = app_settings(conn)  # type: ignore[arg-type]
     return token_ok(
-        settings, _bearer(conn.headers.get("authorization")), conn.cookies.get(SESSION_COOKIE)
+        settings,
+        _bearer(conn.headers.get("authorization")),
+        conn.cookies.get(SESSION_COOKIE),
+        session_secret(conn.app),
     )
 
 

@@ -36,7 +36,7 @@ from .tasks import (
     snapshot_of,
     teach_scripted,
 )
-from .teaching import MAX_TEACH_SECONDS, MIN_SAMPLES, InteractiveSession
+from .teaching import MAX_TEACH_SECONDS, InteractiveSession
 from .world import DT
 
 logger = logging.getLogger(__name__)
@@ -517,7 +517,7 @@ class SimService:
         if session is None:
             raise SimStateError(self._no_session_reason())
         problem = session.recording_problem()
-        if problem is not None and session.session.recorder.n < MIN_SAMPLES:
+        if problem is not None and session.too_short():
             raise SimStateError(f"cannot save yet: {problem}")  # the session goes on
         self._publish({**self._teach_snapshot("saving"), "message": "saving the recording"})
         try:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from app.demo import Demonstration
+from app.fitting import MIN_DEMO_DURATION_S
 
 from .guide import CrankGuide, Guide, SlideGuide, guide_for, reach_box_text
 from .robot import JOINT_LOWER, JOINT_UPPER, Array
@@ -251,13 +252,19 @@ class InteractiveSession:
         return out
 
     # ------------------------------------------------------------------ saving
+    def too_short(self) -> bool:
+        """Whether the recording is too short to store (the bound an upload has too)."""
+        rec = self.session.recorder
+        return rec.n < MIN_SAMPLES or rec.n * rec.dt < MIN_DEMO_DURATION_S
+
     def recording_problem(self) -> str | None:
         """Why the recording would not be readable as a demonstration, or None."""
         rec = self.session.recorder
-        if rec.n < MIN_SAMPLES:
+        if self.too_short():
             return (
                 f"the session recorded {rec.n} samples ({rec.n * rec.dt:.2f} s); at least "
-                f"{MIN_SAMPLES} are needed: keep teaching a little longer"
+                f"{MIN_SAMPLES} samples and {MIN_DEMO_DURATION_S:g} s are needed (as for an "
+                "upload): keep teaching a little longer"
             )
         for name, arr in (("position", rec.positions), ("orientation", rec.orientations)):
             bad = ~np.isfinite(arr).all(axis=1)

@@ -1,0 +1,204 @@
+"""Slow clients bounded: how ``rpdmp serve`` runs uvicorn (see :func:`uvicorn_options`).
+
+A client that opens a connection and then sends its request slowly, or never, holds a socket
+and a file descriptor. Left alone, thousands of them exhaust the descriptors: new requests
+time out and asyncio logs "Too many open files" on every accept. The studio's HTTP protocol
+(:class:`GuardedH11Protocol`, uvicorn's h11 protocol with three additions) bounds them:
+
+- **Header timeout**: a request's headers must be complete within :data:`HEADER_TIMEOUT_S` of
+  the connection's start (or of the previous answer on a kept-alive connection); otherwise the
+  connection is closed. Headers larger than :data:`MAX_HEADER_BYTES` are refused with 400
+  (uvicorn's ``h11_max_incomplete_event_size``).
+- **Body timeout**: once the headers are in, the body must keep coming: no byte for
+  :data:`BODY_IDLE_S`, or less than :data:`MIN_BODY_RATE` bytes/s on average after
+  :data:`BODY_GRACE_S`, closes the connection (a loopback upload of the largest file allowed
+  takes well under a second).
+- **Connection cap**: at most :data:`MAX_CONNECTIONS` open HTTP connections. A new one beyond
+  the cap closes the oldest connection still waiting for its request (a slow or idle client)
+  rather than being refused itself, so a real request always gets in.
+
+Log records repeated by a flood (accept errors, timeouts, refusals) pass at most once per
+:data:`LOG_EVERY_S` per message (:class:`RateLimitFilter`), with the count of those dropped.
+"""
+
+from __future__ import annotations
+
+import logging
+import resource
+import time
+from typing import Any
+
+from uvicorn.protocols.http.h11_impl import H11Protocol
+
+logger = logging.getLogger(__name__)
+
+HEADER_TIMEOUT_S = 10.0
+BODY_IDLE_S = 15.0
+BODY_GRACE_S = 30.0
+MIN_BODY_RATE = 16 * 1024
+MAX_HEADER_BYTES = 16 * 1024
+MAX_CONNECTIONS = 2048
+KEEP_ALIVE_S = 5.0
+LOG_EVERY_S = 10.0
+
+
+class RateLimitFilter(logging.Filter):
+    """Let each message (its format string) through at most once per ``every`` seconds."""
+
+    def __init__(self, every: float = LOG_EVERY_S) -> None:
+        super().__init__()
+        self.every = every
+        self._last: dict[tuple[str, str], float] = {}
+        self._dropped: dict[tuple[str, str], int] = {}
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = (record.name, str(record.msg))
+        now = time.monotonic()
+        last = self._last.get(key)
+        if last is not None and now - last < self.every:
+            self._dropped[key] = self._dropped.get(key, 0) + 1
+            return False
+        if len(self._last) > 1000:  # many distinct messages: forget the old ones
+            self._last.clear()
+            self._dropped.clear()
+        self._last[key] = now
+        dropped = self._dropped.pop(key, 0)
+        if dropped:
+            record.msg = f"{record.msg} ({dropped} like it in the last {self.every:g} s not logged)"
+        return True
+
+
+#: loggers a flood of slow or broken clients writes to
+FLOOD_LOGGERS = ("asyncio", "uvicorn.error", "websockets.server", __name__)
+
+
+def install_log_limits() -> None:
+    """Rate-limit the flood loggers (idempotent)."""
+    for name in FLOOD_LOGGERS:
+        log = logging.getLogger(name)
+        if not any(isinstance(f, RateLimitFilter) for f in log.filters):
+            log.addFilter(RateLimitFilter())
+
+
+def raise_descriptor_limit() -> int:
+    """Raise this process's open-file limit to its hard limit; returns the new soft limit."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    target = hard if hard != resource.RLIM_INFINITY else max(soft, 65536)
+    if soft < target:
+        try:
+            resource.setrlimit(resource.RLIMIT_NOFILE, (target, hard))
+            soft = target
+        except (ValueError, OSError):
+            logger.warning("could not raise the open-file limit above %d", soft)
+    return int(soft)
+
+
+class GuardedH11Protocol(H11Protocol):
+    """uvicorn's h11 protocol with a header timeout, a body timeout and a connection cap."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._waiting_since = time.monotonic()  # waiting for a request's headers since
+        self._deadline: Any = None  # the pending header or body timer
+        self._body_started = 0.0
+        self._body_bytes = 0
+        self._body_last = 0.0
+
+    # -------------------------------------------------------------- timers
+    def _arm(self, delay: float, callback: Any) -> None:
+        if self._deadline is not None:
+            self._deadline.cancel()
+        self._deadline = self.loop.call_later(delay, callback)
+
+    def _disarm(self) -> None:
+        if self._deadline is not None:
+            self._deadline.cancel()
+            self._deadline = None
+
+    @property
+    def waiting_for_request(self) -> bool:
+        return self.cycle is None or self.cycle.response_complete
+
+    def _close(self, why: str) -> None:
+        self._disarm()
+        if not self.transport.is_closing():
+            logger.info("closing a slow connection: %s", why)
+            self.transport.close()
+
+    def _header_timeout(self) -> None:
+        if self.waiting_for_request:
+            self._close(f"no complete request headers within {HEADER_TIMEOUT_S:g} s")
+
+    def _body_check(self) -> None:
+        cycle = self.cycle
+        if cycle is None or not cycle.more_body or cycle.response_complete:
+            return  # the body is in (or the answer went out): nothing to bound
+        now = time.monotonic()
+        elapsed = now - self._body_started
+        if now - self._body_last >= BODY_IDLE_S:
+            self._close(f"no request body bytes for {BODY_IDLE_S:g} s")
+        elif elapsed >= BODY_GRACE_S and self._body_bytes < MIN_BODY_RATE * elapsed:
+            self._close(f"request body slower than {MIN_BODY_RATE} bytes/s")
+        else:
+            self._arm(1.0, self._body_check)
+
+    # -------------------------------------------------------------- protocol
+    def connection_made(self, transport: Any) -> None:
+        super().connection_made(transport)
+        self._waiting_since = time.monotonic()
+        self._arm(HEADER_TIMEOUT_S, self._header_timeout)
+        if len(self.connections) > MAX_CONNECTIONS:
+            self._shed()
+
+    def _shed(self) -> None:
+        """Over the cap: close the connection that has waited longest for its request."""
+        oldest: GuardedH11Protocol | None = None
+        for conn in self.connections:
+            if (
+                isinstance(conn, GuardedH11Protocol)
+                and conn is not self
+                and conn.waiting_for_request
+                and (oldest is None or conn._waiting_since < oldest._waiting_since)
+            ):
+                oldest = conn
+        victim = oldest if oldest is not None else self
+        victim._close(f"over {MAX_CONNECTIONS} open connections")
+
+    def connection_lost(self, exc: Exception | None) -> None:
+        self._disarm()
+        super().connection_lost(exc)
+
+    def data_received(self, data: bytes) -> None:
+        waiting = self.waiting_for_request
+        super().data_received(data)
+        if waiting and not self.waiting_for_request:  # these bytes completed the headers
+            now = time.monotonic()
+            self._body_started = self._body_last = now
+            self._body_bytes = 0
+            self._disarm()
+            if self.cycle is not None and self.cycle.more_body:
+                self._arm(1.0, self._body_check)
+        elif not waiting:
+            self._body_bytes += len(data)
+            self._body_last = time.monotonic()
+
+    def on_response_complete(self) -> None:
+        super().on_response_complete()
+        if not self.transport.is_closing():
+            # kept alive: the next request's headers get the same time as the first one's
+            self._waiting_since = time.monotonic()
+            self._arm(HEADER_TIMEOUT_S, self._header_timeout)
+
+    def handle_websocket_upgrade(self, event: Any) -> None:
+        self._disarm()  # a websocket lives as long as it wants (the viewer's does)
+        super().handle_websocket_upgrade(event)
+
+
+def uvicorn_options() -> dict[str, Any]:
+    """The keyword arguments ``rpdmp serve`` gives ``uvicorn.run`` besides app, host, port."""
+    return {
+        "http": GuardedH11Protocol,
+        "timeout_keep_alive": KEEP_ALIVE_S,
+        "h11_max_incomplete_event_size": MAX_HEADER_BYTES,
+        "backlog": MAX_CONNECTIONS,
+    }
