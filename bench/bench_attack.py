@@ -1,7 +1,9 @@
-"""The studio under attack: server memory and time while refusing hostile inputs, and the
-throughput of 50 concurrent clients against this code and against another checkout (main).
+"""The studio under attack: server memory and time while refusing hostile inputs (bombs, large
+JSON bodies), websocket handshakes on the viewer's internal port, 20 concurrent maximal fits
+with /api/health sampled throughout, 5,000 half-open connections against a real client, and
+the throughput of 50 concurrent clients against this code and another checkout (main).
 
-    .venv/bin/python bench/bench_attack.py [--baseline DIR] [--seconds S]
+    .venv/bin/python bench/bench_attack.py [--baseline DIR] [--seconds S] [--only SECTION]
 
 Each attack runs against a fresh real uvicorn subprocess (``rpdmp serve``, simulation off),
 whose peak resident memory is read from /proc (VmHWM, the kernel's high-water mark) against
@@ -25,6 +27,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -57,32 +60,49 @@ def _cap() -> None:
 
 class Server:
     def __init__(
-        self, source: Path, data: Path, upload_mb: float = 256, capped: bool = False
+        self,
+        source: Path,
+        data: Path,
+        upload_mb: float = 256,
+        capped: bool = False,
+        *,
+        viewer: bool = False,
+        log: Path | None = None,
     ) -> None:
         self.port = _free_port()
+        self.log = log
         env = {
             **os.environ,
             "PYTHONPATH": str(source),
             "RPDMP_SIM": "0",
-            "RPDMP_VIEWER": "0",
+            "RPDMP_VIEWER": "1" if viewer else "0",
+            "RPDMP_VISER_PORT": str(_free_port()),
             "RPDMP_DATA_DIR": str(data),
             "RPDMP_MAX_UPLOAD_MB": str(upload_mb),
             "OPENBLAS_NUM_THREADS": "1",
             # fewer malloc arenas: the address-space cap then leaves room for the thread pool
             "MALLOC_ARENA_MAX": "2",
         }
+        # as `rpdmp serve` starts it (a tree without the slow-client limits runs plain uvicorn)
         code = (
-            "import sys, uvicorn; from app.main import create_app; "
+            "import sys, uvicorn; from app.main import create_app\n"
+            "try:\n"
+            "    from app.api.connections import (install_log_limits, raise_descriptor_limit,"
+            " uvicorn_options)\n"
+            "    raise_descriptor_limit(); install_log_limits(); opts = uvicorn_options()\n"
+            "except ImportError:\n"
+            "    opts = {}\n"
             "uvicorn.run(create_app(), host='127.0.0.1', port=int(sys.argv[1]), "
-            "log_level='error')"
+            "log_level='warning', **opts)"
         )
+        self._log_file = open(log, "wb") if log is not None else None
         self.proc = subprocess.Popen(
             [sys.executable, "-c", code, str(self.port)],
             env=env,
             cwd=source,
             preexec_fn=_cap if capped else None,
-            stdout=subprocess.DEVNULL,
-            stderr=subprocess.DEVNULL,
+            stdout=self._log_file or subprocess.DEVNULL,
+            stderr=self._log_file or subprocess.DEVNULL,
         )
         self.url = f"http://127.0.0.1:{self.port}"
         deadline = time.monotonic() + 60
@@ -113,6 +133,11 @@ class Server:
             self.proc.wait(10)
         except subprocess.TimeoutExpired:
             self.proc.kill()
+        if self._log_file is not None:
+            self._log_file.close()
+
+    def log_bytes(self) -> int:
+        return self.log.stat().st_size if self.log is not None and self.log.exists() else 0
 
 
 def _upload(url: str, data: bytes) -> httpx.Response:
@@ -159,6 +184,270 @@ def run_attacks() -> None:
             finally:
                 srv.stop()
         print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {detail} |")
+
+
+# ------------------------------------------------------------------------------ back door
+
+
+def _direct_handshake(port: int, origin: str | None, key: str | None = None) -> int:
+    """A websocket handshake as viser's client sends it; the answer's status (101: accepted)."""
+    import viser
+
+    lines = [
+        "GET / HTTP/1.1",
+        f"Host: 127.0.0.1:{port}",
+        "Upgrade: websocket",
+        "Connection: Upgrade",
+        "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==",
+        "Sec-WebSocket-Version: 13",
+        f"Sec-WebSocket-Protocol: viser-v{viser.__version__}",
+    ]
+    if origin is not None:
+        lines.append(f"Origin: {origin}")
+    if key is not None:
+        lines.append(f"X-Rpdmp-Viewer-Key: {key}")
+    with socket.create_connection(("127.0.0.1", port), timeout=10) as sock:
+        sock.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
+        status_line = sock.recv(4096).split(b"\r\n", 1)[0]
+    return int(status_line.split()[1])
+
+
+def run_backdoor(attempts: int = 60) -> None:
+    """Websocket handshakes on viser's internal port and on the studio's, counted by answer."""
+    print("| port | origin | handshakes | accepted (101) | refused |")
+    print("| --- | --- | --- | --- | --- |")
+    with tempfile.TemporaryDirectory() as data:
+        srv = Server(ROOT, Path(data), viewer=True)
+        try:
+            viser_port = httpx.get(srv.url + "/api/viewer", timeout=10).json()["port"]
+            origins = [None, "http://evil.example", f"http://127.0.0.1:{viser_port}", "null"]
+            for origin in origins:
+                codes = [_direct_handshake(viser_port, origin) for _ in range(attempts)]
+                ok = codes.count(101)
+                print(
+                    f"| internal {viser_port} | {origin or '(none)'} | {attempts} | {ok} | "
+                    f"{attempts - ok} ({', '.join(sorted(set(map(str, codes))))}) |"
+                )
+            codes = [_direct_handshake(srv.port, None) for _ in range(attempts)]
+            ok = codes.count(101)
+            print(f"| studio {srv.port} (/) | (none) | {attempts} | {ok} | {attempts - ok} |")
+            import viser
+            from websockets.sync.client import connect
+
+            with connect(
+                f"ws://127.0.0.1:{srv.port}/viewer",
+                subprotocols=[f"viser-v{viser.__version__}"],  # type: ignore[list-item]
+                open_timeout=10,
+            ) as ws:
+                relayed = isinstance(ws.recv(timeout=10), bytes)
+            print(f"| studio {srv.port} (/viewer) | (none) | 1 | {int(relayed)} | 0 |")
+        finally:
+            srv.stop()
+
+
+# ------------------------------------------------------------------------------ JSON bodies
+
+
+def _chunks(total: int, piece: int = 1 << 20) -> object:
+    yield b'{"version": 1, "pad": "'
+    for _ in range(total // piece):
+        yield b" " * piece
+    yield b'"}'
+
+
+def run_json_bodies(mb: int = 64) -> None:
+    """Peak server memory above idle for large JSON bodies (declared length and chunked)."""
+    print("| body | status | time s | peak above idle MB | detail |")
+    print("| --- | --- | --- | --- | --- |")
+    size = mb << 20
+    padded = b'{"version": 1' + b" " * size + b"}"
+    cases = [
+        (f"PUT table, {mb} MB padded, Content-Length", "/api/collaboration/table", padded),
+        (f"PUT table, {mb} MB, chunked", "/api/collaboration/table", None),
+        (f"POST fit options, {mb} MB padded", "/api/models", padded),
+    ]
+    for name, path, body in cases:
+        with tempfile.TemporaryDirectory() as data:
+            srv = Server(ROOT, Path(data), capped=True)
+            try:
+                idle = srv.peak_mb()
+                t0 = time.perf_counter()
+                content = body if body is not None else _chunks(size)
+                method = "PUT" if "table" in path else "POST"
+                try:
+                    r = httpx.request(
+                        method,
+                        srv.url + path,
+                        content=content,  # type: ignore[arg-type]
+                        headers={"content-type": "application/json"},
+                        timeout=120,
+                    )
+                    status, detail = str(r.status_code), r.json().get("detail", "")
+                except httpx.HTTPError as exc:  # the server closed the stream after refusing
+                    status, detail = "closed", f"{type(exc).__name__}"
+                took = time.perf_counter() - t0
+                above = srv.peak_mb() - idle
+            finally:
+                srv.stop()
+        print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {str(detail)[:60]} |")
+
+
+# ------------------------------------------------------------------------------ heavy work
+
+
+def run_heavy(n: int = 20) -> None:
+    """``n`` concurrent fits at the largest allowed options; /api/health sampled throughout."""
+    demo = mcap_bytes(periodic_demo(n_cycles=20, rate=500, noise=0.001))
+    maximal = {"n_basis": 500, "samples_per_cycle": 20000, "harmonics": 500}
+    with tempfile.TemporaryDirectory() as data:
+        srv = Server(ROOT, Path(data))
+        try:
+            demo_id = _upload(srv.url, demo).json()["id"]
+            idle = srv.rss_mb()
+            peak = [idle]
+            health: list[float] = []
+            statuses: list[int] = []
+            stop = asyncio.Event()
+
+            async def fit(client: httpx.AsyncClient) -> None:
+                r = await client.post("/api/models", json={"demo_id": demo_id, **maximal})
+                statuses.append(r.status_code)
+
+            async def probe(client: httpx.AsyncClient) -> None:
+                while not stop.is_set():
+                    t0 = time.perf_counter()
+                    r = await client.get("/api/health")
+                    health.append(time.perf_counter() - t0)
+                    assert r.status_code == 200
+                    peak[0] = max(peak[0], srv.rss_mb())
+                    await asyncio.sleep(0.05)
+
+            async def main() -> float:
+                limits = httpx.Limits(max_connections=n + 5)
+                async with (
+                    httpx.AsyncClient(base_url=srv.url, timeout=600, limits=limits) as a,
+                    httpx.AsyncClient(base_url=srv.url, timeout=30) as b,
+                ):
+                    prober = asyncio.create_task(probe(b))
+                    t0 = time.perf_counter()
+                    await asyncio.gather(*(fit(a) for _ in range(n)))
+                    took = time.perf_counter() - t0
+                    await asyncio.sleep(0.5)
+                    stop.set()
+                    await prober
+                    return took
+
+            took = asyncio.run(main())
+            hwm = srv.peak_mb()
+        finally:
+            srv.stop()
+    health.sort()
+    p99 = health[min(len(health) - 1, int(0.99 * len(health)))] * 1000
+    counts = ", ".join(f"{statuses.count(c)} x {c}" for c in sorted(set(statuses)))
+    print(
+        "| fits | answers | time s | RSS above idle MB (sampled / high-water) | "
+        "health probes | health p99 ms | health max ms |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print(
+        f"| {n} at {maximal} | {counts} | {took:.1f} | {peak[0] - idle:.0f} / "
+        f"{hwm - idle:.0f} | {len(health)} | {p99:.1f} | {health[-1] * 1000:.1f} |"
+    )
+
+
+# ------------------------------------------------------------------------------ slow clients
+
+
+def _flood(port: int, n: int, seconds: float, report: Any) -> None:
+    """``n`` half-open connections (headers never finished, a byte sent every 5 s; reopened
+    when the server closes them) for ``seconds``; puts the number the server closed into
+    ``report``."""
+    _soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
+    closed = 0
+    stop = time.monotonic() + seconds
+
+    async def half_open() -> None:
+        nonlocal closed
+        while time.monotonic() < stop:
+            try:
+                reader, writer = await asyncio.open_connection("127.0.0.1", port)
+            except OSError:
+                await asyncio.sleep(0.5)
+                continue
+            try:
+                writer.write(b"GET /api/demos HTTP/1.1\r\nHost: 127.0.0.1\r\nX-a: ")
+                await writer.drain()
+                while time.monotonic() < stop:  # a byte every 5 s, never the end
+                    try:
+                        data = await asyncio.wait_for(reader.read(1), timeout=5.0)
+                    except (asyncio.TimeoutError, TimeoutError):
+                        writer.write(b"a")
+                        continue
+                    if not data:
+                        closed += 1
+                        break
+            except OSError:
+                closed += 1
+            finally:
+                writer.close()
+
+    async def main() -> None:
+        await asyncio.gather(*(half_open() for _ in range(n)), return_exceptions=True)
+
+    asyncio.run(main())
+    report.put(closed)
+
+
+def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> None:
+    """``n`` half-open connections from another process, held for ``seconds``, while a real
+    client asks for /api/health every 100 ms (a fresh connection each time)."""
+    import multiprocessing
+
+    with tempfile.TemporaryDirectory() as data:
+        log = Path(data) / "server.log"
+        srv = Server(ROOT, Path(data) / "store", log=log)
+        try:
+            log0 = srv.log_bytes()
+            latencies: list[float] = []
+            settled: list[float] = []  # after the flood's first 10 s (its opening burst)
+            failures = 0
+            report: Any = multiprocessing.Queue()
+            flood = multiprocessing.Process(target=_flood, args=(srv.port, n, seconds, report))
+            flood.start()
+            started = time.monotonic()
+            time.sleep(3.0)  # the flood first
+            stop = time.monotonic() + seconds - 4.0
+            while time.monotonic() < stop:
+                t0 = time.perf_counter()
+                try:
+                    ok = httpx.get(srv.url + "/api/health", timeout=5).status_code == 200
+                except httpx.HTTPError:
+                    ok = False
+                latencies.append(time.perf_counter() - t0)
+                if time.monotonic() - started > 10.0:
+                    settled.append(latencies[-1])
+                failures += not ok
+                time.sleep(0.1)
+            closed = report.get(timeout=seconds + 60)
+            flood.join(30)
+            grown = srv.log_bytes() - log0
+        finally:
+            srv.stop()
+    latencies.sort()
+    settled.sort()
+    p99 = latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))] * 1000
+    s99 = settled[min(len(settled) - 1, int(0.99 * len(settled)))] * 1000 if settled else 0.0
+    print(
+        "| half-open | held s | real requests | failed | p99 ms | max ms | after 10 s: p99 ms "
+        "| after 10 s: max ms | closed by the server | log grew |"
+    )
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print(
+        f"| {n} | {seconds:g} | {len(latencies)} | {failures} | {p99:.0f} | "
+        f"{latencies[-1] * 1000:.0f} | {s99:.0f} | {(settled or [0.0])[-1] * 1000:.0f} | "
+        f"{closed} | {grown / 1024:.1f} kB |"
+    )
 
 
 async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, path: str) -> int:
@@ -224,9 +513,32 @@ def main() -> None:
     ap.add_argument("--baseline", type=Path, help="source tree to compare throughput with")
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument(
+        "--only",
+        choices=["attacks", "backdoor", "json", "heavy", "slow", "throughput"],
+        action="append",
+        help="run only these sections (repeatable)",
+    )
+    ap.add_argument("--slow-seconds", type=float, default=30.0)
     args = ap.parse_args()
-    print("## Refusing hostile inputs (fresh server each; RPDMP_MAX_UPLOAD_MB as noted)\n")
-    run_attacks()
+    only = set(args.only or ["attacks", "backdoor", "json", "heavy", "slow", "throughput"])
+    if "attacks" in only:
+        print("## Refusing hostile inputs (fresh server each; RPDMP_MAX_UPLOAD_MB as noted)\n")
+        run_attacks()
+    if "backdoor" in only:
+        print("\n## The viewer's internal port: websocket handshakes not from the studio\n")
+        run_backdoor()
+    if "json" in only:
+        print("\n## Large JSON bodies (fresh server each)\n")
+        run_json_bodies()
+    if "heavy" in only:
+        print("\n## Concurrent maximal fits (RPDMP_HEAVY_WORKERS default: the cores)\n")
+        run_heavy()
+    if "slow" in only:
+        print("\n## Half-open connections while a real client polls /api/health\n")
+        run_slow_clients(seconds=args.slow_seconds)
+    if "throughput" not in only:
+        return
     print("\n## Throughput, 50 concurrent clients (GET /api/demos and /api/health, 10 demos)\n")
     print("| code | round | requests/s | server CPU ms/request | errors |")
     print("| --- | --- | --- | --- | --- |")

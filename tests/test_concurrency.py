@@ -1,9 +1,11 @@
-"""20 clients upload and fit at once against a real uvicorn on 127.0.0.1: nothing lost, no 5xx."""
+"""20 clients upload and fit at once against a real uvicorn on 127.0.0.1: nothing lost; a fit
+beyond the server's fit slots is answered 503 with Retry-After and tried again."""
 
 from __future__ import annotations
 
 import socket
 import threading
+import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -53,6 +55,10 @@ def test_parallel_uploads_and_fits(server: str) -> None:
             if up.status_code != 201:
                 return up.status_code, 0, up.text, ""
             fit = c.post("/api/models", json={"demo_id": up.json()["id"], "n_basis": 15})
+            while fit.status_code == 503 and "retry-after" in fit.headers:
+                # every fit slot busy (RPDMP_HEAVY_WORKERS): come back, as the answer asks
+                time.sleep(0.2)
+                fit = c.post("/api/models", json={"demo_id": up.json()["id"], "n_basis": 15})
             return up.status_code, fit.status_code, up.json()["id"], fit.text
 
     with ThreadPoolExecutor(N_CLIENTS) as pool:

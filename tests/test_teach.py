@@ -204,10 +204,12 @@ def test_a_recording_too_short_to_read_back_is_refused_and_teaching_goes_on(
     r = client.post("/api/teach/stop")
     assert r.status_code == 409
     assert r.json()["detail"].startswith("cannot save yet: the session recorded ")
-    assert r.json()["detail"].endswith("at least 16 are needed: keep teaching a little longer")
+    assert r.json()["detail"].endswith(
+        "at least 16 samples and 0.5 s are needed (as for an upload): keep teaching a little longer"
+    )
     assert store.list_demos() == []
     assert client.get("/api/sim/state").json()["mode"] == "teach"
-    wait_for(client, lambda s: s.get("n_samples", 0) >= 30)
+    wait_for(client, lambda s: s.get("recorded_s", 0.0) >= 0.6)
     r = client.post("/api/teach/stop")
     assert r.status_code == 200, r.text
     assert store.load_demo(r.json()["id"]).n_samples == r.json()["n_samples"]

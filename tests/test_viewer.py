@@ -452,6 +452,7 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
         assert trail.shape == (LIVE_POINTS - 1, 2, 3)
         assert float(((trail[:, 1] - start) @ axis).max()) > 0.01
         gui.name.value = "dragged"  # type: ignore[misc]
+        time.sleep(0.7)  # a recording under 0.5 s is refused on stopping, as an upload would be
         gui.stop_teaching()
         assert sim.mode == "idle"
         saved = [d for d in store.list_demos() if d["name"] == "dragged"]

@@ -5,10 +5,11 @@ and a file descriptor. Left alone, thousands of them exhaust the descriptors: ne
 time out and asyncio logs "Too many open files" on every accept. The studio's HTTP protocol
 (:class:`GuardedH11Protocol`, uvicorn's h11 protocol with three additions) bounds them:
 
-- **Header timeout**: a request's headers must be complete within :data:`HEADER_TIMEOUT_S` of
-  the connection's start (or of the previous answer on a kept-alive connection); otherwise the
-  connection is closed. Headers larger than :data:`MAX_HEADER_BYTES` are refused with 400
-  (uvicorn's ``h11_max_incomplete_event_size``).
+- **Header timeout**: a request's headers must be complete within :data:`HEADER_TIMEOUT_S`
+  of the connection's start (up to 1.5 times that, spread at random, so a flood opened at
+  once is not closed at once) or of the previous answer on a kept-alive connection;
+  otherwise the connection is closed. Headers larger than :data:`MAX_HEADER_BYTES` are
+  refused with 400 (uvicorn's ``h11_max_incomplete_event_size``).
 - **Body timeout**: once the headers are in, the body must keep coming: no byte for
   :data:`BODY_IDLE_S`, or less than :data:`MIN_BODY_RATE` bytes/s on average after
   :data:`BODY_GRACE_S`, closes the connection (a loopback upload of the largest file allowed
@@ -24,20 +25,24 @@ Log records repeated by a flood (accept errors, timeouts, refusals) pass at most
 from __future__ import annotations
 
 import logging
+import random
 import resource
 import time
+from collections import OrderedDict
 from typing import Any
 
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 logger = logging.getLogger(__name__)
 
-HEADER_TIMEOUT_S = 10.0
+HEADER_TIMEOUT_S = 20.0
 BODY_IDLE_S = 15.0
 BODY_GRACE_S = 30.0
 MIN_BODY_RATE = 16 * 1024
 MAX_HEADER_BYTES = 16 * 1024
-MAX_CONNECTIONS = 2048
+MAX_CONNECTIONS = 8192
+#: pending connections the kernel queues before uvicorn accepts them
+BACKLOG = 4096
 KEEP_ALIVE_S = 5.0
 LOG_EVERY_S = 10.0
 
@@ -98,6 +103,13 @@ class GuardedH11Protocol(H11Protocol):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        # this server's connections waiting for a request, oldest first (shared by all its
+        # connections through uvicorn's server state)
+        waiting = getattr(self.server_state, "rpdmp_waiting", None)
+        if waiting is None:
+            waiting = OrderedDict()
+            self.server_state.rpdmp_waiting = waiting  # type: ignore[attr-defined]
+        self._waiting: OrderedDict[GuardedH11Protocol, None] = waiting
         self._waiting_since = time.monotonic()  # waiting for a request's headers since
         self._deadline: Any = None  # the pending header or body timer
         self._body_started = 0.0
@@ -119,8 +131,14 @@ class GuardedH11Protocol(H11Protocol):
     def waiting_for_request(self) -> bool:
         return self.cycle is None or self.cycle.response_complete
 
+    def _wait(self) -> None:
+        self._waiting_since = time.monotonic()
+        self._waiting[self] = None
+        self._waiting.move_to_end(self)
+
     def _close(self, why: str) -> None:
         self._disarm()
+        self._waiting.pop(self, None)
         if not self.transport.is_closing():
             logger.info("closing a slow connection: %s", why)
             self.transport.close()
@@ -145,33 +163,31 @@ class GuardedH11Protocol(H11Protocol):
     # -------------------------------------------------------------- protocol
     def connection_made(self, transport: Any) -> None:
         super().connection_made(transport)
-        self._waiting_since = time.monotonic()
-        self._arm(HEADER_TIMEOUT_S, self._header_timeout)
         if len(self.connections) > MAX_CONNECTIONS:
             self._shed()
+        self._wait()
+        # up to 50 % later, so a flood opened at once is not closed (and reopened) at once
+        self._arm(HEADER_TIMEOUT_S * random.uniform(1.0, 1.5), self._header_timeout)
 
     def _shed(self) -> None:
-        """Over the cap: close the connection that has waited longest for its request."""
-        oldest: GuardedH11Protocol | None = None
-        for conn in self.connections:
-            if (
-                isinstance(conn, GuardedH11Protocol)
-                and conn is not self
-                and conn.waiting_for_request
-                and (oldest is None or conn._waiting_since < oldest._waiting_since)
-            ):
-                oldest = conn
-        victim = oldest if oldest is not None else self
-        victim._close(f"over {MAX_CONNECTIONS} open connections")
+        """Over the cap: close the connection that has waited longest for its request (or
+        this new one, when every other is busy with a request)."""
+        if self._waiting:
+            oldest = next(iter(self._waiting))
+            oldest._close(f"over {MAX_CONNECTIONS} open connections")
+        else:
+            self._close(f"over {MAX_CONNECTIONS} open connections, none idle")
 
     def connection_lost(self, exc: Exception | None) -> None:
         self._disarm()
+        self._waiting.pop(self, None)
         super().connection_lost(exc)
 
     def data_received(self, data: bytes) -> None:
         waiting = self.waiting_for_request
         super().data_received(data)
         if waiting and not self.waiting_for_request:  # these bytes completed the headers
+            self._waiting.pop(self, None)
             now = time.monotonic()
             self._body_started = self._body_last = now
             self._body_bytes = 0
@@ -184,13 +200,14 @@ class GuardedH11Protocol(H11Protocol):
 
     def on_response_complete(self) -> None:
         super().on_response_complete()
-        if not self.transport.is_closing():
+        if not self.transport.is_closing() and self.waiting_for_request:
             # kept alive: the next request's headers get the same time as the first one's
-            self._waiting_since = time.monotonic()
+            self._wait()
             self._arm(HEADER_TIMEOUT_S, self._header_timeout)
 
     def handle_websocket_upgrade(self, event: Any) -> None:
         self._disarm()  # a websocket lives as long as it wants (the viewer's does)
+        self._waiting.pop(self, None)
         super().handle_websocket_upgrade(event)
 
 
@@ -200,5 +217,5 @@ def uvicorn_options() -> dict[str, Any]:
         "http": GuardedH11Protocol,
         "timeout_keep_alive": KEEP_ALIVE_S,
         "h11_max_incomplete_event_size": MAX_HEADER_BYTES,
-        "backlog": MAX_CONNECTIONS,
+        "backlog": BACKLOG,
     }
