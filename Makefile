@@ -8,7 +8,7 @@ export OPENBLAS_NUM_THREADS ?= 1
 HOST ?= 127.0.0.1
 PORT ?= 8000
 
-.PHONY: setup browser run test lint bench figures clean
+.PHONY: setup browser run test test-fast lint bench figures clean
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -49,6 +49,17 @@ lint: setup
 
 test: lint browser
 	$(BIN)/python -m pytest -q
+
+# The tier without the browser and the simulation: the library, the store, MCAP and the API
+# (about a minute on 2 cores); `make test` runs everything.
+FAST_TESTS := tests/test_dmp.py tests/test_manifolds.py tests/test_oscillator.py \
+	tests/test_period.py tests/test_rotations.py tests/test_skill.py tests/test_span.py \
+	tests/test_store.py tests/test_store_faults.py tests/test_mcap_io.py tests/test_api.py \
+	tests/test_api_auth.py tests/test_security.py tests/test_validation.py \
+	tests/test_collaboration.py
+
+test-fast: setup
+	$(BIN)/python -m pytest -q $(FAST_TESTS)
 
 bench: setup
 	for f in bench/bench_*.py; do $(BIN)/python $$f || exit 1; done

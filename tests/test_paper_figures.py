@@ -47,6 +47,7 @@ def load_script() -> ModuleType:
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    pytest.importorskip("matplotlib", reason="the figures need the 'figures' extra (matplotlib)")
     out = tmp_path_factory.mktemp("paper")
     doc = load_script().run(out, quick=True)
     return out, doc
