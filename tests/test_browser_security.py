@@ -1,76 +1,36 @@
 """Real headless Chromium against a real uvicorn server: the API docs work with the network
-cut off, and the viser client runs under /viewer/ through the studio's port after signing in."""
+cut off, the viser client runs under /viewer/ through the studio's port after signing in, and
+a page cannot open viser's internal port directly (``browser``: tests/conftest.py)."""
 
 from __future__ import annotations
 
-import socket
-import threading
 import time
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
-import uvicorn
-from playwright.sync_api import Browser, Route, sync_playwright
+from playwright.sync_api import Browser, Route
 
 from app.main import create_app
 from app.settings import Settings
+from tests.conftest import free_port, serve
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 TOKEN = "browser-token"
 WAIT_MS = 20_000
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        port: int = sock.getsockname()[1]
-        return port
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
-    port = _free_port()
+    port = free_port()
     settings = Settings(
         data_dir=tmp_path_factory.mktemp("browser-security"),
         port=port,
         token=TOKEN,
         simulation=False,
         viewer=True,
-        viser_port=_free_port(),
+        viser_port=free_port(),
     )
-    config = uvicorn.Config(
-        create_app(settings), host="127.0.0.1", port=port, log_level="warning", lifespan="on"
-    )
-    srv = uvicorn.Server(config)
-    thread = threading.Thread(target=srv.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not srv.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            raise RuntimeError("uvicorn did not start")
-        time.sleep(0.05)
-    yield f"http://127.0.0.1:{port}"
-    srv.should_exit = True
-    thread.join(10)
-
-
-@pytest.fixture(scope="module")
-def browser() -> Iterator[Browser]:
-    if not CHROMIUM.is_file():
-        pytest.fail(f"{CHROMIUM} is missing (apt-get install -y chromium)", pytrace=False)
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
-        yield b
-        b.close()
+    with serve(create_app(settings), port=port) as url:
+        yield url
 
 
 def test_docs_render_with_the_network_cut_off(browser: Browser, server: str) -> None:
@@ -117,4 +77,29 @@ def test_the_viser_client_connects_through_the_studio_port(browser: Browser, ser
         page.wait_for_timeout(200)
     assert sockets and sockets[0] == server.replace("http://", "ws://") + "/viewer"
     assert len(frames) >= 3  # the scene streams in through the relay
+    context.close()
+
+
+def test_a_page_cannot_open_the_viewers_internal_port(browser: Browser, server: str) -> None:
+    """A script on a page of another origin, and viser's own page on its internal port, try
+    the viewer's websocket directly: both are refused, no client ever connects."""
+    import httpx
+    import viser
+
+    info = httpx.get(server + "/api/viewer", headers={"Authorization": f"Bearer {TOKEN}"}).json()
+    port = info["port"]
+    context = browser.new_context()
+    page = context.new_page()
+    page.set_default_timeout(WAIT_MS)
+    page.goto(f"http://127.0.0.1:{port}/")  # viser's own page is served (static files only)
+    script = """([url, protocol]) => new Promise((done) => {
+        const ws = new WebSocket(url, protocol);
+        ws.onopen = () => { ws.close(); done("open"); };
+        ws.onerror = () => done("refused");
+        setTimeout(() => done("timeout"), 15000);
+    })"""
+    args = [f"ws://127.0.0.1:{port}/", f"viser-v{viser.__version__}"]
+    assert page.evaluate(script, args) == "refused"
+    page.goto("about:blank")
+    assert page.evaluate(script, args) == "refused"
     context.close()
