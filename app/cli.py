@@ -169,16 +169,18 @@ def cmd_serve(args: argparse.Namespace) -> int:
         f"{auth})",
         file=sys.stderr,
     )
-    from app.api.connections import install_log_limits, raise_descriptor_limit, uvicorn_options
+    from app.api import connections
 
-    raise_descriptor_limit()
-    install_log_limits()
+    connections.raise_descriptor_limit()
+    connections.install_log_limits()
+    app = create_app(settings)
+    connections.freeze_startup_objects()
     uvicorn.run(
-        create_app(settings),
+        app,
         host=settings.host,
         port=settings.port,
         log_level=args.serve_log_level or args.log_level,
-        **uvicorn_options(),  # slow clients bounded: timeouts and a connection cap
+        **connections.uvicorn_options(),  # slow clients bounded: timeouts, a connection cap
     )
     return 0
 

@@ -86,13 +86,14 @@ class Server:
         # as `rpdmp serve` starts it (a tree without the slow-client limits runs plain uvicorn)
         code = (
             "import sys, uvicorn; from app.main import create_app\n"
+            "app = create_app()\n"
             "try:\n"
-            "    from app.api.connections import (install_log_limits, raise_descriptor_limit,"
-            " uvicorn_options)\n"
-            "    raise_descriptor_limit(); install_log_limits(); opts = uvicorn_options()\n"
+            "    from app.api import connections as c\n"
+            "    c.raise_descriptor_limit(); c.install_log_limits(); opts = c.uvicorn_options()\n"
+            "    c.freeze_startup_objects()\n"
             "except ImportError:\n"
             "    opts = {}\n"
-            "uvicorn.run(create_app(), host='127.0.0.1', port=int(sys.argv[1]), "
+            "uvicorn.run(app, host='127.0.0.1', port=int(sys.argv[1]), "
             "log_level='warning', **opts)"
         )
         self._log_file = open(log, "wb") if log is not None else None

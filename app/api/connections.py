@@ -18,12 +18,17 @@ time out and asyncio logs "Too many open files" on every accept. The studio's HT
   the cap closes the oldest connection still waiting for its request (a slow or idle client)
   rather than being refused itself, so a real request always gets in.
 
+The objects built at start are frozen out of the cyclic garbage collector
+(:func:`freeze_startup_objects`): with thousands of connections open, its full passes over
+them stalled every answer for seconds.
+
 Log records repeated by a flood (accept errors, timeouts, refusals) pass at most once per
 :data:`LOG_EVERY_S` per message (:class:`RateLimitFilter`), with the count of those dropped.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 import random
 import resource
@@ -96,6 +101,14 @@ def raise_descriptor_limit() -> int:
         except (ValueError, OSError):
             logger.warning("could not raise the open-file limit above %d", soft)
     return int(soft)
+
+
+def freeze_startup_objects() -> None:
+    """Move everything allocated so far (modules, the app) out of the garbage collector's
+    reach. A full collection otherwise walks every one of those objects again, and with
+    thousands of open connections it ran often enough to stall every answer for seconds."""
+    gc.collect()
+    gc.freeze()
 
 
 class GuardedH11Protocol(H11Protocol):
