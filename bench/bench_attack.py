@@ -400,9 +400,25 @@ def _flood(port: int, n: int, seconds: float, report: Any) -> None:
     report.put(closed)
 
 
+def _raw_get(port: int, path: str, timeout: float = 5.0) -> int:
+    """One GET on a fresh connection (a raw client: cheap next to the server); the status,
+    or 0 when there was no answer within ``timeout``."""
+    try:
+        with socket.create_connection(("127.0.0.1", port), timeout=timeout) as sock:
+            sock.sendall(
+                f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n".encode()
+            )
+            answer = b""
+            while chunk := sock.recv(65536):
+                answer += chunk
+        return int(answer.split(b" ", 2)[1])
+    except (OSError, IndexError, ValueError):
+        return 0
+
+
 def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> None:
     """``n`` half-open connections from another process, held for ``seconds``, while a real
-    client asks for /api/health every 100 ms (a fresh connection each time)."""
+    client asks for /api/health every 100 ms (a fresh connection each time, a raw client)."""
     import multiprocessing
 
     with tempfile.TemporaryDirectory() as data:
@@ -421,10 +437,7 @@ def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> None:
             stop = time.monotonic() + seconds - 4.0
             while time.monotonic() < stop:
                 t0 = time.perf_counter()
-                try:
-                    ok = httpx.get(srv.url + "/api/health", timeout=5).status_code == 200
-                except httpx.HTTPError:
-                    ok = False
+                ok = _raw_get(srv.port, "/api/health") == 200
                 latencies.append(time.perf_counter() - t0)
                 if time.monotonic() - started > 10.0:
                     settled.append(latencies[-1])
