@@ -270,11 +270,18 @@ def cmd_serve(args: argparse.Namespace) -> int:
         f"{auth})",
         file=sys.stderr,
     )
+    from app.api import connections
+
+    connections.raise_descriptor_limit()
+    connections.install_log_limits()
+    app = create_app(settings)
+    connections.freeze_startup_objects()
     uvicorn.run(
-        create_app(settings),
+        app,
         host=settings.host,
         port=settings.port,
         log_level=args.serve_log_level or args.log_level,
+        **connections.uvicorn_options(),  # slow clients bounded: timeouts, a connection cap
     )
     return 0
 

@@ -11,7 +11,7 @@ import numpy as np
 from fastapi import APIRouter, Body, HTTPException, Query, Response, status
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.api.deps import StoreDep
+from app.api.deps import CleanName, StoreDep
 from app.fitting import (
     compare_with_demo,
     kept_span,
@@ -116,7 +116,7 @@ class FitRequest(FitOptions):
         "cycles are aligned on one phase and one mean cycle is fitted; each demo's kept span "
         "is in metrics.demos; they need the same channels, and no window options",
     )
-    name: str | None = Field(default=None, max_length=200, description="display name")
+    name: CleanName = None
     options: FitOptions | None = None
 
     def demo_list(self) -> list[str]:
