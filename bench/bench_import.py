@@ -13,6 +13,7 @@ chain's product to 1e-9; every hostile input refused (or read) in < 2 s within 4
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import io
 import json
 import os
@@ -83,12 +84,20 @@ def bench_read_and_fit(repeats: int) -> None:
             stiffness=loaded.stiffness,
         )
 
+    # every upload a file of its own (another name in its metadata): identical bytes would
+    # be recognised as already stored and not read again
+    variants = []
+    for i in range(repeats + 1):
+        vbuf = io.BytesIO()
+        write_demo(dataclasses.replace(d, name=f"bench {i}"), vbuf)
+        variants.append(vbuf.getvalue())
+
     with tempfile.TemporaryDirectory() as tmp:
         settings = Settings(data_dir=Path(tmp) / "recordings", simulation=False)
         with TestClient(create_app(settings)) as client:
 
             def upload_fit() -> None:
-                r = client.post("/api/demos", files={"file": ("d.mcap", data)})
+                r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
                 assert r.status_code == 201, r.text
                 r = client.post("/api/models", json={"demo_id": r.json()["id"]})
                 assert r.status_code == 201, r.text

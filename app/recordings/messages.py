@@ -109,10 +109,19 @@ def decode_many(schema_name: str, datas: list[bytes]) -> list[Any] | None:
     if decoder is None:
         return None
     try:
-        msgs: list[Any] = decoder.decode(b"[" + b",".join(datas) + b"]")
+        msgs: list[Any] = decoder.decode(_array(datas))
     except (msgspec.DecodeError, msgspec.ValidationError, RecursionError):
         return None
     return msgs
+
+
+def _array(datas: list[bytes]) -> bytes:
+    """``[d0,d1,...]`` in one copy of the messages (not a join and then a concatenation)."""
+    if not datas:
+        return b"[]"
+    if len(datas) == 1:
+        return b"[" + datas[0] + b"]"
+    return b",".join([b"[" + datas[0], *datas[1:-1], datas[-1] + b"]"])
 
 
 def stamp_ns(t: Time) -> int:

@@ -21,10 +21,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any, BinaryIO, NoReturn
 
+import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import EndOfFile, McapError
 from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from numpy.typing import NDArray
 
 from app.recordings.errors import (
     CorruptMcapError,
@@ -38,6 +40,15 @@ Source = str | Path | bytes | bytearray | memoryview | BinaryIO
 
 _RECORD_HEAD = struct.Struct("<BQ")
 _RECORD_AND_MESSAGE = struct.Struct("<BQHIQ")
+#: the same heads as a numpy record (unaligned, packed)
+_HEADS = np.dtype(
+    {
+        "names": ["op", "size", "channel", "sequence", "log_time"],
+        "formats": ["u1", "<u8", "<u2", "<u4", "<u8"],
+        "offsets": [0, 1, 9, 11, 15],
+        "itemsize": 23,
+    }
+)
 
 #: decoded bytes allowed per byte of file (studio files inflate about 5x)
 DECODE_RATIO = 32
@@ -209,13 +220,55 @@ class _Collector:
                 "this size (a limit derived from RPDMP_MAX_UPLOAD_MB and the file size)"
             )
 
-    def chunk(self, chunk: Chunk) -> None:
-        """Split a chunk without building a record object per message (the hot path)."""
+    def chunk(self, chunk: Chunk, index: list[NDArray[np.uint64]] | None = None) -> None:
+        """Split a chunk without building a record object per message (the hot path).
+
+        ``index``: the message offsets of the chunk's message index records, if the file has
+        them; when they tile the chunk exactly (checked against the chunk's own record heads)
+        the chunk is split with numpy, else record by record."""
         buf = self._inflate(chunk)
         try:
-            self._split(buf)
+            if not (index and self._split_indexed(buf, index)):
+                self._split(buf)
         finally:
             self.budget.give(len(buf))
+
+    def _split_indexed(self, buf: bytes, index: list[NDArray[np.uint64]]) -> bool:
+        """Split ``buf`` at the indexed offsets when they are exactly its message records
+        (after a leading run of schema and channel records); False (nothing done) otherwise.
+        Opcodes, sizes, channels and log times are read from the chunk, never the index."""
+        length = len(buf)
+        offsets = np.concatenate(index)
+        if not len(offsets) or int(offsets.max()) + _RECORD_AND_MESSAGE.size > length:
+            return False
+        o = np.sort(offsets.astype(np.int64))
+        first = int(o[0])
+        span = o[:, None] + np.arange(_RECORD_AND_MESSAGE.size)
+        heads = np.frombuffer(buf, dtype=np.uint8)[span].view(_HEADS)[:, 0]
+        size = heads["size"]
+        if np.any(heads["op"] != int(Opcode.MESSAGE)) or np.any(size < 22) or np.any(size > length):
+            return False
+        ends = o + 9 + size.astype(np.int64)
+        if not (np.array_equal(ends[:-1], o[1:]) and int(ends[-1]) == length):
+            return False
+        if first:  # the schemas and channels the chunk opens with, record by record
+            self._split(buf[:first])
+        self._count(len(o))
+        channels = heads["channel"]
+        log = heads["log_time"]
+        ids, where = np.unique(channels, return_index=True)
+        for cid in ids[np.argsort(where)].tolist():
+            sel = np.flatnonzero(channels == cid)
+            times = log[sel]
+            tp = self.topics.get(cid)
+            if tp is None:
+                continue
+            _seen(tp, len(sel), int(times.min()), int(times.max()))
+            if tp.wanted:
+                starts = (o[sel] + 31).tolist()  # record head 9, message head 22
+                datas = [buf[a:b] for a, b in zip(starts, ends[sel].tolist(), strict=True)]
+                self.sink(tp, times.tolist(), datas)
+        return True
 
     def _split(self, buf: bytes) -> None:
         length = len(buf)
@@ -402,6 +455,10 @@ def read_raw(
     total = size_of(stream)
     out = _Collector(limits or ReadLimits.for_file(total), sink, wanted, budget)
     pos = len(MCAP_MAGIC)
+    # a chunk waits for the message index records that follow it (their offsets let it be
+    # split with numpy); any other record, or the footer, releases it
+    pending: Chunk | None = None
+    index: list[NDArray[np.uint64]] | None = []
     try:
         while True:
             head = stream.read(9)
@@ -413,6 +470,19 @@ def read_raw(
             body = stream.read(length)
             if len(body) < length:
                 raise EndOfFile(f"a record of {length} bytes is cut short")
+            if opcode == Opcode.MESSAGE_INDEX and pending is not None:
+                if index is not None:
+                    index = _index_offsets(body, index)
+                pos += 9 + length
+                continue
+            if pending is not None:
+                out.chunk(pending, index)
+                pending, index = None, []
+            if opcode == Opcode.CHUNK:
+                out.flush()
+                pending = Chunk.read(ReadDataStream(io.BytesIO(body)))
+                pos += 9 + length
+                continue
             if opcode == Opcode.FOOTER:
                 pos += 9 + length
                 tail = stream.read(len(MCAP_MAGIC))
@@ -438,6 +508,19 @@ def read_raw(
         _raise_corrupt(exc, pos, total, out.n_messages)
     out.flush()
     return RawFile(out.topics, out.metadata, out.n_messages, out.budget)
+
+
+def _index_offsets(body: bytes, index: list[NDArray[np.uint64]]) -> list[NDArray[np.uint64]] | None:
+    """``index`` with the offsets of one message index record added, or None when the record
+    is malformed (the chunk is then split record by record)."""
+    if len(body) < 6:
+        return None
+    (records_length,) = struct.unpack_from("<I", body, 2)
+    if records_length != len(body) - 6 or records_length % 16:
+        return None
+    entries = np.frombuffer(body, dtype="<u8", offset=6)
+    index.append(entries[1::2])
+    return index
 
 
 def read_raw_from(
