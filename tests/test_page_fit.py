@@ -277,8 +277,8 @@ def test_several_demos_are_chosen_and_fitted_together(
     result lists the span each one kept."""
     upload = httpx.post(
         server.url + "/api/demos",
-        files={"file": ("again.mcap", _demo_mcap(), "application/octet-stream")},
-        data={"name": "four more rounds"},
+        files={"file": ("again.mcap", _demo_mcap(n_cycles=5.0), "application/octet-stream")},
+        data={"name": "five more rounds"},
         timeout=30.0,
     )
     assert upload.status_code == 201, upload.text
@@ -296,7 +296,7 @@ def test_several_demos_are_chosen_and_fitted_together(
     _open_fit(page)
     choices = page.locator("#fit-more-demos option")
     expect(choices).to_have_count(1)  # every demo but the one the form is open for
-    expect(choices).to_have_text("four more rounds")
+    expect(choices).to_have_text("five more rounds")
     page.locator("#fit-more-demos").select_option([other])
     page.get_by_role("button", name="Fit model").click()
     expect(page.locator("#fit-status")).to_have_text(
@@ -306,7 +306,7 @@ def test_several_demos_are_chosen_and_fitted_together(
     assert "demo_id" not in sent[0]
     rows = page.locator("#fit-result table.demo-spans tbody tr")
     expect(rows).to_have_count(2)
-    expect(rows.nth(1)).to_contain_text("four more rounds")
+    expect(rows.nth(1)).to_contain_text("five more rounds")
     expect(rows.nth(1)).to_contain_text(" s to ")
     assert console.errors == []
     page.context.close()
