@@ -64,6 +64,17 @@ def wait_for(client: TestClient, ok: Any, timeout: float = 20.0) -> dict[str, An
     return state
 
 
+def nudge(client: TestClient, dx: float = 0.01) -> dict[str, Any]:
+    """The person drags the free hand ``dx`` m along x from its target (input to the session)."""
+    state = client.get("/api/sim/state").json()
+    p = np.asarray(state["drag_target"]["position"]) + np.array([dx, 0.0, 0.0])
+    body = {"position": p.tolist(), "orientation": state["drag_target"]["orientation"]}
+    r = client.post("/api/teach/target", json=body)
+    assert r.status_code == 200, r.text
+    out: dict[str, Any] = r.json()
+    return out
+
+
 def wipe_skill() -> Skill:
     """A small horizontal circle in free space: a motion that turns no handwheel."""
     t = np.arange(0.0, 2.0, 0.004)
@@ -163,7 +174,7 @@ def test_free_space_cycles_are_recognised_with_their_period() -> None:
         fb = session.feedback()
         assert fb["cycles"] >= 3 and fb["ready_to_fit"]
         assert fb["period_s"] == pytest.approx(period, rel=0.05)
-        assert fb["period_note"].startswith("enough cycles to fit (")
+        assert fb["progress"].startswith("3 cycles so far, about 1.2 s each: enough to fit")
         assert fb["hand_error_m"] < 0.02 and fb["following"]
         assert fb["time_left_s"] == pytest.approx(600.0 - session.time)
     finally:
@@ -178,6 +189,7 @@ def test_the_session_limit_ends_with_a_save_and_a_message(
     r = client.post("/api/teach/start", json={"scene": "free"})
     assert r.status_code == 200
     assert r.json()["time_limit_s"] == 1.0 and r.json()["time_left_s"] <= 1.0
+    nudge(client)  # the person's input: a session nobody touched is not saved
     state = wait_for(client, lambda s: s["mode"] == "idle")
     assert state["status"] == "ended"
     demos = store.list_demos()
@@ -187,7 +199,7 @@ def test_the_session_limit_ends_with_a_save_and_a_message(
         f"(free-taught, {demos[0]['n_samples']} samples)"
     )
     assert state["last"]["id"] == demos[0]["id"]
-    assert store.load_demo(demos[0]["id"]).n_samples == demos[0]["n_samples"] >= 200
+    assert store.load_demo(demos[0]["id"]).n_samples == demos[0]["n_samples"] >= 150
     body = {"position": [0.5, 0.0, 0.4], "orientation": [0.0, 1.0, 0.0, 0.0]}
     r = client.post("/api/teach/target", json=body)
     assert r.status_code == 409
@@ -201,13 +213,17 @@ def test_a_recording_too_short_to_read_back_is_refused_and_teaching_goes_on(
     client: TestClient, store: DemoStore
 ) -> None:
     assert client.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 30)  # the arm alone: not the person's
+    nudge(client)
     r = client.post("/api/teach/stop")
     assert r.status_code == 409
     assert r.json()["detail"].startswith("cannot save yet: the session recorded ")
     assert r.json()["detail"].endswith("at least 16 are needed: keep teaching a little longer")
     assert store.list_demos() == []
     assert client.get("/api/sim/state").json()["mode"] == "teach"
-    wait_for(client, lambda s: s.get("n_samples", 0) >= 30)
+    time.sleep(0.3)
+    nudge(client)
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 150)
     r = client.post("/api/teach/stop")
     assert r.status_code == 200, r.text
     assert store.load_demo(r.json()["id"]).n_samples == r.json()["n_samples"]

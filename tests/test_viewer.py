@@ -446,11 +446,9 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
             lambda: float((np.asarray(frame.position) - start) @ axis) > 0.02, timeout=10.0
         )
         # the run's live trail follows the hand
-        assert wait_until(lambda: live.live_trail is not None)
-        assert live.live_trail is not None
-        trail = np.asarray(live.live_trail.points)
-        assert trail.shape == (LIVE_POINTS - 1, 2, 3)
-        assert float(((trail[:, 1] - start) @ axis).max()) > 0.01
+        assert wait_until(lambda: len(live.live_path()) > 4)
+        trail = live.live_path()
+        assert float(((trail - start) @ axis).max()) > 0.01
         gui.name.value = "dragged"  # type: ignore[misc]
         gui.stop_teaching()
         assert sim.mode == "idle"

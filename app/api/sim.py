@@ -18,6 +18,11 @@ the session, carries the live feedback: ``hand_target``, ``drag_target``, ``hand
 ``time_limit_s``, ``guide`` (what the drag does) and ``asked_turns`` (drill) or
 ``asked_slide_m`` (saw). At the time limit the session ends by itself and is saved; the state
 then has ``status: "ended"``, a ``message`` and the saved demo under ``last``.
+
+One session, one truth: the state carries the session's ``session_id``, ``name`` and
+``scene``, so a page reloaded during a session shows it and can stop it; ``progress`` says
+in plain words how far the person got (only the person's drags count); a session without
+input for a minute is ``paused`` (status ``paused``) and is not saved unless asked.
 """
 
 from __future__ import annotations
@@ -81,6 +86,11 @@ class ReplayRequest(BaseModel):
 
 class TeachStartRequest(BaseModel):
     scene: str = Field(examples=["drill"], description="drill, saw or free")
+    name: str | None = Field(
+        default=None,
+        max_length=200,
+        description="the name the recording is saved under (a stop may give another)",
+    )
 
 
 class HandTarget(BaseModel):
@@ -96,7 +106,14 @@ class HandTarget(BaseModel):
 
 
 class TeachStopRequest(BaseModel):
-    name: str | None = Field(default=None, max_length=200)
+    name: str | None = Field(
+        default=None, max_length=200, description="save under this name (default: the session's)"
+    )
+    save: bool = Field(default=True, description="false: end the session and keep nothing")
+
+
+class TeachNameRequest(BaseModel):
+    name: str | None = Field(default=None, max_length=200, examples=["drill, slow turns"])
 
 
 class ScriptedRequest(BaseModel):
@@ -144,7 +161,22 @@ def sim_replay(body: ReplayRequest, sim: SimDep) -> dict[str, Any]:
     },
 )
 def teach_start(body: TeachStartRequest, sim: SimDep) -> dict[str, Any]:
-    out: dict[str, Any] = _call(sim.teach_start, body.scene)
+    out: dict[str, Any] = _call(sim.teach_start, body.scene, name=body.name)
+    return out
+
+
+@router.post(
+    "/api/teach/name",
+    summary="Name the running teaching session",
+    responses={
+        409: {"description": "no teaching session"},
+        422: {"description": "invalid values"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
+def teach_name(body: TeachNameRequest, sim: SimDep) -> dict[str, Any]:
+    """Every client's stop then saves the recording under this name (unless it names one)."""
+    out: dict[str, Any] = _call(sim.teach_rename, body.name)
     return out
 
 
@@ -172,7 +204,9 @@ def teach_target(body: HandTarget, sim: SimDep) -> dict[str, Any]:
     },
 )
 def teach_stop(sim: SimDep, body: TeachStopRequest | None = None) -> dict[str, Any]:
-    out: dict[str, Any] = _call(sim.teach_stop, name=None if body is None else body.name)
+    if body is None:
+        body = TeachStopRequest()
+    out: dict[str, Any] = _call(sim.teach_stop, name=body.name, save=body.save)
     return out
 
 

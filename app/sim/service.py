@@ -36,7 +36,7 @@ from .tasks import (
     snapshot_of,
     teach_scripted,
 )
-from .teaching import MAX_TEACH_SECONDS, MIN_SAMPLES, InteractiveSession
+from .teaching import MAX_TEACH_SECONDS, InteractiveSession, check_name
 from .world import DT
 
 logger = logging.getLogger(__name__)
@@ -133,6 +133,7 @@ class SimService:
         self._teach_frozen = False
         self._ended = ""  # why the last session ended by itself (time limit), for the 409
         self._published_k = 0  # the teaching step of the last published snapshot
+        self._paused_shown = False  # the paused session's snapshot is published
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -179,11 +180,24 @@ class SimService:
         return snap
 
     # ------------------------------------------------------------------ commands (any thread)
-    def teach_start(self, scene: str, *, timeout: float = 60.0) -> dict[str, Any]:
-        """Begin an interactive teaching session in ``scene``; returns the first snapshot."""
+    def teach_start(
+        self, scene: str, *, name: str | None = None, timeout: float = 60.0
+    ) -> dict[str, Any]:
+        """Begin an interactive teaching session in ``scene`` (saved later under ``name``
+        unless the stop names it); returns the first snapshot, with the ``session_id``."""
         check_scene(scene)
+        name = check_name(name)
         self._claim("teach")
-        return self._call("teach_start", {"scene": scene}, timeout, release_on_error=True)
+        args = {"scene": scene, "name": name}
+        return self._call("teach_start", args, timeout, release_on_error=True)
+
+    def teach_rename(self, name: str | None) -> dict[str, Any]:
+        """Name the running session (every client's stop then saves under it); returns
+        ``{"session_id", "name"}``."""
+        name = check_name(name)
+        if self._mode != "teach":
+            raise SimStateError(self._no_session_reason())
+        return dict(self._call("teach_name", {"name": name}, 10.0))
 
     def set_hand_target(
         self, position: Any, orientation: Any, *, wait: bool = True
@@ -210,13 +224,17 @@ class SimService:
             return {"position": p.tolist(), "orientation": (q / nq).tolist()}
         return dict(self._call("teach_target", args, 10.0))
 
-    def teach_stop(self, *, name: str | None = None, timeout: float = 60.0) -> dict[str, Any]:
-        """End the session; the recording is saved as a demo and its summary returned (with a
-        ``message``). A recording too short to read back is refused (409) and the session
-        goes on."""
+    def teach_stop(
+        self, *, name: str | None = None, save: bool = True, timeout: float = 60.0
+    ) -> dict[str, Any]:
+        """End the session; the person's part of the recording is saved as a demo under
+        ``name`` (else the session's name) and its summary returned (with a ``message``).
+        A recording too short to read back is refused (409) and the session goes on.
+        ``save=False`` ends the session and keeps nothing (``{"saved": False, ...}``)."""
+        name = check_name(name)
         if self._mode != "teach":
             raise SimStateError(self._no_session_reason())
-        return dict(self._call("teach_stop", {"name": name}, timeout))
+        return dict(self._call("teach_stop", {"name": name, "save": bool(save)}, timeout))
 
     def teach_scripted(
         self,
@@ -420,8 +438,9 @@ class SimService:
     def _do_teach_start(self, args: dict[str, Any]) -> dict[str, Any]:
         self._close_teaching()
         table = self.store.get_table() if self.store is not None else None
-        session = InteractiveSession(args["scene"], table=table)
+        session = InteractiveSession(args["scene"], table=table, name=args.get("name"))
         self._session = session
+        self._paused_shown = False
         self._teach_t0 = time.perf_counter()
         self._teach_frozen = False
         self._ended = ""
@@ -440,10 +459,21 @@ class SimService:
     def _do_teach_target(self, args: dict[str, Any]) -> dict[str, Any]:
         if self._session is None:
             raise SimStateError(self._no_session_reason())
-        self._session.drag(args["position"], args["orientation"])
-        out = self._session.feedback()
+        session = self._session
+        was_paused = session.paused
+        if session.drag(args["position"], args["orientation"]) and was_paused:
+            # the person is back: the simulated clock goes on from now, without a burst
+            self._teach_t0 = time.perf_counter() - session.k * DT
+            self._paused_shown = False
+        out = session.feedback()
         out.update(position=args["position"].tolist(), orientation=args["orientation"].tolist())
         return out
+
+    def _do_teach_name(self, args: dict[str, Any]) -> dict[str, Any]:
+        if self._session is None:
+            raise SimStateError(self._no_session_reason())
+        self._session.name = args["name"]
+        return {"session_id": self._session.id, "name": self._session.name}
 
     def _no_session_reason(self) -> str:
         if self._ended:
@@ -455,6 +485,13 @@ class SimService:
         session's time limit, end it and save what was recorded."""
         session = self._session
         if session is None or self._teach_frozen:
+            return
+        if session.paused:
+            # nobody there: hold the simulation (nothing recorded, the time limit waits)
+            self._teach_t0 = time.perf_counter() - session.k * DT
+            if not self._paused_shown:
+                self._paused_shown = True
+                self._publish(self._teach_snapshot("paused"))
             return
         due = int((time.perf_counter() - self._teach_t0) / DT) - session.k
         if due > MAX_LAG_STEPS:
@@ -492,7 +529,7 @@ class SimService:
         if save and problem is None:
             self._publish({**self._teach_snapshot("saving"), "message": f"{why}: saving"})
             try:
-                demo = session.demonstration(f"{session.world.scene.name}-taught")
+                demo = session.demonstration()
                 summary = self._save(demo) or demo.summary()
             except Exception as exc:  # a full disk: say so, keep the thread
                 logger.exception("saving the teaching session failed")
@@ -507,7 +544,13 @@ class SimService:
         self._ended = message
         self._close_teaching()
         self._release()
-        snap: dict[str, Any] = {"mode": "idle", "status": "ended", "message": message}
+        snap: dict[str, Any] = {
+            "mode": "idle",
+            "status": "ended",
+            "message": message,
+            "session_id": session.id,
+            "name": session.name,
+        }
         if summary is not None:
             snap["last"] = summary
         self._publish(snap)
@@ -516,15 +559,24 @@ class SimService:
         session = self._session
         if session is None:
             raise SimStateError(self._no_session_reason())
+        ended = {"session_id": session.id, "name": args.get("name") or session.name}
+        if not args.get("save", True):
+            self._close_teaching()
+            self._release()
+            message = "the session was stopped; nothing was saved"
+            self._ended = ""
+            self._publish({"mode": "idle", "status": "ready", "message": message, **ended})
+            return {"saved": False, "message": message, **ended}
         problem = session.recording_problem()
-        if problem is not None and session.session.recorder.n < MIN_SAMPLES:
+        if problem is not None and session.too_short:
             raise SimStateError(f"cannot save yet: {problem}")  # the session goes on
         self._publish({**self._teach_snapshot("saving"), "message": "saving the recording"})
         try:
             if problem is not None:
-                raise SimStateError(f"the recording was discarded: {problem}")
-            name = args.get("name") or f"{session.world.scene.name}-taught"
-            demo = session.demonstration(name)
+                message = f"the session was stopped; nothing was saved: {problem}"
+                self._publish({"mode": "idle", "status": "ready", "message": message, **ended})
+                raise SimStateError(message)
+            demo = session.demonstration(args.get("name"))
             summary = self._save(demo) or demo.summary()
         finally:
             self._close_teaching()
@@ -534,9 +586,18 @@ class SimService:
             f"saved demo {summary.get('id', '')} ({summary.get('name', '')}): "
             f"{summary.get('n_samples', 0)} samples, {summary.get('duration_s', 0.0):.1f} s"
         )
+        out["saved"] = True
+        out["session_id"] = session.id
         self._ended = ""
         self._publish(
-            {"mode": "idle", "status": "ready", "last": summary, "message": out["message"]}
+            {
+                "mode": "idle",
+                "status": "ready",
+                "last": summary,
+                "message": out["message"],
+                **ended,
+                "name": summary.get("name"),
+            }
         )
         return out
 

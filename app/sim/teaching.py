@@ -9,12 +9,21 @@ to see: the hand target against the hand, whether the arm follows and, when it c
 the cycles recognised so far with the period estimate (``rpdmp.period.estimate_phase`` on the
 recorded positions, re-run every :data:`CYCLE_EVERY_S` s of simulated time), whether enough
 cycles are recorded to fit, and the time left in the session.
+
+The cycles counted are the person's own: they come from the dragged target (the drill's asked
+crank angle, the saw's asked slide, the free hand's dragged position), never from the
+recorded hand, which the sawing partner or the scene's own motion also moves. Nothing counts
+before the first drag, and the saved demonstration starts at the first drag and ends shortly
+after the last one. A session without input for :data:`IDLE_PAUSE_S` s pauses (the
+simulation holds, the time limit does not run) until the next drag. Each session has an
+``id`` and a ``name`` (given at start, changed any time, used when it is saved).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import uuid
 from typing import Any
 
 import numpy as np
@@ -52,6 +61,66 @@ SHOULDER = np.array([0.0, 0.0, 0.333])
 EDGE_OF_REACH = 0.80
 #: How long (s) the hand may lag before the lag is reported as a problem.
 LAG_TIME = 0.3
+#: A session with no input from the person for this long (s of simulated time) pauses.
+IDLE_PAUSE_S = 60.0
+#: A drag that moves the dragged pose less than this (m, or rad for the orientation) is the
+#: same pose sent again (a viewer echoing its gizmo), not input from the person.
+DRAG_STILL = 1e-4
+#: The person's path (the hand target the drag asks for) is sampled every this many steps.
+PATH_EVERY = 10
+#: The recording is kept up to this long (s) after the person's last drag.
+TAIL_S = 1.0
+#: Longest name of a session.
+MAX_NAME = 200
+
+
+def check_name(name: Any) -> str | None:
+    """A session name: stripped text of at most :data:`MAX_NAME` characters, or None."""
+    if name is None:
+        return None
+    if not isinstance(name, str):
+        raise ValueError(f"name: expected text, got {type(name).__name__}")
+    text = " ".join(name.split())
+    if len(text) > MAX_NAME:
+        raise ValueError(f"name: at most {MAX_NAME} characters, got {len(text)}")
+    return text or None
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def crop(demo: Demonstration, start: int, stop: int) -> Demonstration:
+    """Samples [start, stop) of a simulator recording (every series on the pose's clock),
+    times from 0 again."""
+    import dataclasses
+
+    n = demo.n_samples
+    start, stop = max(0, min(start, n)), max(0, min(stop, n))
+    if start == 0 and stop == n:
+        return demo
+    t0 = float(demo.t[start]) if start < n else 0.0
+
+    def cut(a: Any) -> Any:
+        return None if a is None else np.asarray(a)[start:stop].copy()
+
+    def clock(a: Any) -> Any:
+        return None if a is None else np.asarray(a)[start:stop] - t0
+
+    return dataclasses.replace(
+        demo,
+        t=demo.t[start:stop] - t0,
+        position=cut(demo.position),
+        orientation=cut(demo.orientation),
+        stiffness_t=clock(demo.stiffness_t),
+        stiffness=cut(demo.stiffness),
+        joint_t=clock(demo.joint_t),
+        joint_positions=cut(demo.joint_positions),
+        joint_velocities=cut(demo.joint_velocities),
+        joint_efforts=cut(demo.joint_efforts),
+        start_ns=int(demo.start_ns + round(t0 * 1e9)),
+        metadata=dict(demo.metadata),
+    )
 
 
 def interactive_hand() -> VirtualHand:
@@ -74,7 +143,9 @@ def start_pose(world: World) -> tuple[Array, Array]:
 class InteractiveSession:
     """A teaching session driven by dragged poses (see the module docstring)."""
 
-    def __init__(self, scene: str, *, table: Any = None) -> None:
+    def __init__(self, scene: str, *, table: Any = None, name: str | None = None) -> None:
+        self.id = uuid.uuid4().hex[:12]
+        self.name = check_name(name)
         world = World(scene)
         try:
             p0, q0 = start_pose(world)
@@ -95,6 +166,13 @@ class InteractiveSession:
         self.period_note = "teach a few cycles: the period is estimated as they come"
         self._next_cycles = CYCLE_EVERY_S
         self.stopped_reason = ""
+        # the person's input: the step of the first and the last drag (None: not touched yet)
+        self.first_input_k: int | None = None
+        self.last_input_k = 0
+        self.first_input_sample = 0  # the recorder's sample count at the first drag
+        self._path: list[Array] = []  # the person's asked hand target, every PATH_EVERY steps
+        self._crank: list[float] = []  # the drill: the asked crank angle at the same steps
+        self.direction = 0  # the drill: +1 counter-clockwise turns, -1 clockwise
 
     # ------------------------------------------------------------------ running
     @property
@@ -109,8 +187,34 @@ class InteractiveSession:
     def k(self) -> int:
         return self.session.k
 
-    def drag(self, position: Array, orientation: Array) -> None:
-        self.guide.drag(position, orientation)
+    @property
+    def touched(self) -> bool:
+        """Whether the person has dragged at all in this session."""
+        return self.first_input_k is not None
+
+    @property
+    def idle_s(self) -> float:
+        """Seconds of simulated time since the person's last drag (or since the start)."""
+        return (self.k - (self.last_input_k if self.touched else 0)) * DT
+
+    @property
+    def paused(self) -> bool:
+        """No input from the person for :data:`IDLE_PAUSE_S` s: the session holds."""
+        return self.idle_s >= IDLE_PAUSE_S
+
+    def drag(self, position: Array, orientation: Array) -> bool:
+        """A dragged pose; True when it is input from the person (it moved the drag)."""
+        g = self.guide
+        moved = float(np.linalg.norm(np.asarray(position, dtype=float) - g.drag_position))
+        turned = float(np.linalg.norm(np.asarray(orientation, dtype=float) - g.drag_orientation))
+        g.drag(position, orientation)
+        if moved < DRAG_STILL and turned < DRAG_STILL:
+            return False
+        if self.first_input_k is None:
+            self.first_input_k = self.k
+            self.first_input_sample = self.session.recorder.n
+        self.last_input_k = self.k
+        return True
 
     def step(self) -> bool:
         """One 1 ms step; False when the session cannot go on (``stopped_reason`` says why)."""
@@ -121,6 +225,11 @@ class InteractiveSession:
             return False
         lagging = self.session.hand_error > FOLLOW_TOLERANCE
         self._lag_for = self._lag_for + DT if lagging else 0.0
+        if self.touched and self.k % PATH_EVERY == 0:
+            goal = self.guide.goal()[0]
+            self._path.append(np.asarray(goal, dtype=float).copy())
+            if isinstance(self.guide, CrankGuide):
+                self._crank.append(self.guide.angle)
         if self.world.time >= self._next_cycles:
             self._next_cycles = self.world.time + CYCLE_EVERY_S
             self.update_cycles()
@@ -131,28 +240,83 @@ class InteractiveSession:
 
     # ------------------------------------------------------------------ feedback
     def update_cycles(self) -> None:
-        """Re-estimate the period and the full cycles in the recording so far."""
+        """Count the person's full cycles so far and estimate their period (from the drag)."""
+        if not self.touched:
+            self.n_cycles, self.period = 0, None
+            self.period_note = self.words()
+            return
+        if self._crank:
+            self._count_turns()
+        else:
+            self._estimate_cycles()
+        self.period_note = self.words()
+
+    def _count_turns(self) -> None:
+        """The drill: full turns of the asked crank angle since the first drag, and the mean
+        time per turn (from the first drag to the last full turn)."""
+        a = np.asarray(self._crank) - self._crank[0]
+        net = float(a[-1])
+        self.direction = 1 if net > 0 else -1 if net < 0 else 0
+        progress = np.abs(a) if self.direction == 0 else self.direction * a
+        full = int(max(0.0, float(progress.max())) // (2.0 * math.pi))
+        self.n_cycles = full
+        if full == 0:
+            self.period = None
+            return
+        done = int(np.argmax(progress >= full * 2.0 * math.pi))  # the sample the turn ended
+        self.period = done * PATH_EVERY * DT / full
+
+    def _estimate_cycles(self) -> None:
         from rpdmp.period import PeriodError, estimate_phase
 
-        rec = self.session.recorder
-        n = rec.n
-        if n < MIN_SAMPLES or n * rec.dt < 1.0:
+        path = np.asarray(self._path)
+        n = len(path)
+        dt = PATH_EVERY * DT
+        if n < MIN_SAMPLES or n * dt < 1.0 or float(np.ptp(path, axis=0).max()) < 0.005:
+            self.n_cycles, self.period = 0, None
             return
         idx = np.unique(np.linspace(0, n - 1, min(n, CYCLE_SAMPLES)).round().astype(int))
-        t = idx * rec.dt
         try:
-            est = estimate_phase(t, rec.positions[idx])
-        except (PeriodError, ValueError, np.linalg.LinAlgError) as exc:
+            est = estimate_phase(idx * dt, path[idx])
+        except (PeriodError, ValueError, np.linalg.LinAlgError):
             self.n_cycles, self.period = 0, None
-            self.period_note = f"no period yet: {exc}"
             return
         self.n_cycles, self.period = int(est.n_cycles), float(est.period)
-        if self.n_cycles >= MIN_FIT_CYCLES:
-            self.period_note = f"enough cycles to fit ({self.n_cycles} >= {MIN_FIT_CYCLES})"
-        else:
-            self.period_note = (
-                f"{self.n_cycles} of the {MIN_FIT_CYCLES} cycles needed to fit recognised"
+
+    def words(self) -> str:
+        """The person's progress in plain words (what the panels show)."""
+        scene = self.world.scene
+        cycle = (
+            "turn"
+            if isinstance(scene, DrillScene)
+            else "stroke"
+            if isinstance(scene, SawScene)
+            else "cycle"
+        )
+        if self.paused:
+            return (
+                "Paused: no input for a minute. Drag the gizmo to go on, or stop (and save if "
+                "you want to keep it)."
             )
+        if not self.touched:
+            how = {
+                "turn": "drag the gizmo around the wheel",
+                "stroke": "drag the gizmo back and forth along the saw's guide",
+                "cycle": "drag the gizmo through the motion, over and over",
+            }[cycle]
+            return f"Nothing recorded of yours yet: {how} to start."
+        n = self.n_cycles
+        if n == 0:
+            return f"Less than one full {cycle} so far; keep going."
+        each = (
+            f", about {self.period:.0f} s each"
+            if self.period and self.period >= 9.5
+            else (f", about {self.period:.1f} s each" if self.period else "")
+        )
+        if n >= MIN_FIT_CYCLES:
+            return f"{_plural(n, cycle)} so far{each}: enough to fit. Stop and save when you like."
+        more = MIN_FIT_CYCLES - n
+        return f"{_plural(n, cycle)} so far{each}; keep going ({more} more to fit)."
 
     def blocks(self) -> list[dict[str, str]]:
         """Why the arm cannot follow right now (empty while it follows): ``kind`` (joint_limit,
@@ -221,6 +385,12 @@ class InteractiveSession:
         p, q = self.hand_target
         blocks = self.blocks()
         out: dict[str, Any] = {
+            "session_id": self.id,
+            "name": self.name,
+            "touched": self.touched,
+            "paused": self.paused,
+            "idle_s": self.idle_s,
+            "progress": self.words(),
             "hand_target": {
                 "position": np.asarray(p).tolist(),
                 "orientation": np.asarray(q).tolist(),
@@ -246,6 +416,9 @@ class InteractiveSession:
         }
         if isinstance(self.guide, CrankGuide):
             out["asked_turns"] = self.guide.asked_turns
+            out["turn_direction"] = {1: "counter-clockwise", -1: "clockwise"}.get(
+                self.direction, ""
+            )
         elif isinstance(self.guide, SlideGuide):
             out["asked_slide_m"] = self.guide.slide
         return out
@@ -254,13 +427,17 @@ class InteractiveSession:
     def recording_problem(self) -> str | None:
         """Why the recording would not be readable as a demonstration, or None."""
         rec = self.session.recorder
-        if rec.n < MIN_SAMPLES:
+        if not self.touched:
+            return "nothing was dragged in this session: there is no motion of yours to keep"
+        start, stop = self.person_span()
+        n = stop - start
+        if n < MIN_SAMPLES:
             return (
-                f"the session recorded {rec.n} samples ({rec.n * rec.dt:.2f} s); at least "
-                f"{MIN_SAMPLES} are needed: keep teaching a little longer"
+                f"the session recorded {n} samples ({n * rec.dt:.2f} s) of your motion; at "
+                f"least {MIN_SAMPLES} are needed: keep teaching a little longer"
             )
         for name, arr in (("position", rec.positions), ("orientation", rec.orientations)):
-            bad = ~np.isfinite(arr).all(axis=1)
+            bad = ~np.isfinite(arr[start:stop]).all(axis=1)
             if bad.any():
                 return (
                     f"the recording's {name} holds NaN or infinite values from sample "
@@ -268,8 +445,27 @@ class InteractiveSession:
                 )
         return None
 
-    def demonstration(self, name: str) -> Demonstration:
-        demo = self.session.demonstration(name)
+    @property
+    def too_short(self) -> bool:
+        """Touched, but too little of the person's motion recorded yet to save."""
+        start, stop = self.person_span()
+        return self.touched and stop - start < MIN_SAMPLES
+
+    def person_span(self) -> tuple[int, int]:
+        """Recorded samples [start, stop) from the first drag to :data:`TAIL_S` s after the
+        last one (the whole recording before any drag)."""
+        rec = self.session.recorder
+        if not self.touched:
+            return 0, rec.n
+        every = self.session.every
+        stop = (self.last_input_k + round(TAIL_S / DT)) // every + 1
+        return min(self.first_input_sample, rec.n), min(max(stop, 0), rec.n)
+
+    def demonstration(self, name: str | None = None) -> Demonstration:
+        """The person's part of the recording (:meth:`person_span`) as a demonstration, named
+        ``name``, else the session's name, else ``<scene>-taught``."""
+        label = check_name(name) or self.name or f"{self.world.scene.name}-taught"
+        demo = crop(self.session.demonstration(label), *self.person_span())
         demo.metadata["teacher"] = "interactive"
         if self.period is not None:
             demo.metadata["live_period_s"] = f"{self.period:.6g}"

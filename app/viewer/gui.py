@@ -226,7 +226,8 @@ class ViewerGui:
             percent = round(max(0.0, min(100.0, 100.0 * left / limit)), 1)
             if percent != self.time_left.value:  # a message to every client: only on change
                 self.time_left.value = percent  # type: ignore[misc]
-            self.time_left.visible = True
+            if not self.time_left.visible:
+                self.time_left.visible = True
         elif self.time_left.visible:
             self.time_left.visible = False
 

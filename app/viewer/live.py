@@ -9,7 +9,8 @@ Scene tree::
     /robot                     the Panda (ViserUrdf), joints from the snapshot
     /ee                        end-effector frame
     /stiffness/current         stiffness in use (ellipsoid, semi-axes k * STIFFNESS_SCALE m)
-    /live/trail                the hand's path in the current (or last) run
+    /live/trail/<k>            the hand's path in the current (or last) run, in chunks of
+                               LIVE_CHUNK points (only the newest chunk changes)
     /scene/outline             the path of the drill's knob or the saw's guide
     /scene/tool                the drill's spoke to its knob or the saw, as they move
     /scene/body                the drill's handwheel (a disc) or the saw's blade (a box)
@@ -45,11 +46,23 @@ logger = logging.getLogger(__name__)
 
 #: Hand positions kept in the live trail of a run (60 s at the polling rate).
 LIVE_POINTS = 1500
-#: The live trail is redrawn every this many snapshots.
-LIVE_EVERY = 5
+#: The live trail is sent in chunks of this many points: a new point changes only the newest
+#: chunk (about 1 KB), not the whole path.
+LIVE_CHUNK = 50
+#: The live trail's newest chunk is redrawn every this many snapshots.
+LIVE_EVERY = 2
 LIVE_COLOR = (200, 40, 160)
-#: Size of the teaching gizmo (m): arrows long and thick enough to grab with a mouse.
+#: Size of the teaching gizmo (m) when the scene does not say: arrows long and thick enough to
+#: grab with a mouse.
 GIZMO_SCALE = 0.2
+#: The gizmo's size as a fraction of the task's extent (the saw's guide, the drill's wheel).
+GIZMO_OF_TASK = 0.45
+#: Smallest and largest gizmo (m).
+GIZMO_RANGE = (0.12, 0.35)
+#: Moves smaller than these (rad for joints, m for the hand) are not sent to the browsers: a
+#: still arm sends nothing, so software WebGL has nothing to redraw.
+JOINT_STILL = 5e-4
+HAND_STILL = 2e-4
 
 
 class Simulation(Protocol):
@@ -116,6 +129,10 @@ class LiveView:
         self._gizmo_placed = False
         self._live: list[Array] = []
         self._live_count = 0
+        self._live_chunks: list[Any] = []  # handles of /live/trail/<k>, oldest first
+        self._live_first = 0  # index in the run's path of the first point of chunk 0
+        self._run_key: Any = None  # what identifies the run the live trail belongs to
+        self._sent: dict[str, Any] = {}  # the last values sent, by what they move
         scene = server.scene
         self.ee_frame: FrameHandle = scene.add_frame("/ee", axes_length=0.08, axes_radius=0.004)
         self.stiffness: IcosphereHandle = scene.add_icosphere(
@@ -133,11 +150,16 @@ class LiveView:
             return
         from viser.extras import ViserUrdf
 
-        from .robot import home_joints, joint_index, load_panda_urdf
+        from .robot import decimate_meshes, home_joints, joint_index, load_panda_urdf
 
         urdf = load_panda_urdf()
         if cancelled.is_set():
             return
+        try:
+            triangles = decimate_meshes(urdf)
+            logger.info("3D viewer: the Panda drawn with %d triangles", triangles)
+        except Exception:  # no simplifier: the full meshes still draw, only slower
+            logger.exception("3D viewer: could not decimate the Panda's meshes")
         # Built outside the lock: sending the meshes to connected browsers takes seconds
         # under software rendering, and drawing demos or models (which take the lock) must
         # not wait for it; the robot's nodes live under /robot, apart from theirs.
@@ -154,15 +176,29 @@ class LiveView:
         if robot is None or index is None or q.shape[0] <= int(index.max()):
             return
         cfg = q[index]
+        last = self.robot_cfg
+        if last is not None and float(np.max(np.abs(cfg - last))) < JOINT_STILL:
+            return
         robot.update_cfg(cfg)
         self.robot_cfg = cfg
+
+    def _changed(self, key: str, value: Array, tol: float) -> bool:
+        """Whether ``value`` moved more than ``tol`` since it was last sent (and remember it)."""
+        last = self._sent.get(key)
+        if last is not None and last.shape == value.shape:
+            if float(np.max(np.abs(value - last))) < tol:
+                return False
+        self._sent[key] = value.copy()
+        return True
 
     # ------------------------------------------------------------------ snapshots
     def apply_snapshot(self, snap: dict[str, Any]) -> None:
         """Move the live nodes to a simulation snapshot (keys as ``SimService.snapshot()``)."""
         mode = str(snap.get("mode", "idle"))
-        if mode != "idle" and self._mode == "idle":
-            self._live = []  # a new run starts a new live trail
+        run = snap.get("session_id") or snap.get("scene")
+        if mode != "idle" and (self._mode == "idle" or run != self._run_key):
+            self.clear_live()  # a new run (or session) starts a new live trail
+            self._run_key = run
         self.last = snap
         self._update_teaching(mode, snap)
         geometry = snap.get("scene_geometry")
@@ -179,45 +215,90 @@ class LiveView:
         if joints is not None:
             self._set_joints(np.asarray(joints, dtype=float))
         position = np.asarray(snap["ee_position"], dtype=float)
-        self.ee_frame.position = position
-        self.ee_frame.wxyz = np.asarray(snap["ee_orientation"], dtype=float)
-        if mode != "idle":
+        wxyz = np.asarray(snap["ee_orientation"], dtype=float)
+        moved = self._changed("ee", np.r_[position, wxyz], HAND_STILL)
+        if moved:
+            self.ee_frame.position = position
+            self.ee_frame.wxyz = wxyz
+        if mode != "idle" and moved:
             self._extend_live(position)
         k = snap.get("stiffness")
         ell = self.stiffness
         if k is None:
-            ell.visible = False
+            if ell.visible:
+                ell.visible = False
         else:
-            e = ellipsoids(np.asarray(k, dtype=float))
-            ell.scale = scale3(e.scale)
-            ell.wxyz = e.wxyz
-            ell.position = position
-            ell.visible = True
+            kk = np.asarray(k, dtype=float)
+            if self._changed("stiffness", np.r_[kk.ravel() * 1e-4, position], HAND_STILL):
+                e = ellipsoids(kk)
+                ell.scale = scale3(e.scale)
+                ell.wxyz = e.wxyz
+                ell.position = position
+            if not ell.visible:
+                ell.visible = True
         self.updates += 1
+
+    def clear_live(self) -> None:
+        """Remove the live trail (a new run or session starts its own)."""
+        with self._lock:
+            for handle in self._live_chunks:
+                handle.remove()
+            self._live_chunks = []
+            self._live = []
+            self._live_count = 0
+            if self.live_trail is not None:
+                self.live_trail.remove()
+                self.live_trail = None
 
     def _extend_live(self, position: Array) -> None:
         live = self._live
         live.append(position)
-        if len(live) > LIVE_POINTS:
-            del live[: len(live) - LIVE_POINTS]
         self._live_count += 1
         if self._live_count % LIVE_EVERY:
             return
-        segments = live_segments(live)
+        # chunk k holds points [k * step, k * step + LIVE_CHUNK) of the kept path and shares
+        # its first point with the end of chunk k - 1, so the path has no gaps
+        step = LIVE_CHUNK - 1
         with self._lock:
-            if self.live_trail is not None:
-                self.live_trail.points = segments.astype(np.float32)
-            else:
-                self.live_trail = self.server.scene.add_line_segments(
-                    "/live/trail",
-                    segments,
-                    LIVE_COLOR,
-                    thickness=2.0,
-                    thickness_units="screen",
-                )
+            while len(live) > LIVE_POINTS + step:  # forget the oldest chunk
+                if self._live_chunks:
+                    oldest = self._live_chunks.pop(0)
+                    if oldest is not None:
+                        oldest.remove()
+                del live[:step]
+                self._live_first += 1
+            k = max(0, (len(live) - 2) // step)
+            while len(self._live_chunks) <= k:
+                self._live_chunks.append(None)
+            pts = np.asarray(live[k * step : k * step + LIVE_CHUNK], dtype=np.float32)
+            if len(pts) < 2:
+                return
+            segments = np.stack([pts[:-1], pts[1:]], axis=1)
+            handle = self._live_chunks[k]
+            if handle is not None and len(handle.points) == len(segments):
+                handle.points = segments
+                return
+            if handle is not None:
+                handle.remove()
+            self._live_chunks[k] = self.server.scene.add_line_segments(
+                f"/live/trail/{self._live_first + k:05d}",
+                segments,
+                LIVE_COLOR,
+                thickness=2.0,
+                thickness_units="screen",
+            )
+
+    def live_path(self) -> Array:
+        """The live trail's points as drawn (N, 3): every chunk's, in order."""
+        with self._lock:
+            parts = [np.asarray(h.points).reshape(-1, 3) for h in self._live_chunks if h]
+        if not parts:
+            return np.zeros((0, 3))
+        return np.concatenate(parts)
 
     def _draw_outline(self, geometry: dict[str, Any]) -> None:
         self._last_geometry = geometry
+        self._sent.pop("tool", None)  # new bodies: place them at once
         line = scene_polyline(geometry)
         with self._lock:
             for handle in (self.outline, self.tool, self.body, self.knob):
@@ -277,14 +358,16 @@ class LiveView:
 
     def _move_tool(self, geometry: dict[str, Any], state: dict[str, Any]) -> None:
         points = scene_tool(geometry, state)
-        if points is None:
+        if points is None or not self._changed("tool", points.ravel(), HAND_STILL):
             return
         if self.knob is not None and geometry.get("type") == "drill":
             self.knob.position = points[1]
-            self.knob.visible = True
+            if not self.knob.visible:
+                self.knob.visible = True
         elif self.body is not None and geometry.get("type") == "saw":
             self.body.position = 0.5 * (points[0] + points[1])
-            self.body.visible = True
+            if not self.body.visible:
+                self.body.visible = True
         segment = points[None].astype(np.float32)  # one segment (1, 2, 3)
         with self._lock:
             if self.tool is not None:

@@ -1,10 +1,13 @@
 """The Panda model the viewer draws: pybullet_data's ``franka_panda/panda.urdf`` via yourdfpy.
 
 Loading parses the URDF and its meshes (about 2 s here), so the viewer does it in its own thread.
+The visual meshes (about 100,000 triangles, 9 MB of OBJ) are decimated to about a tenth, in
+one flat colour per piece, once; the result is cached on disk (:func:`mesh_cache_dir`).
 """
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -12,6 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.sim.robot import HOME_Q, JOINT_NAMES
+
+Array = NDArray[np.float64]
+logger = logging.getLogger(__name__)
 
 
 def panda_urdf_path() -> Path:
@@ -53,3 +59,112 @@ def home_joints() -> NDArray[np.float64]:
     from app.sim.robot import FINGER_OPEN
 
     return np.r_[HOME_Q, FINGER_OPEN, FINGER_OPEN].astype(np.float64)
+
+
+#: Fraction of each visual mesh's triangles the viewer keeps (the Panda's visual meshes hold
+#: about 100,000 triangles: software WebGL draws the decimated arm many times faster).
+KEEP_FRACTION = 0.08
+#: Meshes with fewer triangles than this are kept whole.
+KEEP_WHOLE_BELOW = 400
+#: Bump when the decimation changes, so old cache files are not reused.
+CACHE_VERSION = 1
+
+
+def mesh_cache_dir() -> Path:
+    """Where decimated meshes are kept between runs: ``$RPDMP_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/rpdmp`` (``~/.cache/rpdmp``), subfolder ``meshes``."""
+    import os
+
+    root = os.environ.get("RPDMP_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "rpdmp",
+    )
+    return Path(root) / "meshes"
+
+
+def _flat_color(mesh: Any) -> NDArray[np.uint8]:
+    """One RGBA colour for a mesh piece (the median of its texture or vertex colours)."""
+    try:
+        colors = np.asarray(mesh.visual.to_color().vertex_colors, dtype=float)
+    except Exception:  # no usable visual: a neutral grey
+        colors = np.zeros((0, 4))
+    if colors.ndim != 2 or len(colors) == 0:
+        return np.array([200, 200, 200, 255], dtype=np.uint8)
+    rgba = np.median(colors[:, :4], axis=0)
+    rgba[3] = 255
+    return np.clip(np.round(rgba), 0, 255).astype(np.uint8)
+
+
+def _decimate(vertices: Array, faces: NDArray[np.int64]) -> tuple[Array, NDArray[np.int64]]:
+    import fast_simplification
+
+    if len(faces) < KEEP_WHOLE_BELOW:
+        return vertices, faces
+    target = max(KEEP_WHOLE_BELOW, round(KEEP_FRACTION * len(faces)))
+    v, f = fast_simplification.simplify(
+        vertices.astype(np.float32), faces.astype(np.int32), 1.0 - target / len(faces)
+    )
+    if len(f) == 0:  # a piece the simplifier gave up on: keep it
+        return vertices, faces
+    return np.asarray(v, dtype=np.float64), np.asarray(f, dtype=np.int64)
+
+
+def _cache_key(urdf_path: Path, names: list[str], counts: list[int]) -> str:
+    import hashlib
+
+    h = hashlib.sha256(f"v{CACHE_VERSION} {KEEP_FRACTION} {KEEP_WHOLE_BELOW}".encode())
+    h.update(urdf_path.read_bytes())
+    for name, count in zip(names, counts, strict=True):
+        h.update(f"{name}:{count};".encode())
+    return h.hexdigest()[:16]
+
+
+def decimate_meshes(urdf: Any, urdf_path: Path | None = None, cache: Path | None = None) -> int:
+    """Replace every visual mesh of ``urdf`` (a ``yourdfpy.URDF``) by a decimated copy in one
+    flat colour; the result is computed once and kept in ``cache`` (default
+    :func:`mesh_cache_dir`). Returns the number of triangles left.
+
+    A cache file that cannot be read or written is ignored (the meshes are decimated again).
+    """
+    import trimesh
+
+    scene = urdf.scene
+    names = [str(n) for n in scene.geometry]
+    meshes = [scene.geometry[n] for n in names]
+    counts = [len(m.faces) for m in meshes]
+    path = panda_urdf_path() if urdf_path is None else Path(urdf_path)
+    folder = mesh_cache_dir() if cache is None else Path(cache)
+    file = folder / f"panda-{_cache_key(path, names, counts)}.npz"
+    pieces: dict[str, Any] | None = None
+    try:
+        with np.load(file) as stored:
+            pieces = {k: stored[k] for k in stored.files}
+    except (OSError, ValueError, KeyError):
+        pieces = None
+    if pieces is None or any(f"{i}_f" not in pieces for i in range(len(names))):
+        pieces = {}
+        for i, mesh in enumerate(meshes):
+            v, f = _decimate(np.asarray(mesh.vertices), np.asarray(mesh.faces))
+            pieces[f"{i}_v"], pieces[f"{i}_f"] = v.astype(np.float32), f.astype(np.int32)
+            pieces[f"{i}_c"] = _flat_color(mesh)
+        try:
+            import os
+            import tempfile
+
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=folder, suffix=".tmp")
+            with os.fdopen(fd, "wb") as out:
+                np.savez_compressed(out, **pieces)
+            os.replace(tmp, file)
+        except OSError as exc:
+            logger.info("3D viewer: decimated meshes not cached in %s: %s", folder, exc)
+    total = 0
+    for i, name in enumerate(names):
+        v = np.asarray(pieces[f"{i}_v"], dtype=np.float64)
+        f = np.asarray(pieces[f"{i}_f"], dtype=np.int64)
+        color = np.asarray(pieces[f"{i}_c"], dtype=np.uint8)
+        scene.geometry[name] = trimesh.Trimesh(
+            v, f, face_colors=np.tile(color, (len(f), 1)), process=False
+        )
+        total += len(f)
+    return total

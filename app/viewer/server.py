@@ -239,6 +239,8 @@ class ViewerService:
     def _build_scene(self, server: ViserServer) -> None:
         scene = server.scene
         scene.set_up_direction("+z")
+        # shadows cost more than the whole scene in software WebGL (no GPU)
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
         cam = server.initial_camera
         cam.position = (1.0, 0.8, 0.7)
