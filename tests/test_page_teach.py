@@ -119,3 +119,58 @@ def test_live_teaching_status_and_an_automatic_end(browser: Browser, server: Ser
     assert len(served) == n  # polling stopped with the session
     assert console.errors == []
     page.context.close()
+
+
+def test_a_reloaded_page_shows_the_running_session_and_stops_it(
+    browser: Browser,  # noqa: F811
+    server: Server,
+) -> None:
+    """The session lives on the server: after a reload the page shows it (its scene, its name,
+    the person's progress in plain words) and offers Stop, not Start."""
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    running = {
+        "mode": "teach",
+        "status": "teaching",
+        "session_id": "0123456789ab",
+        "scene": "saw",
+        "name": "named in the 3D view",
+        "time": 30.0,
+        "hand_error_m": 0.004,
+        "following": True,
+        "progress": "2 strokes so far, about 3.1 s each; keep going (1 more to fit).",
+        "cycles": 2,
+        "time_left_s": 570.0,
+    }
+    stopped: list[dict[str, Any]] = []
+
+    def health(route: Route) -> None:
+        _json(route, {"status": "ok", "simulation": "running", "auth_required": False})
+
+    def stop(route: Route) -> None:
+        stopped.append(json.loads(route.request.post_data or "{}"))
+        _json(
+            route,
+            {
+                "id": "20261218T120000-ccccdddd",
+                "name": "named in the 3D view",
+                "n_samples": 2000,
+                "duration_s": 8.0,
+                "saved": True,
+            },
+        )
+
+    page.route("**/api/health", health)
+    page.route("**/api/sim/state", lambda route: _json(route, running))
+    page.route("**/api/teach/stop", stop)
+    page.reload()  # a session runs on the server (started elsewhere, or before the reload)
+    expect(page.get_by_role("button", name="Stop and save")).to_be_enabled()
+    expect(page.get_by_role("button", name="Start teaching")).to_be_disabled()
+    expect(page.locator("#teach-name")).to_have_value("named in the 3D view")
+    expect(page.locator("#teach-scene")).to_have_value("saw")
+    expect(page.locator("#teach-live p.progress")).to_have_text(running["progress"])
+    assert "free" in page.locator("#teach-scene option").all_inner_texts()[2]
+    page.get_by_role("button", name="Stop and save").click()
+    expect(page.locator("#teach-status")).to_contain_text('Saved "named in the 3D view"')
+    assert stopped == [{"name": "named in the 3D view"}]
+    assert console.errors == []
+    page.context.close()

@@ -283,3 +283,128 @@ def test_serve_help_names_the_viewer_settings(capsys: pytest.CaptureFixture[str]
     assert "--viser-port VISER_PORT port of the 3D viewer's viser server (default" in text
     assert "RPDMP_VISER_PORT or 8080" in text
     assert "--no-viewer do not start the 3D viewer (default RPDMP_VIEWER" in text
+
+
+# ---------------------------------------------------------------------- one session, one truth
+def test_every_client_sees_the_running_session_and_stops_it_under_its_name(
+    client: TestClient, store: DemoStore
+) -> None:
+    r = client.post("/api/teach/start", json={"scene": "free", "name": "first name"})
+    assert r.status_code == 200, r.text
+    sid = r.json()["session_id"]
+    # a page reloaded during the session reads it back from the server
+    state = client.get("/api/sim/state").json()
+    assert state["mode"] == "teach" and state["session_id"] == sid
+    assert state["name"] == "first name" and state["scene"] == "free"
+    # the name typed on one client is the session's for every other
+    r = client.post("/api/teach/name", json={"name": "wiping, slow"})
+    assert r.status_code == 200 and r.json() == {"session_id": sid, "name": "wiping, slow"}
+    assert client.get("/api/sim/state").json()["name"] == "wiping, slow"
+    nudge(client)
+    time.sleep(0.3)
+    nudge(client, -0.01)
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 150)
+    # stopped by a client that gives no name (the viewer with an empty name box)
+    r = client.post("/api/teach/stop", json={})
+    assert r.status_code == 200, r.text
+    assert r.json()["name"] == "wiping, slow" and r.json()["session_id"] == sid
+    assert [d["name"] for d in store.list_demos()] == ["wiping, slow"]
+    after = client.get("/api/sim/state").json()
+    assert after["mode"] == "idle" and after["session_id"] == sid
+    r = client.post("/api/teach/name", json={"name": "late"})
+    assert r.status_code == 409 and r.json()["detail"].startswith("no teaching session")
+
+
+def test_a_session_left_alone_pauses_and_saves_nothing(
+    client: TestClient, store: DemoStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(teaching_module, "IDLE_PAUSE_S", 0.5)
+    monkeypatch.setattr(service_module, "MAX_TEACH_SECONDS", 1.5)
+    monkeypatch.setattr(teaching_module, "MAX_TEACH_SECONDS", 1.5)
+    assert client.post("/api/teach/start", json={"scene": "drill"}).status_code == 200
+    state = wait_for(client, lambda s: s["status"] == "paused")
+    assert state["paused"] and not state["touched"]
+    assert state["progress"].startswith("Paused: no input for a minute")
+    held = state["time"]
+    time.sleep(2.0)  # longer than the time limit: a paused session does not run out
+    state = client.get("/api/sim/state").json()
+    assert state["mode"] == "teach" and state["status"] == "paused"
+    assert state["time"] == pytest.approx(held, abs=0.02)
+    assert store.list_demos() == []
+    # the person comes back: the session goes on from where it held
+    geo = state["scene_geometry"]
+    hub = np.asarray(geo["center"]) - float(geo["handle_offset"]) * np.asarray(geo["axis"])
+    p = hub + 0.13 * np.asarray(geo["e2"])
+    body = {"position": p.tolist(), "orientation": state["drag_target"]["orientation"]}
+    assert client.post("/api/teach/target", json=body).status_code == 200
+    state = wait_for(client, lambda s: s["status"] == "teaching" and s["time"] > held + 0.1)
+    assert state["touched"] and not state["paused"]
+    # stopped without saving: nothing is kept
+    r = client.post("/api/teach/stop", json={"save": False})
+    assert r.status_code == 200 and r.json()["saved"] is False
+    assert store.list_demos() == []
+    assert client.get("/api/sim/state").json()["mode"] == "idle"
+
+
+def test_an_untouched_session_ending_at_its_limit_saves_nothing(
+    client: TestClient, store: DemoStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(service_module, "MAX_TEACH_SECONDS", 0.5)
+    monkeypatch.setattr(teaching_module, "MAX_TEACH_SECONDS", 0.5)
+    assert client.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+    state = wait_for(client, lambda s: s["mode"] == "idle")
+    assert state["status"] == "ended" and "last" not in state
+    assert state["message"] == (
+        "the session reached its 0.5 s limit; nothing was saved: nothing was dragged in this "
+        "session: there is no motion of yours to keep"
+    )
+    assert store.list_demos() == []
+
+
+def test_the_sawing_partner_alone_counts_no_cycles_of_the_person() -> None:
+    session = InteractiveSession("saw")
+    try:
+        for _ in range(int(12.0 / DT)):  # the partner saws at 0.5 Hz: six strokes
+            assert session.step()
+        session.update_cycles()
+        fb = session.feedback()
+        assert fb["cycles"] == 0 and fb["period_s"] is None and not fb["ready_to_fit"]
+        assert fb["progress"] == (
+            "Nothing recorded of yours yet: drag the gizmo back and forth along the saw's "
+            "guide to start."
+        )
+        assert session.recording_problem() == (
+            "nothing was dragged in this session: there is no motion of yours to keep"
+        )
+    finally:
+        session.close()
+
+
+def test_turns_are_counted_from_the_drag_and_said_in_plain_words() -> None:
+    session = InteractiveSession("drill")
+    try:
+        scene = session.world.scene
+        assert isinstance(scene, DrillScene)
+        hub = scene.center - scene.params.handle_offset * scene.axis
+        a0 = scene.wheel_angle()
+        q = session.guide.drag_orientation.copy()
+        for _ in range(500):  # the person looks first: nothing counts yet
+            session.step()
+        period = 2.0
+        for k in range(int(2.2 * period / DT)):  # 2.2 clockwise turns, a mouse every 16 ms
+            if k % 16 == 0:
+                a = a0 - 2.0 * math.pi * k * DT / period
+                p = hub + 0.13 * (math.cos(a) * scene.e1 + math.sin(a) * scene.e2)
+                session.drag(p - 0.03 * scene.axis, q)
+            assert session.step()
+        session.update_cycles()
+        fb = session.feedback()
+        assert fb["cycles"] == 2 and fb["turn_direction"] == "clockwise"
+        assert fb["period_s"] == pytest.approx(period, rel=0.03)
+        assert fb["progress"] == "2 turns so far, about 2.0 s each; keep going (1 more to fit)."
+        demo = session.demonstration()
+        # the saved part starts at the first drag, not at the start of the session
+        assert demo.duration_s == pytest.approx(2.2 * period, abs=0.05)  # not 0.5 s more
+        assert demo.name == "drill-taught"
+    finally:
+        session.close()

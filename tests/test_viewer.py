@@ -460,6 +460,56 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
         sim.stop()
 
 
+def test_the_panel_follows_sessions_started_elsewhere(tmp_path: Path, store: DemoStore) -> None:
+    """Messages belong to a session, and the session's name is the one every client saves."""
+    from app.sim.service import SimService
+
+    settings = viewer_settings(tmp_path, simulation=True)
+    sim = SimService(store=store, settings=settings)
+    sim.start()
+    service = ViewerService(settings, store, sim, load_robot=False, poll_hz=50.0)
+    service.start()
+    gui, live = service.gui, service.live
+    assert gui is not None and live is not None
+    try:
+        gui.scene.value = "free"  # type: ignore[misc]
+        gui.start_teaching()
+        first = sim.snapshot()["session_id"]
+        p = np.asarray(sim.snapshot()["drag_target"]["position"])
+        q = np.asarray(sim.snapshot()["drag_target"]["orientation"])
+        sim.set_hand_target(p + np.array([0.01, 0.0, 0.0]), q)
+        assert wait_until(lambda: len(live.live_path()) > 2)
+        time.sleep(0.3)
+        gui.stop_teaching()
+        assert gui.teach_message.content.startswith("saved demo ")
+        assert not gui.fit.disabled
+        # a page starts the next session, named there: the panel drops the last one's messages
+        sim.teach_start("drill", name="typed on the page")
+        assert wait_until(lambda: gui.session_id == sim.snapshot()["session_id"] != first)
+        assert gui.teach_message.content == "Teaching: drag the gizmo, then stop and save."
+        assert gui.fit_message.content == "" and gui.fit.disabled
+        assert gui.name.value == "typed on the page" and gui.scene.value == "drill"
+        assert wait_until(lambda: len(live.live_path()) == 0)  # the old path is gone
+        geo = sim.snapshot()["scene_geometry"]
+        hub = np.asarray(geo["center"]) - float(geo["handle_offset"]) * np.asarray(geo["axis"])
+        sim.set_hand_target(hub + 0.13 * np.asarray(geo["e2"]), q)
+        time.sleep(0.3)
+        gui.stop_teaching()  # stopped in the viewer: saved under the page's name
+        assert [d["name"] for d in store.list_demos()].count("typed on the page") == 1
+    finally:
+        service.stop()
+        sim.stop()
+
+
+def test_the_offset_checkbox_follows_the_offset_in_use(viewer: ViewerService) -> None:
+    gui = viewer.gui
+    assert gui is not None and not gui.offset.value
+    viewer.set_offset(True)  # as the API's "offset": true does
+    assert gui.offset.value and viewer.data.offset_models
+    viewer.set_offset(False)
+    assert not gui.offset.value and not viewer.data.offset_models
+
+
 def test_routes_need_the_token_when_one_is_set(tmp_path: Path) -> None:
     settings = viewer_settings(tmp_path, token="s3cret")
     with TestClient(create_app(settings)) as client:
@@ -560,17 +610,24 @@ def test_panel_shows_what_the_arm_cannot_do_and_the_cycles() -> None:
         asked_turns=2.5,
     )
     snap["scene_state"] = {"wheel_turns": 2.31}
+    snap["progress"] = "2 turns so far, about 2.4 s each; keep going (1 more to fit)."
     text = ViewerGui.feedback_text(snap)
+    # plain words: no "cycles recognised", no candidates, no normalised differences
     assert text.split("  \n") == [
         "**The arm cannot follow**: joint 4 is at its upper limit (0 deg).",
-        "Wheel: 2.31 turns (dragged 2.50).",
-        "Cycles recognised: 2, period 2.41 s. 2 of the 3 cycles needed to fit recognised",
-        "Time left: 2:05 of 10 min (then it saves by itself).",
+        "2 turns so far, about 2.4 s each; keep going (1 more to fit).",
     ]
-    snap.update(blocked=[], following=True, hand_error_m=0.004, ready_to_fit=True)
-    text = ViewerGui.feedback_text(snap)
-    assert text.startswith("Hand 4 mm from its target: following.")
-    assert "**Enough cycles to fit**" in text
+    snap.update(blocked=[], following=False, hand_error_m=0.034, time_left_s=75.0)
+    assert ViewerGui.feedback_text(snap).split("  \n") == [
+        "The hand is catching up (3 cm behind).",
+        "2 turns so far, about 2.4 s each; keep going (1 more to fit).",
+        "1:15 left; then it saves by itself.",
+    ]
+    snap.update(following=True, hand_error_m=0.004, ready_to_fit=True, time_left_s=300.0)
+    snap["progress"] = (
+        "3 turns so far, about 2.4 s each: enough to fit. Stop and save when you like."
+    )
+    assert ViewerGui.feedback_text(snap) == f"**{snap['progress']}**"
 
 
 def test_panel_fits_the_saved_demo_and_compares(viewer: ViewerService, store: DemoStore) -> None:

@@ -29,6 +29,7 @@ from .geometry import (
     ellipsoids,
     frame_segments,
     nearest_indices,
+    offset_direction,
     sample_times,
     trail_segments,
     view_direction,
@@ -207,16 +208,20 @@ class DrawnData:
 
     # ------------------------------------------------------------------ comparison layout
     def model_offset(self) -> Array:
-        """Where the model groups go when offset: beside the demos along -y (to their left in
-        the default view, away from the panel), clear of them."""
+        """Where the model groups go when offset: beside the demos, in the demos' own plane
+        (:func:`~app.viewer.geometry.offset_direction`: along -y unless the cycle's plane
+        says otherwise, to their left in the default view, away from the panel), clear of
+        them, so the camera sees both face-on."""
         demos = [p for g, p in self._extent.items() if g.startswith("/demos/")]
         models = [p for g, p in self._extent.items() if g.startswith("/models/")]
-        box_d, box_m = bounds(*demos), bounds(*models)
-        if box_d is None or box_m is None:
-            width = 0.25
-            return np.array([0.0, -(width + OFFSET_GAP), 0.0])
-        shift = float(box_m[1][1] - box_d[0][1]) + OFFSET_GAP
-        return np.array([0.0, -max(shift, OFFSET_GAP), 0.0])
+        if not demos or not models:
+            shown = demos or models
+            u = offset_direction(np.concatenate(shown)) if shown else offset_direction([])
+            return np.asarray((0.25 + OFFSET_GAP) * u)
+        d, m = np.concatenate(demos), np.concatenate(models)
+        u = offset_direction(d)
+        shift = float((d @ u).max() - (m @ u).min()) + OFFSET_GAP
+        return np.asarray(max(shift, OFFSET_GAP) * u)
 
     def current_offset(self) -> Array:
         """The offset (m) applied to the model groups now (zeros when they sit on the demos)."""

@@ -197,6 +197,42 @@ def view_direction(points: ArrayLike, default: ArrayLike = VIEW_DIRECTION) -> Ar
     return np.asarray(out / np.linalg.norm(out))
 
 
+#: The default side the reproductions move to, beside the demonstrations.
+OFFSET_DIRECTION = (0.0, -1.0, 0.0)
+
+
+def plane_normal(points: ArrayLike) -> Array | None:
+    """The normal (3,) of the plane ``points`` (N, 3) lie near (a handwheel's circle, a wiping
+    ellipse), or None for a line, a blob or too few points."""
+    p = np.asarray(points, dtype=float).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]
+    if len(p) < 3:
+        return None
+    w, v = np.linalg.eigh(np.cov((p - p.mean(axis=0)).T))
+    if not w[2] > 0 or w[1] < 0.1 * w[2] or w[0] > 0.3 * w[1]:
+        return None
+    return np.asarray(v[:, 0])
+
+
+def offset_direction(points: ArrayLike, default: ArrayLike = OFFSET_DIRECTION) -> Array:
+    """Where to move a reproduction so that it sits beside the demonstration ``points`` in
+    the demonstration's own plane (both then face the camera together, never one behind the
+    other): the horizontal direction in that plane closest to ``default``; ``default`` for
+    points in no plane or in a horizontal one."""
+    d = np.asarray(default, dtype=float)
+    d = d / np.linalg.norm(d)
+    n = plane_normal(points)
+    if n is None:
+        return d
+    if abs(float(n[2])) >= 0.9:  # a horizontal cycle: the default, laid into its plane
+        u = d - float(d @ n) * n
+    else:  # the horizontal line of the cycle's plane, toward the default side
+        u = np.cross(n, [0.0, 0.0, 1.0])
+        u = u if float(u @ d) >= 0 else -u
+    norm = float(np.linalg.norm(u))
+    return d if norm < 1e-9 else np.asarray(u / norm)
+
+
 #: How far (in radii of the framed box) the camera pans right of what it frames.
 PAN_RIGHT = 0.6
 

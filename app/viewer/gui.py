@@ -36,8 +36,6 @@ LIST_REFRESH_S = 3.0
 NOTHING = "(nothing stored)"
 #: Shortest interval (s) between two updates of the live feedback text.
 FEEDBACK_EVERY_S = 0.25
-LOADING = "Loading the 3D scene (the robot's meshes, about 2 MB) ..."
-READY = "Scene ready."
 
 
 def _label(kind: str, summary: dict[str, Any]) -> str:
@@ -125,7 +123,8 @@ class ViewerGui:
         self.saved: dict[str, Any] | None = None  # the demo saved last (for fit and compare)
         self.fitted: dict[str, Any] | None = None  # the model fitted to it
         self.busy = threading.Lock()  # one long action (save, fit, replay) at a time
-        self.loading = gui.add_markdown(LOADING)
+        self.session_id: str | None = None  # the session the teaching messages belong to
+        self._shown_name: str | None = None  # the session name last shown in the name box
         with gui.add_folder("Teaching"):
             self.scene = gui.add_dropdown("Scene", SCENES)
             self.name = gui.add_text("Name", "")
@@ -162,6 +161,7 @@ class ViewerGui:
         self.fit.on_click(lambda _: self.fit_and_compare())
         self.replay.on_click(lambda _: self.replay_fitted())
         self.offset.on_update(lambda _: self.service.set_offset(bool(self.offset.value)))
+        self.name.on_update(lambda _: self.rename_session())
         if service.sim is None:
             for handle in (self.scene, self.name, self.teach_start, self.teach_stop):
                 handle.disabled = True
@@ -192,11 +192,48 @@ class ViewerGui:
             self.refresh()
 
     def scene_ready(self) -> None:
-        """The robot model is drawn: replace the loading message."""
-        self.loading.content = READY
+        """The robot model is loaded (the loading notice of each browser says the rest)."""
+
+    def follow_session(self, snap: dict[str, Any]) -> None:
+        """Messages belong to a session: a new one (started here or by another client) clears
+        the last one's, and the name box shows the session's name."""
+        sid = snap.get("session_id")
+        if not sid or sid == self.session_id:
+            name = snap.get("name")
+            if sid and name != self._shown_name and snap.get("mode") == "teach":
+                self._shown_name = name
+                if str(self.name.value).strip() != (name or ""):
+                    self.name.value = name or ""  # type: ignore[misc]
+            return
+        self.session_id = str(sid)
+        if snap.get("mode") != "teach":
+            return
+        self.teach_message.content = "Teaching: drag the gizmo, then stop and save."
+        self.fit_message.content = ""
+        self.saved = self.fitted = None
+        self.fit.disabled = self.replay.disabled = True
+        self._shown_name = snap.get("name")
+        self.name.value = self._shown_name or ""  # type: ignore[misc]
+        if snap.get("scene") in SCENES and self.scene.value != snap["scene"]:
+            self.scene.value = snap["scene"]  # type: ignore[misc]
+
+    def rename_session(self) -> None:
+        """The name box changed: the running session takes the name (every client's stop
+        then saves under it)."""
+        sim = self.service.sim
+        name = str(self.name.value).strip() or None
+        if sim is None or sim.mode != "teach" or name == self._shown_name:
+            return
+        try:
+            sim.teach_rename(name)
+        except Exception as exc:  # the session just ended, a name too long
+            self.teach_message.content = f"Cannot name the session: {exc}"
+            return
+        self._shown_name = name
 
     def show_status(self, snap: dict[str, Any]) -> None:
         """Show a simulation snapshot: mode, status and, while teaching, the live feedback."""
+        self.follow_session(snap)
         mode, status = str(snap.get("mode", "idle")), str(snap.get("status", ""))
         scene = snap.get("scene")
         where = f" ({scene})" if scene else ""
@@ -207,7 +244,10 @@ class ViewerGui:
             teaching = mode == "teach"
             self.teach_stop.disabled = not teaching
             self.teach_start.disabled = mode != "idle"
-            if status == "ended" and snap.get("message"):
+            if status == "ended" and snap.get("message") and snap.get("session_id") in (
+                None,
+                self.session_id,
+            ):
                 # the session ended by itself (time limit): say so, offer to fit what was saved
                 self.teach_message.content = f"Session ended: {snap['message']}."
                 last = snap.get("last")
@@ -233,32 +273,26 @@ class ViewerGui:
 
     @staticmethod
     def feedback_text(snap: dict[str, Any]) -> str:
-        """The live teaching feedback as markdown (empty without a session's numbers)."""
+        """The live teaching feedback as markdown, in plain words (empty without a session)."""
         if "hand_error_m" not in snap:
             return ""
         lines = []
-        err = float(snap.get("hand_error_m") or 0.0) * 1000.0
         blocked = snap.get("blocked") or []
-        if blocked:
+        if snap.get("paused"):
+            pass
+        elif blocked:
             why = "; ".join(str(b.get("message", "")) for b in blocked)
             lines.append(f"**The arm cannot follow**: {why}.")
-        elif snap.get("following"):
-            lines.append(f"Hand {err:.0f} mm from its target: following.")
-        else:
-            lines.append(f"Hand {err:.0f} mm from its target: catching up.")
-        if "asked_turns" in snap:
-            turns = (snap.get("scene_state") or {}).get("wheel_turns", 0.0)
-            lines.append(f"Wheel: {turns:.2f} turns (dragged {snap['asked_turns']:.2f}).")
-        cycles, period = snap.get("cycles", 0), snap.get("period_s")
-        shown = f", period {period:.2f} s" if period else ""
-        lines.append(f"Cycles recognised: {cycles}{shown}. {snap.get('period_note', '')}")
-        if snap.get("ready_to_fit"):
-            lines.append("**Enough cycles to fit**: stop and save when you like.")
+        elif not snap.get("following"):
+            err = float(snap.get("hand_error_m") or 0.0) * 100.0
+            lines.append(f"The hand is catching up ({err:.0f} cm behind).")
+        progress = snap.get("progress")
+        if progress:
+            lines.append(f"**{progress}**" if snap.get("ready_to_fit") else str(progress))
         left = float(snap.get("time_left_s", 0.0))
-        lines.append(
-            f"Time left: {int(left // 60)}:{int(left % 60):02d} of "
-            f"{float(snap.get('time_limit_s', 0.0)) / 60:.0f} min (then it saves by itself)."
-        )
+        limit = float(snap.get("time_limit_s", 0.0))
+        if limit and left < 120.0:
+            lines.append(f"{int(left // 60)}:{int(left % 60):02d} left; then it saves by itself.")
         return "  \n".join(lines)
 
     # ------------------------------------------------------------------ callbacks
@@ -292,13 +326,19 @@ class ViewerGui:
         sim = self.service.sim
         if sim is None:
             return
+        scene = str(self.scene.value)
+        # answer the click at once; building the scene takes a moment
+        self.teach_start.disabled = True
+        self.teach_message.content = f"Starting a session in the {scene} scene ..."
+        self.fit_message.content = ""
         try:
-            sim.teach_start(str(self.scene.value))
+            snap = sim.teach_start(scene, name=str(self.name.value).strip() or None)
         except Exception as exc:  # busy, stopped: say why in the panel
             self.teach_message.content = f"Cannot start teaching: {exc}"
+            self.teach_start.disabled = sim.mode != "idle"
             return
+        self.follow_session(snap)
         self.teach_message.content = "Teaching: drag the gizmo, then stop and save."
-        self.fit_message.content = ""
 
     def stop_teaching(self) -> None:
         """End the session and save the demo under the typed name ("Stop and save")."""
@@ -311,6 +351,7 @@ class ViewerGui:
         self.teach_stop.disabled = True
         self.teach_message.content = "Saving the recording ..."
         try:
+            # the name box shows the session's name (typed here or on the page)
             summary = sim.teach_stop(name=str(self.name.value).strip() or None)
         except Exception as exc:
             self.teach_message.content = f"Cannot stop teaching: {exc}"

@@ -55,10 +55,33 @@ LIVE_COLOR = (200, 40, 160)
 #: Size of the teaching gizmo (m) when the scene does not say: arrows long and thick enough to
 #: grab with a mouse.
 GIZMO_SCALE = 0.2
-#: The gizmo's size as a fraction of the task's extent (the saw's guide, the drill's wheel).
+#: The gizmo's size as a fraction of the task's extent (the saw's stroke, the drill's wheel).
 GIZMO_OF_TASK = 0.45
 #: Smallest and largest gizmo (m).
-GIZMO_RANGE = (0.12, 0.35)
+GIZMO_RANGE = (0.2, 0.35)
+
+
+def task_extent(geometry: dict[str, Any] | None) -> float | None:
+    """How far (m) the hand travels in a task: the drill's wheel diameter, the saw's stroke
+    (its travel either way); None for free space."""
+    if not geometry:
+        return None
+    try:
+        if geometry.get("type") == "drill":
+            return 2.0 * float(geometry["radius"])
+        if geometry.get("type") == "saw":
+            return 2.0 * float(geometry["travel"])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return None
+
+
+def gizmo_scale(geometry: dict[str, Any] | None) -> float:
+    """The teaching gizmo's size (m) for a task, so that it reads at the camera's framing."""
+    extent = task_extent(geometry)
+    if extent is None:
+        return GIZMO_SCALE
+    return float(np.clip(GIZMO_OF_TASK * extent, *GIZMO_RANGE))
 #: Moves smaller than these (rad for joints, m for the hand) are not sent to the browsers: a
 #: still arm sends nothing, so software WebGL has nothing to redraw.
 JOINT_STILL = 5e-4
@@ -73,7 +96,9 @@ class Simulation(Protocol):
 
     def snapshot(self) -> dict[str, Any]: ...
 
-    def teach_start(self, scene: str) -> dict[str, Any]: ...
+    def teach_start(self, scene: str, *, name: str | None = ...) -> dict[str, Any]: ...
+
+    def teach_rename(self, name: str | None) -> dict[str, Any]: ...
 
     def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = ...) -> Any: ...
 
@@ -386,6 +411,9 @@ class LiveView:
             self._gizmo_placed = False
         elif not self._gizmo_placed and "hand_target" in snap:
             target = snap["hand_target"]
+            scale = gizmo_scale(snap.get("scene_geometry"))
+            if getattr(gizmo, "scale", None) != scale:
+                gizmo.scale = scale  # type: ignore[attr-defined]
             gizmo.position = np.asarray(target["position"], dtype=float)
             gizmo.wxyz = np.asarray(target["orientation"], dtype=float)
             gizmo.visible = True

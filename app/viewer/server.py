@@ -64,6 +64,20 @@ FIRST_FRAME_SIZE = (24, 32)
 WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 
 
+def task_outline(geometry: dict[str, Any]) -> Any:
+    """What the camera frames of a task: the drill's wheel; the saw's stroke on the robot's
+    side (its travel either way of the grip), not the partner's far end."""
+    if geometry.get("type") == "saw":
+        try:
+            origin = np.asarray(geometry["origin"], dtype=float)
+            axis = np.asarray(geometry["axis"], dtype=float)
+            travel = float(geometry["travel"])
+        except (KeyError, TypeError, ValueError):
+            return None
+        return origin + np.outer([-travel, travel], axis)
+    return scene_polyline(geometry)
+
+
 def url_for(host: str, port: int, client_host: str | None = None) -> str:
     """``http://host:port/`` (IPv6 literals in brackets). For a wildcard bind (0.0.0.0) the
     host is ``client_host``, the name the client used to reach the API, else 127.0.0.1."""
@@ -285,7 +299,7 @@ class ViewerService:
             # a run in a new scene: frame its task and the hand with what is shown
             self._framed_scene = str(scene)
             points = [np.asarray(snap["ee_position"], dtype=float)]
-            line = scene_polyline(snap.get("scene_geometry") or {})
+            line = task_outline(snap.get("scene_geometry") or {})
             if line is not None:
                 points.append(line)
             self.data.frame_camera(np.concatenate([np.reshape(p, (-1, 3)) for p in points]))
@@ -315,8 +329,13 @@ class ViewerService:
         return self.data.clear()
 
     def set_offset(self, on: bool) -> Any:
-        """Move the reproductions beside the demonstrations (or back); returns the offset."""
-        return self.data.set_offset(on)
+        """Move the reproductions beside the demonstrations (or back); returns the offset.
+        The panel's checkbox follows (the API may call this too)."""
+        offset = self.data.set_offset(on)
+        gui = self.gui
+        if gui is not None and bool(gui.offset.value) != bool(on):
+            gui.offset.value = bool(on)  # type: ignore[misc]
+        return offset
 
     def fit_demo(self, demo_id: str) -> dict[str, Any]:
         """Fit a stored demo with the default options, as ``POST /api/models`` does (the same

@@ -10,7 +10,8 @@ const POLL_MS = 500;
 /** Snapshot fields too large or too raw to list (the 3D view shows them). */
 const HIDDEN = new Set(["mode", "status", "joint_positions", "ee_orientation", "ee_position",
   "stiffness", "scene_geometry", "grip_force", "hand_target", "drag_target", "last", "message",
-  "guide", "blocked"]);
+  "guide", "blocked", "session_id", "name", "touched", "paused", "idle_s", "progress",
+  "period_note", "reach_box", "min_fit_cycles", "time_limit_s", "turn_direction"]);
 /** Fields that say why the arm cannot follow or what went wrong: shown as warnings. */
 const ALERTS = /(^|_)(warning|warnings|reason|why|cannot_follow|follow_problem|limit_reason)$/;
 
@@ -58,6 +59,9 @@ function renderTeachState(snap) {
   box.replaceChildren(...[
     h("p", { class: "teach-status" }, h("strong", {}, "Status: "), snap.status || snap.mode || "–",
       snap.message ? ` — ${snap.message}` : ""),
+    // how far the person got, in plain words (only the person's own drags count)
+    snap.progress ? h("p", { class: "progress", "aria-live": "polite" }, String(snap.progress))
+      : null,
     snap.guide ? h("p", { class: "hint guide" }, String(snap.guide)) : null,
     alerts.length ? h("ul", { class: "warnings", role: "alert" }, alerts.map((a) => h("li", {}, a)))
       : null,
@@ -66,7 +70,45 @@ function renderTeachState(snap) {
   ].filter(Boolean));
 }
 
-const teach = { polling: false, timer: null, lastBefore: null };
+const teach = { polling: false, timer: null, lastBefore: null, sessionId: null };
+
+/** The session's name and scene as the server holds them (typed here or in the 3D view). */
+function showSession(snap) {
+  if (!snap || snap.mode !== "teach") return;
+  teach.sessionId = snap.session_id || teach.sessionId;
+  const input = $("teach-name");
+  if (document.activeElement !== input && typeof snap.name === "string") input.value = snap.name;
+  else if (document.activeElement !== input && snap.name === null) input.value = "";
+  const scene = $("teach-scene");
+  if (snap.scene && [...scene.options].some((o) => o.value === snap.scene)) scene.value = snap.scene;
+}
+
+/** The name typed here is the session's: every client's stop saves under it. */
+async function renameSession() {
+  if (!teach.polling) return;
+  const name = $("teach-name").value.trim();
+  await guarded("teach-error", () => api("POST", "/api/teach/name", { name: name || null }));
+}
+
+/** After a reload: a session the server runs is shown, with its Stop button. */
+async function resumeTeaching() {
+  let snap;
+  try {
+    const health = await api("GET", "/api/health");
+    if (!health || health.simulation !== "running") return;
+    snap = await api("GET", "/api/sim/state");
+  } catch {
+    return;
+  }
+  if (!snap || snap.mode !== "teach" || teach.polling) return;
+  teach.lastBefore = snap.last ? snap.last.id || snap.last.demo_id : null;
+  showSession(snap);
+  say("teach-status", "A teaching session is running: drag the hand's gizmo in the 3D view.");
+  setTeaching(true);
+  renderTeachState(snap);
+  teach.polling = true;
+  teach.timer = setTimeout(pollTeach, POLL_MS);
+}
 
 async function pollTeach() {
   teach.timer = null;
@@ -81,6 +123,7 @@ async function pollTeach() {
   }
   renderTeachState(snap);
   if (snap.mode === "teach") {
+    showSession(snap);
     if (teach.polling) teach.timer = setTimeout(pollTeach, POLL_MS);
     return;
   }
@@ -125,8 +168,10 @@ async function startTeaching() {
   } catch {
     teach.lastBefore = null;
   }
+  const name = $("teach-name").value.trim();
   const snap = await guarded("teach-error", () =>
-    api("POST", "/api/teach/start", { scene: $("teach-scene").value }));
+    api("POST", "/api/teach/start", name ? { scene: $("teach-scene").value, name }
+      : { scene: $("teach-scene").value }));
   if (snap === undefined) {
     say("teach-status", "");
     return;
@@ -234,4 +279,6 @@ export function setupSim() {
   $("teach-start").addEventListener("click", () => busy($("teach-start"), startTeaching)
     .then(() => setTeaching(teach.polling)));
   $("teach-stop").addEventListener("click", stopTeaching);
+  $("teach-name").addEventListener("change", renameSession);
+  resumeTeaching();
 }
