@@ -244,9 +244,14 @@ class ViewerGui:
             teaching = mode == "teach"
             self.teach_stop.disabled = not teaching
             self.teach_start.disabled = mode != "idle"
-            if status == "ended" and snap.get("message") and snap.get("session_id") in (
-                None,
-                self.session_id,
+            if (
+                status == "ended"
+                and snap.get("message")
+                and snap.get("session_id")
+                in (
+                    None,
+                    self.session_id,
+                )
             ):
                 # the session ended by itself (time limit): say so, offer to fit what was saved
                 self.teach_message.content = f"Session ended: {snap['message']}."

@@ -82,6 +82,8 @@ def gizmo_scale(geometry: dict[str, Any] | None) -> float:
     if extent is None:
         return GIZMO_SCALE
     return float(np.clip(GIZMO_OF_TASK * extent, *GIZMO_RANGE))
+
+
 #: Moves smaller than these (rad for joints, m for the hand) are not sent to the browsers: a
 #: still arm sends nothing, so software WebGL has nothing to redraw.
 JOINT_STILL = 5e-4
