@@ -266,12 +266,290 @@ def view_timing(width: int = 480, height: int = 360, *, load_robot: bool = True)
     return rows
 
 
+RAF_COUNTER = (
+    "window.__frames = 0; (function tick() { window.__frames++; requestAnimationFrame(tick); })();"
+)
+
+
+def _rotation(wxyz: np.ndarray) -> np.ndarray:
+    w, x, y, z = wxyz
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def _project(camera: object, point: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Pixel (x, y) of a world point seen by a viser client's camera (OpenCV convention)."""
+    r = _rotation(np.asarray(camera.wxyz, dtype=float))  # type: ignore[attr-defined]
+    p = r.T @ (np.asarray(point, dtype=float) - np.asarray(camera.position))  # type: ignore[attr-defined]
+    f = 0.5 * height / math.tan(0.5 * float(camera.fov))  # type: ignore[attr-defined]
+    return np.array([0.5 * width + f * p[0] / p[2], 0.5 * height + f * p[1] / p[2]])
+
+
+def _circle_errors(
+    t: np.ndarray, p: np.ndarray, center: np.ndarray, e1: np.ndarray, e2: np.ndarray
+) -> tuple[float, float, float]:
+    """Max distance (m) of the path from its best circle in the wheel plane, max distance from
+    that circle run at one constant rate (a smooth drag; a staircase shows here), and the
+    period (s) of that constant rate."""
+    rel = p - center
+    x, y = rel @ e1, rel @ e2
+    radius = float(np.mean(np.hypot(x, y)))
+    n = np.cross(e1, e2)
+    radial = np.sqrt((np.hypot(x, y) - radius) ** 2 + (rel @ n - float(np.mean(rel @ n))) ** 2)
+    angle = np.unwrap(np.arctan2(y, x))
+    rate, a0 = np.polyfit(t, angle, 1)
+    smooth = (
+        center
+        + float(np.mean(rel @ n)) * n
+        + radius * (np.cos(a0 + rate * t)[:, None] * e1 + np.sin(a0 + rate * t)[:, None] * e2)
+    )
+    return (
+        float(radial.max()),
+        float(np.linalg.norm(p - smooth, axis=1).max()),
+        abs(2.0 * math.pi / rate),
+    )
+
+
+def view_figures(
+    width: int = 800, height: int = 560, turns: int = 4, turn_s: float = 3.0
+) -> list[list[str]]:
+    """The 3D view as a person uses it, in headless Chromium with software WebGL, while a
+    teaching session runs at 1 kHz: the robot's first frame, frames per second while dragging
+    the gizmo around the drill's wheel (mouse events every 16 ms), the panel's answer to a
+    click, and how the recording follows the drag."""
+    import tempfile
+
+    from playwright.sync_api import sync_playwright
+
+    from app.settings import Settings
+    from app.sim.service import SimService
+    from app.store import DemoStore
+    from app.viewer import ViewerService
+
+    rows: list[list[str]] = []
+
+    def say(text: str) -> None:
+        print(f"  ... {text}", file=sys.stderr, flush=True)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = Settings(data_dir=Path(tmp), simulation=True, viser_port=0)
+        store = DemoStore(Path(tmp))
+        sim = SimService(store=store, settings=settings)
+        sim.start()
+        viewer = ViewerService(settings, store, sim)
+        t0 = time.perf_counter()
+        viewer.start()
+        live, server = viewer.live, viewer.server
+        assert live is not None and server is not None and viewer.url is not None
+        while live.robot is None and time.perf_counter() - t0 < 120:
+            time.sleep(0.05)
+        rows.append(
+            [
+                "server: Panda loaded (decimated meshes)",
+                f"{time.perf_counter() - t0:.1f} s",
+                "",
+                "once per studio start",
+            ]
+        )
+        targets = [0]
+        set_target = sim.set_hand_target
+
+        def counted(*args: object, **kwargs: object) -> object:
+            targets[0] += 1
+            return set_target(*args, **kwargs)  # type: ignore[arg-type]
+
+        sim.set_hand_target = counted  # type: ignore[method-assign]
+        say("robot loaded; teaching")
+        sim.teach_start("drill", name="bench drag")  # the 1 kHz session runs from here
+        try:
+            with sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+                page = browser.new_page(viewport={"width": width, "height": height})
+                page.add_init_script(RAF_COUNTER)
+                t1 = time.perf_counter()
+                page.goto(viewer.url)
+                while viewer.first_frames < 1 and time.perf_counter() - t1 < 120:
+                    time.sleep(0.02)
+                t_robot = time.perf_counter() - t1
+                rows.append(
+                    [
+                        "robot on screen after opening /viewer/",
+                        f"{t_robot:.1f} s",
+                        "<= 5 s",
+                        "first frame drawn with every scene message",
+                    ]
+                )
+                say("first frame")
+                client = next(iter(server.get_clients().values()))
+                while not live.gizmo.visible:
+                    time.sleep(0.02)
+                time.sleep(1.0)  # the camera framed on the task reaches the client
+                cam = client.camera
+                g = np.asarray(live.gizmo.position, dtype=float)
+                r = _rotation(np.asarray(live.gizmo.wxyz, dtype=float))
+                scale = float(getattr(live.gizmo, "scale", 0.2))
+                handle = r @ np.array([0.24 * scale, 0.24 * scale, 0.0])  # the xy plane square
+                geo = sim.snapshot()["scene_geometry"]
+                axis = np.asarray(geo["axis"], dtype=float)
+                e1, e2 = np.asarray(geo["e1"], dtype=float), np.asarray(geo["e2"], dtype=float)
+                hub = np.asarray(geo["center"]) - float(geo["handle_offset"]) * axis
+                rel = g - hub
+                a_start = math.atan2(float(rel @ e2), float(rel @ e1))
+                rad = float(np.hypot(rel @ e1, rel @ e2))
+                off = float(rel @ axis)
+
+                def point(angle: float) -> np.ndarray:
+                    return hub + off * axis + rad * (math.cos(angle) * e1 + math.sin(angle) * e2)
+
+                say("gizmo visible; dragging")
+                start_px = _project(cam, g + handle, width, height)
+                page.mouse.move(float(start_px[0]), float(start_px[1]))
+                page.mouse.down()
+                f0 = int(page.evaluate("window.__frames"))
+                n_moves = int(turns * turn_s / 0.016)
+                t_drag = time.perf_counter()
+                for k in range(1, n_moves + 1):
+                    angle = a_start + 2.0 * math.pi * turns * k / n_moves
+                    px = _project(cam, point(angle) + handle, width, height)
+                    page.mouse.move(float(px[0]), float(px[1]))
+                    wait = t_drag + 0.016 * k - time.perf_counter()
+                    if wait > 0:
+                        time.sleep(wait)
+                    if k % 50 == 0:
+                        say(f"{k} moves in {time.perf_counter() - t_drag:.1f} s")
+                    if time.perf_counter() - t_drag > 3.0 * turns * turn_s:
+                        say(f"the page took only {k} of {n_moves} moves")
+                        n_moves = k
+                        break
+                drag_s = time.perf_counter() - t_drag
+                f1 = int(page.evaluate("window.__frames"))
+                page.mouse.up()
+                fps = (f1 - f0) / drag_s
+                rows.append(
+                    [
+                        "frames per second while dragging",
+                        f"{fps:.1f}",
+                        ">= 20",
+                        f"requestAnimationFrame callbacks, {width} x {height}",
+                    ]
+                )
+                rows.append(
+                    [
+                        "mouse moves sent / hand targets received",
+                        f"{n_moves} / {targets[0]}",
+                        "",
+                        f"{n_moves / drag_s:.0f} moves per s for {drag_s:.1f} s",
+                    ]
+                )
+                time.sleep(1.0)  # the person holds still, then clicks stop
+                say("drag done; stop")
+                stop = page.get_by_role("button", name="Stop and save")
+                t2 = time.perf_counter()
+                stop.click()
+                page.get_by_text("Saving the recording").or_(
+                    page.get_by_text("saved demo")
+                ).first.wait_for(timeout=60000)
+                t_answer = time.perf_counter() - t2
+                while sim.mode != "idle" and time.perf_counter() - t2 < 60:
+                    time.sleep(0.02)
+                t_saved = time.perf_counter() - t2
+                rows.append(
+                    [
+                        "panel click answered ('Stop and save')",
+                        f"{t_answer:.2f} s",
+                        "<= 0.5 s",
+                        f"saved after {t_saved:.2f} s",
+                    ]
+                )
+                say("stopped; start")
+                start = page.get_by_role("button", name="Start teaching")
+                page.wait_for_timeout(500)
+                t3 = time.perf_counter()
+                start.click()
+                page.get_by_text("Starting a session").or_(
+                    page.get_by_text("Teaching: drag the gizmo")
+                ).first.wait_for(timeout=60000)
+                t_answer = time.perf_counter() - t3
+                while sim.mode != "teach" and time.perf_counter() - t3 < 60:
+                    time.sleep(0.02)
+                rows.append(
+                    [
+                        "panel click answered ('Start teaching')",
+                        f"{t_answer:.2f} s",
+                        "<= 0.5 s",
+                        f"session running after {time.perf_counter() - t3:.2f} s",
+                    ]
+                )
+                browser.close()
+        finally:
+            if sim.mode == "teach":
+                sim.teach_stop(save=False)
+            viewer.stop()
+            sim.stop()
+        demos = [d for d in store.list_demos() if d.get("name") == "bench drag"]
+        if not demos:
+            rows.append(["recording", "not saved", "", ""])
+            return rows
+        demo = store.load_demo(demos[0]["id"])
+        t = np.asarray(demo.t)
+        p = np.asarray(demo.position)
+        # the steady part: from half a second in to the end of the drag (no hold at the end)
+        keep = (t > 0.5) & (t < min(t[-1] - 1.0, drag_s - 0.2))
+        radial, smooth, rate_period = _circle_errors(t[keep], p[keep], hub + off * axis, e1, e2)
+        drag_period = drag_s / turns
+        result = fit_skill(demo, {})
+        fitted = float(result.metrics["period_s"])
+        rows.append(
+            [
+                "drag period (wall clock) / recording's period (fit)",
+                f"{drag_period:.3f} / {fitted:.3f} s",
+                "within 3 %",
+                f"{abs(fitted - drag_period) / drag_period * 100:.1f} % off",
+            ]
+        )
+        rows.append(
+            [
+                "recording's constant-rate period (angle vs time)",
+                f"{rate_period:.3f} s",
+                "",
+                f"{abs(rate_period - drag_period) / drag_period * 100:.1f} % off the drag",
+            ]
+        )
+        rows.append(["path: max distance from its circle", f"{radial * 1000:.1f} mm", "", ""])
+        rows.append(
+            [
+                "path: max distance from a smooth circle (constant rate)",
+                f"{smooth * 1000:.1f} mm",
+                "<= 5 mm",
+                "a staircase shows here",
+            ]
+        )
+    return rows
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--no-browser", action="store_true", help="skip the 3D view timing")
     parser.add_argument("--only-browser", action="store_true", help="only the 3D view timing")
+    parser.add_argument(
+        "--view", action="store_true", help="only the 3D view figures (robot, fps, click, drag)"
+    )
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    if args.view or not args.no_browser:
+        table(
+            "3D view in headless Chromium (software WebGL), a teaching session at 1 kHz",
+            ["figure", "measured", "target", "note"],
+            view_figures(),
+        )
+        print(f"load average {os.getloadavg()[0]:.2f} after the 3D view figures")
+        if args.view:
+            return
     if not args.only_browser:
         table(
             "Free space: the hand follows the gizmo",

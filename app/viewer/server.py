@@ -253,8 +253,10 @@ class ViewerService:
     def _build_scene(self, server: ViserServer) -> None:
         scene = server.scene
         scene.set_up_direction("+z")
-        # shadows cost more than the whole scene in software WebGL (no GPU)
+        # shadows and image-based lighting cost more than the whole scene in software WebGL
+        # (no GPU): measured here, the environment map alone halves the frame rate
         scene.configure_default_lights(enabled=True, cast_shadow=False)
+        scene.configure_environment_map(hdri=None, environment_intensity=0.0)
         scene.add_grid("/grid", width=2.0, height=2.0, cell_size=0.1, section_size=0.5)
         cam = server.initial_camera
         cam.position = (1.0, 0.8, 0.7)
