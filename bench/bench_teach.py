@@ -502,8 +502,13 @@ def view_figures(
         keep = (t > 0.5) & (t < min(t[-1] - 1.0, drag_s - 0.2))
         radial, smooth, rate_period = _circle_errors(t[keep], p[keep], hub + off * axis, e1, e2)
         drag_period = drag_s / turns
-        result = fit_skill(demo, {})
-        fitted = float(result.metrics["period_s"])
+        from app.fitting import FitError
+
+        try:
+            fitted = float(fit_skill(demo, {}).metrics["period_s"])
+        except FitError as exc:
+            rows.append(["recording's period (fit)", "no fit", "within 3 %", str(exc)[:60]])
+            return rows
         rows.append(
             [
                 "drag period (wall clock) / recording's period (fit)",
