@@ -662,3 +662,18 @@ def test_the_camera_faces_a_cycle_that_lies_in_a_plane() -> None:
     # a straight stroke (the saw) has no plane to face: the default direction
     line = np.outer(np.linspace(-0.2, 0.2, 50), [np.sqrt(0.5), np.sqrt(0.5), 0.0])
     np.testing.assert_allclose(view_direction(line), default)
+
+
+def test_the_reproduction_moves_beside_the_demo_in_the_demo_s_own_plane() -> None:
+    from app.viewer.geometry import offset_direction
+
+    a = np.linspace(0.0, 2.0 * np.pi, 60)
+    # a wheel facing the robot (its plane x-z, normal y): beside it along -y would put the
+    # reproduction behind the demonstration, seen edge-on together
+    wheel = np.stack([0.5 + 0.1 * np.cos(a), np.zeros_like(a), 0.4 + 0.1 * np.sin(a)], axis=1)
+    u = offset_direction(wheel)
+    assert abs(float(u[1])) < 1e-9 and abs(float(u[2])) < 1e-9 and abs(float(u[0])) == 1.0
+    # a horizontal wiping circle, or a line: beside it along -y, as before
+    flat = np.stack([0.5 + 0.1 * np.cos(a), 0.1 * np.sin(a), np.full_like(a, 0.3)], axis=1)
+    np.testing.assert_allclose(offset_direction(flat), [0.0, -1.0, 0.0])
+    np.testing.assert_allclose(offset_direction(np.outer(a, [1.0, 0.0, 0.0])), [0.0, -1.0, 0.0])

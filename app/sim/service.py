@@ -473,6 +473,7 @@ class SimService:
         if self._session is None:
             raise SimStateError(self._no_session_reason())
         self._session.name = args["name"]
+        self._publish(self._teach_snapshot("paused" if self._session.paused else "teaching"))
         return {"session_id": self._session.id, "name": self._session.name}
 
     def _no_session_reason(self) -> str:

@@ -224,8 +224,8 @@ def offset_direction(points: ArrayLike, default: ArrayLike = OFFSET_DIRECTION) -
     n = plane_normal(points)
     if n is None:
         return d
-    if abs(float(n[2])) >= 0.9:  # a horizontal cycle: the default, laid into its plane
-        u = d - float(d @ n) * n
+    if abs(float(n[2])) >= 0.9:  # a horizontal cycle: beside it along the default
+        return d
     else:  # the horizontal line of the cycle's plane, toward the default side
         u = np.cross(n, [0.0, 0.0, 1.0])
         u = u if float(u @ d) >= 0 else -u
