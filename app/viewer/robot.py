@@ -158,13 +158,28 @@ def decimate_meshes(urdf: Any, urdf_path: Path | None = None, cache: Path | None
             os.replace(tmp, file)
         except OSError as exc:
             logger.info("3D viewer: decimated meshes not cached in %s: %s", folder, exc)
-    total = 0
+    # the pieces of one link (one OBJ's materials) become one mesh with per-face colours:
+    # fewer draw calls, which software WebGL pays for one by one
+    groups: dict[tuple[Any, bytes], list[int]] = {}
     for i, name in enumerate(names):
-        v = np.asarray(pieces[f"{i}_v"], dtype=np.float64)
-        f = np.asarray(pieces[f"{i}_f"], dtype=np.int64)
-        color = np.asarray(pieces[f"{i}_c"], dtype=np.uint8)
-        scene.geometry[name] = trimesh.Trimesh(
-            v, f, face_colors=np.tile(color, (len(f), 1)), process=False
+        parent = scene.graph.transforms.parents.get(name)
+        local = np.round(np.asarray(scene.graph.get(name)[0], dtype=float), 9).tobytes()
+        groups.setdefault((parent, local), []).append(i)
+    total = 0
+    for members in groups.values():
+        vs, fs, cs, offset = [], [], [], 0
+        for i in members:
+            v = np.asarray(pieces[f"{i}_v"], dtype=np.float64)
+            f = np.asarray(pieces[f"{i}_f"], dtype=np.int64)
+            vs.append(v)
+            fs.append(f + offset)
+            cs.append(np.tile(np.asarray(pieces[f"{i}_c"], dtype=np.uint8), (len(f), 1)))
+            offset += len(v)
+        first = names[members[0]]
+        scene.geometry[first] = trimesh.Trimesh(
+            np.concatenate(vs), np.concatenate(fs), face_colors=np.concatenate(cs), process=False
         )
-        total += len(f)
+        for i in members[1:]:
+            del scene.geometry[names[i]]
+        total += sum(len(f) for f in fs)
     return total
