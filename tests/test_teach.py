@@ -64,6 +64,17 @@ def wait_for(client: TestClient, ok: Any, timeout: float = 20.0) -> dict[str, An
     return state
 
 
+def nudge(client: TestClient, dx: float = 0.01) -> dict[str, Any]:
+    """The person drags the free hand ``dx`` m along x from its target (input to the session)."""
+    state = client.get("/api/sim/state").json()
+    p = np.asarray(state["drag_target"]["position"]) + np.array([dx, 0.0, 0.0])
+    body = {"position": p.tolist(), "orientation": state["drag_target"]["orientation"]}
+    r = client.post("/api/teach/target", json=body)
+    assert r.status_code == 200, r.text
+    out: dict[str, Any] = r.json()
+    return out
+
+
 def wipe_skill() -> Skill:
     """A small horizontal circle in free space: a motion that turns no handwheel."""
     t = np.arange(0.0, 2.0, 0.004)
@@ -163,7 +174,7 @@ def test_free_space_cycles_are_recognised_with_their_period() -> None:
         fb = session.feedback()
         assert fb["cycles"] >= 3 and fb["ready_to_fit"]
         assert fb["period_s"] == pytest.approx(period, rel=0.05)
-        assert fb["period_note"].startswith("enough cycles to fit (")
+        assert fb["progress"].startswith("3 cycles so far, about 1.2 s each: enough to fit")
         assert fb["hand_error_m"] < 0.02 and fb["following"]
         assert fb["time_left_s"] == pytest.approx(600.0 - session.time)
     finally:
@@ -178,6 +189,7 @@ def test_the_session_limit_ends_with_a_save_and_a_message(
     r = client.post("/api/teach/start", json={"scene": "free"})
     assert r.status_code == 200
     assert r.json()["time_limit_s"] == 1.0 and r.json()["time_left_s"] <= 1.0
+    nudge(client)  # the person's input: a session nobody touched is not saved
     state = wait_for(client, lambda s: s["mode"] == "idle")
     assert state["status"] == "ended"
     demos = store.list_demos()
@@ -187,7 +199,7 @@ def test_the_session_limit_ends_with_a_save_and_a_message(
         f"(free-taught, {demos[0]['n_samples']} samples)"
     )
     assert state["last"]["id"] == demos[0]["id"]
-    assert store.load_demo(demos[0]["id"]).n_samples == demos[0]["n_samples"] >= 200
+    assert store.load_demo(demos[0]["id"]).n_samples == demos[0]["n_samples"] >= 150
     body = {"position": [0.5, 0.0, 0.4], "orientation": [0.0, 1.0, 0.0, 0.0]}
     r = client.post("/api/teach/target", json=body)
     assert r.status_code == 409
@@ -201,6 +213,8 @@ def test_a_recording_too_short_to_read_back_is_refused_and_teaching_goes_on(
     client: TestClient, store: DemoStore
 ) -> None:
     assert client.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 30)  # the arm alone: not the person's
+    nudge(client)
     r = client.post("/api/teach/stop")
     assert r.status_code == 409
     assert r.json()["detail"].startswith("cannot save yet: the session recorded ")
@@ -209,7 +223,9 @@ def test_a_recording_too_short_to_read_back_is_refused_and_teaching_goes_on(
     )
     assert store.list_demos() == []
     assert client.get("/api/sim/state").json()["mode"] == "teach"
-    wait_for(client, lambda s: s.get("recorded_s", 0.0) >= 0.6)
+    time.sleep(0.3)
+    nudge(client)
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 300)
     r = client.post("/api/teach/stop")
     assert r.status_code == 200, r.text
     assert store.load_demo(r.json()["id"]).n_samples == r.json()["n_samples"]
@@ -269,3 +285,128 @@ def test_serve_help_names_the_viewer_settings(capsys: pytest.CaptureFixture[str]
     assert "--viser-port VISER_PORT port of the 3D viewer's viser server (default" in text
     assert "RPDMP_VISER_PORT or 8080" in text
     assert "--no-viewer do not start the 3D viewer (default RPDMP_VIEWER" in text
+
+
+# ---------------------------------------------------------------------- one session, one truth
+def test_every_client_sees_the_running_session_and_stops_it_under_its_name(
+    client: TestClient, store: DemoStore
+) -> None:
+    r = client.post("/api/teach/start", json={"scene": "free", "name": "first name"})
+    assert r.status_code == 200, r.text
+    sid = r.json()["session_id"]
+    # a page reloaded during the session reads it back from the server
+    state = client.get("/api/sim/state").json()
+    assert state["mode"] == "teach" and state["session_id"] == sid
+    assert state["name"] == "first name" and state["scene"] == "free"
+    # the name typed on one client is the session's for every other
+    r = client.post("/api/teach/name", json={"name": "wiping, slow"})
+    assert r.status_code == 200 and r.json() == {"session_id": sid, "name": "wiping, slow"}
+    assert client.get("/api/sim/state").json()["name"] == "wiping, slow"
+    nudge(client)
+    time.sleep(0.3)
+    nudge(client, -0.01)
+    wait_for(client, lambda s: s.get("n_samples", 0) >= 150)
+    # stopped by a client that gives no name (the viewer with an empty name box)
+    r = client.post("/api/teach/stop", json={})
+    assert r.status_code == 200, r.text
+    assert r.json()["name"] == "wiping, slow" and r.json()["session_id"] == sid
+    assert [d["name"] for d in store.list_demos()] == ["wiping, slow"]
+    after = client.get("/api/sim/state").json()
+    assert after["mode"] == "idle" and after["session_id"] == sid
+    r = client.post("/api/teach/name", json={"name": "late"})
+    assert r.status_code == 409 and r.json()["detail"].startswith("no teaching session")
+
+
+def test_a_session_left_alone_pauses_and_saves_nothing(
+    client: TestClient, store: DemoStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(teaching_module, "IDLE_PAUSE_S", 0.5)
+    monkeypatch.setattr(service_module, "MAX_TEACH_SECONDS", 1.5)
+    monkeypatch.setattr(teaching_module, "MAX_TEACH_SECONDS", 1.5)
+    assert client.post("/api/teach/start", json={"scene": "drill"}).status_code == 200
+    state = wait_for(client, lambda s: s["status"] == "paused")
+    assert state["paused"] and not state["touched"]
+    assert state["progress"].startswith("Paused: no input for a minute")
+    held = state["time"]
+    time.sleep(2.0)  # longer than the time limit: a paused session does not run out
+    state = client.get("/api/sim/state").json()
+    assert state["mode"] == "teach" and state["status"] == "paused"
+    assert state["time"] == pytest.approx(held, abs=0.02)
+    assert store.list_demos() == []
+    # the person comes back: the session goes on from where it held
+    geo = state["scene_geometry"]
+    hub = np.asarray(geo["center"]) - float(geo["handle_offset"]) * np.asarray(geo["axis"])
+    p = hub + 0.13 * np.asarray(geo["e2"])
+    body = {"position": p.tolist(), "orientation": state["drag_target"]["orientation"]}
+    assert client.post("/api/teach/target", json=body).status_code == 200
+    state = wait_for(client, lambda s: s["status"] == "teaching" and s["time"] > held + 0.1)
+    assert state["touched"] and not state["paused"]
+    # stopped without saving: nothing is kept
+    r = client.post("/api/teach/stop", json={"save": False})
+    assert r.status_code == 200 and r.json()["saved"] is False
+    assert store.list_demos() == []
+    assert client.get("/api/sim/state").json()["mode"] == "idle"
+
+
+def test_an_untouched_session_ending_at_its_limit_saves_nothing(
+    client: TestClient, store: DemoStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(service_module, "MAX_TEACH_SECONDS", 0.5)
+    monkeypatch.setattr(teaching_module, "MAX_TEACH_SECONDS", 0.5)
+    assert client.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+    state = wait_for(client, lambda s: s["mode"] == "idle")
+    assert state["status"] == "ended" and "last" not in state
+    assert state["message"] == (
+        "the session reached its 0.5 s limit; nothing was saved: nothing was dragged in this "
+        "session: there is no motion of yours to keep"
+    )
+    assert store.list_demos() == []
+
+
+def test_the_sawing_partner_alone_counts_no_cycles_of_the_person() -> None:
+    session = InteractiveSession("saw")
+    try:
+        for _ in range(int(12.0 / DT)):  # the partner saws at 0.5 Hz: six strokes
+            assert session.step()
+        session.update_cycles()
+        fb = session.feedback()
+        assert fb["cycles"] == 0 and fb["period_s"] is None and not fb["ready_to_fit"]
+        assert fb["progress"] == (
+            "Nothing recorded of yours yet: drag the gizmo back and forth along the saw's "
+            "guide to start."
+        )
+        assert session.recording_problem() == (
+            "nothing was dragged in this session: there is no motion of yours to keep"
+        )
+    finally:
+        session.close()
+
+
+def test_turns_are_counted_from_the_drag_and_said_in_plain_words() -> None:
+    session = InteractiveSession("drill")
+    try:
+        scene = session.world.scene
+        assert isinstance(scene, DrillScene)
+        hub = scene.center - scene.params.handle_offset * scene.axis
+        a0 = scene.wheel_angle()
+        q = session.guide.drag_orientation.copy()
+        for _ in range(500):  # the person looks first: nothing counts yet
+            session.step()
+        period = 2.0
+        for k in range(int(2.2 * period / DT)):  # 2.2 clockwise turns, a mouse every 16 ms
+            if k % 16 == 0:
+                a = a0 - 2.0 * math.pi * k * DT / period
+                p = hub + 0.13 * (math.cos(a) * scene.e1 + math.sin(a) * scene.e2)
+                session.drag(p - 0.03 * scene.axis, q)
+            assert session.step()
+        session.update_cycles()
+        fb = session.feedback()
+        assert fb["cycles"] == 2 and fb["turn_direction"] == "clockwise"
+        assert fb["period_s"] == pytest.approx(period, rel=0.03)
+        assert fb["progress"] == "2 turns so far, about 2.0 s each; keep going (1 more to fit)."
+        demo = session.demonstration()
+        # the saved part starts at the first drag, not at the start of the session
+        assert demo.duration_s == pytest.approx(2.2 * period, abs=0.05)  # not 0.5 s more
+        assert demo.name == "drill-taught"
+    finally:
+        session.close()
