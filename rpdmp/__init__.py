@@ -10,12 +10,15 @@ doi:10.1016/j.robot.2024.104763.
 from __future__ import annotations
 
 from .dmp import DMPState, NotFittedError, PeriodicDMP
+from .online import OnlineSkill, OnlineStatus
 from .period import PeriodError, estimate_period
 from .skill import Skill, SkillState
 
 __all__ = [
     "DMPState",
     "NotFittedError",
+    "OnlineSkill",
+    "OnlineStatus",
     "PeriodError",
     "PeriodicDMP",
     "Skill",

@@ -285,6 +285,38 @@ class AdaptiveOscillator:
             self._step(self._sample(y), h)
         return self.state.phase, self.state.omega
 
+    def advance(self, y: Array, dt: float, *, detector: float | None = None) -> Array:
+        """:meth:`step` without the input checks, for callers that validated already (a 1 kHz
+        loop): ``y`` a float array of shape (d,), ``dt`` > 0. Returns the prediction
+        ``y_hat`` (d,) made before the update.
+
+        ``detector`` (rad) replaces the phase detector ``d``: a caller with a better measure
+        of the phase lag (the lag of the sample along a learned cycle of every channel, see
+        :class:`rpdmp.OnlineSkill`) drives the loop with it; the Fourier series still learns.
+        """
+        if self.n_channels == 1 and detector is None:
+            return np.array([self._step1(float(y[0]), dt)])
+        return self._step(np.asarray(y, dtype=float).reshape(-1), dt, detector)
+
+    def advance_phase(self, dt: float, detector: float) -> None:
+        """Only the phase and frequency dynamics, driven by an external ``detector`` (rad):
+        ``phi += dt (omega + K_phi d)``, ``omega += dt K_omega d``; the series is left as it is
+        (a caller may feed it every few samples with :meth:`advance`)."""
+        s = self.state
+        s.phase = (s.phase + dt * (s.omega + self.phase_gain * detector)) % TWO_PI
+        s.omega = min(
+            max(s.omega + dt * self.frequency_gain * detector, self.omega_min), self.omega_max
+        )
+
+    def retune(self, omega: float, *, phase: float | None = None) -> None:
+        """Set the frequency (rad/s, clipped to the band) and optionally the phase, keeping
+        the learned series: a period found by other means (a window estimate) restarts the
+        loop near lock instead of from ``omega0``."""
+        om = check_number(omega, "omega", low=0.0, strict=True)
+        self.state.omega = min(max(om, self.omega_min), self.omega_max)
+        if phase is not None:
+            self.state.phase = check_number(phase, "phase") % TWO_PI
+
     def _step1(self, y: float, dt: float) -> float:
         """:meth:`_step` for one channel with Python floats (3x less overhead per sample)."""
         s = self.state
@@ -315,7 +347,7 @@ class AdaptiveOscillator:
         s.omega = min(max(s.omega + dt * self.frequency_gain * d, self.omega_min), self.omega_max)
         return y_hat
 
-    def _step(self, y: Array, dt: float) -> Array:
+    def _step(self, y: Array, dt: float, detector: float | None = None) -> Array:
         s = self.state
         if s.n_samples == 0:
             # Start the series and the running mean at the first sample, not at 0: an offset
@@ -331,7 +363,9 @@ class AdaptiveOscillator:
         s.mean += a * (y - s.mean)
         s.var += a * ((y - s.mean) ** 2 - s.var)
         c1, s1 = float(cos_k[1]), float(sin_k[1])
-        if self.detector == "gradient":
+        if detector is not None:
+            d = float(detector)
+        elif self.detector == "gradient":
             a1, b1 = s.alpha[1], s.beta[1]
             power = 0.5 * float(a1 @ a1 + b1 @ b1) + self.variance_weight * math.fsum(s.var)
             d = float(err @ (c1 * b1 - s1 * a1)) / (power + TINY)

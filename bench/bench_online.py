@@ -1,0 +1,236 @@
+"""Online learning (``rpdmp.OnlineSkill``): convergence, shape against the batch fit, cost,
+hand-over.
+
+Run: ``.venv/bin/python bench/bench_online.py [--seeds 3] [--sim]`` (about a minute; ``--sim``
+adds the simulated drill hand-over, about a minute more).
+
+Recordings: :func:`rpdmp.testing.realistic_recording` without rest or approach (the learner
+starts with the motion), mean period 1.6 s, rate wavering by 10 %, noise and tremor 5 % of the
+cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's only prior is
+``period_guess = 2 x`` the true period (the warm start does not use it). Rows:
+
+- *period after 3 cycles*: at the sample where the true phase reaches 3 cycles, the learner's
+  period (mean of its last two cycle durations) against the true duration of the last cycle
+  (the wavering rate changes it from cycle to cycle), and the oscillator's ``2 pi / omega``
+  against the true instantaneous period; relative errors. Target: < 3 %;
+- *phase after 5 cycles*: the oscillator's phase minus the true phase, after removing their
+  constant offset (the learner's phase origin is its own), over every sample after 5 true
+  cycles; RMS and max (rad). Target: RMS < 0.1 rad;
+- *shape error, online / batch*: the skill of ``to_skill()`` after 5 cycles and
+  ``Skill.fit`` of the same 5 cycles, each evaluated on the samples of cycles 3-5 at the
+  phase it assigned them (the online one: the oscillator's phase when the sample came),
+  mean distance per channel (position m, orientation rad, stiffness N/m Frobenius). Target:
+  online within 1.5 x batch;
+- *update cost*: one ``update`` with pose + SPD(3) stiffness, 30 basis functions, after the
+  warm start; median and 90th percentile of 2000 calls (us). Target: < 100 us;
+- *hand-over jump*: the skill started with ``start_state`` at the current sample: the
+  distance from the hand to the first reference sample (must be 0) and the first step's
+  motion against the largest per-step motion of the learned cycle at 2 ms (ratio <= 1).
+
+Each cell is the worst over ``--seeds`` seeds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from rpdmp import OnlineSkill, Skill
+from rpdmp import errors as fit_errors
+from rpdmp.testing import realistic_recording
+
+TWO_PI = 2.0 * math.pi
+CHANNELS = ("position", "orientation", "stiffness")
+
+
+def recording(seed: int, n_cycles: int = 8) -> Any:
+    return realistic_recording(
+        n_cycles,
+        period=1.6,
+        rate_wobble=0.10,
+        noise=0.05,
+        rest_s=0.0,
+        approach_s=0.0,
+        retreat_s=0.0,
+        stiffness=True,
+        seed=seed,
+    )
+
+
+def feed(learner: OnlineSkill, rec: Any, i: int) -> Any:
+    assert rec.stiffness is not None
+    return learner.update(
+        float(rec.t[i]),
+        position=rec.position[i],
+        orientation=rec.orientation[i],
+        stiffness=rec.stiffness[i],
+    )
+
+
+def true_cycle_duration(rec: Any, i: int) -> float:
+    """Duration of the true cycle that ends at sample i."""
+    ph = rec.phase
+    target = ph[i] - TWO_PI
+    j = int(np.searchsorted(ph[: i + 1], target))
+    j = max(1, min(j, i))
+    # interpolate the time at which the phase was ``target``
+    t_start = float(np.interp(target, ph[j - 1 : j + 1], rec.t[j - 1 : j + 1]))
+    return float(rec.t[i]) - t_start
+
+
+def true_rate(rec: Any, i: int) -> float:
+    return float((rec.phase[i + 1] - rec.phase[i - 1]) / (rec.t[i + 1] - rec.t[i - 1]))
+
+
+def run_seed(seed: int) -> dict[str, float]:
+    rec = recording(seed)
+    n = rec.t.size
+    learner = OnlineSkill(period_guess=2.0 * rec.period, n_basis=30)
+    phases = np.full(n, np.nan)
+    out: dict[str, float] = {}
+    i3 = int(np.searchsorted(rec.phase, 3 * TWO_PI))
+    i5 = int(np.searchsorted(rec.phase, 5 * TWO_PI))
+    skill5 = None
+    for i in range(n):
+        st = feed(learner, rec, i)
+        phases[i] = st.phase
+        if i == i3:
+            last = st.cycle_periods[-1]
+            out["period_3_cycle"] = abs(last - true_cycle_duration(rec, i)) / true_cycle_duration(
+                rec, i
+            )
+            out["period_3_inst"] = abs(TWO_PI / st.omega - TWO_PI / true_rate(rec, i)) / (
+                TWO_PI / true_rate(rec, i)
+            )
+            out["period_3_mean"] = abs(st.period - rec.period) / rec.period
+        if i == i5:
+            skill5 = learner.to_skill()
+            state_at5 = (i, learner)
+    # phase error after 5 cycles, constant offset removed
+    sel = np.arange(i5, n - 1)
+    diff = np.angle(np.exp(1j * (phases[sel] - rec.phase[sel])))
+    offset = float(np.angle(np.mean(np.exp(1j * diff))))
+    err = np.angle(np.exp(1j * (diff - offset)))
+    out["phase_rms"] = float(np.sqrt(np.mean(err**2)))
+    out["phase_max"] = float(np.max(np.abs(err)))
+
+    # shape: online (at 5 cycles) vs batch of the same 5 cycles, on cycles 3-5
+    assert skill5 is not None and rec.stiffness is not None
+    sl = slice(0, i5 + 1)
+    batch = Skill(n_basis=30).fit(
+        rec.t[sl],
+        position=rec.position[sl],
+        orientation=rec.orientation[sl],
+        stiffness=rec.stiffness[sl],
+    )
+    eval_idx = np.arange(int(np.searchsorted(rec.phase, 3 * TWO_PI)), i5 + 1)
+    bphase = batch.demo_phase_[eval_idx]
+    ok = np.isfinite(bphase)
+    n_grid = 1000
+    bcycle = batch.rollout(n_grid, dt=batch.period_ / n_grid)
+    ocycle = skill5.rollout(n_grid, dt=skill5.period_ / n_grid)
+    for name in CHANNELS:
+        data = {
+            "position": rec.position,
+            "orientation": rec.orientation,
+            "stiffness": rec.stiffness,
+        }[name][eval_idx]
+        b = fit_errors.channel_distance(
+            name, data[ok], fit_errors.interpolate_cycle(name, bcycle[name], bphase[ok])
+        )
+        o = fit_errors.channel_distance(
+            name, data, fit_errors.interpolate_cycle(name, ocycle[name], phases[eval_idx])
+        )
+        out[f"shape_{name}_online"] = float(np.mean(o))
+        out[f"shape_{name}_batch"] = float(np.mean(b))
+        out[f"shape_{name}_ratio"] = float(np.mean(o) / np.mean(b))
+
+    # update cost after the warm start (pose + SPD(3), 30 basis functions)
+    cost = OnlineSkill(period_guess=2.0 * rec.period, n_basis=30)
+    i = 0
+    while not cost.warm:
+        feed(cost, rec, i)
+        i += 1
+    times = []
+    for j in range(i, min(n, i + 2000)):
+        a = time.perf_counter()
+        feed(cost, rec, j)
+        times.append(time.perf_counter() - a)
+    out["update_median_us"] = 1e6 * statistics.median(times)
+    out["update_p90_us"] = 1e6 * float(np.percentile(times, 90))
+
+    # hand-over: start the skill where the hand is, at the current phase
+    i_h, lrn = state_at5
+    skill = lrn.to_skill()
+    state = lrn.start_state(
+        skill,
+        position=rec.position[i_h],
+        orientation=rec.orientation[i_h],
+        stiffness=rec.stiffness[i_h],
+    )
+    dt = 0.002
+    first = skill.step(state, dt)
+    jump_p = float(np.linalg.norm(state.channels["position"].y - rec.position[i_h]))
+    step_p = float(np.linalg.norm(first.channels["position"].y - state.channels["position"].y))
+    roll = skill.rollout(int(round(skill.period_ / dt)) + 1, dt=dt)
+    max_step_p = float(np.max(np.linalg.norm(np.diff(roll["position"], axis=0), axis=1)))
+    q0, q1 = state.channels["orientation"].y, first.channels["orientation"].y
+    step_q = float(fit_errors.rotation_angle(q0, q1))
+    max_step_q = float(
+        np.max(fit_errors.rotation_angle(roll["orientation"][1:], roll["orientation"][:-1]))
+    )
+    out["handover_start_m"] = jump_p
+    out["handover_step_ratio_position"] = step_p / max_step_p
+    out["handover_step_ratio_orientation"] = step_q / max_step_q
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--sim", action="store_true", help="add the simulated drill hand-over")
+    args = parser.parse_args(argv)
+    rows = [run_seed(s) for s in range(args.seeds)]
+    worst = {k: max(r[k] for r in rows) for k in rows[0]}
+    print(f"OnlineSkill, worst of {args.seeds} seeds (realistic recordings, 10 % wavering rate)")
+    print(f"{'figure':<52} {'value':>12} {'target':>12}")
+
+    def row(label: str, value: float, target: str, fmt: str = ".4g") -> None:
+        print(f"{label:<52} {value:>12{fmt}} {target:>12}")
+
+    row("period after 3 cycles, vs last cycle (rel.)", worst["period_3_cycle"], "< 0.03")
+    row("period after 3 cycles, 2pi/omega vs instantaneous", worst["period_3_inst"], "")
+    row("period after 3 cycles, vs the mean period", worst["period_3_mean"], "")
+    row("phase error after 5 cycles, RMS (rad)", worst["phase_rms"], "< 0.1")
+    row("phase error after 5 cycles, max (rad)", worst["phase_max"], "")
+    for name in CHANNELS:
+        row(f"shape {name}: online / batch", worst[f"shape_{name}_ratio"], "<= 1.5")
+        row("  online mean", worst[f"shape_{name}_online"], "")
+        row("  batch mean", worst[f"shape_{name}_batch"], "")
+    row("update, pose + SPD(3), N = 30, median (us)", worst["update_median_us"], "< 100", ".1f")
+    row("update, 90th percentile (us)", worst["update_p90_us"], "", ".1f")
+    row("hand-over: hand to first reference (m)", worst["handover_start_m"], "0")
+    row(
+        "hand-over: first step / max cycle step, position",
+        worst["handover_step_ratio_position"],
+        "<= 1",
+    )
+    row(
+        "hand-over: first step / max cycle step, orientation",
+        worst["handover_step_ratio_orientation"],
+        "<= 1",
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,981 @@
+"""Online learning of a periodic skill while it is demonstrated, one sample at a time.
+
+After Gams, Ijspeert, Schaal and Lenarcic, "On-line learning and modulation of periodic
+movements with nonlinear dynamical systems", Autonomous Robots 27 (2009),
+doi:10.1007/s10514-009-9118-y, extended to every manifold of the library (unit quaternions,
+rotation matrices, SPD stiffness). The equations are in ``docs/method.md`` (section "Online
+learning"); in short, for every sample ``Y_t`` of every channel at time ``t``:
+
+1. *warm start*: until the period is known, samples are buffered; a short-window period
+   estimate (the normalised difference function of :func:`rpdmp.period.coarse_period`) on
+   the buffer gives the first frequency, so no good initial guess is needed. The buffer is
+   then replayed through steps 2-4;
+2. *phase and frequency*: an adaptive frequency oscillator with a Fourier series of several
+   harmonics (:class:`rpdmp.oscillator.AdaptiveOscillator`) is driven by every channel's chart
+   coordinates ``x_t = Log_C(Y_t)`` (scaled to unit size per channel);
+3. *goal*: a running Frechet mean ``G <- Exp_G(k_t Log_G(Y_t))``, ``k_t = dt / tau_g``;
+4. *weights*: recursive least squares with a forgetting factor
+   ``lambda_t = exp(-dt / tau_w)`` of the chart coordinates on the periodic DMP's own
+   normalised von Mises basis ``Phi(phi_t)`` (one covariance serves every channel seen in the
+   same samples). The cycle is learned where the data are, not as a forcing term from second
+   differences of noisy samples (which amplify the noise by ``1 / dt^2``); a :class:`Skill` is
+   made at any moment by sampling the learned cycle on a uniform phase grid and inverting the
+   DMP integrator on it exactly, as :meth:`rpdmp.Skill.fit` does with its mean cycle.
+
+Convergence is reported at every step (:class:`OnlineStatus`): the change of the period over
+the last cycle and the last cycle's residual against the model before each update.
+"""
+
+from __future__ import annotations
+
+import itertools
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._checks import TWO_PI, check_int, check_number
+from .dmp import DMPState, NotFittedError, PeriodicDMP, basis
+from .manifolds import SO3, SPD, Euclidean, Manifold, UnitQuaternion
+from .manifolds.base import Array
+from .manifolds.spd import _eigh1
+from .oscillator import AdaptiveOscillator
+from .period import PeriodError, coarse_period, estimate_phase
+from .rotations import matrix_from_quaternion, quaternion_from_matrix
+from .skill import GRID_DT, MAX_GRID, MIN_GRID, ORIENTATIONS, Skill, SkillState
+
+__all__ = ["OnlineSkill", "OnlineStatus"]
+
+logger = logging.getLogger(__name__)
+
+CHANNELS = ("position", "orientation", "stiffness")
+#: a period estimate counts when its normalised-difference score is at least this (1 = exact)
+WARM_SCORE = 0.7
+#: ... and the buffer holds at least this many of its periods
+WARM_CYCLES = 2.0
+#: the warm start's period estimate is tried every this many seconds of samples
+WARM_EVERY_S = 0.25
+#: the warm start models this many of the last periods of the buffer
+WARM_WINDOW_CYCLES = 3.0
+#: relative ridge of the warm start's least-squares model
+WARM_RIDGE = 1e-6
+#: seconds of samples the warm-start buffer keeps at most
+WARM_BUFFER_S = 40.0
+#: samples the period estimate looks at (the buffer is thinned to this many)
+WARM_SAMPLES = 2000
+#: a sample this long (in periods) after the previous one starts a new stretch: its phase is
+#: found again on the learned cycle and nothing is learned from the step across the gap
+GAP_PERIODS = 0.2
+#: phase grid searched for the phase of the first sample after a pause
+REACQUIRE_GRID = 256
+#: initial covariance of the recursive least squares (features sum to 1)
+RLS_P0 = 1e3
+#: forgetting is suspended while the covariance's trace is above this (no excitation)
+RLS_P_MAX = 1e5
+#: unit tolerance of quaternion samples and orthogonality tolerance of rotation samples
+UNIT_TOL = 1e-3
+#: largest phase lag (rad) one sample may signal to the oscillator
+MAX_LAG = 0.5
+#: a channel's noise counts as at least this fraction of its size in the phase detector
+LAG_NOISE_FLOOR = 0.005
+#: the running Frechet mean takes one geodesic step every this many samples (each step
+#: weighs the time since the previous one)
+GOAL_EVERY = 8
+#: the oscillator's own Fourier series learns from every this many samples
+SERIES_EVERY = 8
+#: phase grid used to measure the learned cycle's size
+SIZE_GRID = 64
+
+
+@dataclass(frozen=True)
+class OnlineStatus:
+    """How far an :class:`OnlineSkill` has converged, after one sample.
+
+    Attributes
+    ----------
+    time : s, time stamp of the last sample
+    warm : True once the period is known (before, only the buffer fills)
+    phase : rad in [0, 2 pi), the oscillator's phase (NaN before the warm start)
+    omega : rad/s, the oscillator's frequency (NaN before the warm start)
+    period : s, the oscillator's period ``2 pi / omega`` (it follows a wavering rate; NaN
+        before the warm start)
+    cycles : completed cycles since the warm start (phase wraps)
+    cycle_periods : s, durations of the last completed cycles (newest last, at most 5)
+    frequency_change : relative change of the period over the last cycle,
+        ``|T_k - T_k-1| / T_k`` (NaN before two cycles)
+    cycle_error : per channel, RMS over the last cycle of the sample against the model
+        before its update, in chart units (m; rad of rotation; whitened units for SPD)
+    cycle_error_relative : the same divided by the learned cycle's RMS size
+    steady_cycles : how many of the last completed cycles in a row were steady (period change
+        below ``steady_tolerance`` and relative error below ``steady_error``)
+    n_samples : samples fed so far
+    message : what the learner is doing, in words
+    """
+
+    time: float
+    warm: bool
+    phase: float
+    omega: float
+    period: float
+    cycles: int
+    cycle_periods: tuple[float, ...]
+    frequency_change: float
+    cycle_error: Mapping[str, float]
+    cycle_error_relative: Mapping[str, float]
+    steady_cycles: int
+    n_samples: int
+    message: str
+
+    @property
+    def steady(self) -> bool:
+        """Steady for two cycles in a row: the skill is ready to take over."""
+        return self.steady_cycles >= 2
+
+    def describe(self, unit: str = "cycles") -> str:
+        """In words, e.g. ``"3 cycles, 2.1 s each, steady"`` (``unit`` names the cycles)."""
+        if not self.warm:
+            return self.message
+        each = self.cycle_periods[-1] if self.cycle_periods else self.period
+        if self.steady:
+            word = "steady"
+        elif self.steady_cycles == 1:
+            word = "settling"
+        elif self.cycles < 2:
+            word = "learning"
+        else:
+            word = "not steady yet"
+        return f"{self.cycles} {unit}, {each:.1f} s each, {word}"
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types (NaN stays NaN: callers serialising to JSON map it to null)."""
+        return {
+            "time": self.time,
+            "warm": self.warm,
+            "phase": self.phase,
+            "omega": self.omega,
+            "period_s": self.period,
+            "cycles": self.cycles,
+            "cycle_periods_s": list(self.cycle_periods),
+            "frequency_change": self.frequency_change,
+            "cycle_error": dict(self.cycle_error),
+            "cycle_error_relative": dict(self.cycle_error_relative),
+            "steady_cycles": self.steady_cycles,
+            "steady": self.steady,
+            "n_samples": self.n_samples,
+            "message": self.message,
+            "summary": self.describe(),
+        }
+
+
+@dataclass
+class _Channel:
+    """One channel's learned state: chart centre, goal, and its columns of the weights."""
+
+    name: str
+    manifold: Manifold
+    dim: int
+    cols: slice
+    centre: Array = field(default_factory=lambda: np.zeros(0))
+    centre_frame: Any = None
+    goal: Array = field(default_factory=lambda: np.zeros(0))
+    scale: float = 1.0
+    noise: float = 1.0
+    size: float = 0.0
+    err_sum: float = 0.0
+    err_n: int = 0
+    last_error: float = math.nan
+    last_point: Array | None = None
+    goal_n: int = 0
+
+
+@dataclass
+class _Group:
+    """Channels that have been seen in the same samples share one RLS covariance."""
+
+    names: tuple[str, ...]
+    cols: slice | Array
+    cov: Array
+
+
+class OnlineSkill:
+    """A periodic skill learned online, one sample at a time (see the module docstring).
+
+    Parameters
+    ----------
+    n_basis, alpha_z, beta_z, width
+        The periodic DMPs' parameters (as :class:`rpdmp.Skill`); ``n_basis`` is also the
+        number of features of the online regression.
+    orientation : ``"quaternion"`` (S^3) or ``"so3"``: the manifold of the orientation
+        channel; samples may be either unit quaternions (4,) w, x, y, z or rotation matrices
+    period_guess : s, the period assumed before the first estimate (only for the status and
+        the oscillator's band; the warm start does not depend on it)
+    n_harmonics : harmonics of the oscillator's Fourier series
+    forgetting_cycles : ``tau_w`` in periods: the RLS forgets with time constant this many
+        cycles (``lambda = exp(-dt / tau_w)``)
+    goal_cycles : ``tau_g`` in periods: time constant of the running Frechet mean
+    phase_gain, frequency_gain, learning_rate : the oscillator's ``K_phi`` (1/s),
+        ``K_omega`` (1/s^2) and ``eta`` (1/s), scaled by ``omega / (2 pi)`` at the warm start
+        (the defaults are for a 1 s period)
+    steady_tolerance : a cycle is steady when its period differs from the previous one by
+        less than this fraction ...
+    steady_error : ... and its RMS error against the model is below this fraction of the
+        cycle's size
+
+    Examples
+    --------
+    >>> from rpdmp.testing import realistic_recording
+    >>> rec = realistic_recording(8, rest_s=0, approach_s=0, retreat_s=0, noise=0.02)
+    >>> learner = OnlineSkill(period_guess=3.0)
+    >>> for i, t in enumerate(rec.t):
+    ...     status = learner.update(t, position=rec.position[i], orientation=rec.orientation[i])
+    >>> bool(abs(status.period - rec.period) < 0.1 * rec.period)
+    True
+    >>> skill = learner.to_skill()   # a Skill: rollout, to_dict, Skill.from_dict
+    """
+
+    def __init__(
+        self,
+        *,
+        n_basis: int = 30,
+        alpha_z: float = 48.0,
+        beta_z: float | None = None,
+        width: float | None = None,
+        orientation: str = "quaternion",
+        period_guess: float = 1.0,
+        n_harmonics: int = 6,
+        forgetting_cycles: float = 3.0,
+        goal_cycles: float = 3.0,
+        phase_gain: float = 30.0,
+        frequency_gain: float = 150.0,
+        learning_rate: float = 3.0,
+        steady_tolerance: float = 0.05,
+        steady_error: float = 0.25,
+    ) -> None:
+        self._template = Skill(n_basis, alpha_z, beta_z, width=width, orientation=orientation)
+        self.n_basis = self._template.n_basis
+        self.alpha_z = self._template.alpha_z
+        self.beta_z = self._template.beta_z
+        self.width_param = width
+        self.width = basis.default_width(self.n_basis) if width is None else float(width)
+        if orientation not in ORIENTATIONS:  # Skill checked it; keeps mypy's narrowing
+            raise ValueError(f"orientation: expected one of {list(ORIENTATIONS)}")
+        self.orientation = orientation
+        self.period_guess = check_number(period_guess, "period_guess", low=0.0, strict=True)
+        self.n_harmonics = check_int(n_harmonics, "n_harmonics", 1)
+        self.forgetting_cycles = check_number(
+            forgetting_cycles, "forgetting_cycles", low=0.0, strict=True
+        )
+        self.goal_cycles = check_number(goal_cycles, "goal_cycles", low=0.0, strict=True)
+        self.phase_gain = check_number(phase_gain, "phase_gain", low=0.0)
+        self.frequency_gain = check_number(frequency_gain, "frequency_gain", low=0.0)
+        self.learning_rate = check_number(learning_rate, "learning_rate", low=0.0)
+        self.steady_tolerance = check_number(
+            steady_tolerance, "steady_tolerance", low=0.0, strict=True
+        )
+        self.steady_error = check_number(steady_error, "steady_error", low=0.0, strict=True)
+        # von Mises features as one small product: psi = exp(cos(phi) hc + sin(phi) hs - h)
+        c = basis.centers(self.n_basis)
+        self._hc = self.width * np.cos(c)
+        self._hs = self.width * np.sin(c)
+        self._h = self.width
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Forget everything learned (the parameters stay)."""
+        self._channels: dict[str, _Channel] = {}
+        self._groups: list[_Group] = []
+        self._weights = np.zeros((self.n_basis, 0))
+        self._osc: AdaptiveOscillator | None = None
+        self._buffer: list[tuple[float, dict[str, Array]]] = []
+        self._next_try = -math.inf
+        self._t_prev = -math.inf
+        self._n = 0
+        self._cycles = 0
+        self._wraps: list[float] = []
+        self._periods: list[float] = []
+        self._steady = 0
+        self._freq_change = math.nan
+        self._last_q: Array | None = None
+        self._x = np.zeros(0)
+        self._inv_scale = np.zeros(0)
+        self._lag_weight = np.zeros(0)
+        self._errors_cache: tuple[dict[str, float], dict[str, float]] | None = None
+        self._goal_dt = 0.0
+        self._goal_k = 0
+        self._series_dt = 0.0
+        self._series_k = 0
+        self._rls_n = 0
+        self._windup = False
+        self._status = self._make_status("collecting samples to estimate the period")
+
+    @property
+    def warm(self) -> bool:
+        """True once the period has been estimated and the online learning runs."""
+        return self._osc is not None
+
+    @property
+    def status(self) -> OnlineStatus:
+        """The status after the last sample."""
+        return self._status
+
+    @property
+    def channel_names(self) -> list[str]:
+        return list(self._channels)
+
+    @property
+    def phase(self) -> float:
+        """The current phase (rad); NaN before the warm start."""
+        return math.nan if self._osc is None else self._osc.state.phase
+
+    @property
+    def omega(self) -> float:
+        """The current frequency (rad/s); NaN before the warm start."""
+        return math.nan if self._osc is None else self._osc.state.omega
+
+    @property
+    def period(self) -> float:
+        """The learned period (s); see :attr:`OnlineStatus.period`."""
+        return self._status.period
+
+    def goal(self, name: str) -> Array:
+        """The running Frechet mean of channel ``name`` (a point of its manifold)."""
+        ch = self._require_channel(name)
+        return ch.goal.copy()
+
+    def set_phase(self, phase: float, *, t: float | None = None) -> None:
+        """Move the oscillator to ``phase`` (rad), e.g. where a robot left the cycle after
+        running the skill; learning goes on from there. ``t`` (s) is the time of that phase:
+        the next sample then steps from it (no pause is seen in between)."""
+        self._require_warm()
+        assert self._osc is not None
+        self._osc.state.phase = check_number(phase, "phase") % TWO_PI
+        if t is not None:
+            tt = check_number(t, "t")
+            if tt < self._t_prev:
+                raise ValueError(f"t: {tt!r} is before the last sample's {self._t_prev!r}")
+            self._t_prev = tt
+
+    # ------------------------------------------------------------------ input
+    def _check_sample(self, name: str, value: ArrayLike) -> Array:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{name}: expected an array of numbers") from exc
+        if not math.isfinite(float(arr.sum())):  # one reduction; NaN and inf propagate
+            raise ValueError(f"{name}: contains NaN or infinite values")
+        if name == "position":
+            if arr.shape != (3,):
+                raise ValueError(f"position: expected shape (3,), got {arr.shape}")
+            return arr
+        if name == "orientation":
+            if arr.shape == (4,):
+                n = math.sqrt(float(arr @ arr))
+                if abs(n - 1.0) > UNIT_TOL:
+                    raise ValueError(
+                        f"orientation: quaternion is not unit (| |q| - 1 | = {abs(n - 1):.3g} "
+                        f"> {UNIT_TOL:g})"
+                    )
+                q = arr / n
+                if self.orientation == "so3":
+                    return np.asarray(matrix_from_quaternion(q))
+                if self._last_q is not None and float(q @ self._last_q) < 0.0:
+                    q = -q  # q and -q are one rotation: keep the samples continuous on S^3
+                self._last_q = q
+                return q
+            if arr.shape == (3, 3):
+                dev = float(np.abs(arr.T @ arr - np.eye(3)).max())
+                if dev > UNIT_TOL or np.linalg.det(arr) <= 0.0:
+                    raise ValueError(
+                        f"orientation: not a rotation matrix (max |R^T R - I| = {dev:.3g})"
+                    )
+                if self.orientation == "so3":
+                    return arr
+                return self._check_sample("orientation", quaternion_from_matrix(arr))
+            raise ValueError(
+                f"orientation: expected a unit quaternion (4,) w, x, y, z or a rotation "
+                f"matrix (3, 3), got shape {arr.shape}"
+            )
+        if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] not in (2, 3):
+            raise ValueError(f"stiffness: expected shape (3, 3) or (2, 2), got {arr.shape}")
+        size = float(np.abs(arr).max())
+        if float(np.abs(arr - arr.T).max()) > 1e-6 * max(size, 1e-300):
+            raise ValueError("stiffness: matrix is not symmetric")
+        return 0.5 * (arr + arr.T)
+
+    def update(
+        self,
+        t: float,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+    ) -> OnlineStatus:
+        """Feed one sample taken at time ``t`` (s, increasing); returns the status.
+
+        Parameters
+        ----------
+        t : s, later than the previous sample's
+        position : (3,) m
+        orientation : (4,) unit quaternion w, x, y, z, or (3, 3) rotation matrix
+        stiffness : (m, m) SPD matrix, m = 3 or 2, N/m
+
+        Any subset of the channels may be given; the channels are those of the samples before
+        the warm start (a channel first seen later is refused).
+        """
+        tt = check_number(t, "t")
+        if not tt > self._t_prev:
+            raise ValueError(f"t: {tt!r} is not after the previous sample's {self._t_prev!r}")
+        given = {
+            name: value
+            for name, value in (
+                ("position", position),
+                ("orientation", orientation),
+                ("stiffness", stiffness),
+            )
+            if value is not None
+        }
+        if not given:
+            raise ValueError("channels: give at least one of position, orientation, stiffness")
+        sample = {name: self._check_sample(name, v) for name, v in given.items()}
+        if self._osc is None:
+            self._collect(tt, sample)
+        else:
+            unknown = [n for n in sample if n not in self._channels]
+            if unknown:
+                raise ValueError(
+                    f"{unknown[0]}: this channel was not in the samples before the period was "
+                    f"found (the learner's channels are {list(self._channels)})"
+                )
+            self._learn(tt, sample)
+        self._t_prev = tt
+        self._n += 1
+        return self._status
+
+    # ------------------------------------------------------------------ warm start
+    def _collect(self, t: float, sample: dict[str, Array]) -> None:
+        for name, value in sample.items():
+            if name not in self._channels:
+                self._add_channel(name, value)
+            if name == "stiffness" and value.shape != self._channels[name].manifold.point_shape:
+                raise ValueError(
+                    f"stiffness: expected shape {self._channels[name].manifold.point_shape} like "
+                    f"the first samples, got {value.shape}"
+                )
+        self._buffer.append((t, sample))
+        t0 = self._buffer[0][0]
+        while t - self._buffer[0][0] > WARM_BUFFER_S:
+            self._buffer.pop(0)
+        self._status = self._make_status(
+            f"collecting samples to estimate the period ({t - t0:.1f} s so far)"
+        )
+        if t < self._next_try or len(self._buffer) < 16:
+            return
+        self._next_try = t + WARM_EVERY_S
+        period = self._estimate_period()
+        if period is not None:
+            self._warm_start(period)
+
+    def _add_channel(self, name: str, value: Array) -> None:
+        m: Manifold
+        if name == "position":
+            m = Euclidean(3)
+        elif name == "orientation":
+            m = UnitQuaternion() if self.orientation == "quaternion" else SO3()
+        else:
+            m = SPD(value.shape[0])
+            m.check_point(value, "stiffness")
+        start = self._weights.shape[1]
+        self._channels[name] = _Channel(name, m, m.dim, slice(start, start + m.dim))
+        self._weights = np.zeros((self.n_basis, start + m.dim))
+
+    def _buffer_coords(self, names: list[str]) -> tuple[Array, Array] | None:
+        """Times and chart coordinates (at each channel's first buffered point) of the buffered
+        samples that carry every channel in ``names``."""
+        rows = [(t, s) for t, s in self._buffer if all(n in s for n in names)]
+        if len(rows) < 16:
+            return None
+        t = np.array([r[0] for r in rows])
+        cols = []
+        for name in names:
+            m = self._channels[name].manifold
+            pts = np.stack([r[1][name] for r in rows])
+            pts = m.make_continuous(pts)
+            cols.append(m.log_coords(pts, pts[len(pts) // 2]))
+        return t, np.concatenate(cols, axis=1)
+
+    def _estimate_period(self) -> float | None:
+        names = [n for n in self._channels if n != "stiffness"] or list(self._channels)
+        data = self._buffer_coords(names)
+        if data is None:
+            return None
+        t, x = data
+        step = max(1, len(t) // WARM_SAMPLES)
+        t, x = t[::step], x[::step]
+        try:
+            period, score = coarse_period(t, x)
+            if score < WARM_SCORE or t[-1] - t[0] < WARM_CYCLES * period:
+                return None
+            # confirm on the last cycles only (the buffer may start with a rest or approach)
+            keep = t >= t[-1] - 2.5 * period
+            if np.count_nonzero(keep) >= 16:
+                again, score2 = coarse_period(t[keep], x[keep])
+                if score2 < WARM_SCORE or abs(again - period) > 0.1 * period:
+                    return None
+                period = again
+        except (PeriodError, ValueError, np.linalg.LinAlgError):
+            return None
+        return float(period)
+
+    def _warm_start(self, period: float) -> None:
+        """Start the online learning from the buffer's last cycles: their phase (estimated on
+        the whole window at once), chart centres, scales and a least-squares model."""
+        t_end = self._buffer[-1][0]
+        window = [(t, s) for t, s in self._buffer if t >= t_end - WARM_WINDOW_CYCLES * period]
+        names = [n for n in self._channels if n != "stiffness"] or list(self._channels)
+        rows = [(t, s) for t, s in window if all(n in s for n in names)]
+        tw = np.array([r[0] for r in rows])
+        for name, ch in self._channels.items():
+            pts = ch.manifold.make_continuous(np.stack([s[name] for _, s in window if name in s]))
+            ch.centre = ch.manifold.mean(pts, tol=1e-8)
+            ch.centre_frame = ch.manifold.frame1(ch.centre)
+            ch.goal = ch.centre.copy()
+            ch.goal_n = 0
+            x = ch.manifold.log_coords(pts, ch.centre)
+            ch.scale = max(float(np.sqrt(np.mean(np.sum(x * x, axis=1)))), 1e-9)
+        xw = np.concatenate(
+            [
+                self._channels[n].manifold.log_coords(
+                    self._channels[n].manifold.make_continuous(np.stack([r[1][n] for r in rows])),
+                    self._channels[n].centre,
+                )
+                / self._channels[n].scale
+                for n in names
+            ],
+            axis=1,
+        )
+        try:
+            est = estimate_phase(tw, xw)
+        except (PeriodError, ValueError, np.linalg.LinAlgError):
+            return  # try again with more samples
+        theta = est.phase - est.phase[-1]  # 0 at the last sample (rad, unwrapped)
+        # frequency at the end of the window: the phase's slope over its last half cycle
+        tail = tw >= t_end - 0.5 * est.period
+        omega0 = TWO_PI / est.period
+        if np.count_nonzero(tail) >= 4:
+            slope = float(np.polyfit(tw[tail], theta[tail], 1)[0])
+            if 0.5 * omega0 < slope < 2.0 * omega0:
+                omega0 = slope
+        # the least-squares model of the window (newer samples weigh more, as the RLS forgets)
+        d = sum(ch.dim for ch in self._channels.values())
+        self._weights = np.zeros((self.n_basis, d))
+        self._groups = []
+        centres = basis.centers(self.n_basis)
+        for name, ch in self._channels.items():
+            ts = np.array([t for t, s in window if name in s])
+            ys = ch.manifold.make_continuous(np.stack([s[name] for _, s in window if name in s]))
+            ph = np.interp(ts, tw, theta) % TWO_PI
+            feats = basis.features(ph, centres, self.width)
+            w = np.exp(-(t_end - ts) / (self.forgetting_cycles * est.period))
+            a = feats.T @ (feats * w[:, None])
+            a[np.diag_indices_from(a)] += WARM_RIDGE * float(np.trace(a)) / self.n_basis
+            xs = ch.manifold.log_coords(ys, ch.centre)
+            self._weights[:, ch.cols] = np.linalg.solve(a, feats.T @ (w[:, None] * xs))
+            res = xs - feats @ self._weights[:, ch.cols]
+            ch.noise = float(np.sqrt(np.mean(np.sum(res * res, axis=1))))
+            self._groups.append(_Group((name,), ch.cols, np.linalg.inv(a)))
+        if len(self._groups) > 1 and all(
+            len([1 for _, s in window if n in s]) == len(window) for n in self._channels
+        ):
+            # every channel in every sample: one covariance serves them all
+            self._groups = [_Group(tuple(self._channels), slice(0, d), self._groups[0].cov)]
+        speed = omega0 / TWO_PI  # gains are given for a 1 s period
+        self._osc = AdaptiveOscillator(
+            omega0,
+            phase_gain=self.phase_gain * speed,
+            frequency_gain=self.frequency_gain * speed * speed,
+            learning_rate=self.learning_rate * speed,
+            n_harmonics=self.n_harmonics,
+            n_channels=d,
+            tau=2.0 * est.period,
+            omega_min=omega0 / 4.0,
+            omega_max=omega0 * 4.0,
+            phase0=0.0,
+        )
+        self._x = np.zeros(d)
+        self._inv_scale = np.concatenate(
+            [np.full(ch.dim, 1.0 / ch.scale) for ch in self._channels.values()]
+        )
+        self._set_lag_weight()
+        # the cycles of the window already count: their wraps (phase 0 at the last sample)
+        k_lo = math.ceil(float(theta[0]) / TWO_PI)
+        wraps = [float(np.interp(k * TWO_PI, theta, tw)) for k in range(k_lo, 1)]
+        self._wraps = wraps[-2:]
+        self._periods = [b - a for a, b in itertools.pairwise(wraps)][-5:]
+        self._cycles = len(wraps)
+        self._steady = 0
+        self._errors_cache = None
+        for ch in self._channels.values():
+            ch.err_sum, ch.err_n = 0.0, 0
+        self._buffer = []
+        self._status = self._make_status("period found: learning online")
+        logger.debug("online skill: warm start at period %.4g s", est.period)
+
+    # ------------------------------------------------------------------ one online step
+    def _features(self, phase: float) -> Array:
+        psi = np.exp(math.cos(phase) * self._hc + math.sin(phase) * self._hs - self._h)
+        return psi / float(psi.sum())
+
+    def _chart(self, ch: _Channel, point: Array) -> Array:
+        m = ch.manifold
+        if isinstance(m, Euclidean):
+            return point - ch.centre
+        if isinstance(m, SPD):
+            ihalf = ch.centre_frame[1]
+            lam, vec = _eigh1(ihalf @ point @ ihalf)
+            if lam[0] <= 0.0:
+                raise ValueError(
+                    f"stiffness: matrix is not positive definite (eigenvalue {lam[0]:.3g})"
+                )
+            return m.mandel((vec * np.log(lam)) @ vec.T)
+        return m.log1(point, ch.centre, ch.centre_frame)
+
+    def _learn(self, t: float, sample: dict[str, Array]) -> None:
+        osc = self._osc
+        assert osc is not None
+        st = osc.state
+        dt = t - self._t_prev if math.isfinite(self._t_prev) else 0.0
+        period = TWO_PI / st.omega
+        phase_before = st.phase
+        gap = dt > GAP_PERIODS * period
+        x = self._x
+        for name, value in sample.items():
+            x[self._channels[name].cols] = self._chart(self._channels[name], value)
+        if gap:
+            # a pause: the motion may resume anywhere on its cycle; the phase is found again
+            # as the learned cycle's point nearest this sample, and the step is not learned
+            st.phase = self._nearest_phase(x, sample)
+            dt = 0.0
+        # features at the phase the oscillator predicts for this sample; the model's residual
+        # there and its slope along the cycle give the sample's phase lag
+        phase_pred = (st.phase + dt * st.omega) % TWO_PI
+        c, s = math.cos(phase_pred), math.sin(phase_pred)
+        psi = np.exp(c * self._hc + s * self._hs - self._h)
+        total = float(psi.sum())
+        feats = psi / total
+        err = x - feats @ self._weights
+        complete = len(sample) == len(self._channels)
+        if not complete:
+            for name, ch in self._channels.items():
+                if name not in sample:
+                    err[ch.cols] = 0.0
+        for name in sample:
+            ch = self._channels[name]
+            e = err[ch.cols]
+            ch.err_sum += float(e @ e)
+            ch.err_n += 1
+        if dt > 0.0:
+            dpsi = psi * (c * self._hs - s * self._hc)
+            slope = ((dpsi - feats * float(dpsi.sum())) / total) @ self._weights
+            ws = slope * self._lag_weight
+            den = float(ws @ slope) if complete else float(ws @ (slope * (err != 0.0)))
+            lag = max(-MAX_LAG, min(MAX_LAG, float(ws @ err) / den)) if den > 0.0 else None
+            self._series_dt += dt
+            self._series_k += 1
+            if lag is None or self._series_k >= SERIES_EVERY:
+                # the oscillator's Fourier series of every channel's chart coordinates at unit
+                # size (a channel missing from this sample is fed the series' own prediction),
+                # fed every few samples: the phase runs on the learned cycle's lag meanwhile
+                if complete:
+                    osc_in = x * self._inv_scale
+                else:
+                    osc_in = osc.predict()
+                    for name in sample:
+                        cols = self._channels[name].cols
+                        osc_in[cols] = x[cols] * self._inv_scale[cols]
+                h, self._series_dt, self._series_k = self._series_dt, 0.0, 0
+                phase_now, omega_now = st.phase, st.omega
+                osc.advance(osc_in, h, detector=0.0 if lag is None else lag)
+                # the series step covered h; the phase and frequency advance by dt only
+                st.phase, st.omega = phase_now, omega_now
+            osc.advance_phase(dt, 0.0 if lag is None else lag)
+
+        phase = st.phase
+        lam = math.exp(-dt / (self.forgetting_cycles * period)) if dt > 0.0 else 1.0
+        self._rls(feats, err, sample, lam)
+        if dt > 0.0:
+            self._goal_dt += dt
+            self._goal_k += 1
+            if self._goal_k >= GOAL_EVERY:
+                k = self._goal_dt / (self.goal_cycles * period)
+                for name, value in sample.items():
+                    self._update_goal(self._channels[name], value, k)
+                self._goal_dt, self._goal_k = 0.0, 0
+        if dt > 0.0 and not gap and phase < phase_before - math.pi:
+            # the phase wrapped: a cycle is complete (the wrap time interpolated)
+            back = phase / st.omega if st.omega > 0 else 0.0
+            self._end_cycle(t - min(back, dt))
+        self._status = self._make_status("learning online")
+
+    def _nearest_phase(self, x: Array, sample: Mapping[str, Any]) -> float:
+        grid = TWO_PI * np.arange(REACQUIRE_GRID) / REACQUIRE_GRID
+        model = basis.features(grid, basis.centers(self.n_basis), self.width) @ self._weights
+        mask = np.zeros(x.size)
+        for name in sample:
+            mask[self._channels[name].cols] = 1.0
+        cost = ((model - x) ** 2) @ (self._lag_weight * mask)
+        return float(grid[int(np.argmin(cost))])
+
+    def _rls(self, feats: Array, err: Array, present: Mapping[str, Any], lam: float) -> None:
+        if len(self._groups) > 1 or len(present) < len(self._channels):
+            for g in list(self._groups):
+                inside = tuple(n for n in g.names if n in present)
+                if inside and inside != g.names:
+                    # channels seen apart from now on: split the covariance
+                    self._split(g, inside)
+        for g in self._groups:
+            if g.names[0] not in present:
+                continue
+            px = g.cov @ feats
+            gain = px / (lam + float(feats @ px))
+            self._weights[:, g.cols] += gain[:, None] * err[g.cols]
+            cov = g.cov - gain[:, None] * px
+            self._rls_n += 1
+            if lam < 1.0:
+                # forgetting is suspended while a part of the cycle goes unvisited (a pause)
+                if self._rls_n % 64 == 0:
+                    self._windup = float(np.trace(cov)) > RLS_P_MAX
+                if not self._windup:
+                    cov /= lam
+            g.cov = cov
+
+    def _split(self, g: _Group, inside: tuple[str, ...]) -> None:
+        outside = tuple(n for n in g.names if n not in inside)
+        self._groups.remove(g)
+        for names in (inside, outside):
+            cols = np.concatenate(
+                [
+                    np.arange(self._channels[n].cols.start, self._channels[n].cols.stop)
+                    for n in names
+                ]
+            )
+            self._groups.append(_Group(names, cols, g.cov.copy()))
+
+    def _update_goal(self, ch: _Channel, point: Array, k: float) -> None:
+        m = ch.manifold
+        ch.goal_n += 1
+        step = max(k, 1.0 / ch.goal_n)
+        if isinstance(m, Euclidean):
+            ch.goal = ch.goal + step * (point - ch.goal)
+            return
+        frame = m.frame1(ch.goal)
+        v = m.log1(point, ch.goal, frame)
+        ch.goal = m.exp1(step * v, ch.goal, frame)
+
+    def _set_lag_weight(self) -> None:
+        """Weights of the channels in the phase detector: the inverse of each channel's
+        residual variance (its noise about the learned cycle), floored at a fraction of its
+        size so that no channel is trusted beyond its resolution."""
+        parts = []
+        for ch in self._channels.values():
+            noise = max(ch.noise, LAG_NOISE_FLOOR * ch.scale)
+            parts.append(np.full(ch.dim, 1.0 / (noise * noise)))
+        self._lag_weight = np.concatenate(parts)
+
+    def _end_cycle(self, t_wrap: float) -> None:
+        self._wraps.append(t_wrap)
+        if len(self._wraps) >= 2:
+            self._periods.append(self._wraps[-1] - self._wraps[-2])
+            del self._periods[:-5]
+        del self._wraps[:-2]
+        self._cycles += 1
+        grid = TWO_PI * np.arange(SIZE_GRID) / SIZE_GRID
+        feats = basis.features(grid, basis.centers(self.n_basis), self.width)
+        steady = True
+        for ch in self._channels.values():
+            x = feats @ self._weights[:, ch.cols]
+            ch.size = float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))
+            ch.last_error = math.sqrt(ch.err_sum / ch.err_n) if ch.err_n else math.nan
+            if math.isfinite(ch.last_error):
+                ch.noise = ch.last_error
+            ch.err_sum, ch.err_n = 0.0, 0
+            rel = ch.last_error / max(ch.size, 1e-12)
+            steady = steady and rel < self.steady_error
+        if len(self._periods) >= 2:
+            a, b = self._periods[-2], self._periods[-1]
+            self._freq_change = abs(b - a) / b
+            steady = steady and self._freq_change < self.steady_tolerance
+        else:
+            self._freq_change = math.nan
+            steady = False
+        self._steady = self._steady + 1 if steady else 0
+        self._errors_cache = None
+        self._set_lag_weight()
+
+    # ------------------------------------------------------------------ status
+    def _make_status(self, message: str) -> OnlineStatus:
+        osc = self._osc
+        if osc is None:
+            nan = math.nan
+            return OnlineStatus(
+                self._t_prev if math.isfinite(self._t_prev) else nan,
+                False,
+                nan,
+                nan,
+                nan,
+                0,
+                (),
+                nan,
+                {},
+                {},
+                0,
+                self._n,
+                message,
+            )
+        period = TWO_PI / osc.state.omega
+        if self._errors_cache is None:  # rebuilt once per cycle, shared by the statuses
+            self._errors_cache = (
+                {n: ch.last_error for n, ch in self._channels.items()},
+                {
+                    n: (ch.last_error / ch.size if ch.size > 0 else math.nan)
+                    for n, ch in self._channels.items()
+                },
+            )
+        err, rel = self._errors_cache
+        return OnlineStatus(
+            self._t_prev,
+            True,
+            osc.state.phase,
+            osc.state.omega,
+            period,
+            self._cycles,
+            tuple(self._periods),
+            self._freq_change,
+            err,
+            rel,
+            self._steady,
+            self._n,
+            message,
+        )
+
+    # ------------------------------------------------------------------ the learned skill
+    def _require_warm(self) -> None:
+        if self._osc is None:
+            raise NotFittedError(
+                "model: the online skill has no period yet; feed it at least two cycles"
+            )
+
+    def _require_channel(self, name: str) -> _Channel:
+        self._require_warm()
+        if name not in self._channels:
+            raise ValueError(f"name: no channel {name!r}; the channels are {list(self._channels)}")
+        return self._channels[name]
+
+    def skill_period(self) -> float:
+        """The period (s) :meth:`to_skill` uses: the mean of the last two cycles' durations
+        (steadier than the oscillator's, which follows the wavering rate), else ``period``."""
+        self._require_warm()
+        if len(self._periods) >= 2:
+            return 0.5 * (self._periods[-1] + self._periods[-2])
+        return self.period
+
+    def _grid(self) -> tuple[int, float, Array]:
+        period = self.skill_period()
+        n = int(np.clip(round(period / GRID_DT), MIN_GRID, MAX_GRID))
+        n = max(n, 2 * self.n_basis)
+        return n, period, TWO_PI * np.arange(n) / n
+
+    def cycle(self, phase: ArrayLike) -> dict[str, Array]:
+        """The learned cycle at ``phase`` (rad, any shape): channel -> points ``[..., *point]``
+        (orientation as the learner's manifold: quaternions or rotation matrices)."""
+        self._require_warm()
+        ph = np.asarray(phase, dtype=float)
+        feats = basis.features(ph, basis.centers(self.n_basis), self.width)
+        out = {}
+        for name, ch in self._channels.items():
+            out[name] = ch.manifold.exp_coords(feats @ self._weights[:, ch.cols], ch.centre)
+        return out
+
+    def to_skill(self) -> Skill:
+        """The skill learned so far: a :class:`rpdmp.Skill` whose ``to_dict()`` has the layout
+        of a batch fit (``Skill.from_dict`` runs it); its phase 0 is the oscillator's."""
+        self._require_warm()
+        n, period, grid = self._grid()
+        dt = period / n
+        points = self.cycle(grid)
+        skill = Skill(
+            self.n_basis,
+            self.alpha_z,
+            self.beta_z,
+            width=self.width_param,
+            orientation=self.orientation,
+        )
+        channels = {}
+        for name, ch in self._channels.items():
+            channels[name] = PeriodicDMP(
+                ch.manifold, self.n_basis, self.alpha_z, self.beta_z, width=self.width_param
+            ).fit(points[name], dt, goal=ch.goal, name=name)
+        skill.channels_ = channels
+        skill.period_ = float(period)
+        skill.omega_ = float(next(iter(channels.values())).omega_)
+        skill.n_cycles_ = max(1, self._cycles)
+        skill.dt_ = dt
+        skill.cycle_ = points
+        status = self._status
+        skill.fit_report_ = {
+            "period_s": skill.period_,
+            "n_cycles": skill.n_cycles_,
+            "period_given": False,
+            "period_source": "online",
+            "period_verified": status.steady,
+            "samples_used": self._n,
+            "samples_per_cycle": n,
+            "online": _json_safe(status.to_dict()),
+            "warnings": [] if status.steady else [f"the online learning is {status.describe()}"],
+        }
+        return skill
+
+    def start_state(
+        self,
+        skill: Skill,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+    ) -> SkillState:
+        """A state of ``skill`` (from :meth:`to_skill`) at the current phase, starting at the
+        given points (where the hand is: no jump) with the learned cycle's velocity there.
+
+        A channel not given starts on the learned cycle at the current phase.
+        """
+        self._require_warm()
+        n, _, _ = self._grid()
+        phase = self.phase
+        delta = TWO_PI / n
+        here = self.cycle(np.array([phase - delta, phase]))
+        given = {"position": position, "orientation": orientation, "stiffness": stiffness}
+        states: dict[str, DMPState] = {}
+        for name, dmp in skill.channels_.items():
+            m = dmp.manifold
+            prev, cur = here[name][0], here[name][1]
+            z = m.log_coords(cur, prev) / delta  # the incoming velocity, as the fit has it
+            value = given.get(name)
+            y = cur if value is None else self._check_sample(name, value)
+            if name == "orientation" and isinstance(m, UnitQuaternion) and float(y @ cur) < 0.0:
+                y = -y
+            states[name] = dmp.initial_state(y0=y, z0=z, phase=phase)
+        return SkillState(phase, states, skill.orientation)
+
+
+def _json_safe(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    return value

@@ -1,0 +1,260 @@
+"""The online learner: convergence on every manifold, the skill it makes, hand-over, checks."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rpdmp import NotFittedError, OnlineSkill, Skill
+from rpdmp import errors as fit_errors
+from rpdmp.testing import (
+    drilling_stiffness_cycle,
+    realistic_recording,
+    rotation_angle,
+    rotation_matrix_cycle,
+    spd_distance,
+)
+
+TWO_PI = 2.0 * math.pi
+#: tolerances of the convergence checks (the bench measures the figures themselves)
+PERIOD_TOL = 0.03
+PHASE_RMS_TOL = 0.1
+SHAPE_RATIO_TOL = 1.5
+#: the hand-over's first step against the learned cycle's largest step at the control rate
+JUMP_RATIO = 1.2
+
+
+def _recording(seed: int = 0, n_cycles: int = 8):
+    return realistic_recording(
+        n_cycles,
+        period=1.6,
+        rate_wobble=0.10,
+        noise=0.05,
+        rest_s=0.0,
+        approach_s=0.0,
+        retreat_s=0.0,
+        stiffness=True,
+        seed=seed,
+    )
+
+
+def _feed_all(learner: OnlineSkill, rec, upto: int | None = None) -> np.ndarray:
+    n = rec.t.size if upto is None else upto
+    phases = np.full(n, np.nan)
+    for i in range(n):
+        st = learner.update(
+            rec.t[i],
+            position=rec.position[i],
+            orientation=rec.orientation[i],
+            stiffness=rec.stiffness[i],
+        )
+        phases[i] = st.phase
+    return phases
+
+
+@pytest.fixture(scope="module")
+def pose_run():
+    rec = _recording(seed=3)
+    learner = OnlineSkill(period_guess=2.0 * rec.period)  # a guess off by a factor 2
+    i5 = int(np.searchsorted(rec.phase, 5 * TWO_PI))
+    phases = _feed_all(learner, rec, i5 + 1)
+    return rec, learner, phases, i5
+
+
+def test_period_and_phase_converge_from_a_guess_off_by_two(pose_run) -> None:
+    rec, learner, phases, i5 = pose_run
+    st = learner.status
+    assert st.warm and st.cycles >= 4
+    # the oscillator follows the wavering rate: its period against the true instantaneous one
+    true_rate = (rec.phase[i5 + 1] - rec.phase[i5 - 1]) / (rec.t[i5 + 1] - rec.t[i5 - 1])
+    assert abs(st.period - TWO_PI / true_rate) < PERIOD_TOL * TWO_PI / true_rate
+    # phase over the 5th cycle, its constant offset removed (the learner's origin is its own)
+    sel = np.arange(int(np.searchsorted(rec.phase, 4 * TWO_PI)), i5)
+    diff = np.angle(np.exp(1j * (phases[sel] - rec.phase[sel])))
+    err = np.angle(np.exp(1j * (diff - np.angle(np.mean(np.exp(1j * diff))))))
+    assert float(np.sqrt(np.mean(err**2))) < PHASE_RMS_TOL
+    assert np.isfinite(st.frequency_change) and st.frequency_change < 0.15
+    assert set(st.cycle_error) == {"position", "orientation", "stiffness"}
+
+
+def test_online_skill_matches_the_batch_fit_of_the_same_recording(pose_run) -> None:
+    rec, learner, phases, i5 = pose_run
+    online = learner.to_skill()
+    sl = slice(0, i5 + 1)
+    batch = Skill(n_basis=30).fit(
+        rec.t[sl],
+        position=rec.position[sl],
+        orientation=rec.orientation[sl],
+        stiffness=rec.stiffness[sl],
+    )
+    idx = np.arange(int(np.searchsorted(rec.phase, 3 * TWO_PI)), i5 + 1)
+    bphase = batch.demo_phase_[idx]
+    ok = np.isfinite(bphase)
+    n = 1000
+    bcyc = batch.rollout(n, dt=batch.period_ / n)
+    ocyc = online.rollout(n, dt=online.period_ / n)
+    data = {"position": rec.position, "orientation": rec.orientation, "stiffness": rec.stiffness}
+    for name, values in data.items():
+        b = fit_errors.channel_distance(
+            name, values[idx][ok], fit_errors.interpolate_cycle(name, bcyc[name], bphase[ok])
+        )
+        o = fit_errors.channel_distance(
+            name, values[idx], fit_errors.interpolate_cycle(name, ocyc[name], phases[idx])
+        )
+        assert o.mean() <= SHAPE_RATIO_TOL * b.mean(), name
+    assert abs(online.period_ - batch.period_) < 0.05 * batch.period_
+
+
+def test_skill_document_has_the_batch_layout_and_runs(pose_run) -> None:
+    rec, learner, _, i5 = pose_run
+    online = learner.to_skill()
+    doc = online.to_dict()
+    json.dumps(doc, allow_nan=False)  # plain JSON, no NaN
+    sl = slice(0, i5 + 1)
+    batch = Skill(n_basis=30).fit(rec.t[sl], position=rec.position[sl])
+    assert set(batch.to_dict()) <= set(doc)
+    assert doc["fit_report"]["period_source"] == "online"
+    for name, chan in doc["channels"].items():
+        assert set(chan) == set(batch.to_dict()["channels"]["position"]), name
+    again = Skill.from_dict(json.loads(json.dumps(doc)))
+    out = again.rollout(2 * round(again.period_ / 0.002), dt=0.002)
+    assert out["position"].shape[1] == 3 and np.all(np.isfinite(out["stiffness"]))
+    # the rollout repeats the learned cycle (it does not drift over two periods)
+    k = round(again.period_ / 0.002)
+    assert np.linalg.norm(out["position"][k] - out["position"][0]) < 0.01
+    # and stays on the demonstration: within 1 cm of the recorded path
+    d = np.linalg.norm(out["position"][:, None, :] - rec.position[None, ::5, :], axis=2)
+    assert float(d.min(axis=1).max()) < 0.01
+
+
+def test_hand_over_starts_where_the_hand_is_without_a_jump(pose_run) -> None:
+    rec, learner, _, i5 = pose_run
+    skill = learner.to_skill()
+    state = learner.start_state(
+        skill,
+        position=rec.position[i5],
+        orientation=rec.orientation[i5],
+        stiffness=rec.stiffness[i5],
+    )
+    np.testing.assert_allclose(state.channels["position"].y, rec.position[i5])
+    assert state.phase == pytest.approx(learner.phase)
+    dt = 0.002
+    nxt = skill.step(state, dt)
+    roll = skill.rollout(round(skill.period_ / dt) + 1, dt=dt)
+    step = np.linalg.norm(nxt.channels["position"].y - state.channels["position"].y)
+    assert step <= JUMP_RATIO * np.max(np.linalg.norm(np.diff(roll["position"], axis=0), axis=1))
+    q0, q1 = state.channels["orientation"].y, nxt.channels["orientation"].y
+    turn = fit_errors.rotation_angle(q0, q1)
+    # the hand's orientation is noisy (off the cycle): the attractor adds a little to the step
+    ori = roll["orientation"]
+    cycle_step = np.max(fit_errors.rotation_angle(ori[1:], ori[:-1]))
+    assert turn <= JUMP_RATIO * cycle_step
+
+
+def test_rotation_matrices_and_so3(pose_run) -> None:
+    n, period, cycles = 400, 1.2, 7
+    rot = rotation_matrix_cycle(n, max_angle=0.6, seed=2)
+    t = np.arange(n * cycles) * (period / n)
+    learner = OnlineSkill(orientation="so3", period_guess=0.6)
+    for i, ti in enumerate(t):
+        st = learner.update(ti, orientation=rot[i % n])
+    assert st.warm and abs(st.period - period) < 0.01 * period
+    assert st.steady, st.describe()
+    skill = learner.to_skill()
+    assert skill.to_dict()["channels"]["orientation"]["manifold"] == {"type": "SO3"}
+    cyc = learner.cycle(TWO_PI * np.arange(n) / n)["orientation"]
+    # the learned cycle passes through every sample of the cycle (within 0.01 rad)
+    gap = rotation_angle(cyc[:, None], rot[None, :]).min(axis=0)
+    assert float(gap.max()) < 0.01
+
+
+def test_stiffness_alone_on_spd() -> None:
+    n, period, cycles = 300, 2.0, 7
+    k = drilling_stiffness_cycle(n)
+    rng = np.random.default_rng(0)
+    t = np.cumsum(rng.uniform(0.9, 1.1, n * cycles)) * (period / n)  # jittered time stamps
+    learner = OnlineSkill(period_guess=4.0)
+    for i, ti in enumerate(t):
+        st = learner.update(ti, stiffness=k[i % n])
+    # the stiff axis turns by pi per turn: the profile repeats twice per turn of the handle
+    # (time stamps jitter by 10 % per sample: the cycles' durations average it out)
+    assert st.warm and abs(learner.skill_period() - period / 2) < 0.01 * period / 2
+    cyc = learner.cycle(TWO_PI * np.arange(n) / n)["stiffness"]
+    gap = spd_distance(cyc[:, None], k[None, :]).min(axis=0)
+    assert float(gap.max()) < 0.05
+    skill = learner.to_skill()
+    roll = skill.rollout(n, dt=skill.period_ / n)["stiffness"]
+    assert np.all(np.linalg.eigvalsh(roll)[:, 0] > 0)
+
+
+def test_channels_missing_from_some_samples_and_a_pause() -> None:
+    rec = _recording(seed=1, n_cycles=7)
+    learner = OnlineSkill(period_guess=1.0)
+    for i in range(rec.t.size):
+        # stiffness at a quarter of the pose rate; a 1 s pause after 4 cycles
+        t = rec.t[i] + (1.0 if rec.t[i] > 4 * rec.period else 0.0)
+        k = rec.stiffness[i] if i % 4 == 0 else None
+        st = learner.update(
+            t, position=rec.position[i], orientation=rec.orientation[i], stiffness=k
+        )
+    assert st.warm and st.cycles >= 5
+    assert abs(st.period - rec.period) < 0.15 * rec.period
+    skill = learner.to_skill()
+    assert set(skill.channels_) == {"position", "orientation", "stiffness"}
+
+
+def test_status_in_words_and_before_the_warm_start() -> None:
+    learner = OnlineSkill()
+    st = learner.update(0.0, position=[0.5, 0.0, 0.4])
+    assert not st.warm and math.isnan(st.period) and "period" in st.describe()
+    with pytest.raises(NotFittedError, match="no period yet"):
+        learner.to_skill()
+    rec = _recording(seed=2, n_cycles=8)
+    learner = OnlineSkill()
+    for i in range(rec.t.size):
+        st = learner.update(rec.t[i], position=rec.position[i])
+    words = st.describe("turns")
+    assert words.startswith(f"{st.cycles} turns, ") and " s each, " in words
+    assert st.steady and words.endswith("steady")
+    d = st.to_dict()
+    assert d["steady"] is True and d["summary"] == st.describe()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"position": [0.0, float("nan"), 0.0]}, "position: contains NaN"),
+        ({"position": [0.0, 0.0]}, r"position: expected shape \(3,\)"),
+        ({"orientation": [1.0, 0.1, 0.0, 0.0]}, "orientation: quaternion is not unit"),
+        ({"orientation": np.eye(3) * 2.0}, "orientation: not a rotation matrix"),
+        ({"stiffness": [[1.0, 2.0], [0.0, 1.0]]}, "stiffness: matrix is not symmetric"),
+        ({"stiffness": np.eye(4)}, r"stiffness: expected shape \(3, 3\) or \(2, 2\)"),
+        ({"stiffness": -np.eye(3)}, "stiffness: matrix is not positive definite"),
+        ({}, "channels: give at least one"),
+    ],
+)
+def test_bad_samples_are_refused(kwargs, match) -> None:
+    learner = OnlineSkill()
+    with pytest.raises(ValueError, match=match):
+        learner.update(0.0, **kwargs)
+
+
+def test_time_must_increase_and_channels_are_fixed_after_the_warm_start(pose_run) -> None:
+    learner = OnlineSkill()
+    learner.update(1.0, position=[0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match=r"t: 1\.0 is not after"):
+        learner.update(1.0, position=[0.0, 0.0, 0.0])
+    rec = _recording(seed=4, n_cycles=4)
+    learner = OnlineSkill()
+    for i in range(rec.t.size):
+        learner.update(rec.t[i], position=rec.position[i])
+    assert learner.warm
+    with pytest.raises(ValueError, match="orientation: this channel was not in the samples"):
+        learner.update(rec.t[-1] + 0.01, orientation=rec.orientation[-1])
+    with pytest.raises(ValueError, match="period_guess: must be > 0"):
+        OnlineSkill(period_guess=0.0)
+    with pytest.raises(ValueError, match="orientation: expected one of"):
+        OnlineSkill(orientation="euler")
