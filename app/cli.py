@@ -281,6 +281,8 @@ def cmd_teach(args: argparse.Namespace) -> int:
             "interactive teaching runs in the browser (rpdmp serve); pass --scripted for the "
             "built-in teacher"
         )
+    if args.handover_after is not None:
+        return _teach_handover(args)
     from app.sim.tasks import RunHooks, teach_scripted
 
     progress = Progress(f"teach {args.scene}")
@@ -298,6 +300,30 @@ def cmd_teach(args: argparse.Namespace) -> int:
     progress.done(f"recorded {demo.n_samples} samples, {demo.duration_s:.1f} s")
     _write_bytes(args.output, _demo_bytes(demo))
     print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
+    return 0
+
+
+def _teach_handover(args: argparse.Namespace) -> int:
+    """The scripted person teaches N cycles, hands over, the robot does --periods more."""
+    from app.sim.online import run_scripted_handover
+
+    try:
+        out = run_scripted_handover(args.scene, args.handover_after, args.periods, seed=args.seed)
+    except RuntimeError as exc:
+        sys.stderr.write(f"rpdmp teach: {exc}\n")
+        return 1
+    demo, report = out["demo"], out["report"]
+    _write_bytes(args.output, _demo_bytes(demo))
+    model_path = args.output.with_suffix(".online.json")
+    _write_bytes(model_path, json.dumps(out["skill"].to_dict(), allow_nan=False).encode())
+    print(f"wrote {args.output}: {demo.n_samples} samples, {demo.duration_s:.3f} s")
+    print(f"wrote {model_path}: the online skill")
+    print(
+        f"handed over after {report['taught_cycles']:.2f} cycles; the robot did "
+        f"{report['robot_cycles']:.2f} in {report['robot_s']:.1f} s, within "
+        f"{report['deviation_max_m'] * 1000:.1f} mm (mean {report['deviation_mean_m'] * 1000:.1f}"
+        f" mm) of the last demonstrated cycle; learner: {report['learner']}"
+    )
     return 0
 
 
@@ -491,6 +517,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--periods", type=_positive_int, default=5, help="cycles to teach (default 5)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the teacher (default 0)")
+    p.add_argument(
+        "--handover-after",
+        type=_positive_int,
+        metavar="N",
+        help="teach N cycles by dragging, hand over to the robot (the skill learned online), "
+        "which does --periods more; the online skill is written next to DEMO (.online.json)",
+    )
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="DEMO.mcap", help="file to write"
     )

@@ -70,6 +70,8 @@ WARM_SAMPLES = 2000
 #: a sample this long (in periods) after the previous one starts a new stretch: its phase is
 #: found again on the learned cycle and nothing is learned from the step across the gap
 GAP_PERIODS = 0.2
+#: the frequency stays within this factor of the warm start's
+OMEGA_BAND = 2.0
 #: phase grid searched for the phase of the first sample after a pause
 REACQUIRE_GRID = 256
 #: initial covariance of the recursive least squares (features sum to 1)
@@ -220,8 +222,8 @@ class OnlineSkill:
     phase_gain, frequency_gain, learning_rate : the oscillator's ``K_phi`` (1/s),
         ``K_omega`` (1/s^2) and ``eta`` (1/s), scaled by ``omega / (2 pi)`` at the warm start
         (the defaults are for a 1 s period)
-    steady_tolerance : a cycle is steady when its period differs from the previous one by
-        less than this fraction ...
+    steady_tolerance : a cycle is steady when its duration differs from the previous one's by
+        less than this fraction (a person's rate wavers by about 10 % from cycle to cycle) ...
     steady_error : ... and its RMS error against the model is below this fraction of the
         cycle's size
 
@@ -252,7 +254,7 @@ class OnlineSkill:
         phase_gain: float = 30.0,
         frequency_gain: float = 150.0,
         learning_rate: float = 3.0,
-        steady_tolerance: float = 0.05,
+        steady_tolerance: float = 0.15,
         steady_error: float = 0.25,
     ) -> None:
         self._template = Skill(n_basis, alpha_z, beta_z, width=width, orientation=orientation)
@@ -359,6 +361,7 @@ class OnlineSkill:
             if tt < self._t_prev:
                 raise ValueError(f"t: {tt!r} is before the last sample's {self._t_prev!r}")
             self._t_prev = tt
+            self._wraps = []  # the cycle in progress was not seen whole: do not time it
 
     # ------------------------------------------------------------------ input
     def _check_sample(self, name: str, value: ArrayLike) -> Array:
@@ -593,6 +596,9 @@ class OnlineSkill:
         ):
             # every channel in every sample: one covariance serves them all
             self._groups = [_Group(tuple(self._channels), slice(0, d), self._groups[0].cov)]
+        # The window's phase is least reliable at its end (the band-pass phase): the current
+        # phase is the one at which the model fits the last tenth of a cycle best
+        phase0 = self._fit_end_phase(window, t_end, omega0)
         speed = omega0 / TWO_PI  # gains are given for a 1 s period
         self._osc = AdaptiveOscillator(
             omega0,
@@ -602,9 +608,9 @@ class OnlineSkill:
             n_harmonics=self.n_harmonics,
             n_channels=d,
             tau=2.0 * est.period,
-            omega_min=omega0 / 4.0,
-            omega_max=omega0 * 4.0,
-            phase0=0.0,
+            omega_min=omega0 / OMEGA_BAND,
+            omega_max=omega0 * OMEGA_BAND,
+            phase0=phase0,
         )
         self._x = np.zeros(d)
         self._inv_scale = np.concatenate(
@@ -612,8 +618,10 @@ class OnlineSkill:
         )
         self._set_lag_weight()
         # the cycles of the window already count: their wraps (phase 0 at the last sample)
-        k_lo = math.ceil(float(theta[0]) / TWO_PI)
-        wraps = [float(np.interp(k * TWO_PI, theta, tw)) for k in range(k_lo, 1)]
+        shifted = theta + phase0  # the oscillator's phase over the window
+        k_lo = math.ceil(float(shifted[0]) / TWO_PI)
+        k_hi = math.floor(float(shifted[-1]) / TWO_PI)
+        wraps = [float(np.interp(k * TWO_PI, shifted, tw)) for k in range(k_lo, k_hi + 1)]
         self._wraps = wraps[-2:]
         self._periods = [b - a for a, b in itertools.pairwise(wraps)][-5:]
         self._cycles = len(wraps)
@@ -624,6 +632,30 @@ class OnlineSkill:
         self._buffer = []
         self._status = self._make_status("period found: learning online")
         logger.debug("online skill: warm start at period %.4g s", est.period)
+
+    def _fit_end_phase(
+        self, window: list[tuple[float, dict[str, Array]]], t_end: float, omega: float
+    ) -> float:
+        """The phase at ``t_end`` at which the model best fits the window's last samples."""
+        recent = [(t, s) for t, s in window if t >= t_end - 0.1 * TWO_PI / omega]
+        grid = TWO_PI * np.arange(REACQUIRE_GRID) / REACQUIRE_GRID
+        centres = basis.centers(self.n_basis)
+        cost = np.zeros(REACQUIRE_GRID)
+        pose = any(n != "stiffness" for n in self._channels)
+        for name, ch in self._channels.items():
+            rows = [(t, s[name]) for t, s in recent if name in s]
+            if not rows or (pose and name == "stiffness"):
+                continue
+            ts = np.array([r[0] for r in rows])
+            xs = ch.manifold.log_coords(
+                ch.manifold.make_continuous(np.stack([r[1] for r in rows])), ch.centre
+            )
+            # phases of the recent samples for each candidate end phase: [grid, samples]
+            ph = grid[:, None] - omega * (t_end - ts)[None, :]
+            model = basis.features(ph, centres, self.width) @ self._weights[:, ch.cols]
+            noise = max(ch.noise, LAG_NOISE_FLOOR * ch.scale)
+            cost += np.sum((model - xs[None]) ** 2, axis=(1, 2)) / (noise * noise * len(ts))
+        return float(grid[int(np.argmin(cost))])
 
     # ------------------------------------------------------------------ one online step
     def _features(self, phase: float) -> Array:
@@ -781,9 +813,13 @@ class OnlineSkill:
         residual variance (its noise about the learned cycle), floored at a fraction of its
         size so that no channel is trusted beyond its resolution."""
         parts = []
-        for ch in self._channels.values():
+        pose = any(n != "stiffness" for n in self._channels)
+        for name, ch in self._channels.items():
             noise = max(ch.noise, LAG_NOISE_FLOOR * ch.scale)
-            parts.append(np.full(ch.dim, 1.0 / (noise * noise)))
+            # a stiffness profile repeats twice per cycle on many tasks (a stiff axis turning
+            # with the hand): with a pose, the pose alone tells the phase
+            use = not (pose and name == "stiffness")
+            parts.append(np.full(ch.dim, 1.0 / (noise * noise) if use else 0.0))
         self._lag_weight = np.concatenate(parts)
 
     def _end_cycle(self, t_wrap: float) -> None:

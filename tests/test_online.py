@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import time
 
 import numpy as np
 import pytest
@@ -258,3 +259,76 @@ def test_time_must_increase_and_channels_are_fixed_after_the_warm_start(pose_run
         OnlineSkill(period_guess=0.0)
     with pytest.raises(ValueError, match="orientation: expected one of"):
         OnlineSkill(orientation="euler")
+
+
+# ---------------------------------------------------------------------- in the studio
+@pytest.fixture
+def sim_client(tmp_path):
+    from contextlib import asynccontextmanager
+
+    from fastapi import FastAPI
+    from fastapi.testclient import TestClient
+
+    from app.api.sim import router
+    from app.sim.service import SimService
+    from app.store import DemoStore
+
+    store = DemoStore(tmp_path / "recordings")
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        sim = SimService(store=store)
+        sim.start()
+        app.state.sim, app.state.store = sim, store
+        try:
+            yield
+        finally:
+            sim.stop()
+
+    app = FastAPI(lifespan=lifespan)
+    app.include_router(router)
+    with TestClient(app) as c:
+        yield c, store
+
+
+def test_handover_routes_refuse_until_the_period_is_steady(sim_client) -> None:
+    client, _ = sim_client
+    r = client.post("/api/teach/handover")
+    assert r.status_code == 409 and "no teaching session" in r.json()["detail"]
+    assert client.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+    r = client.post("/api/teach/handover")
+    assert r.status_code == 409
+    assert r.json()["detail"].startswith("cannot hand over: not yet")
+    r = client.post("/api/teach/takeback")
+    assert r.status_code == 409 and "not running the skill" in r.json()["detail"]
+    deadline = time.monotonic() + 20.0
+    state = client.get("/api/sim/state").json()
+    while "online" not in state or state.get("time", 0.0) < 0.5:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+        state = client.get("/api/sim/state").json()
+    online = state["online"]
+    assert online["handover_ready"] is False and online["handed_over"] is False
+    assert "period" in online["summary"]
+    r = client.post("/api/teach/stop", json={"name": "short"})
+    assert r.status_code == 200, r.text
+    assert r.json()["online_model"] is None  # no period yet: no online skill to save
+
+
+@pytest.mark.slow
+def test_drill_hand_over_after_four_turns_then_take_back() -> None:
+    from app.sim.online import run_scripted_handover
+
+    out = run_scripted_handover("drill", 4, 5, seed=0)
+    rep = out["report"]
+    assert rep["taught_cycles"] >= 4
+    assert rep["robot_cycles"] >= 5.0  # the robot turned the wheel five more times
+    assert rep["deviation_max_m"] < 0.010  # within 10 mm of the last demonstrated cycle
+    assert rep["handover_start_m"] < 0.002  # the first reference is where the hand was
+    (handover,) = rep["handovers"]
+    assert handover["end_s"] > handover["start_s"]  # taken back
+    assert rep["learner_samples_after_takeback"] > 0  # and the learner went on
+    demo = out["demo"]
+    assert demo.duration_s > handover["end_s"] - 0.1  # the recording holds all of it
+    doc = out["skill"].to_dict()
+    assert Skill.from_dict(json.loads(json.dumps(doc))).period_ == pytest.approx(rep["period_s"])

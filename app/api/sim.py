@@ -16,8 +16,11 @@ the session, carries the live feedback: ``hand_target``, ``drag_target``, ``hand
 ``following``, ``blocked`` (``[{"kind": "joint_limit"|"grip"|"reach", "message"}]``),
 ``cycles``, ``period_s``, ``period_note``, ``ready_to_fit``, ``time_left_s``,
 ``time_limit_s``, ``guide`` (what the drag does) and ``asked_turns`` (drill) or
-``asked_slide_m`` (saw). At the time limit the session ends by itself and is saved; the state
-then has ``status: "ended"``, a ``message`` and the saved demo under ``last``.
+``asked_slide_m`` (saw), and ``online``: the online learner's state (period, cycles and how
+steady they were, ``summary`` in words, ``handover_ready``, ``handed_over``); see
+``/api/teach/handover`` and ``/api/teach/takeback``. At the time limit the session ends by
+itself and is saved; the state then has ``status: "ended"``, a ``message`` and the saved demo
+under ``last``.
 """
 
 from __future__ import annotations
@@ -196,4 +199,36 @@ def teach_scripted(body: ScriptedRequest, sim: SimDep) -> dict[str, Any]:
         seed=body.seed,
         partner_rate=body.partner_rate,
     )
+    return out
+
+
+@router.post(
+    "/api/teach/handover",
+    summary="Hand the taught motion over to the robot",
+    responses={
+        409: {"description": "no session, or the period is not steady for two cycles yet"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
+def teach_handover(sim: SimDep) -> dict[str, Any]:
+    """The robot continues from the current phase under impedance control of the skill learned
+    online, starting where the hand is; the answer is the session's state with a
+    ``message``. Refused (409, with the reason) before the period is steady for two cycles
+    (``online.handover_ready`` in the state)."""
+    out: dict[str, Any] = _call(sim.teach_handover)
+    return out
+
+
+@router.post(
+    "/api/teach/takeback",
+    summary="Take the arm back from the robot",
+    responses={
+        409: {"description": "no session, or the robot is not running the skill"},
+        503: {"description": "the simulation is off or not running"},
+    },
+)
+def teach_takeback(sim: SimDep) -> dict[str, Any]:
+    """Control returns to the person's hand at the pose the robot reached (dragging does the
+    same); the online learner continues."""
+    out: dict[str, Any] = _call(sim.teach_takeback)
     return out

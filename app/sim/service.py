@@ -218,6 +218,19 @@ class SimService:
             raise SimStateError(self._no_session_reason())
         return dict(self._call("teach_stop", {"name": name}, timeout))
 
+    def teach_handover(self, *, timeout: float = 10.0) -> dict[str, Any]:
+        """The robot continues the taught motion (the online skill, from the current phase,
+        where the hand is); refused (409) until the period is steady for two cycles."""
+        if self._mode != "teach":
+            raise SimStateError(self._no_session_reason())
+        return dict(self._call("teach_handover", {}, timeout))
+
+    def teach_takeback(self, *, timeout: float = 10.0) -> dict[str, Any]:
+        """Control back to the person (as a drag does); the online learner continues."""
+        if self._mode != "teach":
+            raise SimStateError(self._no_session_reason())
+        return dict(self._call("teach_takeback", {}, timeout))
+
     def teach_scripted(
         self,
         scene: str,
@@ -445,6 +458,25 @@ class SimService:
         out.update(position=args["position"].tolist(), orientation=args["orientation"].tolist())
         return out
 
+    def _do_teach_handover(self, args: dict[str, Any]) -> dict[str, Any]:
+        return self._online_command("handover")
+
+    def _do_teach_takeback(self, args: dict[str, Any]) -> dict[str, Any]:
+        return self._online_command("takeback")
+
+    def _online_command(self, which: str) -> dict[str, Any]:
+        from .online import HandoverRefused
+
+        if self._session is None:
+            raise SimStateError(self._no_session_reason())
+        try:
+            out = getattr(self._session.online, which)()
+        except HandoverRefused as exc:
+            raise SimStateError(str(exc)) from None
+        snap = self._teach_snapshot("teaching")
+        self._publish(snap)
+        return {**out, **snap}
+
     def _no_session_reason(self) -> str:
         if self._ended:
             return f"no teaching session: {self._ended}; start a new one with /api/teach/start"
@@ -526,10 +558,12 @@ class SimService:
             name = args.get("name") or f"{session.world.scene.name}-taught"
             demo = session.demonstration(name)
             summary = self._save(demo) or demo.summary()
+            online = self._save_online(session, summary)
         finally:
             self._close_teaching()
             self._release()
         out = dict(summary)
+        out["online_model"] = online
         out["message"] = (
             f"saved demo {summary.get('id', '')} ({summary.get('name', '')}): "
             f"{summary.get('n_samples', 0)} samples, {summary.get('duration_s', 0.0):.1f} s"
@@ -539,6 +573,17 @@ class SimService:
             {"mode": "idle", "status": "ready", "last": summary, "message": out["message"]}
         )
         return out
+
+    def _save_online(self, session: InteractiveSession, demo: dict[str, Any]) -> Any:
+        """The session's online skill stored as a model next to its recording (None when
+        there is none); a failure to store it does not lose the recording."""
+        from .online import save_online_model
+
+        try:
+            return save_online_model(self.store, session.online, demo)
+        except Exception:
+            logger.exception("saving the online skill failed")
+            return None
 
     def _close_teaching(self) -> None:
         if self._session is not None:

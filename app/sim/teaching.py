@@ -95,6 +95,9 @@ class InteractiveSession:
         self.period_note = "teach a few cycles: the period is estimated as they come"
         self._next_cycles = CYCLE_EVERY_S
         self.stopped_reason = ""
+        from .online import OnlineTeaching  # the online learner and its hand-over
+
+        self.online = OnlineTeaching(self)
 
     # ------------------------------------------------------------------ running
     @property
@@ -110,15 +113,22 @@ class InteractiveSession:
         return self.session.k
 
     def drag(self, position: Array, orientation: Array) -> None:
+        self.online.on_drag()  # dragging while the robot runs the skill takes it back
         self.guide.drag(position, orientation)
 
     def step(self) -> bool:
         """One 1 ms step; False when the session cannot go on (``stopped_reason`` says why)."""
+        if self.online.driving:  # handed over: the robot runs the online skill
+            if not self.online.step():
+                self.stopped_reason = self.session.guard.reason
+                return False
+            return True
         p, q, v = self.guide.target(DT)
         self.hand_target = (p, q)
         if not self.session.step(p, q, v):
             self.stopped_reason = self.session.guard.reason
             return False
+        self.online.observe()
         lagging = self.session.hand_error > FOLLOW_TOLERANCE
         self._lag_for = self._lag_for + DT if lagging else 0.0
         if self.world.time >= self._next_cycles:
@@ -244,6 +254,7 @@ class InteractiveSession:
             "time_limit_s": MAX_TEACH_SECONDS,
             "time_left_s": self.time_left,
         }
+        out["online"] = self.online.feedback()
         if isinstance(self.guide, CrankGuide):
             out["asked_turns"] = self.guide.asked_turns
         elif isinstance(self.guide, SlideGuide):

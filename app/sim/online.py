@@ -1,0 +1,402 @@
+"""Learning while the person teaches, and handing the motion over to the robot.
+
+:class:`OnlineTeaching` rides along an :class:`~app.sim.teaching.InteractiveSession`. Every
+recorded sample (250 Hz) of the hand's pose, with the stiffness in use (the saw's table; on the
+drill the drilling profile of that pose, docs/method.md#drilling; none in free space), goes to
+an :class:`rpdmp.OnlineSkill`, whose state the session's feedback carries (period, cycles and
+how steady they were, in words).
+
+Once the period has been steady for two cycles, :meth:`OnlineTeaching.handover` lets the robot
+go on by itself: the online skill, started at the learner's current phase *where the hand is*
+(no jump), becomes the reference of the Cartesian impedance controller
+(:mod:`app.sim.controller`) at 1 kHz. :meth:`OnlineTeaching.takeback` (or the person dragging
+again) returns the arm to the virtual hand at the pose it has reached; the learner continues
+from the robot's phase. The recording goes on through both, and the online skill is saved next
+to it (:func:`save_online_model`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rpdmp import OnlineSkill, Skill, SkillState
+
+from .controller import CartesianImpedanceController, Command, ImpedanceGains
+from .guide import guide_for
+from .robot import Array
+from .scenes import DrillScene, SawScene
+from .world import DT
+
+if TYPE_CHECKING:
+    from .teaching import InteractiveSession
+
+logger = logging.getLogger(__name__)
+
+#: what one cycle is called on the page, per scene
+CYCLE_WORDS = {"drill": "turns", "saw": "strokes", "free": "cycles"}
+#: the learner's prior on the period (s); the warm start does not depend on it
+PERIOD_GUESS = 2.0
+#: drilling profile of the stiffness in use (N/m), as the saved recording's
+DRILL_K_MAX = 3000.0
+DRILL_K_MIN = 300.0
+
+
+class HandoverRefused(Exception):
+    """The hand-over (or take-back) is not possible now; the message says why."""
+
+
+def _json(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _json(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json(v) for v in value]
+    return value
+
+
+class OnlineTeaching:
+    """The online learner of one teaching session and its hand-over (see the module)."""
+
+    def __init__(self, session: InteractiveSession) -> None:
+        self.session = session
+        self.learner = OnlineSkill(n_basis=30, period_guess=PERIOD_GUESS)
+        self.error = ""  # why the learner stopped (a sample it refused), "" while it runs
+        self.driving = False
+        self.skill: Skill | None = None
+        self.state: SkillState | None = None
+        self.controller: CartesianImpedanceController | None = None
+        self.handovers: list[dict[str, float | None]] = []
+        scene = session.world.scene
+        self.unit = CYCLE_WORDS.get(scene.name, "cycles")
+        self._start: tuple[Array, Array] | None = None  # first pose (drill: the angle's origin)
+
+    # ------------------------------------------------------------------ learning
+    def stiffness_in_use(self, position: Array, orientation: Array) -> Array | None:
+        """The stiffness (3, 3) N/m that goes with the hand's pose in this scene, or None."""
+        scene = self.session.world.scene
+        if isinstance(scene, SawScene):
+            k = self.session.session.stiffness
+            return None if k is None else np.asarray(k, dtype=float)
+        if isinstance(scene, DrillScene):
+            from rpdmp.impedance import drilling_stiffness_profile
+
+            if self._start is None:
+                self._start = (position.copy(), orientation.copy())
+            p0, q0 = self._start
+            k = drilling_stiffness_profile(
+                np.stack([p0, position]),
+                np.stack([q0, orientation]),
+                k_max=DRILL_K_MAX,
+                k_min=DRILL_K_MIN,
+                center=scene.center - scene.params.handle_offset * scene.axis,
+                axis=scene.axis,
+            )
+            return np.asarray(k[1])
+        return None
+
+    def observe(self) -> None:
+        """After a teaching step: feed the learner when the recorder took a sample."""
+        teach = self.session.session
+        if self.error or (teach.k - 1) % teach.every != 0:
+            return
+        st = teach.last_state
+        if st is None:
+            return
+        self._feed(float(self.session.world.time), st.position, st.orientation)
+
+    def _feed(self, t: float, position: Array, orientation: Array) -> None:
+        k = self.stiffness_in_use(position, orientation)
+        try:
+            self.learner.update(t, position=position, orientation=orientation, stiffness=k)
+        except ValueError as exc:  # never let the learner stop the teaching
+            self.error = str(exc)
+            logger.warning("online learner stopped: %s", exc)
+
+    # ------------------------------------------------------------------ hand-over
+    def ready(self) -> tuple[bool, str]:
+        """Whether the robot can take over now, and why not."""
+        if self.driving:
+            return False, "the robot is running the skill; take it back first"
+        if self.error:
+            return False, f"the online learner stopped: {self.error}"
+        st = self.learner.status
+        if not st.warm:
+            return False, f"not yet: {st.describe()}"
+        if not st.steady:
+            return False, (
+                f"not yet: {st.describe(self.unit)}; hand over once the period is steady for "
+                "two cycles"
+            )
+        return True, "ready to hand over"
+
+    def handover(self) -> dict[str, Any]:
+        """The robot continues from the current phase, where the hand is (no jump)."""
+        ok, why = self.ready()
+        if not ok:
+            raise HandoverRefused(f"cannot hand over: {why}")
+        world = self.session.world
+        st = world.robot.read()
+        skill = self.learner.to_skill()
+        k = self.stiffness_in_use(st.position, st.orientation)
+        given: dict[str, Any] = {"position": st.position, "orientation": st.orientation}
+        if "stiffness" in skill.channels_ and k is not None:
+            given["stiffness"] = k
+        self.state = self.learner.start_state(skill, **given)
+        self.skill = skill
+        self.controller = CartesianImpedanceController(ImpedanceGains(), rest=st.q[:7].copy())
+        self.driving = True
+        self.handovers.append({"start_s": float(world.time), "end_s": None})
+        return {"message": f"handed over after {self.learner.status.describe(self.unit)}"}
+
+    def takeback(self) -> dict[str, Any]:
+        """Control back to the person's hand at the pose the robot reached."""
+        if not self.driving:
+            raise HandoverRefused("cannot take back: the robot is not running the skill")
+        self._release()
+        return {"message": "the person has the arm again; the learner continues"}
+
+    def _release(self) -> None:
+        session = self.session
+        world = session.world
+        st = world.robot.read()
+        assert self.state is not None
+        # the learner goes on from the robot's phase, with no gap in its clock
+        self.learner.set_phase(self.state.phase, t=float(world.time))
+        session.guide = guide_for(world.scene, st.position, st.orientation)
+        session.hand_target = (st.position.copy(), st.orientation.copy())
+        self.driving = False
+        self.handovers[-1]["end_s"] = float(world.time)
+
+    def on_drag(self) -> None:
+        """A drag while the robot runs the skill takes the arm back."""
+        if self.driving:
+            self._release()
+
+    def step(self) -> bool:
+        """One 1 ms step of the robot running the skill under impedance control."""
+        assert self.skill is not None and self.state is not None and self.controller is not None
+        session, teach, world = self.session, self.session.session, self.session.world
+        self.state = self.skill.step(self.state, DT)
+        values = self.state.values
+        vel = self.state.velocities
+        p, q = values["position"], values["orientation"]
+        if "stiffness" in values:
+            k = np.asarray(values["stiffness"], dtype=float)
+        else:
+            k = self.controller.constant_stiffness()[0]
+        damping = self.controller.damping(k)
+        q = q / np.linalg.norm(q)
+        cmd = Command(p, q, vel["position"], vel["orientation"], k, damping)
+        st = world.robot.read()
+        jac = world.robot.jacobian(st.q)
+        bias = world.robot.bias_torques(st.q, st.qd)
+        tau = self.controller.torques(st, jac, bias, cmd, world.robot.finger_torques)
+        teach.last_state = st
+        teach.hand_error = float(np.linalg.norm(p - st.position))
+        session.hand_target = (p, q)
+        if not teach.guard.check(st, tau, 0.0, DT):
+            return False
+        scene = world.scene
+        if isinstance(scene, SawScene):
+            scene.partner.advance(DT)
+        if teach.k % teach.every == 0:
+            teach.recorder.add(st, tau, k if teach.recorder.with_stiffness else None)
+        world.step(st, tau)
+        teach.k += 1
+        return True
+
+    # ------------------------------------------------------------------ feedback and saving
+    def feedback(self) -> dict[str, Any]:
+        """The learner's state for the session's feedback (JSON types)."""
+        st = self.learner.status
+        ok, why = self.ready()
+        return _json(
+            {
+                **st.to_dict(),
+                "summary": st.describe(self.unit) if st.warm else st.message,
+                "unit": self.unit,
+                "handover_ready": ok,
+                "handover_note": why,
+                "handed_over": self.driving,
+                "handovers": [dict(h) for h in self.handovers],
+                "error": self.error or None,
+            }
+        )
+
+    def skill_or_none(self) -> Skill | None:
+        """The online skill as it stands, or None before the period is known."""
+        if not self.learner.warm:
+            return None
+        try:
+            return self.learner.to_skill()
+        except ValueError as exc:
+            logger.warning("online skill could not be made: %s", exc)
+            return None
+
+
+def save_online_model(
+    store: Any, online: OnlineTeaching, demo: dict[str, Any]
+) -> dict[str, Any] | None:
+    """Store the session's online skill as a model next to its recording ``demo`` (a demo
+    summary); returns the model summary, or None when there is no skill or no store."""
+    skill = online.skill_or_none()
+    if skill is None or store is None:
+        return None
+    st = online.learner.status
+    meta = {
+        "name": f"{demo.get('name', 'taught')} (online)",
+        "demo_id": demo.get("id"),
+        "options": {"n_basis": skill.n_basis, "source": "online"},
+        "channels": list(skill.channels_),
+        "period_s": skill.period_,
+        "n_cycles": st.cycles,
+        "metrics": {
+            "period_source": "online",
+            "period_verified": st.steady,
+            "online": _json(st.to_dict()),
+            "warnings": list(skill.fit_report_.get("warnings", [])),
+        },
+    }
+    summary: dict[str, Any] = store.add_model(skill.to_dict(), meta)
+    return summary
+
+
+# ---------------------------------------------------------------------- scripted hand-over
+def _drag_source(session: InteractiveSession, rng: np.random.Generator) -> Any:
+    """A scripted person's drag for the session's scene: ``next(dt) -> (position, q)``."""
+    from .teacher import ScriptedDrillTeacher, ScriptedWipeTeacher
+
+    scene = session.world.scene
+    if isinstance(scene, DrillScene):
+        drill = ScriptedDrillTeacher(scene, rng=rng, period=float(rng.uniform(2.3, 2.7)))
+        return drill.target
+    if isinstance(scene, SawScene):
+        period = float(rng.uniform(1.8, 2.2))
+        clock = {"t": 0.0}
+        p0 = scene.origin.copy()
+
+        def saw(dt: float) -> tuple[Array, Array]:
+            clock["t"] += dt
+            s = 0.06 * math.sin(2.0 * math.pi * clock["t"] / period)
+            return p0 + s * scene.axis, scene.orientation
+
+        return saw
+    p, q = session.hand_target
+    wipe = ScriptedWipeTeacher(p, q, rng=rng, period=float(rng.uniform(1.8, 2.2)))
+    return wipe.target
+
+
+def run_scripted_handover(
+    scene: str,
+    handover_after: int,
+    robot_periods: int,
+    *,
+    seed: int = 0,
+    drag_every_s: float = 0.02,
+    max_wait_periods: int = 6,
+) -> dict[str, Any]:
+    """A scripted person drags ``handover_after`` cycles in ``scene``, hands over (waiting up
+    to ``max_wait_periods`` more cycles for the period to be steady), the robot runs
+    ``robot_periods`` cycles of the online skill, and the person takes the arm back for one
+    more cycle. Headless and unpaced.
+
+    Returns ``{"demo": Demonstration, "skill": Skill, "report": {...}}``; the report has the
+    cycles taught before the hand-over, the robot's cycles (the drill's turns on the drill),
+    the distance (m, mean and max) of the robot's hand from the last demonstrated cycle, the
+    largest step of the reference against the hand at the hand-over (m) and the learner's
+    state in words.
+    """
+    from .teaching import InteractiveSession
+
+    rng = np.random.default_rng(seed)
+    session = InteractiveSession(scene)
+    try:
+        online = session.online
+        drag = _drag_source(session, rng)
+        every = max(1, round(drag_every_s / DT))
+        world = session.world
+        drill = world.scene if isinstance(world.scene, DrillScene) else None
+
+        def cycles_done() -> float:
+            if drill is not None:
+                return float(drill.turns())
+            st = online.learner.status
+            return float(st.cycles) if st.warm else 0.0
+
+        def teach_step(k: int) -> None:
+            p, q = drag(DT)
+            if k % every == 0:
+                session.drag(p, q)
+            if not session.step():
+                raise RuntimeError(f"scripted teaching stopped: {session.stopped_reason}")
+
+        k = 0
+        nominal = 2.7  # s per cycle at most for the scripted people
+        limit = int((handover_after + max_wait_periods) * nominal * 1.5 / DT)
+        while k < limit:
+            teach_step(k)
+            k += 1
+            if cycles_done() >= handover_after and online.ready()[0]:
+                break
+        ok, why = online.ready()
+        if not ok:
+            raise RuntimeError(f"no hand-over after {cycles_done():.2f} cycles: {why}")
+        taught = cycles_done()
+        rec = session.session.recorder
+        period = online.learner.skill_period()
+        n_last = max(2, round(period / rec.dt))
+        last_cycle = rec.positions[-n_last:].copy()
+        hand = world.robot.read().position.copy()
+        online.handover()
+        assert online.skill is not None
+        t0, start = world.time, cycles_done()
+        positions = []
+        first_ref: Array | None = None
+        steps = int(robot_periods * online.skill.period_ * 1.2 / DT) + 1
+        done = 0.0
+        for _ in range(steps):
+            if not session.step():
+                raise RuntimeError(f"the robot stopped: {session.stopped_reason}")
+            if first_ref is None:
+                first_ref = np.asarray(session.hand_target[0]).copy()
+            positions.append(world.robot.read().position.copy())
+            done = (
+                cycles_done() - start
+                if drill is not None
+                else (world.time - t0) / online.skill.period_
+            )
+            if done >= robot_periods:
+                break
+        robot_s = world.time - t0
+        online.takeback()
+        n_before = online.learner.status.n_samples
+        for _ in range(int(nominal / DT)):
+            teach_step(k)
+            k += 1
+        pos = np.asarray(positions)
+        dev = np.min(np.linalg.norm(pos[::5, None, :] - last_cycle[None, :, :], axis=2), axis=1)
+        assert first_ref is not None
+        report = {
+            "scene": scene,
+            "taught_cycles": taught,
+            "robot_cycles": done,
+            "robot_s": robot_s,
+            "period_s": online.skill.period_,
+            "deviation_mean_m": float(dev.mean()),
+            "deviation_max_m": float(dev.max()),
+            "handover_start_m": float(np.linalg.norm(first_ref - hand)),
+            "learner": online.learner.status.describe(online.unit),
+            "learner_samples_after_takeback": online.learner.status.n_samples - n_before,
+            "handovers": [dict(h) for h in online.handovers],
+        }
+        skill = online.skill
+        demo = session.demonstration(f"{scene}-scripted-handover")
+        demo.metadata["handover_after"] = str(handover_after)
+        return {"demo": demo, "skill": skill, "report": report}
+    finally:
+        session.close()
