@@ -8,19 +8,23 @@ learning"); in short, for every sample ``Y_t`` of every channel at time ``t``:
 
 1. *warm start*: until the period is known, samples are buffered; a short-window period
    estimate (the normalised difference function of :func:`rpdmp.period.coarse_period`) on
-   the buffer gives the first frequency, so no good initial guess is needed. The buffer is
-   then replayed through steps 2-4;
-2. *phase and frequency*: an adaptive frequency oscillator with a Fourier series of several
-   harmonics (:class:`rpdmp.oscillator.AdaptiveOscillator`) is driven by every channel's chart
-   coordinates ``x_t = Log_C(Y_t)`` (scaled to unit size per channel);
-3. *goal*: a running Frechet mean ``G <- Exp_G(k_t Log_G(Y_t))``, ``k_t = dt / tau_g``;
-4. *weights*: recursive least squares with a forgetting factor
-   ``lambda_t = exp(-dt / tau_w)`` of the chart coordinates on the periodic DMP's own
-   normalised von Mises basis ``Phi(phi_t)`` (one covariance serves every channel seen in the
-   same samples). The cycle is learned where the data are, not as a forcing term from second
-   differences of noisy samples (which amplify the noise by ``1 / dt^2``); a :class:`Skill` is
-   made at any moment by sampling the learned cycle on a uniform phase grid and inverting the
-   DMP integrator on it exactly, as :meth:`rpdmp.Skill.fit` does with its mean cycle.
+   the buffer gives the first frequency, so no good initial guess is needed. The buffer's last
+   cycles then give the chart centres, a phase per sample and a least-squares model of the cycle;
+2. *weights*: recursive least squares with a forgetting factor ``lambda_t = exp(-dt / tau_w)``
+   of each channel's chart coordinates ``x_t = Log_C(Y_t)`` (the manifold's own tangent
+   coordinates) on the periodic DMP's normalised von Mises basis ``Phi(phi_t)``; one
+   covariance serves every channel seen in the same samples. The cycle is learned where the
+   data are, not as a forcing term from second differences of noisy samples (which amplify the
+   noise by ``1 / dt^2``);
+3. *phase and frequency*: an adaptive frequency oscillator
+   (:class:`rpdmp.oscillator.AdaptiveOscillator`, a Fourier series of several harmonics) whose
+   phase detector is the sample's lag along the learned cycle, every channel weighted by its
+   residual variance: ``d = sum e . x'(phi) / sigma^2 / sum |x'(phi)|^2 / sigma^2`` (rad);
+4. *goal*: a running Frechet mean ``G <- Exp_G(k_t Log_G(Y_t))``, ``k_t = dt / tau_g``.
+
+A :class:`Skill` is made at any moment by sampling the learned cycle on a uniform phase grid
+and inverting the DMP integrator on it exactly, as :meth:`rpdmp.Skill.fit` does with its mean
+cycle.
 
 Convergence is reported at every step (:class:`OnlineStatus`): the change of the period over
 the last cycle and the last cycle's residual against the model before each update.
