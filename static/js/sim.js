@@ -10,7 +10,7 @@ const POLL_MS = 500;
 /** Snapshot fields too large or too raw to list (the 3D view shows them). */
 const HIDDEN = new Set(["mode", "status", "joint_positions", "ee_orientation", "ee_position",
   "stiffness", "scene_geometry", "grip_force", "hand_target", "drag_target", "last", "message",
-  "guide", "blocked"]);
+  "guide", "blocked", "online"]);
 /** Fields that say why the arm cannot follow or what went wrong: shown as warnings. */
 const ALERTS = /(^|_)(warning|warnings|reason|why|cannot_follow|follow_problem|limit_reason)$/;
 
@@ -52,12 +52,31 @@ export function teachFields(snap) {
   return { rows, alerts };
 }
 
+/** The online learner in words, and the hand-over (or take-back) button. */
+function onlineView(online) {
+  const over = Boolean(online.handed_over);
+  const act = (path) => guarded("teach-error", () => api("POST", path, {}))
+    .then((snap) => snap && renderTeachState(snap));
+  return h("p", { class: "online", id: "teach-online" },
+    h("strong", {}, "Learned online: "), String(online.summary || "–"), " ",
+    h("button", {
+      type: "button",
+      id: "teach-handover",
+      class: "secondary",
+      disabled: !over && !online.handover_ready,
+      title: over ? "give the arm back to the hand (dragging does the same)"
+        : String(online.handover_note || ""),
+      onclick: () => act(over ? "/api/teach/takeback" : "/api/teach/handover"),
+    }, over ? "Take back" : "Hand over"));
+}
+
 function renderTeachState(snap) {
   const { rows, alerts } = teachFields(snap);
   const box = $("teach-live");
   box.replaceChildren(...[
     h("p", { class: "teach-status" }, h("strong", {}, "Status: "), snap.status || snap.mode || "–",
       snap.message ? ` — ${snap.message}` : ""),
+    snap.online ? onlineView(snap.online) : null,
     snap.guide ? h("p", { class: "hint guide" }, String(snap.guide)) : null,
     alerts.length ? h("ul", { class: "warnings", role: "alert" }, alerts.map((a) => h("li", {}, a)))
       : null,
