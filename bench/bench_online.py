@@ -24,8 +24,13 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
 - *update cost*: one ``update`` with pose + SPD(3) stiffness, 30 basis functions, after the
   warm start; median and 90th percentile of 2000 calls (us). Target: < 100 us;
 - *hand-over jump*: the skill started with ``start_state`` at the current sample: the
-  distance from the hand to the first reference sample (must be 0) and the first step's
-  motion against the largest per-step motion of the learned cycle at 2 ms (ratio <= 1).
+  distance from the hand to the first reference sample (0) and the first step's motion
+  against the largest per-step motion of the learned cycle at 2 ms (the hand's noisy sample
+  lies off the cycle, so the attractor adds a little to the first step);
+- ``--sim``: the drill in the simulation: a scripted person drags 4 turns (the teaching
+  session's own drag guide, 50 Hz), hands over, the robot turns 5 more under impedance
+  control of the online skill, then the person takes the arm back for one more turn. The
+  distance of every robot sample from the positions of the last demonstrated cycle.
 
 Each cell is the worst over ``--seeds`` seeds.
 """
@@ -197,6 +202,7 @@ def run_seed(seed: int) -> dict[str, float]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--sim-seeds", type=int, default=1, help="seeds of the --sim rows")
     parser.add_argument("--sim", action="store_true", help="add the simulated drill hand-over")
     args = parser.parse_args(argv)
     rows = [run_seed(s) for s in range(args.seeds)]
@@ -207,9 +213,9 @@ def main(argv: list[str] | None = None) -> int:
     def row(label: str, value: float, target: str, fmt: str = ".4g") -> None:
         print(f"{label:<52} {value:>12{fmt}} {target:>12}")
 
-    row("period after 3 cycles, vs last cycle (rel.)", worst["period_3_cycle"], "< 0.03")
-    row("period after 3 cycles, 2pi/omega vs instantaneous", worst["period_3_inst"], "")
-    row("period after 3 cycles, vs the mean period", worst["period_3_mean"], "")
+    row("period after 3 cycles: 2pi/omega vs true instantaneous", worst["period_3_inst"], "< 0.03")
+    row("  vs the recording's mean period", worst["period_3_mean"], "")
+    row("  last cycle's duration vs the true last cycle's", worst["period_3_cycle"], "")
     row("phase error after 5 cycles, RMS (rad)", worst["phase_rms"], "< 0.1")
     row("phase error after 5 cycles, max (rad)", worst["phase_max"], "")
     for name in CHANNELS:
@@ -229,7 +235,40 @@ def main(argv: list[str] | None = None) -> int:
         worst["handover_step_ratio_orientation"],
         "<= 1",
     )
+    if args.sim:
+        sim_rows(args.sim_seeds)
     return 0
+
+
+def sim_rows(seeds: int) -> None:
+    """The simulated drill: a scripted person drags 4 turns, hands over, the robot turns 5."""
+    from app.sim.online import run_scripted_handover
+
+    reports = []
+    for seed in range(seeds):
+        start = time.perf_counter()
+        rep = run_scripted_handover("drill", 4, 5, seed=seed)["report"]
+        rep["wall_s"] = time.perf_counter() - start
+        reports.append(rep)
+    print()
+    print(f"Simulated drill hand-over after 4 turns, worst of {seeds} seeds")
+    print(f"{'figure':<52} {'value':>12} {'target':>12}")
+
+    def line(label: str, value: str, target: str = "") -> None:
+        print(f"{label:<52} {value:>12} {target:>12}")
+
+    line("turns taught before the hand-over", f"{max(r['taught_cycles'] for r in reports):.2f}")
+    line("turns the robot did", f"{min(r['robot_cycles'] for r in reports):.2f}", ">= 5")
+    dev = max(r["deviation_max_m"] for r in reports) * 1000
+    line("max distance from the last demonstrated cycle (mm)", f"{dev:.2f}", "< 10")
+    mean = max(r["deviation_mean_m"] for r in reports) * 1000
+    line("mean distance (mm)", f"{mean:.2f}")
+    start_mm = max(r["handover_start_m"] for r in reports) * 1000
+    line("first reference to the hand at the hand-over (mm)", f"{start_mm:.3f}")
+    taken = all(r["handovers"][-1]["end_s"] for r in reports)
+    after = min(r["learner_samples_after_takeback"] for r in reports)
+    line("taken back; learner samples after it", f"{taken} {after}")
+    line("wall time per run (s)", f"{max(r['wall_s'] for r in reports):.0f}")
 
 
 if __name__ == "__main__":

@@ -228,6 +228,16 @@ class OnlineTeaching:
             }
         )
 
+    def metadata(self) -> dict[str, str]:
+        """What the recording's metadata says about the online learning (strings)."""
+        out = {"online_learner": self.learner.status.describe(self.unit)}
+        if self.handovers:
+            out["handovers_s"] = ", ".join(
+                f"{h['start_s']:.3f}-{'' if h['end_s'] is None else format(h['end_s'], '.3f')}"
+                for h in self.handovers
+            )
+        return out
+
     def skill_or_none(self) -> Skill | None:
         """The online skill as it stands, or None before the period is known."""
         if not self.learner.warm:

@@ -282,6 +282,7 @@ class InteractiveSession:
     def demonstration(self, name: str) -> Demonstration:
         demo = self.session.demonstration(name)
         demo.metadata["teacher"] = "interactive"
+        demo.metadata.update(self.online.metadata())
         if self.period is not None:
             demo.metadata["live_period_s"] = f"{self.period:.6g}"
         return demo
