@@ -22,7 +22,9 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
   mean distance per channel (position m, orientation rad, stiffness N/m Frobenius). Target:
   online within 1.5 x batch;
 - *update cost*: one ``update`` with pose + SPD(3) stiffness, 30 basis functions, after the
-  warm start; median and 90th percentile of 2000 calls (us). Target: < 100 us;
+  warm start; median and 90th percentile of 2000 calls (us, wall clock) and the median CPU
+  time of the calling thread (what the call costs when the machine is shared). Target:
+  < 100 us;
 - *hand-over jump*: the skill started with ``start_state`` at the current sample: the
   distance from the hand to the first reference sample (0) and the first step's motion
   against the largest per-step motion of the learned cycle at 2 ms (the hand's noisy sample
@@ -165,13 +167,16 @@ def run_seed(seed: int) -> dict[str, float]:
     while not cost.warm:
         feed(cost, rec, i)
         i += 1
-    times = []
+    times, cpu = [], []
     for j in range(i, min(n, i + 2000)):
+        c = time.thread_time_ns()
         a = time.perf_counter()
         feed(cost, rec, j)
         times.append(time.perf_counter() - a)
+        cpu.append(1e-9 * (time.thread_time_ns() - c))
     out["update_median_us"] = 1e6 * statistics.median(times)
     out["update_p90_us"] = 1e6 * float(np.percentile(times, 90))
+    out["update_cpu_median_us"] = 1e6 * statistics.median(cpu)
 
     # hand-over: start the skill where the hand is, at the current phase
     i_h, lrn = state_at5
@@ -224,6 +229,7 @@ def main(argv: list[str] | None = None) -> int:
         row("  batch mean", worst[f"shape_{name}_batch"], "")
     row("update, pose + SPD(3), N = 30, median (us)", worst["update_median_us"], "< 100", ".1f")
     row("update, 90th percentile (us)", worst["update_p90_us"], "", ".1f")
+    row("update, median CPU time of the thread (us)", worst["update_cpu_median_us"], "", ".1f")
     row("hand-over: hand to first reference (m)", worst["handover_start_m"], "0")
     row(
         "hand-over: first step / max cycle step, position",

@@ -97,9 +97,10 @@ SERIES_EVERY = 8
 SIZE_GRID = 64
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class OnlineStatus:
-    """How far an :class:`OnlineSkill` has converged, after one sample.
+    """How far an :class:`OnlineSkill` has converged, after one sample (a snapshot: the
+    learner makes a new one at every sample).
 
     Attributes
     ----------
