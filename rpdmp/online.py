@@ -260,7 +260,7 @@ class OnlineSkill:
         frequency_gain: float = 150.0,
         learning_rate: float = 3.0,
         steady_tolerance: float = 0.15,
-        steady_error: float = 0.25,
+        steady_error: float = 0.5,
     ) -> None:
         self._template = Skill(n_basis, alpha_z, beta_z, width=width, orientation=orientation)
         self.n_basis = self._template.n_basis

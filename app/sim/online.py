@@ -315,7 +315,8 @@ def run_scripted_handover(
     ``robot_periods`` cycles of the online skill, and the person takes the arm back for one
     more cycle. Headless and unpaced.
 
-    Returns ``{"demo": Demonstration, "skill": Skill, "report": {...}}``; the report has the
+    Returns ``{"demo": Demonstration, "skill": Skill, "report": {...}, "deviation_m": (n,)}``
+    (the distance of every 5th robot sample from the last demonstrated cycle); the report has the
     cycles taught before the hand-over, the robot's cycles (the drill's turns on the drill),
     the distance (m, mean and max) of the robot's hand from the last demonstrated cycle, the
     largest step of the reference against the hand at the hand-over (m) and the learner's
@@ -357,10 +358,13 @@ def run_scripted_handover(
         if not ok:
             raise RuntimeError(f"no hand-over after {cycles_done():.2f} cycles: {why}")
         taught = cycles_done()
+        # the last demonstrated cycle: between the learner's last two phase wraps
         rec = session.session.recorder
-        period = online.learner.skill_period()
-        n_last = max(2, round(period / rec.dt))
-        last_cycle = rec.positions[-n_last:].copy()
+        st = online.learner.status
+        t_wrap = world.time - st.phase / st.omega
+        t_rec = np.arange(rec.n) * rec.dt + (world.time - rec.n * rec.dt)
+        last = (t_rec >= t_wrap - st.cycle_periods[-1]) & (t_rec <= t_wrap)
+        last_cycle = rec.positions[last].copy()
         hand = world.robot.read().position.copy()
         online.handover()
         assert online.skill is not None
@@ -407,6 +411,6 @@ def run_scripted_handover(
         skill = online.skill
         demo = session.demonstration(f"{scene}-scripted-handover")
         demo.metadata["handover_after"] = str(handover_after)
-        return {"demo": demo, "skill": skill, "report": report}
+        return {"demo": demo, "skill": skill, "report": report, "deviation_m": dev}
     finally:
         session.close()
