@@ -177,6 +177,14 @@ def run_seed(seed: int) -> dict[str, float]:
     out["update_median_us"] = 1e6 * statistics.median(times)
     out["update_p90_us"] = 1e6 * float(np.percentile(times, 90))
     out["update_cpu_median_us"] = 1e6 * statistics.median(cpu)
+    # the machine's speed right now: one small numpy operation (a 3-vector sum)
+    a3, b3 = np.ones(3), np.ones(3)
+    tiny = []
+    for _ in range(2000):
+        c = time.perf_counter()
+        np.add(a3, b3)
+        tiny.append(time.perf_counter() - c)
+    out["numpy_op_us"] = 1e6 * statistics.median(tiny)
 
     # hand-over: start the skill where the hand is, at the current phase
     i_h, lrn = state_at5
@@ -230,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
     row("update, pose + SPD(3), N = 30, median (us)", worst["update_median_us"], "< 100", ".1f")
     row("update, 90th percentile (us)", worst["update_p90_us"], "", ".1f")
     row("update, median CPU time of the thread (us)", worst["update_cpu_median_us"], "", ".1f")
+    row("  (one 3-vector np.add on this machine now, us)", worst["numpy_op_us"], "", ".2f")
     row("hand-over: hand to first reference (m)", worst["handover_start_m"], "0")
     row(
         "hand-over: first step / max cycle step, position",

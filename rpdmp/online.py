@@ -192,8 +192,6 @@ class _Channel:
     scale: float = 1.0
     noise: float = 1.0
     size: float = 0.0
-    err_sum: float = 0.0
-    err_n: int = 0
     last_error: float = math.nan
     last_point: Array | None = None
     goal_n: int = 0
@@ -309,6 +307,8 @@ class OnlineSkill:
         self._freq_change = math.nan
         self._last_q: Array | None = None
         self._x = np.zeros(0)
+        self._err2 = np.zeros(0)
+        self._err_n = np.zeros(0)
         self._inv_scale = np.zeros(0)
         self._lag_weight = np.zeros(0)
         self._errors_cache: tuple[dict[str, float], dict[str, float]] | None = None
@@ -618,6 +618,8 @@ class OnlineSkill:
             phase0=phase0,
         )
         self._x = np.zeros(d)
+        self._err2 = np.zeros(d)
+        self._err_n = np.zeros(d)
         self._inv_scale = np.concatenate(
             [np.full(ch.dim, 1.0 / ch.scale) for ch in self._channels.values()]
         )
@@ -632,8 +634,6 @@ class OnlineSkill:
         self._cycles = len(wraps)
         self._steady = 0
         self._errors_cache = None
-        for ch in self._channels.values():
-            ch.err_sum, ch.err_n = 0.0, 0
         self._buffer = []
         self._status = self._make_status("period found: learning online")
         logger.debug("online skill: warm start at period %.4g s", est.period)
@@ -704,20 +704,23 @@ class OnlineSkill:
         psi = np.exp(c * self._hc + s * self._hs - self._h)
         total = float(psi.sum())
         feats = psi / total
-        err = x - feats @ self._weights
+        pred = feats @ self._weights
+        err = x - pred
         complete = len(sample) == len(self._channels)
-        if not complete:
+        if complete:
+            self._err2 += err * err
+            self._err_n += 1.0
+        else:
             for name, ch in self._channels.items():
                 if name not in sample:
                     err[ch.cols] = 0.0
-        for name in sample:
-            ch = self._channels[name]
-            e = err[ch.cols]
-            ch.err_sum += float(e @ e)
-            ch.err_n += 1
+                else:
+                    self._err_n[ch.cols] += 1.0
+            self._err2 += err * err
         if dt > 0.0:
+            # slope of the learned cycle: d/dphi of (psi / sum psi) @ W
             dpsi = psi * (c * self._hs - s * self._hc)
-            slope = ((dpsi - feats * float(dpsi.sum())) / total) @ self._weights
+            slope = (dpsi @ self._weights - pred * float(dpsi.sum())) / total
             ws = slope * self._lag_weight
             den = float(ws @ slope) if complete else float(ws @ (slope * (err != 0.0)))
             lag = max(-MAX_LAG, min(MAX_LAG, float(ws @ err) / den)) if den > 0.0 else None
@@ -840,10 +843,10 @@ class OnlineSkill:
         for ch in self._channels.values():
             x = feats @ self._weights[:, ch.cols]
             ch.size = float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))
-            ch.last_error = math.sqrt(ch.err_sum / ch.err_n) if ch.err_n else math.nan
+            n = float(self._err_n[ch.cols.start])
+            ch.last_error = math.sqrt(float(self._err2[ch.cols].sum()) / n) if n else math.nan
             if math.isfinite(ch.last_error):
                 ch.noise = ch.last_error
-            ch.err_sum, ch.err_n = 0.0, 0
             rel = ch.last_error / max(ch.size, 1e-12)
             steady = steady and rel < self.steady_error
         if len(self._periods) >= 2:
@@ -854,6 +857,8 @@ class OnlineSkill:
             self._freq_change = math.nan
             steady = False
         self._steady = self._steady + 1 if steady else 0
+        self._err2[:] = 0.0
+        self._err_n[:] = 0.0
         self._errors_cache = None
         self._set_lag_weight()
 
