@@ -32,6 +32,7 @@ the last cycle and the last cycle's residual against the model before each updat
 
 from __future__ import annotations
 
+import collections
 import itertools
 import logging
 import math
@@ -74,6 +75,10 @@ WARM_SAMPLES = 2000
 #: a sample this long (in periods) after the previous one starts a new stretch: its phase is
 #: found again on the learned cycle and nothing is learned from the step across the gap
 GAP_PERIODS = 0.2
+#: every this many (warm start) periods the period is estimated again on the last cycles' ...
+RELOCK_EVERY = 2
+#: ... and when the oscillator's is off it by more than this fraction, learning restarts there
+RELOCK_TOLERANCE = 0.25
 #: the frequency stays within this factor of the warm start's
 OMEGA_BAND = 2.0
 #: phase grid searched for the phase of the first sample after a pause
@@ -297,6 +302,9 @@ class OnlineSkill:
         self._weights = np.zeros((self.n_basis, 0))
         self._osc: AdaptiveOscillator | None = None
         self._buffer: list[tuple[float, dict[str, Array]]] = []
+        self._recent: collections.deque[tuple[float, dict[str, Array]]] = collections.deque()
+        self._warm_period = math.nan
+        self._next_check = math.inf
         self._next_try = -math.inf
         self._t_prev = -math.inf
         self._n = 0
@@ -635,6 +643,9 @@ class OnlineSkill:
         self._steady = 0
         self._errors_cache = None
         self._buffer = []
+        self._recent = collections.deque(window)
+        self._warm_period = est.period
+        self._next_check = t_end + RELOCK_EVERY * est.period
         self._status = self._make_status("period found: learning online")
         logger.debug("online skill: warm start at period %.4g s", est.period)
 
@@ -759,6 +770,12 @@ class OnlineSkill:
             # the phase wrapped: a cycle is complete (the wrap time interpolated)
             back = phase / st.omega if st.omega > 0 else 0.0
             self._end_cycle(t - min(back, dt))
+        self._recent.append((t, sample))
+        while self._recent and t - self._recent[0][0] > WARM_WINDOW_CYCLES * period:
+            self._recent.popleft()
+        if t >= self._next_check:
+            self._next_check = t + RELOCK_EVERY * self._warm_period
+            self._check_lock()
         self._status = self._make_status("learning online")
 
     def _nearest_phase(self, x: Array, sample: Mapping[str, Any]) -> float:
@@ -829,6 +846,25 @@ class OnlineSkill:
             use = not (pose and name == "stiffness")
             parts.append(np.full(ch.dim, 1.0 / (noise * noise) if use else 0.0))
         self._lag_weight = np.concatenate(parts)
+
+    def _check_lock(self) -> bool:
+        """Re-estimate the period on the last cycles' samples; when the oscillator has slid
+        away from it (locked to a sub-harmonic, say), start again from them. True if so."""
+        assert self._osc is not None
+        self._buffer = list(self._recent)
+        found = self._estimate_period()
+        osc_period = TWO_PI / self._osc.state.omega
+        if found is None or abs(osc_period - found) <= RELOCK_TOLERANCE * found:
+            self._buffer = []
+            return False
+        logger.info(
+            "online skill: period %.3g s is off the window's %.3g s: restarting", osc_period, found
+        )
+        cycles = self._cycles
+        self._warm_start(found)
+        self._buffer = []
+        self._cycles = max(self._cycles, cycles)
+        return True
 
     def _end_cycle(self, t_wrap: float) -> None:
         self._wraps.append(t_wrap)
