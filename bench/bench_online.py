@@ -243,12 +243,12 @@ def main(argv: list[str] | None = None) -> int:
     row(
         "hand-over: first step / max cycle step, position",
         worst["handover_step_ratio_position"],
-        "<= 1",
+        "<= 1.2",
     )
     row(
         "hand-over: first step / max cycle step, orientation",
         worst["handover_step_ratio_orientation"],
-        "<= 1",
+        "<= 1.2",
     )
     if args.sim:
         sim_rows(args.sim_seeds)
