@@ -10,6 +10,7 @@ doi:10.1016/j.robot.2024.104763.
 from __future__ import annotations
 
 from .dmp import DMPState, NotFittedError, PeriodicDMP
+from .online import OnlineSkill, OnlineStatus
 from .options import FitOptions
 from .period import PeriodError, estimate_period
 from .skill import Skill, SkillState
@@ -18,6 +19,8 @@ __all__ = [
     "DMPState",
     "FitOptions",
     "NotFittedError",
+    "OnlineSkill",
+    "OnlineStatus",
     "PeriodError",
     "PeriodicDMP",
     "Skill",

@@ -175,6 +175,10 @@ class InteractiveSession:
         self._crank: list[float] = []  # the drill: the asked crank angle at the same steps
         self.direction = 0  # the drill: +1 counter-clockwise turns, -1 clockwise
 
+        from .online import OnlineTeaching  # the online learner and its hand-over
+
+        self.online = OnlineTeaching(self)
+
     # ------------------------------------------------------------------ running
     @property
     def time(self) -> float:
@@ -211,6 +215,7 @@ class InteractiveSession:
         g.drag(position, orientation)
         if moved < DRAG_STILL and turned < DRAG_STILL:
             return False
+        self.online.on_drag()  # dragging while the robot runs the skill takes it back
         if self.first_input_k is None:
             self.first_input_k = self.k
             self.first_input_sample = self.session.recorder.n
@@ -219,11 +224,17 @@ class InteractiveSession:
 
     def step(self) -> bool:
         """One 1 ms step; False when the session cannot go on (``stopped_reason`` says why)."""
+        if self.online.driving:  # handed over: the robot runs the online skill
+            if not self.online.step():
+                self.stopped_reason = self.session.guard.reason
+                return False
+            return True
         p, q, v = self.guide.target(DT)
         self.hand_target = (p, q)
         if not self.session.step(p, q, v):
             self.stopped_reason = self.session.guard.reason
             return False
+        self.online.observe()
         lagging = self.session.hand_error > FOLLOW_TOLERANCE
         self._lag_for = self._lag_for + DT if lagging else 0.0
         if self.touched and self.k % PATH_EVERY == 0:
@@ -415,6 +426,7 @@ class InteractiveSession:
             "time_limit_s": MAX_TEACH_SECONDS,
             "time_left_s": self.time_left,
         }
+        out["online"] = self.online.feedback()
         if isinstance(self.guide, CrankGuide):
             out["asked_turns"] = self.guide.asked_turns
             out["turn_direction"] = {1: "counter-clockwise", -1: "clockwise"}.get(
@@ -473,6 +485,7 @@ class InteractiveSession:
         label = check_name(name) or self.name or f"{self.world.scene.name}-taught"
         demo = crop(self.session.demonstration(label), *self.person_span())
         demo.metadata["teacher"] = "interactive"
+        demo.metadata.update(self.online.metadata())
         if self.period is not None:
             demo.metadata["live_period_s"] = f"{self.period:.6g}"
         return demo
