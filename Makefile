@@ -55,7 +55,7 @@ bench: setup
 
 # Regenerates docs/paper.md, docs/paper.json and docs/figures/*.png (the paper's figures).
 figures: setup
-	$(BIN)/python bench/paper_figures.py --out docs
+	$(BIN)/python -m bench.paper_figures --out docs
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -1,14 +1,14 @@
 """`make figures` on its reduced setting: every figure written, every number within its target.
 
-Runs ``bench/paper_figures.py --quick`` once into a temporary folder (shorter simulation runs,
-fewer public shapes) and checks what a reader of ``docs/paper.md`` relies on: each PNG exists
-and is a real image of readable size, the table holds the paper's reported numbers, and every
-number is finite and meets the target its row states.
+Runs ``python -m bench.paper_figures --quick`` once into a temporary folder (shorter
+simulation runs, fewer public shapes) and checks what a reader of ``docs/paper.md`` relies on:
+each PNG exists and is a real image of readable size, the table holds the paper's reported
+numbers, and every number is finite and meets the target its row states. Skipped without
+matplotlib (the ``figures`` extra).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import struct
@@ -20,8 +20,9 @@ from typing import Any
 
 import pytest
 
+pytest.importorskip("matplotlib", reason="the figures extra (matplotlib) is not installed")
+
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "bench" / "paper_figures.py"
 FIGURES = (
     "fig2_quat_pdmp.png",
     "fig3_quat_vs_baseline.png",
@@ -36,19 +37,18 @@ PAPER_NUMBERS = {0.008, 0.051, 0.007, 0.047, 0.0091, 0.03, 0.006, 0.018}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("paper_figures", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
+def load_package() -> ModuleType:
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))  # bench/ is run from the repository root
+    import bench.paper_figures as paper_figures
+
+    return paper_figures
 
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     out = tmp_path_factory.mktemp("paper")
-    doc = load_script().run(out, quick=True)
+    doc = load_package().run(out, quick=True)
     return out, doc
 
 
