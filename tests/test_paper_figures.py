@@ -31,6 +31,7 @@ FIGURES = (
     "fig6_spd_pdmp.png",
     "fig7_drilling.png",
     "fig8_sawing.png",
+    "real_wheelchair.png",
 )
 #: every number the paper reports for these figures (METHOD of the paper, section on results)
 PAPER_NUMBERS = {0.008, 0.051, 0.007, 0.047, 0.0091, 0.03, 0.006, 0.018}
@@ -116,6 +117,24 @@ def test_speed_against_the_peers_is_measured_in_the_same_run(
     names = " ".join(r["quantity"] for r in speed)
     assert "movement_primitives" in names and "pydmps" in names
     assert all(r["ours"] > 0 for r in speed)
+
+
+def test_the_real_recording_is_fitted_for_each_hand(
+    generated: tuple[Path, dict[str, Any]],
+) -> None:
+    out, doc = generated
+    real = {r["quantity"]: r for r in doc["rows"] if r["figure"] == "real"}
+    for side in ("R", "L"):
+        period = real[f"Glove{side}: period vs median stroke duration"]
+        strokes = real[f"Glove{side}: cycles kept vs strokes by peaks"]
+        assert period["target"] == 0.02 and strokes["target"] == 1.0
+        spread = real[f"Glove{side}: position spread (mean)"]["ours"]
+        shape = real[f"Glove{side}: position shape error (mean)"]["ours"]
+        assert 0.0 < spread < 100.0 and 0.0 < shape < 100.0  # mm: a hand's stroke is ~0.3 m
+    md = (out / "paper.md").read_text()
+    assert "## Real recordings: wheelchair propulsion" in md
+    # GloveR1 misses 11 frames of 700 (1.6 %), all in short gaps: every one is filled
+    assert "| R | 11 / 11 |" in md
 
 
 def test_json_on_disk_is_the_returned_table(generated: tuple[Path, dict[str, Any]]) -> None:
