@@ -1,14 +1,14 @@
 """`make figures` on its reduced setting: every figure written, every number within its target.
 
-Runs ``bench/paper_figures.py --quick`` once into a temporary folder (shorter simulation runs,
-fewer public shapes) and checks what a reader of ``docs/paper.md`` relies on: each PNG exists
-and is a real image of readable size, the table holds the paper's reported numbers, and every
-number is finite and meets the target its row states.
+Runs ``python -m bench.paper_figures --quick`` once into a temporary folder (shorter
+simulation runs, fewer public shapes) and checks what a reader of ``docs/paper.md`` relies on:
+each PNG exists and is a real image of readable size, the table holds the paper's reported
+numbers, and every number is finite and meets the target its row states. Skipped without
+matplotlib (the ``figures`` extra).
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import struct
@@ -20,8 +20,9 @@ from typing import Any
 
 import pytest
 
+pytest.importorskip("matplotlib", reason="the figures extra (matplotlib) is not installed")
+
 ROOT = Path(__file__).resolve().parent.parent
-SCRIPT = ROOT / "bench" / "paper_figures.py"
 FIGURES = (
     "fig2_quat_pdmp.png",
     "fig3_quat_vs_baseline.png",
@@ -30,26 +31,26 @@ FIGURES = (
     "fig6_spd_pdmp.png",
     "fig7_drilling.png",
     "fig8_sawing.png",
+    "real_wheelchair.png",
 )
 #: every number the paper reports for these figures (METHOD of the paper, section on results)
 PAPER_NUMBERS = {0.008, 0.051, 0.007, 0.047, 0.0091, 0.03, 0.006, 0.018}
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
-def load_script() -> ModuleType:
-    spec = importlib.util.spec_from_file_location("paper_figures", SCRIPT)
-    assert spec is not None and spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod  # dataclasses look their module up there
-    spec.loader.exec_module(mod)
-    return mod
+def load_package() -> ModuleType:
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))  # bench/ is run from the repository root
+    import bench.paper_figures as paper_figures
+
+    return paper_figures
 
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
     pytest.importorskip("matplotlib", reason="the figures need the 'figures' extra (matplotlib)")
     out = tmp_path_factory.mktemp("paper")
-    doc = load_script().run(out, quick=True)
+    doc = load_package().run(out, quick=True)
     return out, doc
 
 
@@ -117,6 +118,24 @@ def test_speed_against_the_peers_is_measured_in_the_same_run(
     names = " ".join(r["quantity"] for r in speed)
     assert "movement_primitives" in names and "pydmps" in names
     assert all(r["ours"] > 0 for r in speed)
+
+
+def test_the_real_recording_is_fitted_for_each_hand(
+    generated: tuple[Path, dict[str, Any]],
+) -> None:
+    out, doc = generated
+    real = {r["quantity"]: r for r in doc["rows"] if r["figure"] == "real"}
+    for side in ("R", "L"):
+        period = real[f"Glove{side}: period vs median stroke duration"]
+        strokes = real[f"Glove{side}: cycles kept vs strokes by peaks"]
+        assert period["target"] == 0.02 and strokes["target"] == 1.0
+        spread = real[f"Glove{side}: position spread (mean)"]["ours"]
+        shape = real[f"Glove{side}: position shape error (mean)"]["ours"]
+        assert 0.0 < spread < 100.0 and 0.0 < shape < 100.0  # mm: a hand's stroke is ~0.3 m
+    md = (out / "paper.md").read_text()
+    assert "## Real recordings: wheelchair propulsion" in md
+    # GloveR1 misses 11 frames of 700 (1.6 %), all in short gaps: every one is filled
+    assert "| R | 11 / 11 |" in md
 
 
 def test_json_on_disk_is_the_returned_table(generated: tuple[Path, dict[str, Any]]) -> None:
