@@ -318,3 +318,254 @@ def estimate_period(t: ArrayLike, x: ArrayLike) -> float:
     (a ``ValueError``) when there is no clear period or fewer than 1.5 cycles.
     """
     return estimate_phase(t, x).period
+
+
+# ---------------------------------------------------------------------- cycles, one by one
+#: the fundamental is searched between MIN_CYCLES per recording and this frequency (Hz); human
+#: rhythmic motion is slower, and faster peaks are tremor and harmonics
+MAX_FUNDAMENTAL_HZ = 5.0
+#: a peak at 1/2 or 1/3 of the strongest frequency is the fundamental when the motion repeats
+#: at that longer period this much better (normalised difference) than at the shorter one
+SUBHARMONIC_GAIN = 0.5
+#: the phase follows the fundamental in this band (fractions of it): wide enough for a tempo
+#: that varies from stroke to stroke, below the second harmonic
+PHASE_BAND = (0.5, 1.7)
+#: points per cycle when cycles are compared
+CYCLE_POINTS = 48
+
+
+def _detrend(x: Array) -> Array:
+    n = x.shape[0]
+    s = np.linspace(-1.0, 1.0, n)
+    a = np.stack([np.ones(n), s], axis=1)
+    coef, *_ = np.linalg.lstsq(a, x, rcond=None)
+    return np.asarray(x - a @ coef)
+
+
+def velocity_spectrum(xu: Array, dt: float) -> tuple[Array, Array]:
+    """Frequencies (Hz) and the power of the velocity of a uniformly sampled signal [n, d].
+
+    The velocity has no drift of the mean (a slow drift has almost none), so its spectrum peaks
+    at the motion's rhythm even where the mean wanders more than the motion swings.
+    """
+    v = np.diff(_detrend(xu), axis=0) / dt
+    n = v.shape[0]
+    size = 1 << int(math.ceil(math.log2(8 * n)))  # zero padding: a finely sampled spectrum
+    spec = np.fft.rfft(v * np.hanning(n)[:, None], size, axis=0)
+    return np.fft.rfftfreq(size, dt), np.sum(np.abs(spec) ** 2, axis=1)
+
+
+def _normalised_difference(x: Array, lag: int) -> float:
+    """mean |x(t + lag) - x(t)|^2 over twice the variance (0 = repeats, 1 = unrelated)."""
+    if lag < 1 or lag >= x.shape[0] - 1:
+        return math.inf
+    d = float(np.mean(np.sum((x[lag:] - x[:-lag]) ** 2, axis=1)))
+    return d / max(2.0 * float(np.sum(np.var(x, axis=0))), 1e-300)
+
+
+def _best_lag_difference(x: Array, lag: float) -> float:
+    """The lowest normalised difference within 15 % of ``lag`` (samples): a wavering tempo."""
+    lo, hi = max(1, int(0.85 * lag)), int(math.ceil(1.15 * lag))
+    lags = np.unique(np.linspace(lo, hi, 12).astype(int))
+    return min(_normalised_difference(x, int(k)) for k in lags)
+
+
+def fundamental(
+    t: ArrayLike, channels: list[Array], *, max_hz: float = MAX_FUNDAMENTAL_HZ
+) -> tuple[float, float]:
+    """The rhythm of a motion: its period (s) and the share of velocity power at its peak.
+
+    Each channel ``[T, d]`` (uniform or not; resampled) contributes its velocity spectrum
+    normalised to unit power, so a channel's unit does not matter. The strongest peak between
+    ``MIN_CYCLES`` per recording and ``max_hz`` is the candidate; a peak at a half or a third
+    of it wins when the motion repeats at that longer period clearly better (a strong second
+    harmonic). Raises :class:`PeriodError` when the recording is too short for 1.5 cycles of
+    the strongest rhythm or moves not at all.
+    """
+    tt = np.asarray(t, dtype=float)
+    dt = float(np.median(np.diff(tt)))
+    n = int(math.floor((tt[-1] - tt[0]) / dt + 1e-6)) + 1
+    tu = tt[0] + dt * np.arange(n)
+    total = None
+    uniform = []
+    for c in channels:
+        xu = np.stack([np.interp(tu, tt, c[:, j]) for j in range(c.shape[1])], axis=1)
+        freq, p = velocity_spectrum(xu, dt)
+        s = float(p.sum())
+        if s <= 0.0 or not math.isfinite(s):
+            continue
+        uniform.append(xu)
+        total = p / s if total is None else total + p / s
+    if total is None:
+        raise PeriodError("demonstration: the signal is constant; there is no period to find")
+    duration = n * dt
+    lo = MIN_CYCLES / duration
+    hi = min(max_hz, 0.25 / dt)
+    band = (freq >= lo) & (freq <= hi)
+    if not band.any():
+        raise PeriodError(f"demonstration: fewer than {MIN_CYCLES} cycles; cannot estimate it")
+    # the strongest peak must stand above the band's low edge, or the rhythm is slower than
+    # the recording can show
+    below = freq < lo
+    i = int(np.flatnonzero(band)[np.argmax(total[band])])
+    edge = float(total[below][-min(3, int(below.sum())) :].max()) if below.any() else 0.0
+    if edge >= total[i] and freq[i] < 2.5 * lo:
+        raise PeriodError(
+            f"demonstration: fewer than {MIN_CYCLES} cycles; cannot estimate the period "
+            f"(the motion's rhythm is slower than {duration / MIN_CYCLES:.3g} s)",
+            best_period=1.0 / max(float(freq[i]), 1e-300),
+        )
+    f = _peak_frequency(freq, total, i)
+    share = float(total[max(i - 4, 0) : i + 5].sum() / max(total[band].sum(), 1e-300))
+    x = np.concatenate(
+        [_detrend(u) / max(float(np.sqrt(np.sum(np.var(u, axis=0)))), 1e-300) for u in uniform],
+        axis=1,
+    )
+    best = _best_lag_difference(x, 1.0 / (f * dt))
+    for m in (2, 3):
+        fm = f / m
+        if fm < lo:
+            break
+        win = (freq > 0.9 * fm) & (freq < 1.1 * fm)
+        if not win.any():
+            continue
+        j = int(np.flatnonzero(win)[np.argmax(total[win])])
+        if total[j] < 1e-3 * total[i]:
+            continue
+        d = _best_lag_difference(x, m / (f * dt))
+        if d < SUBHARMONIC_GAIN * best:
+            f, best = _peak_frequency(freq, total, j), d
+            break
+    return 1.0 / f, share
+
+
+def _peak_frequency(freq: Array, p: Array, i: int) -> float:
+    if 0 < i < p.size - 1 and p[i - 1] > 0 and p[i + 1] > 0 and p[i] > 0:
+        a, b, c = np.log(p[i - 1 : i + 2])
+        den = a - 2.0 * b + c
+        off = 0.5 * (a - c) / den if den < 0 else 0.0
+        return float(freq[i] + off * (freq[1] - freq[0]))
+    return float(freq[i])
+
+
+def fundamental_phase(z: Array, dt: float, period: float) -> Array:
+    """The unwrapped, non-decreasing phase (rad) of a uniformly sampled signal [n, d].
+
+    Every column is band-passed around the fundamental (PHASE_BAND), turned into an analytic
+    signal and aligned to the strongest; the angle of their sum is the phase. Where the motion
+    stops (a pause) the phase holds.
+    """
+    n = z.shape[0]
+    pad = min(n - 1, int(round(period / dt)))
+    zp = np.concatenate([z[:pad][::-1], z, z[n - pad :][::-1]])
+    spec = np.fft.fft(zp, axis=0)
+    freq = np.fft.fftfreq(zp.shape[0], dt)
+    f0 = 1.0 / period
+    band = (freq > PHASE_BAND[0] * f0) & (freq < PHASE_BAND[1] * f0)
+    an = np.fft.ifft(np.where(band[:, None], 2.0 * spec, 0.0), axis=0)[pad : pad + n]
+    power = np.mean(np.abs(an) ** 2, axis=0)
+    ref = an[:, int(np.argmax(power))]
+    rot = np.sum(an * np.conj(ref)[:, None], axis=0)
+    combined = an @ (np.conj(rot) / np.maximum(np.abs(rot), 1e-300))
+    theta = np.unwrap(np.angle(combined))
+    if theta[-1] < theta[0]:
+        theta = -theta
+    return np.asarray(np.maximum.accumulate(theta - theta[0]))
+
+
+@dataclass
+class Cycles:
+    """Cycles cut from a recording by its phase, each compared with the median cycle.
+
+    ``bounds`` (k + 1) are the sample positions (fractional, uniform grid) where each cycle
+    starts and the last ends; ``duration`` (s) of each; ``shape`` its shape error against the
+    median cycle (1 - squared correlation after removing its mean: 0 = the same shape at any
+    size, 1 = unrelated); ``gain`` its size relative to the median cycle; ``centre`` how far
+    its mean lies from the line through its neighbours' (in units of the median cycle's RMS
+    size); ``tempo`` its duration over its neighbours' median duration.
+    """
+
+    bounds: Array
+    duration: Array
+    shape: Array
+    gain: Array
+    centre: Array
+    tempo: Array
+    curves: Array  # (k, CYCLE_POINTS, d), each cycle less its mean, on a uniform phase grid
+
+    def consecutive_difference(self, k: Array) -> float:
+        """Median normalised difference between consecutive cycles among ``k`` (0 = same)."""
+        ks = np.asarray(k, dtype=int)
+        pairs = ks[:-1][np.diff(ks) == 1]
+        if pairs.size == 0:
+            return math.nan
+        a, b = self.curves[pairs], self.curves[pairs + 1]
+        num = np.sum((a - b) ** 2, axis=(1, 2))
+        den = np.sum(a * a, axis=(1, 2)) + np.sum(b * b, axis=(1, 2))
+        return float(np.median(num / np.maximum(den, 1e-300)))
+
+
+def cut_cycles(
+    theta: Array, within: Array, raw: Array, dt: float, *, offset: float = 0.0
+) -> Cycles:
+    """Cut a uniformly sampled recording into cycles at ``theta = offset + 2 pi k``.
+
+    ``within`` [n, d] is the motion less its drift (what the shapes are compared on), ``raw``
+    [n, d] the same features with the drift (what the centres are compared on).
+    """
+    n = theta.size
+    first = math.floor((theta[0] - offset) / TWO_PI + 1e-9) + 1  # a crossing, not the start
+    last = math.floor((theta[-1] - offset) / TWO_PI + 1e-9)
+    levels = offset + TWO_PI * np.arange(first, last + 1)
+    # first sample at or after each level (the phase is non-decreasing), interpolated
+    idx = np.arange(n, dtype=float)
+    j = np.searchsorted(theta, levels, side="left")
+    j = np.clip(j, 1, n - 1)
+    t0, t1 = theta[j - 1], theta[j]
+    frac = np.where(t1 > t0, (levels - t0) / np.where(t1 > t0, t1 - t0, 1.0), 1.0)
+    bounds = np.clip(j - 1 + frac, 0.0, n - 1.0)
+    k = bounds.size - 1
+    d = within.shape[1]
+    if k < 1:
+        z = np.zeros(0)
+        return Cycles(bounds, z, z, z, z, z, np.zeros((0, CYCLE_POINTS, d)))
+    duration = np.diff(bounds) * dt
+    grid = np.arange(CYCLE_POINTS) / CYCLE_POINTS
+    curves = np.empty((k, CYCLE_POINTS, d))
+    centres = np.empty((k, d))
+    for c in range(k):
+        a, b = bounds[c], bounds[c + 1]
+        lo, hi = int(math.floor(a)), min(int(math.ceil(b)) + 1, n)
+        ph = theta[lo:hi]
+        target = levels[c] + TWO_PI * grid
+        pos = np.interp(target, ph, idx[lo:hi]) if hi - lo > 1 else np.full(grid.size, a)
+        cur = np.stack([np.interp(pos, idx, within[:, m]) for m in range(d)], axis=1)
+        rawc = np.stack([np.interp(pos, idx, raw[:, m]) for m in range(d)], axis=1)
+        curves[c] = cur - cur.mean(axis=0)
+        centres[c] = rawc.mean(axis=0)
+    med = np.median(curves, axis=0)
+    med_sq = max(float(np.sum(med * med)), 1e-300)
+    dots = np.sum(curves * med, axis=(1, 2))
+    own = np.maximum(np.sum(curves * curves, axis=(1, 2)), 1e-300)
+    gain = dots / med_sq
+    shape = 1.0 - np.clip(dots, 0.0, None) ** 2 / (own * med_sq)
+    size = math.sqrt(med_sq / CYCLE_POINTS)
+    # tempo: against the median duration of the neighbours (a drifting tempo is allowed)
+    tempo = np.empty(k)
+    for c in range(k):
+        nb = np.r_[max(0, c - 3) : c, c + 1 : min(k, c + 4)]
+        tempo[c] = duration[c] / float(np.median(duration[nb])) if nb.size else 1.0
+    sane = (shape < 0.5) & (np.abs(np.log(np.maximum(tempo, 1e-300))) < math.log(1.5))
+    centre = np.full(k, math.inf)
+    for c in range(k):
+        nb = np.r_[max(0, c - 3) : c, c + 1 : min(k, c + 4)]
+        nb = nb[sane[nb]]
+        if nb.size == 0:
+            continue
+        if nb.size >= 2 and np.ptp(nb) > 0:
+            coef = np.polyfit(nb.astype(float), centres[nb], 1)
+            pred = coef[0] * c + coef[1]
+        else:
+            pred = centres[nb].mean(axis=0)
+        centre[c] = float(np.linalg.norm(centres[c] - pred)) / size
+    return Cycles(bounds, duration, shape, gain, centre, tempo, curves)

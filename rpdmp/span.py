@@ -17,7 +17,15 @@ import numpy as np
 
 from ._checks import TWO_PI
 from .manifolds.base import Array
-from .period import PeriodError, coarse_period, estimate_phase
+from .period import (
+    Cycles,
+    PeriodError,
+    coarse_period,
+    cut_cycles,
+    estimate_phase,
+    fundamental,
+    fundamental_phase,
+)
 
 #: what a user can do about a recording whose period cannot be verified
 WHAT_TO_DO = (
@@ -107,6 +115,18 @@ class Span:
     source: str
     repeat_error: float
     warnings: list[str] = field(default_factory=list)
+    #: the cycles found (start of each and end of the last, s from the recording's first
+    #: sample), whether each was accepted, and which were bridged inside the span; empty when
+    #: the period was given or a window chosen
+    cycle_times: Array = field(default_factory=lambda: np.zeros(0))
+    cycle_good: Array = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    bridged: list[int] = field(default_factory=list)
+    #: strokes in the span: its cycles, with a pause counted by the motion around it
+    n_strokes: int = 0
+
+    def __post_init__(self) -> None:
+        if self.n_strokes == 0:
+            self.n_strokes = self.n_cycles
 
 
 def _features(coords: Mapping[str, Array]) -> dict[str, Array]:
@@ -214,6 +234,53 @@ def _whole_cycles(total: float) -> int:
 
 
 def find_span(
+    tt: Array,
+    coords: Mapping[str, Array],
+    *,
+    period: float | None = None,
+    start_s: float | None = None,
+    end_s: float | None = None,
+    one_period: bool = False,
+) -> Span:
+    """The periodic part of a recording: period, phase per sample and whole cycles.
+
+    ``coords`` holds each channel's chart coordinates at times ``tt``. The kinematic channels
+    set the phase when there are any (a stiffness profile may repeat at a fraction of the
+    period). Without ``start_s``/``end_s`` (seconds from ``tt[0]``) the rest at either end is
+    trimmed and the span where the motion repeats is found cycle by cycle (see
+    ``docs/recordings.md``); ``one_period`` declares the window one period (sample 0 follows
+    the last sample); ``period`` (s) is used as given.
+    """
+    if period is not None or start_s is not None or end_s is not None or one_period:
+        return _repeat_span(
+            tt, coords, period=period, start_s=start_s, end_s=end_s, one_period=one_period
+        )
+    feats = _features(coords)
+    a, b = active_range(tt, np.concatenate(list(feats.values()), axis=1))
+    found = _cycle_span(tt, coords, a, b)  # the verdict: raises when no cycles agree
+    if found.bridged:
+        return found
+    # Where the cycles run unbroken, the phase model over the repeating part (one smooth
+    # phase for the whole span) places the ends and the period more precisely than cycle
+    # boundaries do; it is used when it agrees with the cycles.
+    try:
+        smooth = _repeat_span(tt, coords)
+    except PeriodError:
+        return found
+    agree = (
+        smooth.verified
+        and abs(smooth.period / found.period - 1.0) < AGREE_PERIOD
+        and abs(smooth.n_cycles - found.n_cycles) <= 1
+        and abs(float(tt[smooth.start] - tt[found.start])) < found.period
+    )
+    if not agree:
+        return found
+    smooth.cycle_times, smooth.cycle_good = found.cycle_times, found.cycle_good
+    smooth.n_strokes = smooth.n_cycles
+    return smooth
+
+
+def _repeat_span(
     tt: Array,
     coords: Mapping[str, Array],
     *,
@@ -442,3 +509,331 @@ def _linear_phase(tt: Array, a: int, b: int, per: float) -> Array:
     phase[:a] = -1.0
     phase[b:] = math.inf
     return phase
+
+
+# ---------------------------------------------------------------------- cycle by cycle
+#: a cycle whose shape error against the median cycle (1 - squared correlation) is below this
+#: has the cycle's shape, at any size
+SHAPE_MAX = 0.3
+#: a cycle this small against the median cycle is the hand holding, not a stroke
+GAIN_MIN = 0.3
+GAIN_MAX = 2.5
+#: a cycle whose mean lies further than this (RMS sizes of the median cycle) from the line
+#: through its neighbours' means has moved (a slow drift stays on the line)
+CENTRE_MAX = 0.6
+#: a cycle lasting more than this factor longer or shorter than its neighbours is not one
+TEMPO_MAX = 1.35
+#: speed (fraction of the median in a bridged stretch) below which the hand is holding
+STILL_SPEED = 0.25
+#: bad cycles bridged inside a span: one, or up to this many around a pause
+PAUSE_BRIDGE = 3
+#: cycle-cut offsets tried (fractions of a cycle); the one keeping the most cycles is used
+CUT_OFFSETS = (0.0, 0.25, 0.5, 0.75)
+#: a channel whose within-cycle motion has less than this share of the best channel's
+#: periodicity does not set the phase
+CHANNEL_SHARE = 0.5
+#: the period from the interior cycles only (else every accepted cycle of the span)
+INTERIOR_PERIOD = False
+#: the smooth phase model's span is used when its period is this close to the cycles'
+AGREE_PERIOD = 0.03
+
+
+def _uniform_channels(
+    tt: Array, coords: Mapping[str, Array], a: int, b: int
+) -> tuple[Array, float, dict[str, Array]]:
+    t = tt[a:b]
+    dt = float(np.median(np.diff(t)))
+    n = int(math.floor((t[-1] - t[0]) / dt + 1e-6)) + 1
+    tu = t[0] + dt * np.arange(n)
+    out = {
+        name: np.stack([np.interp(tu, t, c[a:b, j]) for j in range(c.shape[1])], axis=1)
+        for name, c in coords.items()
+    }
+    return tu, dt, out
+
+
+def _harmonic_share(x: Array, dt: float, period: float) -> float:
+    """Share of a signal's power (above half the fundamental) at its first four harmonics."""
+    n = x.shape[0]
+    spec = np.sum(np.abs(np.fft.rfft(x * np.hanning(n)[:, None], axis=0)) ** 2, axis=1)
+    f = np.fft.rfftfreq(n, dt) * period  # in harmonics of the fundamental
+    above = f > 0.5
+    near = np.zeros_like(above)
+    for k in range(1, 5):
+        near |= np.abs(f - k) < 0.2 * k
+    return float(spec[near & above].sum() / max(float(spec[above].sum()), 1e-300))
+
+
+def _judge(cyc: Cycles) -> tuple[Array, dict[str, Array]]:
+    reasons = {
+        "shape": cyc.shape >= SHAPE_MAX,
+        "size": (cyc.gain < GAIN_MIN) | (cyc.gain > GAIN_MAX),
+        "duration": np.abs(np.log(np.maximum(cyc.tempo, 1e-300))) > math.log(TEMPO_MAX),
+        "place": ~(cyc.centre <= CENTRE_MAX),
+    }
+    bad = np.zeros(cyc.shape.size, dtype=bool)
+    for r in reasons.values():
+        bad |= r
+    return ~bad, reasons
+
+
+def _bridged_runs(good: Array, pause: Array) -> list[tuple[int, int, list[int]]]:
+    """Runs [i, j) of good cycles joined across one bad cycle or a pause (a few bad cycles,
+    one of them long or still), with the bad cycles bridged."""
+    k = good.size
+    runs: list[tuple[int, int]] = []
+    i = 0
+    while i < k:
+        if good[i]:
+            j = i
+            while j < k and good[j]:
+                j += 1
+            runs.append((i, j))
+            i = j
+        else:
+            i += 1
+    merged: list[tuple[int, int, list[int]]] = []
+    for r in runs:
+        if merged:
+            i0, j0, br = merged[-1]
+            gap = list(range(j0, r[0]))
+            if len(gap) == 1 or (len(gap) <= PAUSE_BRIDGE and pause[gap].any()):
+                merged[-1] = (i0, r[1], br + gap)
+                continue
+        merged.append((r[0], r[1], []))
+    return merged
+
+
+def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
+    """The span found cycle by cycle (no period given, no window): see ``docs/recordings.md``.
+
+    The rhythm comes from the velocity spectrum; the recording is cut into cycles at its
+    phase; every cycle is compared with the median cycle (shape at any size, place against its
+    neighbours, duration against theirs); the span is the longest run of good cycles, across a
+    single bad cycle or a pause; the period is the mean duration of its interior good cycles.
+    """
+    kinematic = [n for n in coords if n != "stiffness"] or list(coords)
+    tu, dt, chans = _uniform_channels(tt, coords, a, b)
+    moving = [n for n in kinematic if float(np.sqrt(np.mean(np.var(chans[n], axis=0)))) > STILL]
+    if not moving:
+        raise PeriodError("demonstration: every channel is constant; there is no cycle")
+    try:
+        p0, _ = fundamental(tu, [chans[n] for n in moving])
+    except PeriodError as exc:
+        raise PeriodError(
+            f"{exc}: {WHAT_TO_DO}", best_period=exc.best_period, best_difference=exc.best_difference
+        ) from exc
+    from scipy.ndimage import uniform_filter1d
+
+    # each channel weighted by its motion within a cycle (its drift removed), so that a mean
+    # orientation wandering more than the hand swings does not set the phase
+    win = max(3, int(round(p0 / dt)))
+    within, raw, share = {}, {}, {}
+    for n in moving:
+        c = chans[n]
+        w = c - uniform_filter1d(c, win, axis=0, mode="nearest")
+        sd = float(np.sqrt(np.sum(np.var(w, axis=0))))
+        if sd <= STILL:
+            continue
+        within[n], raw[n] = w / sd, c / sd
+        share[n] = _harmonic_share(w, dt, p0)
+    if not within:
+        raise PeriodError("demonstration: every channel is constant; there is no cycle")
+    lead = max(share.values())
+    chosen = [n for n in within if share[n] >= CHANNEL_SHARE * lead]
+    zw = np.concatenate([within[n] for n in chosen], axis=1)
+    zr = np.concatenate([raw[n] for n in chosen], axis=1)
+    theta = fundamental_phase(zw, dt, p0)
+
+    best: tuple[int, float, Cycles, Array, dict[str, Array], tuple[int, int, list[int]] | None]
+    best = (-2, 0.0, cut_cycles(theta, zw, zr, dt), np.zeros(0, bool), {}, None)
+    for off in CUT_OFFSETS:
+        cyc = cut_cycles(theta, zw, zr, dt, offset=TWO_PI * off)
+        good, reasons = _judge(cyc)
+        pause = (cyc.tempo > TEMPO_MAX) | (cyc.gain < GAIN_MIN)
+        runs = _bridged_runs(good, pause)
+        run = max(runs, key=lambda r: (r[1] - r[0] - len(r[2]), -len(r[2])), default=None)
+        score = -1 if run is None else run[1] - run[0] - len(run[2])
+        if score > best[0]:
+            best = (score, TWO_PI * off, cyc, good, reasons, run)
+    score, _, cyc, good, reasons, run = best
+    k = cyc.duration.size
+    cycle_times = tu[0] - tt[0] + cyc.bounds * dt
+    found = float(np.median(cyc.duration)) if k else p0
+    if k < 2 or run is None or score < 2:
+        _refuse(k, found, cyc, good, reasons, cycle_times, p0)
+    assert run is not None
+    i, j, bridged = run
+    inside = [c for c in range(i, j) if c not in bridged]
+    interior = inside[1:-1] if INTERIOR_PERIOD and len(inside) >= 5 else inside
+    template = np.median(cyc.curves[inside], axis=0)
+    bounds = _refine_bounds(cyc.bounds, zr, template, i, j)
+    duration = np.diff(bounds) * dt
+    # next to a pause the fundamental's phase runs on into the stillness: those cycles are
+    # accepted but their durations are left out of the period
+    near = {c + d for c in bridged for d in (-1, 1)}
+    steady = [c for c in interior if c not in near] or interior
+    per = float(np.mean(duration[steady]))
+    t_start = float(tu[0] + bounds[i] * dt)
+    t_stop = float(tu[0] + bounds[j] * dt)
+    start = int(np.searchsorted(tt, t_start - 1e-9 * dt))
+    stop = int(np.searchsorted(tt, t_stop - 1e-9 * dt))
+    stop = min(max(stop, start + 2), tt.size)
+    # the phase between the refined boundaries: the fundamental's phase, stretched so that
+    # each cycle runs from one boundary to the next
+    idx = np.arange(theta.size, dtype=float)
+    at = np.interp(bounds, idx, theta)
+    ks = np.arange(bounds.size, dtype=float) - i
+    pos = np.interp(tt, tu, idx)
+    th_t = np.interp(pos, idx, theta)
+    th = np.interp(th_t, at, TWO_PI * ks) if np.all(np.diff(at) > 0) else th_t - at[i]
+    th = np.where(th_t < at[0], TWO_PI * ks[0] + th_t - at[0], th)
+    th = np.where(th_t > at[-1], TWO_PI * ks[-1] + th_t - at[-1], th)
+    phase = np.where(tt < tu[0], -1.0, np.where(tt > tu[-1], math.inf, th))
+    warnings: list[str] = []
+    for q in bridged:
+        if cyc.tempo[q] > TEMPO_MAX or cyc.gain[q] < GAIN_MIN:
+            warnings.append(
+                f"the motion paused in cycle {q - i + 1} of the span ({cycle_times[q]:.3g} - "
+                f"{cycle_times[q + 1]:.3g} s, {cyc.duration[q]:.3g} s long); the span bridges it"
+            )
+    repeat = cyc.consecutive_difference(np.asarray(inside))
+    # strokes: each accepted cycle, and in a bridged stretch its moving time over the period
+    strokes = len(inside)
+    from scipy.ndimage import uniform_filter1d
+
+    seg = zw[int(bounds[i]) : int(math.ceil(bounds[j])) + 1]
+    speed = np.linalg.norm(np.diff(seg, axis=0), axis=1) / dt
+    smooth_speed = uniform_filter1d(speed, max(1, int(0.25 * per / dt))) if speed.size else speed
+    ref = float(np.median(smooth_speed)) if speed.size else 0.0
+    for g0, g1 in _groups(bridged):
+        gap = float(np.sum(duration[g0:g1]))
+        still = _still_time(zw[int(bounds[g0]) : int(math.ceil(bounds[g1])) + 1], dt, per, ref)
+        strokes += max(1, round((gap - still) / per))
+    span = Span(
+        per,
+        phase,
+        start,
+        stop,
+        j - i,
+        True,
+        "estimated",
+        repeat,
+        warnings,
+        cycle_times,
+        good,
+        [c - i for c in bridged],
+        strokes,
+    )
+    return span
+
+
+def _groups(cycles: list[int]) -> list[tuple[int, int]]:
+    """Consecutive cycle numbers grouped as [first, last + 1)."""
+    out: list[tuple[int, int]] = []
+    for c in cycles:
+        if out and out[-1][1] == c:
+            out[-1] = (out[-1][0], c + 1)
+        else:
+            out.append((c, c + 1))
+    return out
+
+
+def _still_time(z: Array, dt: float, per: float, ref: float) -> float:
+    """Seconds in which the hand barely moves (speed under STILL_SPEED of ``ref``)."""
+    if z.shape[0] < 3:
+        return 0.0
+    from scipy.ndimage import uniform_filter1d
+
+    v = np.linalg.norm(np.diff(z, axis=0), axis=1) / dt
+    v = uniform_filter1d(v, max(1, int(0.25 * per / dt)), mode="nearest")
+    return float(np.sum(v < STILL_SPEED * ref) * dt) if v.size else 0.0
+
+
+def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> Array:
+    """Cycle boundaries (fractional samples) moved to where the median cycle fits best.
+
+    The fundamental's phase is smoothed over about a cycle and is biased where the motion
+    changes (next to an approach, a pause, the ends); around each boundary the recording is
+    matched against the median cycle at the local period (a free offset absorbs the drift),
+    on both sides inside the span and on the inner side at its ends.
+    """
+    m = template.shape[0]
+    grid = np.arange(m, dtype=float)
+    out = bounds.copy()
+    n = z.shape[0]
+    shifts = np.linspace(-0.25, 0.25, 41)
+    for k in range(max(i, 0), min(j, bounds.size - 1) + 1):
+        b = bounds[k]
+        left = bounds[k] - bounds[k - 1] if k > 0 else bounds[k + 1] - bounds[k]
+        right = bounds[k + 1] - bounds[k] if k + 1 < bounds.size else left
+        per = 0.5 * (left + right)
+        lo = b - 0.5 * per if k > i else b
+        hi = b + 0.5 * per if k < j else b
+        idx = np.arange(max(0, math.ceil(lo)), min(n, math.floor(hi) + 1))
+        if idx.size < 4:
+            continue
+        x = z[idx]
+        errs = np.empty(shifts.size)
+        for s_i, sh in enumerate(shifts):
+            u = (idx - b - sh * per) / per * m
+            model = np.stack(
+                [np.interp(u, grid, template[:, c], period=m) for c in range(x.shape[1])], axis=1
+            )
+            r = x - model
+            r -= r.mean(axis=0)
+            errs[s_i] = float(np.sum(r * r))
+        q = int(np.argmin(errs))
+        off = shifts[q]
+        if 0 < q < shifts.size - 1:
+            a_, b_, c_ = errs[q - 1 : q + 2]
+            den = a_ - 2.0 * b_ + c_
+            if den > 0:
+                off += 0.5 * (a_ - c_) / den * (shifts[1] - shifts[0])
+        out[k] = b + off * per
+    out[i : j + 1] = np.maximum.accumulate(out[i : j + 1])
+    return out
+
+
+def _refuse(
+    k: int,
+    found: float,
+    cyc: Cycles,
+    good: Array,
+    reasons: dict[str, Array],
+    cycle_times: Array,
+    p0: float,
+) -> None:
+    """Raise the PeriodError that says what was found and what would work."""
+    if k < 2:
+        raise PeriodError(
+            f"demonstration: the motion does not repeat (best candidate period {p0:.3g} s: "
+            f"{k} whole cycle{'s' if k != 1 else ''} of it were found); a period needs two "
+            f"whole cycles to be verified: {WHAT_TO_DO}",
+            best_period=p0,
+            best_difference=math.nan,
+        )
+    why = ", ".join(f"{int(r.sum())} in {name}" for name, r in reasons.items() if int(r.sum()) > 0)
+    diff = cyc.consecutive_difference(np.arange(k))
+    # the longest stretch of cycles at least alike in shape, as a window to try
+    alike = cyc.shape < 2 * SHAPE_MAX
+    runs = _bridged_runs(alike, np.zeros(k, dtype=bool))
+    hint = ""
+    if runs:
+        i, j, _ = max(runs, key=lambda r: r[1] - r[0])
+        if j - i >= 2:
+            hint = (
+                f" the strokes at {cycle_times[i]:.3g} - {cycle_times[j]:.3g} s look most "
+                f"alike: try that window (start, end) with period {found:.3g} s"
+            )
+    advice = hint or f" try period {found:.3g} s if that is the rhythm, or a window around it"
+    if not hint and not good.any():
+        advice = f" nothing in the recording repeats: {WHAT_TO_DO}"
+    raise PeriodError(
+        f"demonstration: no clear period: no two cycles in a row agree (best candidate period "
+        f"{found:.3g} s: "
+        f"{k} cycles were cut at it, {int(good.sum())} accepted; rejected: {why}; "
+        f"consecutive cycles differ by {diff:.2f}, 0 = identical);{advice}",
+        best_period=found,
+        best_difference=diff,
+    )

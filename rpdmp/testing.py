@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,6 +35,7 @@ __all__ = [
     "position_cycle",
     "quaternion_distance",
     "quaternion_from_rotvec",
+    "real_like_options",
     "realistic_recording",
     "rotation_angle",
     "rotation_matrix_cycle",
@@ -292,6 +294,10 @@ class Recording:
     ``t[0]``), ``n_cycles`` whole cycles of mean period ``period`` (s); ``phase`` is the true
     phase of every sample (rad, 0 at ``start_s``; NaN outside the periodic part).
     ``clean_position`` is the position without noise or tremor.
+    ``cycle_times`` holds the true start of every cycle and the end of the last
+    (``n_cycles + 1`` times, s from ``t[0]``); ``pause`` the (start, end) of a mid-recording
+    pause (or None); ``nan_gaps`` the (first index, length) of every run of NaN samples and
+    ``missing_times`` the times of the samples left out of ``t`` (missing samples).
     """
 
     t: Array
@@ -304,6 +310,10 @@ class Recording:
     end_s: float
     phase: Array
     clean_position: Array
+    cycle_times: Array = field(default_factory=lambda: np.zeros(0))
+    pause: tuple[float, float] | None = None
+    nan_gaps: tuple[tuple[int, int], ...] = ()
+    missing_times: Array = field(default_factory=lambda: np.zeros(0))
 
 
 def _rotvec_from_quaternion(q: Array) -> Array:
@@ -343,6 +353,31 @@ def _cycle_pose(phi: Array, size: float) -> tuple[Array, Array, Array]:
     return pos, rot, k
 
 
+def _smooth_wander(rng: np.random.Generator, n: int, width: int) -> Array:
+    """A smooth random motion (n, 3) of unit peak, correlated over about ``width`` samples."""
+    if n == 0:
+        return np.zeros((0, 3))
+    kernel = np.hanning(max(3, width))
+    steps = rng.standard_normal((n + kernel.size, 3))
+    walk = np.stack([np.convolve(steps[:, j], kernel, "valid")[:n] for j in range(3)], axis=1)
+    return walk / max(float(np.abs(walk).max()), 1e-300)
+
+
+def _rot_z(angle: Array, v: Array) -> Array:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([c * v[:, 0] - s * v[:, 1], s * v[:, 0] + c * v[:, 1], v[:, 2]], axis=1)
+
+
+def _runs(
+    rng: np.random.Generator, count: int, longest: int, lo: int, hi: int
+) -> list[tuple[int, int]]:
+    """``count`` non-overlapping runs (first index, length 1..longest) inside [lo, hi)."""
+    if count <= 0 or hi - lo < 4 * count * (longest + 1):
+        return []
+    slots = np.sort(rng.choice((hi - lo) // (2 * longest + 2), count, replace=False))
+    return [(lo + int(k) * (2 * longest + 2) + 1, int(rng.integers(1, longest + 1))) for k in slots]
+
+
 def realistic_recording(
     n_cycles: int = 8,
     *,
@@ -355,6 +390,20 @@ def realistic_recording(
     retreat_s: float = 1.5,
     size: float = 0.12,
     stiffness: bool = False,
+    tempo_jitter: float = 0.0,
+    tempo_drift: float = 0.0,
+    orientation_swing: float = 1.0,
+    orientation_drift: float = 0.0,
+    position_drift: float = 0.0,
+    first_stroke: float = 1.0,
+    ramp_cycles: float = 2.0,
+    pause_s: float = 0.0,
+    pause_turn: float = 0.0,
+    hold_s: float = 0.0,
+    residual: float = 0.03,
+    nan_gaps: int = 0,
+    missing_gaps: int = 0,
+    gap_samples: int = 3,
     seed: int = 0,
 ) -> Recording:
     """What a person records when teaching a rhythmic motion (seeded, numpy only).
@@ -364,18 +413,47 @@ def realistic_recording(
     and sensor noise together ``noise`` times the cycle's RMS size, a retreat and rest again.
     Position, orientation (about 0.4 rad of swing) and optionally a stiffness profile.
 
+    What real kinesthetic recordings have besides (all off by default; see
+    :func:`real_like_options` for measured values, and ``docs/recordings.md``):
+
+    - ``tempo_jitter``: each stroke's duration varies by this fraction (standard deviation);
+      ``tempo_drift``: the stroke duration drifts from ``(1 + d/2)`` to ``(1 - d/2)`` times
+      ``period`` over the recording (both smoothed, so the rate stays continuous);
+    - ``orientation_swing``: the within-cycle orientation swing scaled by this factor;
+      ``orientation_drift`` (rad): the mean orientation turns this much over the cycles;
+      ``position_drift`` (m): the cycle's centre moves this much (mostly down, in z);
+    - ``first_stroke``: the first stroke's amplitude relative to the others, ramping up to the
+      full stroke over ``ramp_cycles`` cycles;
+    - ``pause_s``: a pause (regripping) in the middle cycle, during which the hand holds with
+      ``residual`` (fraction of ``size``) of slow motion and after which the stroke axis has
+      turned by ``pause_turn`` rad about z;
+    - ``hold_s``: the hand holds still (with the same residual motion) after the last cycle,
+      before the retreat;
+    - ``nan_gaps`` runs of NaN position and orientation samples and ``missing_gaps`` runs of
+      samples left out of ``t`` (each 1 .. ``gap_samples`` long), inside the cycles.
+
+    ``period`` of the returned recording is the cycles' mean duration (pause left out).
+
     Variants: ``n_cycles=1`` with ``rest_s = approach_s = retreat_s = 0`` and
     ``rate_wobble=0`` is exactly one period of ``round(period * sample_rate)`` samples (sample
     0 follows the last); ``n_cycles=0`` is a motion that never repeats (a smooth wander of
     ``4 * period`` seconds) between the approach and the retreat.
     """
     rng = np.random.default_rng(seed)
+    # the properties of real recordings draw from their own generator, so that the default
+    # recordings stay what they were
+    rng2 = np.random.default_rng([int(seed), 7])
     dt = 1.0 / float(sample_rate)
     home = np.array([0.45, -0.25, 0.55])
     centre = np.array([0.55, 0.05, 0.35])
     q_home = np.array([0.0, 1.0, 0.0, 0.0])
     q_centre = quaternion_from_rotvec(np.array([np.pi - 0.3, 0.2, 0.1]))
     q_centre = _qmul(q_centre, np.array([1.0, 0.0, 0.0, 0.0]))
+    tempo = tempo_jitter != 0.0 or tempo_drift != 0.0
+    pause: tuple[float, float] | None = None
+    n_pause = n_hold = 0
+    i_pause = 0
+    cycle_times = np.zeros(0)
 
     # the cycles: the phase as a function of time, at a slowly wavering rate
     if n_cycles > 0:
@@ -386,18 +464,63 @@ def realistic_recording(
             2.0 * np.pi * tf / (1.9 * period) + psi[1]
         )
         rate = (1.0 + rate_wobble * slow) * 2.0 * np.pi / period
+        if tempo:
+            # stroke durations drifting and varying stroke to stroke; the rate between them
+            # smoothed over half a stroke
+            dur = period * np.linspace(1 + 0.5 * tempo_drift, 1 - 0.5 * tempo_drift, n_cycles)
+            dur = dur * np.maximum(1.0 + tempo_jitter * rng2.standard_normal(n_cycles), 0.3)
+            edges = np.concatenate([[0.0], np.cumsum(dur)])
+            k = np.clip(np.searchsorted(edges, tf, side="right") - 1, 0, n_cycles - 1)
+            base = 2.0 * np.pi / dur[k]
+            w = np.hanning(max(3, int(0.5 * period / dt)))
+            padded = np.concatenate([np.full(w.size, base[0]), base, np.full(w.size, base[-1])])
+            base = np.convolve(padded, w / w.sum(), "same")[w.size : w.size + base.size]
+            rate = base * (1.0 + rate_wobble * slow)
         ph = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
         cycles_s = float(np.interp(2.0 * np.pi * n_cycles, ph, tf))
         n_cyc = int(round(cycles_s / dt))
         t_cyc = np.arange(n_cyc) * dt
         phi = np.interp(t_cyc, tf, ph)
-        if rate_wobble == 0.0:
+        if rate_wobble == 0.0 and not tempo:
             phi = 2.0 * np.pi * t_cyc / (n_cyc * dt / n_cycles)
         mean_period = n_cyc * dt / n_cycles
+        cycle_times = np.interp(2.0 * np.pi * np.arange(n_cycles + 1), phi, t_cyc)
+        cycle_times[-1] = n_cyc * dt
+        if pause_s > 0.0 and n_cycles >= 2:
+            # the phase stalls somewhere in the middle cycle while the hand regrips
+            p_stall = 2.0 * np.pi * (n_cycles // 2 + rng2.uniform(0.1, 0.9))
+            i_pause = int(np.searchsorted(phi, p_stall))
+            n_pause = int(round(pause_s / dt))
+            phi = np.concatenate([phi[:i_pause], np.full(n_pause, phi[i_pause]), phi[i_pause:]])
+            pause = (i_pause * dt, (i_pause + n_pause) * dt)
+            later = cycle_times >= i_pause * dt
+            cycle_times = np.where(later, cycle_times + n_pause * dt, cycle_times)
+        n_cycles_samples = phi.size
+        n_hold = int(round(hold_s / dt))
+        phi = np.concatenate([phi, np.full(n_hold, phi[-1] if phi.size else 0.0)])
+        n_cyc = phi.size
         c_pos, c_rot, c_k = _cycle_pose(phi, size)
-        c_pos = c_pos + centre
+        if first_stroke != 1.0:
+            amp = 1.0 - (1.0 - first_stroke) * np.clip(1.0 - phi / (2 * np.pi * ramp_cycles), 0, 1)
+            c_pos, c_rot = c_pos * amp[:, None], c_rot * amp[:, None]
+        c_rot = c_rot * float(orientation_swing)
+        if n_pause:
+            turn = np.zeros(n_cyc)
+            turn[i_pause : i_pause + n_pause] = pause_turn * _min_jerk(np.arange(n_pause) / n_pause)
+            turn[i_pause + n_pause :] = pause_turn
+            c_pos, c_rot = _rot_z(turn, c_pos), _rot_z(turn, c_rot)
+        if n_pause or n_hold:
+            # the held hand is not perfectly still
+            still = np.zeros(n_cyc, dtype=bool)
+            still[i_pause : i_pause + n_pause] = True
+            still[n_cycles_samples:] = True
+            c_pos[still] += residual * size * _smooth_wander(rng2, int(still.sum()), int(0.6 / dt))
+        s = np.arange(n_cyc) / max(n_cyc - 1, 1)
+        drift_dir = np.array([0.15, 0.1, -1.0]) / np.linalg.norm([0.15, 0.1, -1.0])
+        c_pos = c_pos + centre + float(position_drift) * s[:, None] * drift_dir
     else:  # a wander: smoothed random walk, never repeating
         n_cyc = int(round(4.0 * period / dt))
+        n_cycles_samples = n_cyc
         phi = np.full(n_cyc, np.nan)
         steps = rng.standard_normal((n_cyc, 6))
         kernel = np.hanning(max(3, int(0.4 * period / dt)))
@@ -411,7 +534,14 @@ def realistic_recording(
         c_rot = 0.3 * walk[:, 3:]
         c_k = np.broadcast_to(np.diag([1500.0, 1500.0, 1500.0]), (n_cyc, 3, 3)).copy()
         mean_period = math.nan
-    c_q = np.stack([_qmul(quaternion_from_rotvec(r), q_centre) for r in c_rot])
+        s = np.zeros(n_cyc)
+    if orientation_drift != 0.0:
+        axis = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
+        turned = quaternion_from_rotvec(float(orientation_drift) * s[:, None] * axis)
+        q_mean = _qmul(turned, q_centre)
+        c_q = _qmul(quaternion_from_rotvec(c_rot), q_mean)
+    else:
+        c_q = np.stack([_qmul(quaternion_from_rotvec(r), q_centre) for r in c_rot])
 
     # rest, approach, cycles, retreat, rest
     n_rest, n_app, n_ret = (int(round(x / dt)) for x in (rest_s, approach_s, retreat_s))
@@ -444,13 +574,14 @@ def realistic_recording(
     q = q * np.where(np.sum(q * q_centre, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
 
     # tremor (about 8.5 Hz, a slowly varying direction) and white sensor noise, half each
-    rms = float(np.sqrt(np.mean(np.sum((c_pos - c_pos.mean(axis=0)) ** 2, axis=1))))
+    cyc = c_pos[:n_cycles_samples]
+    rms = float(np.sqrt(np.mean(np.sum((cyc - cyc.mean(axis=0)) ** 2, axis=1))))
     level = float(noise) * rms / math.sqrt(2.0)
     trem_dir = rng.standard_normal(3)
     trem = np.sin(2.0 * np.pi * 8.5 * t + rng.uniform(0, 2 * np.pi))[:, None] * trem_dir
     trem *= level / max(float(np.sqrt(np.mean(np.sum(trem**2, axis=1)))), 1e-300)
     position = clean + trem + rng.standard_normal((n, 3)) * (level / math.sqrt(3.0))
-    rot_rms = 0.25
+    rot_rms = 0.25 * float(orientation_swing)
     q_noise = quaternion_from_rotvec(
         rng.standard_normal((n, 3)) * (float(noise) * rot_rms / math.sqrt(3.0))
     )
@@ -461,16 +592,76 @@ def realistic_recording(
         stiff = k + 0.5 * (g + np.swapaxes(g, -1, -2))
     start = n_rest + n_app
     phase = np.full(n, np.nan)
-    phase[start : start + n_cyc] = phi
+    phase[start : start + n_cycles_samples] = phi[:n_cycles_samples]
+    if pause is not None:
+        pause = (pause[0] + start * dt, pause[1] + start * dt)
+
+    # gaps: samples missing from t, then runs of NaN poses (indices of the returned arrays)
+    missing = np.zeros(0)
+    lo, hi = start, start + n_cycles_samples
+    drop = _runs(rng2, missing_gaps, gap_samples, lo, hi)
+    if drop:
+        gone = np.concatenate([np.arange(i, i + m) for i, m in drop])
+        missing = t[gone]
+        keep = np.setdiff1d(np.arange(n), gone)
+        t, position, orientation = t[keep], position[keep], orientation[keep]
+        phase, clean = phase[keep], clean[keep]
+        stiff = None if stiff is None else stiff[keep]
+        hi -= gone.size
+    holes = tuple(_runs(rng2, nan_gaps, gap_samples, lo, hi))
+    if holes:
+        position, orientation = position.copy(), orientation.copy()
+        for i, m in holes:
+            position[i : i + m] = np.nan
+            orientation[i : i + m] = np.nan
     return Recording(
         np.asarray(t, dtype=np.float64),
         position,
         orientation,
         stiff,
-        float(mean_period),
+        float(mean_period) if pause is None else float((cycle_times[-1] - n_pause * dt) / n_cycles),
         int(n_cycles),
         start * dt,
-        (start + n_cyc) * dt,
+        (start + n_cycles_samples) * dt,
         phase,
         clean,
+        cycle_times + start * dt,
+        pause,
+        holes,
+        missing,
     )
+
+
+def real_like_options(seed: int = 0) -> dict[str, Any]:
+    """Options of :func:`realistic_recording` with the properties measured on real
+    kinesthetic recordings (reach, 16-26 strokes, retract), drawn from ``seed``.
+
+    Orientation swinging about 0.05 rad within a stroke and drifting 0.06-0.16 rad over the
+    recording; strokes of about 1.1 s varying 6-7 % stroke to stroke and drifting by 10-20 %;
+    the centre drifting about 67 mm (mostly in z); the first strokes at half size; a 2 s pause
+    in the middle after which the stroke axis has turned by up to 24 degrees; a 1-3 s hold
+    before the retreat; a few short gaps (NaN and missing samples).
+    """
+    rng = np.random.default_rng([int(seed), 11])
+    return {
+        "n_cycles": int(rng.integers(16, 27)),
+        "period": float(rng.uniform(0.9, 1.3)),
+        "sample_rate": float(rng.choice([100.0, 200.0, 250.0])),
+        "rate_wobble": 0.0,
+        "noise": 0.03,
+        "size": float(rng.uniform(0.08, 0.14)),
+        "tempo_jitter": float(rng.uniform(0.06, 0.07)),
+        "tempo_drift": float(rng.uniform(0.1, 0.2)),
+        "orientation_swing": 0.125,
+        "orientation_drift": float(rng.uniform(0.06, 0.16)),
+        "position_drift": 0.067,
+        "first_stroke": float(rng.uniform(0.4, 0.6)),
+        "ramp_cycles": 2.0,
+        "pause_s": 2.0,
+        "pause_turn": float(np.deg2rad(rng.uniform(0.0, 24.0))),
+        "hold_s": float(rng.uniform(1.0, 3.0)),
+        "nan_gaps": 4,
+        "missing_gaps": 4,
+        "gap_samples": 3,
+        "seed": int(seed),
+    }
