@@ -210,6 +210,11 @@ class Skill:
             raise ValueError(f"{name}: expected an array of numbers") from exc
         if arr.ndim == 0 or arr.shape[0] != n:
             raise ValueError(f"{name}: expected {n} samples (one per time in t), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(
+                f"{name}: contains NaN or infinite values; rpdmp.gaps.fill_gaps fills short gaps "
+                "and keeps the longest good part (see docs/recordings.md)"
+            )
         if name == "orientation":
             if arr.shape[1:] == (4,):
                 arr = UnitQuaternion().check_point(arr, name)

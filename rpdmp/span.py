@@ -56,6 +56,8 @@ WHOLE_CYCLE_SLACK = 0.3
 CORE_MARGIN = 0.25
 #: a last cycle may miss this fraction of a cycle at the very end of a recording
 WHOLE_CYCLE_SLIVER = 0.1
+#: samples missing for more than this many steps split the recording (see rpdmp.gaps)
+MAX_TIME_GAP = 3
 #: samples the coarse period and the phase are estimated on (longer spans are thinned)
 COARSE_SAMPLES = 2000
 PHASE_SAMPLES = 4000
@@ -257,7 +259,24 @@ def find_span(
         )
     feats = _features(coords)
     a, b = active_range(tt, np.concatenate(list(feats.values()), axis=1))
+    # samples missing for longer than a few steps: the longest part without such a gap
+    notes: list[str] = []
+    step = float(np.median(np.diff(tt)))
+    holes = np.flatnonzero(np.diff(tt[a:b]) > (MAX_TIME_GAP + 1) * step) + a
+    if holes.size:
+        edges = np.concatenate([[a], holes + 1, [b]])
+        k = int(np.argmax(tt[edges[1:] - 1] - tt[edges[:-1]]))
+        lo, hi = int(edges[k]), int(edges[k + 1])
+        notes.append(
+            f"samples are missing for up to {float(np.max(np.diff(tt[a:b]))):.3g} s at "
+            f"{holes.size} place{'s' if holes.size != 1 else ''}; the longest part without a "
+            f"gap, {tt[lo] - tt[0]:.3g} - {tt[hi - 1] - tt[0]:.3g} s, is used"
+        )
+        a, b = lo, hi
     found = _cycle_span(tt, coords, a, b)  # the verdict: raises when no cycles agree
+    found.warnings[:0] = notes
+    if notes:
+        return found
     if found.bridged:
         return found
     # Where the cycles run unbroken, the phase model over the repeating part (one smooth
@@ -522,7 +541,7 @@ GAIN_MAX = 2.5
 #: through its neighbours' means has moved (a slow drift stays on the line)
 CENTRE_MAX = 0.6
 #: a cycle lasting more than this factor longer or shorter than its neighbours is not one
-TEMPO_MAX = 1.35
+TEMPO_MAX = 1.25
 #: speed (fraction of the median in a bridged stretch) below which the hand is holding
 STILL_SPEED = 0.25
 #: bad cycles bridged inside a span: one, or up to this many around a pause
@@ -643,7 +662,7 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     chosen = [n for n in within if share[n] >= CHANNEL_SHARE * lead]
     zw = np.concatenate([within[n] for n in chosen], axis=1)
     zr = np.concatenate([raw[n] for n in chosen], axis=1)
-    theta = fundamental_phase(zw, dt, p0)
+    theta = _hold_phase(fundamental_phase(zw, dt, p0), zw, dt, p0)
 
     best: tuple[int, float, Cycles, Array, dict[str, Array], tuple[int, int, list[int]] | None]
     best = (-2, 0.0, cut_cycles(theta, zw, zr, dt), np.zeros(0, bool), {}, None)
@@ -702,13 +721,12 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     strokes = len(inside)
     from scipy.ndimage import uniform_filter1d
 
-    seg = zw[int(bounds[i]) : int(math.ceil(bounds[j])) + 1]
-    speed = np.linalg.norm(np.diff(seg, axis=0), axis=1) / dt
-    smooth_speed = uniform_filter1d(speed, max(1, int(0.25 * per / dt))) if speed.size else speed
-    ref = float(np.median(smooth_speed)) if speed.size else 0.0
+    speed = _speed(zw, dt, per)
+    ref = float(np.median(speed[int(bounds[i]) : int(math.ceil(bounds[j])) + 1]))
     for g0, g1 in _groups(bridged):
         gap = float(np.sum(duration[g0:g1]))
-        still = _still_time(zw[int(bounds[g0]) : int(math.ceil(bounds[g1])) + 1], dt, per, ref)
+        gap_speed = speed[int(bounds[g0]) : int(math.ceil(bounds[g1])) + 1]
+        still = float(np.sum(gap_speed < STILL_SPEED * ref)) * dt
         strokes += max(1, round((gap - still) / per))
     span = Span(
         per,
@@ -728,6 +746,51 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     return span
 
 
+def _speed(z: Array, dt: float, per: float) -> Array:
+    """Speed per sample over a tenth of a period either side (sensor noise averages out)."""
+    h = max(1, int(round(0.1 * per / dt)))
+    n = z.shape[0]
+    ahead = z[np.minimum(np.arange(n) + h, n - 1)]
+    behind = z[np.maximum(np.arange(n) - h, 0)]
+    return np.asarray(np.linalg.norm(ahead - behind, axis=1) / (2 * h * dt))
+
+
+def _hold_phase(theta: Array, z: Array, dt: float, per: float) -> Array:
+    """The phase with the whole cycles it runs on while the hand holds still taken out.
+
+    Smoothed over about a cycle, the fundamental's phase keeps advancing through a pause or a
+    hold. Inside each still stretch (speed under STILL_SPEED of the median for half a period
+    or more) it holds, and everything after it moves back by the whole cycles it ran on (the
+    phase around the stretch against the time the hand moved there), so that the cycles after
+    the pause are cut where the cycles before it were.
+    """
+
+    if z.shape[0] < 4:
+        return theta
+    v = _speed(z, dt, per)
+    still = v < STILL_SPEED * float(np.median(v))
+    out = theta.copy()
+    shift = 0.0
+    d = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
+    runs = zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True)
+    prev = 0
+    for i, j in runs:
+        if (j - i) * dt < 0.5 * per or i == 0 or j >= theta.size:
+            continue
+        out[prev:i] = theta[prev:i] - shift
+        # half a period either side of the stillness the hand moves: about one cycle of
+        # phase belongs to the stretch with them; the whole cycles beyond it do not
+        h = int(round(0.5 * per / dt))
+        lo, hi = max(i - h, 0), min(j + h, theta.size - 1)
+        moving = (hi - lo - (j - i)) * dt / per
+        extra = round((float(theta[hi] - theta[lo])) / TWO_PI - moving)
+        out[i:j] = theta[i] - shift  # held; the part of a cycle left over resumes at j
+        shift += TWO_PI * max(extra, 0)
+        prev = j
+    out[prev:] = theta[prev:] - shift
+    return np.asarray(np.maximum.accumulate(out))
+
+
 def _groups(cycles: list[int]) -> list[tuple[int, int]]:
     """Consecutive cycle numbers grouped as [first, last + 1)."""
     out: list[tuple[int, int]] = []
@@ -737,17 +800,6 @@ def _groups(cycles: list[int]) -> list[tuple[int, int]]:
         else:
             out.append((c, c + 1))
     return out
-
-
-def _still_time(z: Array, dt: float, per: float, ref: float) -> float:
-    """Seconds in which the hand barely moves (speed under STILL_SPEED of ``ref``)."""
-    if z.shape[0] < 3:
-        return 0.0
-    from scipy.ndimage import uniform_filter1d
-
-    v = np.linalg.norm(np.diff(z, axis=0), axis=1) / dt
-    v = uniform_filter1d(v, max(1, int(0.25 * per / dt)), mode="nearest")
-    return float(np.sum(v < STILL_SPEED * ref) * dt) if v.size else 0.0
 
 
 def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> Array:
