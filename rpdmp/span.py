@@ -551,8 +551,9 @@ CUT_OFFSETS = (0.0, 0.25, 0.5, 0.75)
 #: a channel whose within-cycle motion has less than this share of the best channel's
 #: periodicity does not set the phase
 CHANNEL_SHARE = 0.5
-#: the period from the interior cycles only (else every accepted cycle of the span)
-INTERIOR_PERIOD = False
+#: with this many accepted cycles or more the period comes from the interior ones (the first
+#: and last border an approach, a hold or the recording's edge); fewer, from all of them
+INTERIOR_PERIOD = 8
 #: the smooth phase model's span is used when its period is this close to the cycles'
 AGREE_PERIOD = 0.03
 
@@ -684,7 +685,7 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     assert run is not None
     i, j, bridged = run
     inside = [c for c in range(i, j) if c not in bridged]
-    interior = inside[1:-1] if INTERIOR_PERIOD and len(inside) >= 5 else inside
+    interior = inside[1:-1] if len(inside) >= INTERIOR_PERIOD else inside
     template = np.median(cyc.curves[inside], axis=0)
     bounds = _refine_bounds(cyc.bounds, zr, template, i, j)
     duration = np.diff(bounds) * dt
@@ -760,9 +761,8 @@ def _hold_phase(theta: Array, z: Array, dt: float, per: float) -> Array:
 
     Smoothed over about a cycle, the fundamental's phase keeps advancing through a pause or a
     hold. Inside each still stretch (speed under STILL_SPEED of the median for half a period
-    or more) it holds, and everything after it moves back by the whole cycles it ran on (the
-    phase around the stretch against the time the hand moved there), so that the cycles after
-    the pause are cut where the cycles before it were.
+    or more) it holds; after it the phase resumes where it stopped and joins the
+    fundamental's phase (less the whole cycles it ran on) over the next period.
     """
 
     if z.shape[0] < 4:
@@ -770,24 +770,23 @@ def _hold_phase(theta: Array, z: Array, dt: float, per: float) -> Array:
     v = _speed(z, dt, per)
     still = v < STILL_SPEED * float(np.median(v))
     out = theta.copy()
-    shift = 0.0
     d = np.diff(np.concatenate([[0], still.astype(np.int8), [0]]))
     runs = zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True)
-    prev = 0
+    n = theta.size
+    blend = max(1, int(round(per / dt)))
     for i, j in runs:
-        if (j - i) * dt < 0.5 * per or i == 0 or j >= theta.size:
+        if (j - i) * dt < 0.5 * per or i == 0 or j >= n:
             continue
-        out[prev:i] = theta[prev:i] - shift
-        # half a period either side of the stillness the hand moves: about one cycle of
-        # phase belongs to the stretch with them; the whole cycles beyond it do not
-        h = int(round(0.5 * per / dt))
-        lo, hi = max(i - h, 0), min(j + h, theta.size - 1)
-        moving = (hi - lo - (j - i)) * dt / per
-        extra = round((float(theta[hi] - theta[lo])) / TWO_PI - moving)
-        out[i:j] = theta[i] - shift  # held; the part of a cycle left over resumes at j
-        shift += TWO_PI * max(extra, 0)
-        prev = j
-    out[prev:] = theta[prev:] - shift
+        # the hand resumes where it stopped: the phase holds over the stretch and picks up
+        # at its value there; the fundamental's phase, which rings on through the stillness,
+        # is followed again a period later, less the whole cycles it ran on
+        held = float(out[i])
+        m = round((float(out[j]) - held) / TWO_PI)
+        out[i:j] = held
+        out[j:] -= TWO_PI * m
+        e = float(out[j]) - held
+        ramp = np.clip(1.0 - np.arange(n - j) / blend, 0.0, None)
+        out[j:] -= e * ramp
     return np.asarray(np.maximum.accumulate(out))
 
 
