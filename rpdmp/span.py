@@ -544,6 +544,9 @@ CENTRE_MAX = 0.6
 TEMPO_MAX = 1.25
 #: speed (fraction of the median in a bridged stretch) below which the hand is holding
 STILL_SPEED = 0.25
+#: the span must hold at least this share of the cycles cut from the recording (fewer is a
+#: chance agreement of a few strokes, not a repeating motion)
+MIN_RUN_SHARE = 0.3
 #: bad cycles bridged inside a span: one, or up to this many around a pause
 PAUSE_BRIDGE = 3
 #: cycle-cut offsets tried (fractions of a cycle); the one keeping the most cycles is used
@@ -670,7 +673,7 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     for off in CUT_OFFSETS:
         cyc = cut_cycles(theta, zw, zr, dt, offset=TWO_PI * off)
         good, reasons = _judge(cyc)
-        pause = (cyc.tempo > TEMPO_MAX) | (cyc.gain < GAIN_MIN)
+        pause = cyc.tempo > TEMPO_MAX  # a stroke across the others is small, not a pause
         runs = _bridged_runs(good, pause)
         run = max(runs, key=lambda r: (r[1] - r[0] - len(r[2]), -len(r[2])), default=None)
         score = -1 if run is None else run[1] - run[0] - len(run[2])
@@ -680,8 +683,8 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     k = cyc.duration.size
     cycle_times = tu[0] - tt[0] + cyc.bounds * dt
     found = float(np.median(cyc.duration)) if k else p0
-    if k < 2 or run is None or score < 2:
-        _refuse(k, found, cyc, good, reasons, cycle_times, p0)
+    if k < 2 or run is None or score < max(2, MIN_RUN_SHARE * k):
+        _refuse(k, found, cyc, good, reasons, cycle_times, p0, max(score, 0))
     assert run is not None
     i, j, bridged = run
     inside = [c for c in range(i, j) if c not in bridged]
@@ -854,6 +857,7 @@ def _refuse(
     reasons: dict[str, Array],
     cycle_times: Array,
     p0: float,
+    run: int,
 ) -> None:
     """Raise the PeriodError that says what was found and what would work."""
     if k < 2:
@@ -867,12 +871,13 @@ def _refuse(
     why = ", ".join(f"{int(r.sum())} in {name}" for name, r in reasons.items() if int(r.sum()) > 0)
     diff = cyc.consecutive_difference(np.arange(k))
     # the longest stretch of cycles at least alike in shape, as a window to try
-    alike = cyc.shape < 2 * SHAPE_MAX
-    runs = _bridged_runs(alike, np.zeros(k, dtype=bool))
+    alike = (cyc.shape < SHAPE_MAX).astype(np.int8)
+    d = np.diff(np.concatenate([[0], alike, [0]]))
+    runs = list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist(), strict=True))
     hint = ""
     if runs:
-        i, j, _ = max(runs, key=lambda r: r[1] - r[0])
-        if j - i >= 2:
+        i, j = max(runs, key=lambda r: r[1] - r[0])
+        if j - i >= 3:
             hint = (
                 f" the strokes at {cycle_times[i]:.3g} - {cycle_times[j]:.3g} s look most "
                 f"alike: try that window (start, end) with period {found:.3g} s"
@@ -881,9 +886,9 @@ def _refuse(
     if not hint and not good.any():
         advice = f" nothing in the recording repeats: {WHAT_TO_DO}"
     raise PeriodError(
-        f"demonstration: no clear period: no two cycles in a row agree (best candidate period "
-        f"{found:.3g} s: "
-        f"{k} cycles were cut at it, {int(good.sum())} accepted; rejected: {why}; "
+        f"demonstration: no clear period: too few cycles in a row agree (best candidate "
+        f"period {found:.3g} s: {k} cycles were cut at it, {int(good.sum())} accepted, at most "
+        f"{run} in a row; rejected: {why}; "
         f"consecutive cycles differ by {diff:.2f}, 0 = identical);{advice}",
         best_period=found,
         best_difference=diff,
