@@ -18,7 +18,16 @@ Tables:
 3. single-period recordings (no rest, approach or retreat): declared ``one_period=True``, the
    shape error against ``PeriodicDMP`` fitted to that period; undeclared, what the fit says;
 4. fit time of a 60 s, 500 Hz recording and ``PeriodicDMP.fit`` on 1000 SPD(3) samples
-   (process CPU time, the best of several runs).
+   (process CPU time, the best of several runs);
+5. real-like recordings (:func:`rpdmp.testing.real_like_options`: 16-26 strokes whose tempo
+   varies 6-7 % stroke to stroke and drifts, orientation drifting more than it swings, 67 mm
+   of position drift, small first strokes, a 2 s pause after which the stroke axis has turned
+   up to 24 degrees, a hold before the retreat, NaN and missing samples), passed through
+   :func:`rpdmp.gaps.fill_gaps` and ``Skill.find_span``: the span's ends, the period, the
+   strokes and the gaps against the truth;
+6. the wheelchair-propulsion recording (real motion capture, each hand's pose from its marker
+   cluster): the period against the median stroke duration measured by the peaks of the
+   hand's forward coordinate, whole strokes, every gap, and the fit's errors.
 """
 
 from __future__ import annotations
@@ -38,8 +47,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from common import format_table, verdict
 
 from rpdmp import PeriodError, PeriodicDMP, Skill
+from rpdmp.gaps import fill_gaps
 from rpdmp.manifolds import SPD, Euclidean
-from rpdmp.testing import drilling_stiffness_cycle, realistic_recording
+from rpdmp.testing import drilling_stiffness_cycle, real_like_options, realistic_recording
+from tests import wheelchair
 
 CHANNELS = ("position", "orientation", "stiffness")
 
@@ -200,16 +211,107 @@ def speed(repeats: int) -> str:
     )
 
 
+def real_like(n: int) -> str:
+    ends = strokes_ok = gaps_ok = refused = 0
+    per_err: list[float] = []
+    d_start: list[float] = []
+    d_end: list[float] = []
+    for i in range(n):
+        rec = realistic_recording(**real_like_options(2000 + i))
+        g = fill_gaps(rec.t, {"position": rec.position, "orientation": rec.orientation})
+        n_nan = sum(x.kind == "nan" for x in g.gaps)
+        n_missing = sum(x.n_samples for x in g.gaps if x.kind == "missing")
+        gaps_ok += n_nan == len(rec.nan_gaps) and n_missing == rec.missing_times.size
+        try:
+            span = Skill().find_span(g.t, **g.channels)
+        except PeriodError:
+            refused += 1
+            continue
+        t = g.t - rec.t[0]
+        d0 = (t[span.start] - rec.start_s) / rec.period
+        d1 = (t[min(span.stop, t.size - 1)] - rec.end_s) / rec.period
+        d_start.append(d0)
+        d_end.append(d1)
+        ends += abs(d0) <= 1.0 and abs(d1) <= 1.0
+        strokes_ok += abs(span.n_strokes - rec.n_cycles) <= 1
+        per_err.append(abs(span.period / rec.period - 1.0) * 100.0)
+    pe = np.asarray(per_err) if per_err else np.asarray([np.inf])
+    need = round(58 * n / 60)
+    rows = [
+        ["span within one cycle at both ends", f"{ends} / {n}", f">= {need} / {n}",
+         "PASS" if ends >= need else "FAIL"],
+        ["  start, end off by (cycles, mean |.|)",
+         f"{np.mean(np.abs(d_start)):.2f}, {np.mean(np.abs(d_end)):.2f}", "-", "-"],
+        ["period error, mean (%)", f"{pe.mean():.3f}", "-", "-"],
+        ["period error, max (%)", f"{pe.max():.3f}", "<= 1", verdict(float(pe.max()), 1.0)],
+        ["recordings with period error <= 1 %", f"{int(np.sum(pe <= 1.0))} / {n}", "-", "-"],
+        ["strokes counted within one", f"{strokes_ok} / {n}", f"{n} / {n}",
+         "PASS" if strokes_ok == n else "FAIL"],
+        ["every gap reported", f"{gaps_ok} / {n}", f"{n} / {n}",
+         "PASS" if gaps_ok == n else "FAIL"],
+        ["refused", f"{refused} / {n}", "0", "PASS" if refused == 0 else "FAIL"],
+    ]  # fmt: skip
+    return format_table(
+        f"5. real-like recordings ({n}: 16-26 strokes, tempo jitter and drift, orientation and "
+        "position drift, small first strokes, a pause with a turned axis, a hold, gaps)",
+        ["figure", "value", "target", ""],
+        rows,
+    )
+
+
+def wheelchair_table() -> str:
+    rows = []
+    for side in ("R", "L"):
+        h = wheelchair.hand(side)
+        g = fill_gaps(h.t, {"position": h.position, "orientation": h.orientation})
+        span = Skill().find_span(g.t, **g.channels)
+        peaks = wheelchair.strokes(g.t, g.channels["position"])
+        median = float(np.median(np.diff(peaks)))
+        err = abs(span.period / median - 1.0) * 100.0
+        rep = Skill().fit(g.t, **g.channels).fit_report_
+        e = rep["errors"]
+        t = g.t - g.t[0]
+        rows.append(
+            [
+                side,
+                f"{span.period:.4f}",
+                f"{median:.4f}",
+                f"{err:.2f} {verdict(err, 2.0)}",
+                f"{span.n_strokes} / {peaks.size - 1}",
+                f"{len(g.gaps)} / {len(h.missing_runs)}",
+                f"{t[span.start]:.2f}-{t[min(span.stop, t.size - 1)]:.2f}",
+                " ".join(
+                    f"{e[k]['position']['mean'] * 1e3:.0f}" for k in ("shape", "timing", "spread")
+                ),
+                str(rep["period_verified"]),
+            ]
+        )
+    return format_table(
+        "6. wheelchair propulsion (each hand; strokes peak to peak; target: period within 2 % "
+        "of the median stroke, strokes within one, every gap reported)",
+        ["hand", "period s", "median stroke s", "err %", "strokes / peaks",
+         "gaps / missing runs", "span s", "shape timing spread (mm)", "verified"],
+        rows,
+    )  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="12 recordings instead of 60")
+    parser.add_argument("--real", action="store_true", help="only tables 5 and 6")
     args = parser.parse_args()
     n = 12 if args.quick else 60
+    if args.real:
+        print(real_like(n))
+        print(wheelchair_table())
+        return
     t1, t2 = spans(n)
     print(t1)
     print(t2)
     print(single_periods(6 if args.quick else 20))
     print(speed(2 if args.quick else 5))
+    print(real_like(n))
+    print(wheelchair_table())
 
 
 if __name__ == "__main__":

@@ -34,6 +34,8 @@ WHAT_TO_DO = (
 )
 #: motion (fraction of its 90th percentile) below which the ends of a recording count as rest
 REST_FRACTION = 0.2
+#: spread (fraction of its median) below which the ends count as rest when cycles are judged
+REST_STILL = 0.1
 #: channels whose periodicity score is at least this fraction of the best one set the phase
 PERIODIC_FRACTION = 0.8
 #: spread (chart units: m, rad, whitened) below which a channel counts as constant
@@ -93,6 +95,29 @@ def active_range(t: Array, x: Array) -> tuple[int, int]:
     if b - a < 8:
         return 0, t.size
     return a, b
+
+
+def _rest_trimmed(t: Array, x: Array) -> tuple[int, int]:
+    """Indices [a, b) without the rest at either end: only where the hand is still.
+
+    The cycles are judged one by one afterwards, so nothing but stillness is cut here: the
+    spread in a window of half a second stays under REST_STILL of its median.
+    """
+    from scipy.ndimage import uniform_filter1d
+
+    step = float(np.median(np.diff(t)))
+    w = max(3, int(round(0.5 / step)))
+    if t.size < 4 * w:
+        return 0, t.size
+    mean = uniform_filter1d(x, w, axis=0, mode="nearest")
+    var = uniform_filter1d(x * x, w, axis=0, mode="nearest") - mean * mean
+    spread = np.sqrt(np.maximum(var.sum(axis=1), 0.0))
+    moving = np.flatnonzero(spread > REST_STILL * float(np.median(spread)))
+    if moving.size == 0 or moving[-1] + 1 - moving[0] < 8:
+        return 0, t.size
+    a = max(int(moving[0]) - w // 2, 0)
+    b = min(int(moving[-1]) + 1 + w // 2, t.size)
+    return (a, b) if b - a >= 8 else (0, t.size)
 
 
 @dataclass
@@ -258,7 +283,8 @@ def find_span(
             tt, coords, period=period, start_s=start_s, end_s=end_s, one_period=one_period
         )
     feats = _features(coords)
-    a, b = active_range(tt, np.concatenate(list(feats.values()), axis=1))
+    x_all = np.concatenate(list(feats.values()), axis=1)
+    a, b = active_range(tt, x_all)
     # samples missing for longer than a few steps: the longest part without such a gap
     notes: list[str] = []
     step = float(np.median(np.diff(tt)))
@@ -273,10 +299,19 @@ def find_span(
             f"gap, {tt[lo] - tt[0]:.3g} - {tt[hi - 1] - tt[0]:.3g} s, is used"
         )
         a, b = lo, hi
-    found = _cycle_span(tt, coords, a, b)  # the verdict: raises when no cycles agree
-    found.warnings[:0] = notes
     if notes:
-        return found
+        # the gap-free part is the recording: its own rest, approach and retreat
+        sub = {n: c[a:b] for n, c in coords.items()}
+        aa, bb = active_range(tt[a:b], x_all[a:b])
+        part = _first_span(tt[a:b], sub, aa, bb, x_all[a:b])
+        phase = np.full(tt.size, -1.0)
+        phase[a:b] = part.phase
+        phase[b:] = math.inf
+        part.phase, part.start, part.stop = phase, part.start + a, part.stop + a
+        part.cycle_times = part.cycle_times + float(tt[a] - tt[0])
+        part.warnings[:0] = notes
+        return part
+    found = _first_span(tt, coords, a, b, x_all)  # the verdict: raises when no cycles agree
     if found.bridged:
         return found
     # Where the cycles run unbroken, the phase model over the repeating part (one smooth
@@ -297,6 +332,42 @@ def find_span(
     smooth.cycle_times, smooth.cycle_good = found.cycle_times, found.cycle_good
     smooth.n_strokes = smooth.n_cycles
     return smooth
+
+
+def _first_span(tt: Array, coords: Mapping[str, Array], a: int, b: int, x: Array) -> Span:
+    """The cycle-by-cycle span inside the active range, or, where the cycles run into its
+    ends (a trim that cut into them: small first strokes, a long hold), inside the range
+    trimmed of stillness only, whichever keeps more accepted cycles."""
+    error: PeriodError | None = None
+    try:
+        found: Span | None = _cycle_span(tt, coords, a, b)
+    except PeriodError as exc:
+        found, error = None, exc
+    if found is not None:
+        per = found.period
+        if tt[found.start] - tt[a] > per and tt[b - 1] - tt[min(found.stop, tt.size - 1)] > per:
+            return found
+    lo, hi = _rest_trimmed(tt, x)
+    lo, hi = min(lo, a), max(hi, b)
+    if (lo, hi) == (a, b):
+        if found is None:
+            assert error is not None
+            raise error
+        return found
+    try:
+        wider = _cycle_span(tt, coords, lo, hi)
+    except PeriodError:
+        if found is None:
+            assert error is not None
+            raise error from None
+        return found
+    if found is None or _accepted(wider) > _accepted(found):
+        return wider
+    return found
+
+
+def _accepted(span: Span) -> int:
+    return span.n_cycles - len(span.bridged)
 
 
 def _repeat_span(

@@ -599,16 +599,20 @@ def realistic_recording(
     # gaps: samples missing from t, then runs of NaN poses (indices of the returned arrays)
     missing = np.zeros(0)
     lo, hi = start, start + n_cycles_samples
-    drop = _runs(rng2, missing_gaps, gap_samples, lo, hi)
+    # one draw for both kinds, so that a NaN run never touches a missing one (together they
+    # would make one long gap)
+    both = _runs(rng2, missing_gaps + nan_gaps, gap_samples, lo, hi)
+    order = rng2.permutation(len(both))
+    drop = sorted(both[int(k)] for k in order[:missing_gaps])
+    nan_at = sorted(both[int(k)] for k in order[missing_gaps:])
+    gone = np.concatenate([np.arange(i, i + m) for i, m in drop]) if drop else np.zeros(0, int)
     if drop:
-        gone = np.concatenate([np.arange(i, i + m) for i, m in drop])
         missing = t[gone]
         keep = np.setdiff1d(np.arange(n), gone)
         t, position, orientation = t[keep], position[keep], orientation[keep]
         phase, clean = phase[keep], clean[keep]
         stiff = None if stiff is None else stiff[keep]
-        hi -= gone.size
-    holes = tuple(_runs(rng2, nan_gaps, gap_samples, lo, hi))
+    holes = tuple((int(i - np.sum(gone < i)), m) for i, m in nan_at)
     if holes:
         position, orientation = position.copy(), orientation.copy()
         for i, m in holes:
