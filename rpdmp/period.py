@@ -531,18 +531,14 @@ def cut_cycles(
         return Cycles(bounds, z, z, z, z, z, np.zeros((0, CYCLE_POINTS, d)))
     duration = np.diff(bounds) * dt
     grid = np.arange(CYCLE_POINTS) / CYCLE_POINTS
-    curves = np.empty((k, CYCLE_POINTS, d))
-    centres = np.empty((k, d))
-    for c in range(k):
-        a, b = bounds[c], bounds[c + 1]
-        lo, hi = int(math.floor(a)), min(int(math.ceil(b)) + 1, n)
-        ph = theta[lo:hi]
-        target = levels[c] + TWO_PI * grid
-        pos = np.interp(target, ph, idx[lo:hi]) if hi - lo > 1 else np.full(grid.size, a)
-        cur = np.stack([np.interp(pos, idx, within[:, m]) for m in range(d)], axis=1)
-        rawc = np.stack([np.interp(pos, idx, raw[:, m]) for m in range(d)], axis=1)
-        curves[c] = cur - cur.mean(axis=0)
-        centres[c] = rawc.mean(axis=0)
+    # every cycle on the same phase grid at once (the phase is non-decreasing)
+    target = (levels[:-1, None] + TWO_PI * grid[None, :]).ravel()
+    pos = np.interp(target, theta, idx)
+    cur = np.stack([np.interp(pos, idx, within[:, m]) for m in range(d)], axis=1)
+    rawc = np.stack([np.interp(pos, idx, raw[:, m]) for m in range(d)], axis=1)
+    cur = cur.reshape(k, CYCLE_POINTS, d)
+    curves = cur - cur.mean(axis=1, keepdims=True)
+    centres = rawc.reshape(k, CYCLE_POINTS, d).mean(axis=1)
     med = np.median(curves, axis=0)
     med_sq = max(float(np.sum(med * med)), 1e-300)
     dots = np.sum(curves * med, axis=(1, 2))

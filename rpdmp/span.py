@@ -618,6 +618,8 @@ STILL_SPEED = 0.25
 #: the span must hold at least this share of the cycles cut from the recording (fewer is a
 #: chance agreement of a few strokes, not a repeating motion)
 MIN_RUN_SHARE = 0.3
+#: samples per cycle the cycles are cut and compared on (finer recordings are thinned)
+CYCLE_SAMPLES = 100
 #: bad cycles bridged inside a span: one, or up to this many around a pause
 PAUSE_BRIDGE = 3
 #: cycle-cut offsets tried (fractions of a cycle); the one keeping the most cycles is used
@@ -719,6 +721,11 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
         ) from exc
     from scipy.ndimage import uniform_filter1d
 
+    # cycles need no more than CYCLE_SAMPLES samples each to be cut and compared
+    thin = max(1, int(p0 / (dt * CYCLE_SAMPLES)))
+    if thin > 1:
+        tu, dt = tu[::thin], dt * thin
+        chans = {n: c[::thin] for n, c in chans.items()}
     # each channel weighted by its motion within a cycle (its drift removed), so that a mean
     # orientation wandering more than the hand swings does not set the phase
     win = max(3, int(round(p0 / dt)))
@@ -768,6 +775,11 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     near = {c + d for c in bridged for d in (-1, 1)}
     steady = [c for c in interior if c not in near] or interior
     per = float(np.mean(duration[steady]))
+    if len(steady) >= INTERIOR_PERIOD:
+        # a drifting tempo: the cycles left out are not average; the trend of the kept ones
+        # over the whole span says what they were
+        coef = np.polyfit(np.asarray(steady, dtype=float), duration[steady], 1)
+        per = float(np.mean(np.polyval(coef, np.arange(i, j, dtype=float))))
     t_start = float(tu[0] + bounds[i] * dt)
     t_stop = float(tu[0] + bounds[j] * dt)
     start = int(np.searchsorted(tt, t_start - 1e-9 * dt))
@@ -899,15 +911,13 @@ def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> 
         if idx.size < 4:
             continue
         x = z[idx]
-        errs = np.empty(shifts.size)
-        for s_i, sh in enumerate(shifts):
-            u = (idx - b - sh * per) / per * m
-            model = np.stack(
-                [np.interp(u, grid, template[:, c], period=m) for c in range(x.shape[1])], axis=1
-            )
-            r = x - model
-            r -= r.mean(axis=0)
-            errs[s_i] = float(np.sum(r * r))
+        u = ((idx[None, :] - b - shifts[:, None] * per) / per * m).ravel()
+        model = np.stack(
+            [np.interp(u, grid, template[:, c], period=m) for c in range(x.shape[1])], axis=1
+        ).reshape(shifts.size, idx.size, x.shape[1])
+        r = x[None] - model
+        r -= r.mean(axis=1, keepdims=True)
+        errs = np.sum(r * r, axis=(1, 2))
         q = int(np.argmin(errs))
         off = shifts[q]
         if 0 < q < shifts.size - 1:
