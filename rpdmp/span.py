@@ -311,7 +311,17 @@ def find_span(
         part.cycle_times = part.cycle_times + float(tt[a] - tt[0])
         part.warnings[:0] = notes
         return part
-    found = _first_span(tt, coords, a, b, x_all)  # the verdict: raises when no cycles agree
+    try:
+        found = _first_span(tt, coords, a, b, x_all)  # the verdict: raises when cycles disagree
+    except _FewCycles as exc:
+        # about two cycles filling the recording: the cycle cuts inside it hold at most one;
+        # the smooth phase model over the whole recording verifies them by repetition
+        try:
+            return _repeat_span(tt, coords)
+        except PeriodError:
+            raise PeriodError(
+                str(exc), best_period=exc.best_period, best_difference=exc.best_difference
+            ) from None
     if found.bridged:
         return found
     # Where the cycles run unbroken, the phase model over the repeating part (one smooth
@@ -930,6 +940,11 @@ def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> 
     return out
 
 
+class _FewCycles(PeriodError):
+    """Fewer than two cycles lie wholly inside the recording (two cycles filling it exactly
+    are checked by the smooth phase model instead, which reaches its edges)."""
+
+
 def _refuse(
     k: int,
     found: float,
@@ -942,7 +957,7 @@ def _refuse(
 ) -> None:
     """Raise the PeriodError that says what was found and what would work."""
     if k < 2:
-        raise PeriodError(
+        raise _FewCycles(
             f"demonstration: the motion does not repeat (best candidate period {p0:.3g} s: "
             f"{k} whole cycle{'s' if k != 1 else ''} of it were found); a period needs two "
             f"whole cycles to be verified: {WHAT_TO_DO}",
