@@ -353,9 +353,13 @@ def _first_span(tt: Array, coords: Mapping[str, Array], a: int, b: int, x: Array
         found: Span | None = _cycle_span(tt, coords, a, b)
     except PeriodError as exc:
         found, error = None, exc
-    if found is not None:
-        per = found.period
-        if tt[found.start] - tt[a] > per and tt[b - 1] - tt[min(found.stop, tt.size - 1)] > per:
+    if found is not None and found.cycle_times.size:
+        # the run of accepted cycles stops short of the first and the last cycle cut: the trim
+        # did not cut into it
+        ct = found.cycle_times
+        first = int(np.argmin(np.abs(ct - (tt[found.start] - tt[0]))))
+        last = int(np.argmin(np.abs(ct - (tt[min(found.stop, tt.size - 1)] - tt[0]))))
+        if first > 0 and last < ct.size - 1:
             return found
     lo, hi = _rest_trimmed(tt, x)
     lo, hi = min(lo, a), max(hi, b)
