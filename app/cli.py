@@ -252,6 +252,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
             simulation=False if args.no_sim else None,
             viser_port=args.viser_port,
             viewer=False if args.no_viewer else None,
+            # fits in worker processes unless RPDMP_WORK_PROCESSES says otherwise
+            work_processes=None if "RPDMP_WORK_PROCESSES" in os.environ else True,
         )
     except ValueError as exc:
         raise UsageError(str(exc)) from exc

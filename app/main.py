@@ -46,6 +46,7 @@ from app.api.limits import BodySizeLimitMiddleware, HeavyWorkLimitMiddleware
 from app.api.security import RequestGuardMiddleware
 from app.settings import Settings, get_settings
 from app.store import DemoStore
+from app.workpool import WorkPool
 
 logger = logging.getLogger(__name__)
 
@@ -114,6 +115,7 @@ def _start_viewer(app: FastAPI, settings: Settings, store: DemoStore) -> None:
     # viser has no access control: it binds loopback only, the studio proxies it (/viewer/).
     internal = settings.with_(host="127.0.0.1")
     service = ViewerService(internal, store, getattr(app.state, "sim", None))
+    service.pool = getattr(app.state, "pool", None)
     try:
         service.start()
     except (OSError, ImportError) as exc:  # the API works without its 3D view
@@ -129,6 +131,12 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     app.state.settings = settings
     store = DemoStore(settings.data_dir)
     app.state.store = store
+    app.state.pool = None
+    if settings.work_processes:
+        pool = WorkPool(settings.heavy_slots)
+        pool.start()
+        app.state.pool = pool
+        logger.info("fits and rollouts run in %d worker processes", pool.workers)
     _start_simulation(app, settings, store)
     _start_viewer(app, settings, store)
     logger.info("rpdmp studio: data in %s, %d demos", settings.data_dir, len(store.list_demos()))
@@ -143,6 +151,10 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if sim is not None:
             sim.stop()
             app.state.sim = None
+        work_pool = getattr(app.state, "pool", None)
+        if work_pool is not None:
+            app.state.pool = None
+            work_pool.shutdown()
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:

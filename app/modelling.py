@@ -12,8 +12,8 @@ import logging
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
-from app.fitting import fit_skill, fit_skill_to_demos
 from app.store import DamagedFileError, DemoStore
+from app.workpool import WorkPool, fit_demos_job, fit_job
 
 if TYPE_CHECKING:
     from rpdmp import Skill
@@ -26,6 +26,7 @@ def fit_and_store(
     demo_id: str | Sequence[str],
     options: dict[str, Any],
     name: str | None = None,
+    pool: WorkPool | None = None,
 ) -> dict[str, Any]:
     """Fit a skill to stored demo ``demo_id`` (or to several demos of one skill, a sequence of
     ids) with ``options`` (those of :func:`app.fitting.fit_skill`) and store it; return the
@@ -33,16 +34,23 @@ def fit_and_store(
     (with its ``demo_id``) and the summary lists ``demo_ids``.
 
     Raises ``NotFoundError`` (no such demo), ``DemoFormatError`` (its file no longer reads),
-    ``FitError`` (the options or the demonstrations are refused) or ``StorageError``."""
+    ``FitError`` (the options or the demonstrations are refused) or ``StorageError``.
+
+    With ``pool`` (:class:`app.workpool.WorkPool`) the demos are read and fitted in a worker
+    process (raises ``WorkerLostError`` when it dies); the model is stored here either way."""
     several = not isinstance(demo_id, str)
     demo_ids = list(demo_id) if several else [str(demo_id)]
     summaries = [store.get_demo(i) for i in demo_ids]
-    demos = [store.load_demo(i) for i in demo_ids]
-    if several:
-        result = fit_skill_to_demos(demos, options, [f"demo {i!r}" for i in demo_ids])
+    labels = [f"demo {i!r}" for i in demo_ids] if several else None
+    if pool is not None:
+        sources = [
+            (str(store.demo_path(i)), s.get("topic"))
+            for i, s in zip(demo_ids, summaries, strict=True)
+        ]
+        skill_dict, metrics, channels = pool.run(fit_job, sources, options, labels)
     else:
-        result = fit_skill(demos[0], options)
-    metrics = dict(result.metrics)
+        demos = [store.load_demo(i) for i in demo_ids]
+        skill_dict, metrics, channels = fit_demos_job(demos, options, labels)
     for kept_id, kept in zip(demo_ids, metrics.get("demos") or [], strict=False):
         kept["demo_id"] = kept_id
     default_name = summaries[0]["name"]
@@ -52,13 +60,13 @@ def fit_and_store(
         "name": name or default_name,
         "demo_id": demo_ids[0],
         "options": options,
-        "channels": [c for c in demos[0].channels if c != "joint_states"],
+        "channels": [c for c in channels if c != "joint_states"],
         "period_s": metrics.pop("period_s"),
         "n_cycles": metrics.pop("n_cycles"),
         "metrics": metrics,
     }
     meta["demo_ids"] = demo_ids if several else None
-    stored = store.add_model(result.skill.to_dict(), meta)
+    stored = store.add_model(skill_dict, meta)
     logger.info("fitted demos %s: model %s", ", ".join(demo_ids), stored["id"])
     return stored
 

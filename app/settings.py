@@ -14,6 +14,8 @@ besides the loopback names and the bind address) and ``RPDMP_ALLOWED_ORIGINS``
 (comma-separated origins, e.g. ``https://studio.example``, that may send state-changing
 requests besides the server's own). ``RPDMP_HEAVY_WORKERS``: fits and rollouts run at once
 (default the number of cores; one more is answered 503 with ``Retry-After``).
+``RPDMP_WORK_PROCESSES``: ``1`` runs fits and rollouts in worker processes, as many as may
+run at once (``rpdmp serve``'s default), ``0`` in the server's threads (``create_app``'s).
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ ENV_NAMES = {
     "allowed_hosts": "RPDMP_ALLOWED_HOSTS",
     "allowed_origins": "RPDMP_ALLOWED_ORIGINS",
     "heavy_workers": "RPDMP_HEAVY_WORKERS",
+    "work_processes": "RPDMP_WORK_PROCESSES",
 }
 _EXPECTED = {int: "an integer", float: "a number"}
 
@@ -138,6 +141,8 @@ class Settings(BaseSettings):
     allowed_origins: Annotated[tuple[str, ...], NoDecode] = ()
     #: fits and rollouts at once; None: the number of cores this process may use
     heavy_workers: int | None = None
+    #: fits run in worker processes (app.workpool) instead of the server's threads
+    work_processes: bool = False
 
     @classmethod
     def settings_customise_sources(
@@ -158,6 +163,11 @@ class Settings(BaseSettings):
     @field_validator("simulation", mode="before")
     @classmethod
     def _sim_flag(cls, v: Any) -> bool:
+        return _flag(v)
+
+    @field_validator("work_processes", mode="before")
+    @classmethod
+    def _work_flag(cls, v: Any) -> bool:
         return _flag(v)
 
     @field_validator("viewer", mode="before")

@@ -20,6 +20,7 @@ from app.api.security import SESSION_COOKIE, new_session_secret, session_ok
 from app.demo import MAX_LABEL_CHARS, clean_label
 from app.settings import Settings, get_settings
 from app.store import DemoStore
+from app.workpool import WorkPool
 
 _init_lock = threading.Lock()
 
@@ -74,6 +75,15 @@ CleanName = Annotated[
     Field(description=f"display name (at most {MAX_LABEL_CHARS} characters)"),
 ]
 StoreDep = Annotated[DemoStore, Depends(app_store)]
+
+
+def app_pool(request: Request) -> WorkPool | None:
+    """The worker processes fits and rollouts run in (None: in the request's thread)."""
+    pool: WorkPool | None = getattr(request.app.state, "pool", None)
+    return pool
+
+
+PoolDep = Annotated[WorkPool | None, Depends(app_pool)]
 
 
 def session_secret(app: FastAPI) -> bytes:

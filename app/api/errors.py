@@ -28,6 +28,7 @@ from app.store import (
     StorageError,
     disk_refusal,
 )
+from app.workpool import WorkerLostError
 
 logger = logging.getLogger(__name__)
 
@@ -62,6 +63,7 @@ STATUS_OF: dict[type[Exception], int] = {
     OverflowError: 422,
     np.linalg.LinAlgError: 422,
     MemoryError: 413,
+    WorkerLostError: 503,
 }
 
 _PREFIX: dict[type[Exception], str] = {
@@ -239,7 +241,8 @@ def statuses() -> dict[int, str]:
         415: "Not an MCAP file",
         422: "Invalid input; the message names the field and the problem",
         500: "Internal error (a bug)",
-        503: "A service (simulation, viewer) is not running",
+        503: "A service (simulation, viewer) is not running, every fit slot is taken, or "
+        "the worker process running a fit stopped (try again)",
         507: "The store cannot write: disk full or read-only",
     }
 

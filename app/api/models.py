@@ -11,7 +11,7 @@ import numpy as np
 from fastapi import APIRouter, Body, HTTPException, Query, Response, status
 from pydantic import BaseModel, ConfigDict, Field
 
-from app.api.deps import CleanName, StoreDep
+from app.api.deps import CleanName, PoolDep, StoreDep
 from app.fitting import (
     compare_with_demo,
     kept_span,
@@ -282,10 +282,10 @@ def _load_skill(store: StoreDep, model_id: str) -> tuple[Any, dict[str, Any]]:
         422: {"description": "Bad options, or the library refused the demonstration"},
     },
 )
-def create_model(store: StoreDep, request: FitRequest) -> dict[str, Any]:
+def create_model(store: StoreDep, pool: PoolDep, request: FitRequest) -> dict[str, Any]:
     demo_ids = request.demo_list()
     ids: str | list[str] = demo_ids if request.demo_ids is not None else demo_ids[0]
-    return fit_and_store(store, ids, request.skill_options(), name=request.name)
+    return fit_and_store(store, ids, request.skill_options(), name=request.name, pool=pool)
 
 
 @router.get("", response_model=list[ModelSummary], summary="List models")

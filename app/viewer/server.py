@@ -51,6 +51,7 @@ if TYPE_CHECKING:
 
     from app.settings import Settings
     from app.store import DemoStore
+    from app.workpool import WorkPool
 
     from .gui import ViewerGui
 
@@ -117,6 +118,8 @@ class ViewerService:
         self.settings = settings
         self.store = store
         self.sim = sim
+        #: the worker processes its fits run in (``app.workpool``); None: in the caller's thread
+        self.pool: WorkPool | None = None
         self.poll_hz = float(poll_hz)
         self.load_robot = load_robot
         self.server: ViserServer | None = None
@@ -357,7 +360,7 @@ class ViewerService:
         ``ValueError``) with a message naming the problem."""
         from app.modelling import fit_and_store
 
-        return fit_and_store(self.store, demo_id, {})
+        return fit_and_store(self.store, demo_id, {}, pool=getattr(self, "pool", None))
 
     def replay_model(self, model_id: str, scene: str) -> dict[str, Any]:
         """Replay a stored model in ``scene`` in real time (the 3D view shows it)."""
