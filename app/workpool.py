@@ -138,3 +138,46 @@ def fit_demos_job(
     else:
         result = fit_skill_to_demos(demos, options, labels)
     return result.skill.to_dict(), dict(result.metrics), list(demos[0].channels)
+
+
+def rollout_job(
+    skill: Any, n_steps: int, dt: float, demo: Any = None, demo_source: Any = None
+) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """Roll ``skill`` (a :class:`rpdmp.Skill`, or its ``to_dict()``) out for ``n_steps`` of
+    ``dt`` from phase 0 and compare it with its demonstration: ``demo`` (decoded) or
+    ``demo_source`` (MCAP path, pose topic); returns ``(arrays, comparison or None)``. A demo
+    that is gone or no longer reads gives no comparison."""
+    from app.fitting import compare_with_demo, kept_span, phase0_time, rollout_arrays
+    from app.mcap import DemoFormatError, read_demo
+    from rpdmp import Skill
+
+    if isinstance(skill, dict):
+        skill = Skill.from_dict(skill)
+    roll = rollout_arrays(skill, n_steps, dt)
+    if demo is None and demo_source is not None:
+        path, topic = demo_source
+        try:
+            demo = read_demo(Path(path), topic=topic)
+        except (OSError, DemoFormatError) as exc:
+            logger.info("rollout without errors: the demo does not read (%s)", exc)
+    if demo is None:
+        return roll, None
+    comparison = compare_with_demo(
+        roll, dt, float(skill.period_), demo, t_phase0_s=phase0_time(skill), span=kept_span(skill)
+    )
+    return roll, comparison
+
+
+def rollout_mcap_job(skill: Any, periods: float, dt: float, name: str) -> bytes:
+    """A rollout of ``skill`` (or its ``to_dict()``) as an MCAP file in the studio layout."""
+    import io
+
+    from app.fitting import rollout_demo
+    from app.mcap import write_demo
+    from rpdmp import Skill
+
+    if isinstance(skill, dict):
+        skill = Skill.from_dict(skill)
+    buf = io.BytesIO()
+    write_demo(rollout_demo(skill, periods, dt, name=name), buf)
+    return buf.getvalue()

@@ -122,11 +122,35 @@ class Server:
         fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
         return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
+    def pids(self) -> list[int]:
+        """The server and every process it started (worker processes, the fork server)."""
+        found, todo = [], [self.proc.pid]
+        while todo:
+            pid = todo.pop()
+            found.append(pid)
+            for task in Path(f"/proc/{pid}/task").glob("*/children"):
+                try:
+                    todo.extend(int(c) for c in task.read_text().split())
+                except OSError:
+                    pass
+        return found
+
+    def _sum_kb(self, key: str) -> int:
+        total = 0
+        for pid in self.pids():
+            try:
+                total += _mem_kb(pid, key)
+            except OSError:  # gone meanwhile
+                pass
+        return total
+
     def rss_mb(self) -> float:
-        return _mem_kb(self.proc.pid, "VmRSS") / 1024
+        """Resident memory of the server and its worker processes together."""
+        return self._sum_kb("VmRSS") / 1024
 
     def peak_mb(self) -> float:
-        return _mem_kb(self.proc.pid, "VmHWM") / 1024
+        """The sum of each process's own high-water mark (an upper bound of the joint peak)."""
+        return self._sum_kb("VmHWM") / 1024
 
     def stop(self) -> None:
         self.proc.terminate()
@@ -345,6 +369,8 @@ def run_heavy(n: int = 20) -> None:
     health.sort()
     p99 = health[min(len(health) - 1, int(0.99 * len(health)))] * 1000
     counts = ", ".join(f"{statuses.count(c)} x {c}" for c in sorted(set(statuses)))
+    where = "worker processes" if os.environ.get("RPDMP_WORK_PROCESSES") == "1" else "threads"
+    print(f"fits in the server's {where} (RPDMP_WORK_PROCESSES); RSS counts every process\n")
     print(
         "| fits | answers | time s | RSS above idle MB (sampled / high-water) | "
         "health probes | health p99 ms | health max ms |"

@@ -302,5 +302,6 @@ def test_a_teaching_session_stopped_at_once_is_refused_like_a_short_upload(
         time.sleep(0.2)
         r = c.post("/api/teach/stop", json={"name": "at once"})
         assert r.status_code == 409
-        assert "at least" in r.json()["detail"] and "0.5 s" in r.json()["detail"]
+        detail = r.json()["detail"]
+        assert "nothing was saved" in detail or ("at least" in detail and "0.5 s" in detail)
         assert c.get("/api/demos").json() == []

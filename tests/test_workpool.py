@@ -51,6 +51,26 @@ def test_the_route_fits_in_a_worker_process_and_stores_the_model(pooled: TestCli
     assert two.json()["demo_ids"][0] == demo_id
 
 
+def test_rollouts_run_in_a_worker_and_match_the_in_thread_answer(
+    pooled: TestClient, tmp_path: Path
+) -> None:
+    demo_id = _upload(pooled)
+    model = pooled.post("/api/models", json={"demo_id": demo_id, "n_basis": 15}).json()
+    body = {"periods": 2, "dt": 0.005}
+    by_pool = pooled.post(f"/api/models/{model['id']}/rollout", json=body)
+    assert by_pool.status_code == 200, by_pool.text
+    mcap = pooled.post(f"/api/models/{model['id']}/rollout.mcap", json=body)
+    assert mcap.status_code == 200 and mcap.content[:5] == b"\x89MCAP"
+    pooled_store = pooled.app.state.store  # type: ignore[attr-defined]
+    with TestClient(create_app(Settings(data_dir=pooled_store.root, simulation=False))) as c:
+        assert c.app.state.pool is None  # type: ignore[attr-defined]
+        in_thread = c.post(f"/api/models/{model['id']}/rollout", json=body)
+        mcap_in_thread = c.post(f"/api/models/{model['id']}/rollout.mcap", json=body)
+    assert by_pool.json() == in_thread.json()
+    assert by_pool.json()["errors"]["position"]["unit"] == "m"
+    assert len(mcap.content) == len(mcap_in_thread.content)
+
+
 def test_a_fit_error_in_a_worker_is_mapped_as_in_the_server(pooled: TestClient) -> None:
     demo_id = _upload(pooled)
     r = pooled.post("/api/models", json={"demo_id": demo_id, "period_s": 3000})

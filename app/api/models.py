@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import logging
 from typing import Annotated, Any, Literal
@@ -12,18 +11,12 @@ from fastapi import APIRouter, Body, HTTPException, Query, Response, status
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.api.deps import CleanName, PoolDep, StoreDep
-from app.fitting import (
-    compare_with_demo,
-    kept_span,
-    max_stable_dt,
-    phase0_time,
-    rollout_arrays,
-    rollout_demo,
-)
-from app.mcap import DemoFormatError, write_demo
+from app.fitting import max_stable_dt
+from app.mcap import DemoFormatError
 from app.modelling import fit_and_store, load_skill
 from app.rollout_plan import RolloutPlan, plan_rollout
-from app.store import NotFoundError
+from app.store import DemoStore, NotFoundError
+from app.workpool import WorkPool, rollout_job, rollout_mcap_job
 
 logger = logging.getLogger(__name__)
 
@@ -370,13 +363,17 @@ def _rollout_steps(skill: Any, body: RolloutRequest) -> RolloutPlan:
         ) from None
 
 
-def _mcap_response(skill: Any, model_id: str, body: RolloutRequest) -> Response:
+def _mcap_response(
+    skill: Any, model_id: str, body: RolloutRequest, pool: WorkPool | None, store: DemoStore
+) -> Response:
     plan = _rollout_steps(skill, body)
-    demo = rollout_demo(skill, plan.periods, plan.dt, name=f"rollout of {model_id}")
-    buf = io.BytesIO()
-    write_demo(demo, buf)
+    name = f"rollout of {model_id}"
+    if pool is not None:  # the stored document pickles faster than the skill
+        data = pool.run(rollout_mcap_job, store.get_model(model_id), plan.periods, plan.dt, name)
+    else:
+        data = rollout_mcap_job(skill, plan.periods, plan.dt, name)
     return Response(
-        buf.getvalue(),
+        data,
         media_type="application/octet-stream",
         headers={"Content-Disposition": f'attachment; filename="{model_id}-rollout.mcap"'},
     )
@@ -399,28 +396,34 @@ _ROLLOUT_DOC = (
 def rollout(
     model_id: str,
     store: StoreDep,
+    pool: PoolDep,
     body: Annotated[RolloutRequest | None, Body()] = None,
     format: Annotated[Literal["json", "mcap"], Query(description="json or mcap")] = "json",
 ) -> Any:
     body = body or RolloutRequest()
     skill, summary = _load_skill(store, model_id)
     if format == "mcap":
-        return _mcap_response(skill, model_id, body)
+        return _mcap_response(skill, model_id, body, pool, store)
     plan = _rollout_steps(skill, body)
     n_steps = plan.n_steps
-    roll = rollout_arrays(skill, n_steps, plan.dt)
     period = float(skill.period_)
-    comparison = None
     demo_id = summary.get("demo_id")
+    demo = source = None
     if demo_id:
         try:
-            demo = store.load_demo(demo_id)
-            t0 = phase0_time(skill)
-            comparison = compare_with_demo(
-                roll, plan.dt, period, demo, t_phase0_s=t0, span=kept_span(skill)
-            )
+            if pool is not None:
+                topic = store.get_demo(demo_id).get("topic")
+                source = (str(store.demo_path(demo_id)), topic)
+            else:
+                demo = store.load_demo(demo_id)
         except (NotFoundError, DemoFormatError):
             logger.info("model %s: demo %s is gone; rollout without errors", model_id, demo_id)
+    if pool is not None:
+        roll, comparison = pool.run(
+            rollout_job, store.get_model(model_id), n_steps, plan.dt, None, source
+        )
+    else:
+        roll, comparison = rollout_job(skill, n_steps, plan.dt, demo)
     out: dict[str, Any] = {
         "model_id": model_id,
         "demo_id": demo_id,
@@ -447,7 +450,10 @@ def rollout(
     responses={**_NOT_FOUND, 200: {"content": {"application/octet-stream": {}}}},
 )
 def rollout_mcap(
-    model_id: str, store: StoreDep, body: Annotated[RolloutRequest | None, Body()] = None
+    model_id: str,
+    store: StoreDep,
+    pool: PoolDep,
+    body: Annotated[RolloutRequest | None, Body()] = None,
 ) -> Response:
     skill, _ = _load_skill(store, model_id)
-    return _mcap_response(skill, model_id, body or RolloutRequest())
+    return _mcap_response(skill, model_id, body or RolloutRequest(), pool, store)
