@@ -10,13 +10,15 @@ only; reading the store's index and writing models stay in the server
 instead (see the README's settings).
 
 A worker that dies mid-job (killed, out of memory) answers :class:`WorkerLostError` (503)
-and the pool is replaced, so the next job runs.
+and the pool is replaced, so the next job runs. The workers run at a lower CPU priority
+than the server (``nice`` +10), so requests are answered first when both want a core.
 """
 
 from __future__ import annotations
 
 import logging
 import multiprocessing
+import os
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -30,6 +32,8 @@ T = TypeVar("T")
 
 #: modules the fork server imports once, so each worker starts with them loaded
 PRELOAD = ["app.workpool", "app.fitting", "app.mcap", "rpdmp"]
+#: added to the workers' niceness: the server's request threads win the CPU when both want it
+WORKER_NICE = 10
 
 
 class WorkerLostError(RuntimeError):
@@ -55,7 +59,9 @@ class WorkPool:
         ctx = multiprocessing.get_context(self._context)
         if self._context == "forkserver":
             ctx.set_forkserver_preload(PRELOAD)
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx)
+        return ProcessPoolExecutor(
+            max_workers=self.workers, mp_context=ctx, initializer=_worker_start
+        )
 
     def _current(self) -> ProcessPoolExecutor:
         with self._lock:
@@ -106,6 +112,14 @@ class WorkPool:
 
 def _ready() -> bool:
     return True
+
+
+def _worker_start() -> None:
+    """In each worker: a lower CPU priority than the server's (see :data:`WORKER_NICE`)."""
+    try:
+        os.nice(WORKER_NICE)
+    except OSError:  # not allowed here: same priority as the server
+        pass
 
 
 # ------------------------------------------------------------------------------ jobs

@@ -16,7 +16,7 @@ from fastapi.testclient import TestClient
 from app.fitting import FitError
 from app.main import create_app
 from app.settings import Settings
-from app.workpool import WorkerLostError, WorkPool, fit_job
+from app.workpool import WORKER_NICE, WorkerLostError, WorkPool, fit_job
 from tests.conftest import mcap_bytes, periodic_demo
 
 
@@ -37,6 +37,7 @@ def _upload(c: TestClient, **kw: object) -> str:
 def test_the_route_fits_in_a_worker_process_and_stores_the_model(pooled: TestClient) -> None:
     pool = pooled.app.state.pool  # type: ignore[attr-defined]
     assert isinstance(pool, WorkPool) and pool.pids() and os.getpid() not in pool.pids()
+    assert pool.run(os.nice, 0) >= min(19, os.nice(0) + WORKER_NICE)  # requests go first
     demo_id = _upload(pooled)
     r = pooled.post("/api/models", json={"demo_id": demo_id, "n_basis": 15, "name": "pooled"})
     assert r.status_code == 201, r.text
