@@ -140,3 +140,25 @@ def test_errors_raised_in_a_worker_arrive_with_their_type_and_message(tmp_path: 
         assert metrics["period_s"] == pytest.approx(1.0, rel=1e-2)
     finally:
         pool.shutdown()
+
+
+@pytest.mark.parametrize(("env", "expected"), [(None, True), ("0", False), ("1", True)])
+def test_rpdmp_serve_runs_fits_in_worker_processes_unless_told_otherwise(
+    env: str | None, expected: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import uvicorn
+
+    from app.api import connections
+    from app.cli import main
+
+    served: list[object] = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: served.append(app))
+    for name in ("raise_descriptor_limit", "install_log_limits", "freeze_startup_objects"):
+        monkeypatch.setattr(connections, name, lambda: None)
+    if env is None:
+        monkeypatch.delenv("RPDMP_WORK_PROCESSES", raising=False)
+    else:
+        monkeypatch.setenv("RPDMP_WORK_PROCESSES", env)
+    assert main(["serve", "--data", str(tmp_path), "--no-sim"]) == 0
+    (app,) = served
+    assert app.state.settings_override.work_processes is expected  # type: ignore[attr-defined]
