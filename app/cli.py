@@ -238,8 +238,6 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    import uvicorn
-
     from app.main import create_app
     from app.settings import Settings
 
@@ -278,13 +276,8 @@ def cmd_serve(args: argparse.Namespace) -> int:
     connections.install_log_limits()
     app = create_app(settings)
     connections.freeze_startup_objects()
-    uvicorn.run(
-        app,
-        host=settings.host,
-        port=settings.port,
-        log_level=args.serve_log_level or args.log_level,
-        **connections.uvicorn_options(),  # slow clients bounded: timeouts, a connection cap
-    )
+    # slow clients bounded: timeouts, a connection cap, accepting in small batches
+    connections.serve(app, settings.host, settings.port, args.serve_log_level or args.log_level)
     return 0
 
 

@@ -92,8 +92,11 @@ class Server:
             "    c.raise_descriptor_limit(); c.install_log_limits(); opts = c.uvicorn_options()\n"
             "    c.freeze_startup_objects()\n"
             "except ImportError:\n"
-            "    opts = {}\n"
-            "uvicorn.run(app, host='127.0.0.1', port=int(sys.argv[1]), "
+            "    c, opts = None, {}\n"
+            "if hasattr(c, 'serve'):  # rpdmp serve's own server (accepting in small batches)\n"
+            "    c.serve(app, '127.0.0.1', int(sys.argv[1]), 'warning')\n"
+            "else:\n"
+            "    uvicorn.run(app, host='127.0.0.1', port=int(sys.argv[1]), "
             "log_level='warning', **opts)"
         )
         self._log_file = open(log, "wb") if log is not None else None

@@ -146,13 +146,11 @@ def test_errors_raised_in_a_worker_arrive_with_their_type_and_message(tmp_path: 
 def test_rpdmp_serve_runs_fits_in_worker_processes_unless_told_otherwise(
     env: str | None, expected: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import uvicorn
-
     from app.api import connections
     from app.cli import main
 
     served: list[object] = []
-    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: served.append(app))
+    monkeypatch.setattr(connections, "serve", lambda app, *a: served.append(app))
     for name in ("raise_descriptor_limit", "install_log_limits", "freeze_startup_objects"):
         monkeypatch.setattr(connections, name, lambda: None)
     if env is None:

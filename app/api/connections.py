@@ -17,6 +17,9 @@ time out and asyncio logs "Too many open files" on every accept. The studio's HT
 - **Connection cap**: at most :data:`MAX_CONNECTIONS` open HTTP connections. A new one beyond
   the cap closes the oldest connection still waiting for its request (a slow or idle client)
   rather than being refused itself, so a real request always gets in.
+- **Accepting in small batches**: the event loop accepts at most :data:`ACCEPT_BATCH` new
+  connections before it answers the requests of those already open, while the kernel still
+  queues :data:`BACKLOG` (:class:`StudioServer`, run by :func:`serve`).
 
 The objects built at start are frozen out of the cyclic garbage collector
 (:func:`freeze_startup_objects`): with thousands of connections open, its full passes over
@@ -30,12 +33,15 @@ from __future__ import annotations
 
 import gc
 import logging
+import os
 import random
 import resource
+import socket
 import time
 from collections import OrderedDict
 from typing import Any
 
+import uvicorn
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
 logger = logging.getLogger(__name__)
@@ -48,6 +54,9 @@ MAX_HEADER_BYTES = 16 * 1024
 MAX_CONNECTIONS = 8192
 #: pending connections the kernel queues before uvicorn accepts them
 BACKLOG = 4096
+#: connections the event loop accepts per wake-up (:class:`StudioServer`); the rest wait in the
+#: kernel's queue while the requests of those already open are answered
+ACCEPT_BATCH = 32
 KEEP_ALIVE_S = 5.0
 LOG_EVERY_S = 10.0
 
@@ -232,3 +241,28 @@ def uvicorn_options() -> dict[str, Any]:
         "h11_max_incomplete_event_size": MAX_HEADER_BYTES,
         "backlog": BACKLOG,
     }
+
+
+class StudioServer(uvicorn.Server):
+    """uvicorn's server, accepting at most :data:`ACCEPT_BATCH` connections per wake-up of the
+    event loop while the kernel still queues :data:`BACKLOG` of them.
+
+    asyncio uses one number for both: the listening socket's backlog and how many connections
+    it accepts in a row before it looks at anything else. With 4096, a flood of new
+    connections had the loop set up thousands of them before it read the request of one
+    already open (a second and more). uvicorn is given the small number, and the sockets'
+    kernel backlog is raised again once they listen."""
+
+    async def startup(self, sockets: list[socket.socket] | None = None) -> None:
+        await super().startup(sockets)
+        for server in getattr(self, "servers", []):
+            for listening in server.sockets:
+                with socket.socket(fileno=os.dup(listening.fileno())) as dup:
+                    dup.listen(BACKLOG)
+
+
+def serve(app: Any, host: str, port: int, log_level: str | None = None) -> None:
+    """Run ``app`` as ``rpdmp serve`` does: :func:`uvicorn_options` on a :class:`StudioServer`."""
+    options = {**uvicorn_options(), "backlog": ACCEPT_BATCH}
+    config = uvicorn.Config(app, host=host, port=port, log_level=log_level, **options)
+    StudioServer(config).run()
