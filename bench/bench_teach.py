@@ -16,6 +16,7 @@ import argparse
 import math
 import os
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -278,6 +279,55 @@ RAF_COUNTER = (
     "window.__frames = 0; (function tick() { window.__frames++; requestAnimationFrame(tick); })();"
 )
 
+#: A mouse's drag as the system delivers it to the page: a ``pointermove`` every ``dt`` ms at
+#: the point the hand has reached by then (a late timer skips ahead, as a system coalesces
+#: moves for a busy page), dispatched inside the page so that no round trip through the
+#: driver paces it. Returns how many moves the page took and over how long.
+IN_PAGE_DRAG = """
+async ({pts, dt}) => {
+  const canvas = document.elementFromPoint(pts[0][0], pts[0][1]);
+  const t0 = performance.now();
+  let sent = 0;
+  return await new Promise((done) => {
+    function step() {
+      const now = performance.now() - t0;
+      const k = Math.min(pts.length - 1, Math.floor(now / dt));
+      canvas.dispatchEvent(new PointerEvent('pointermove', {
+        clientX: pts[k][0], clientY: pts[k][1], pointerId: 1, pointerType: 'mouse',
+        isPrimary: true, buttons: 1, bubbles: true, cancelable: true, view: window}));
+      sent++;
+      if (k >= pts.length - 1) done({sent: sent, elapsed: (performance.now() - t0) / 1000,
+        target: canvas.tagName + '.' + canvas.className});
+      else setTimeout(step, Math.max(0, (k + 1) * dt - now));
+    }
+    step();
+  });
+}
+"""
+
+#: A click on a panel button, timed inside the page until a text shows (or 30 s).
+IN_PAGE_CLICK = """
+async ({button, texts}) => {
+  const b = [...document.querySelectorAll('button')].find(
+    (e) => e.textContent.trim() === button);
+  if (!b) return -1;
+  const seen = () => texts.some((t) => document.body.innerText.includes(t));
+  const t0 = performance.now();
+  b.click();
+  return await new Promise((done) => {
+    const check = () => {
+      if (seen()) done((performance.now() - t0) / 1000);
+      else if (performance.now() - t0 > 30000) done(-1);
+      else requestAnimationFrame(check);
+    };
+    const obs = new MutationObserver(() => { if (seen()) { obs.disconnect();
+      done((performance.now() - t0) / 1000); } });
+    obs.observe(document.body, {subtree: true, childList: true, characterData: true});
+    check();
+  });
+}
+"""
+
 
 def _rotation(wxyz: np.ndarray) -> np.ndarray:
     w, x, y, z = wxyz
@@ -324,20 +374,27 @@ def _circle_errors(
 
 
 def view_figures(
-    width: int = 800, height: int = 560, turns: int = 4, turn_s: float = 3.0
+    width: int = 800,
+    height: int = 560,
+    turns: int = 4,
+    turn_s: float = 3.0,
+    query: str = "?fixedDpr=0.5",
 ) -> list[list[str]]:
     """The 3D view as a person uses it, in headless Chromium with software WebGL, while a
     teaching session runs at 1 kHz: the robot's first frame, frames per second while dragging
     the gizmo around the drill's wheel (mouse events every 16 ms), the panel's answer to a
     click, and how the recording follows the drag."""
+    import contextlib
     import tempfile
 
     from playwright.sync_api import sync_playwright
 
+    from app.api.viewer_proxy import standalone_app
     from app.settings import Settings
     from app.sim.service import SimService
     from app.store import DemoStore
     from app.viewer import ViewerService
+    from tests.conftest import serve
 
     rows: list[list[str]] = []
 
@@ -354,6 +411,11 @@ def view_figures(
         viewer.start()
         live, server = viewer.live, viewer.server
         assert live is not None and server is not None and viewer.url is not None
+        # a browser reaches viser only through a studio's /viewer/ (its own port refuses it)
+        front = contextlib.ExitStack()
+        page_url = (
+            front.enter_context(serve(standalone_app(viewer, settings, store))) + "/viewer/" + query
+        )
         while live.robot is None and time.perf_counter() - t0 < 120:
             time.sleep(0.05)
         rows.append(
@@ -366,10 +428,18 @@ def view_figures(
         )
         targets = [0]
         set_target = sim.set_hand_target
+        delivered: list[tuple[float, np.ndarray]] = []  # (wall clock, hand target) as received
+        clock: list[tuple[float, float]] = []  # (wall clock, simulated time) during the drag
 
         def counted(*args: object, **kwargs: object) -> object:
             targets[0] += 1
+            delivered.append((time.perf_counter(), np.array(args[0], dtype=float)))
             return set_target(*args, **kwargs)  # type: ignore[arg-type]
+
+        def read_clock(stop: threading.Event) -> None:
+            while not stop.is_set():
+                clock.append((time.perf_counter(), float(sim.snapshot()["time"])))
+                stop.wait(0.02)
 
         sim.set_hand_target = counted  # type: ignore[method-assign]
         say("robot loaded; teaching")
@@ -380,7 +450,7 @@ def view_figures(
                 page = browser.new_page(viewport={"width": width, "height": height})
                 page.add_init_script(RAF_COUNTER)
                 t1 = time.perf_counter()
-                page.goto(viewer.url)
+                page.goto(page_url)
                 while viewer.first_frames < 1 and time.perf_counter() - t1 < 120:
                     time.sleep(0.02)
                 t_robot = time.perf_counter() - t1
@@ -420,23 +490,36 @@ def view_figures(
                 page.mouse.down()
                 f0 = int(page.evaluate("window.__frames"))
                 n_moves = int(turns * turn_s / 0.016)
+                pts = [
+                    [
+                        float(c)
+                        for c in _project(
+                            cam,
+                            point(a_start + 2.0 * math.pi * turns * k / n_moves) + handle,
+                            width,
+                            height,
+                        )
+                    ]
+                    for k in range(n_moves + 1)
+                ]
                 t_drag = time.perf_counter()
-                for k in range(1, n_moves + 1):
-                    angle = a_start + 2.0 * math.pi * turns * k / n_moves
-                    px = _project(cam, point(angle) + handle, width, height)
-                    page.mouse.move(float(px[0]), float(px[1]))
-                    wait = t_drag + 0.016 * k - time.perf_counter()
-                    if wait > 0:
-                        time.sleep(wait)
-                    if k % 50 == 0:
-                        say(f"{k} moves in {time.perf_counter() - t_drag:.1f} s")
-                    if time.perf_counter() - t_drag > 3.0 * turns * turn_s:
-                        say(f"the page took only {k} of {n_moves} moves")
-                        n_moves = k
-                        break
-                drag_s = time.perf_counter() - t_drag
+                sim_t0 = float(sim.snapshot()["time"])
+                clock_stop = threading.Event()
+                clock_thread = threading.Thread(target=read_clock, args=(clock_stop,))
+                clock_thread.start()
+                done = page.evaluate(IN_PAGE_DRAG, {"pts": pts, "dt": 16.0})
+                drag_s = float(done["elapsed"])
+                sent = int(done["sent"])
+                sim_drag = float(sim.snapshot()["time"]) - sim_t0  # the session's own clock
+                wall_drag = time.perf_counter() - t_drag
                 f1 = int(page.evaluate("window.__frames"))
+                say(f"{sent} moves in {drag_s:.1f} s on {done['target']}")
+                px = pts[-1]
+                page.mouse.move(px[0], px[1])
                 page.mouse.up()
+                time.sleep(0.3)
+                clock_stop.set()
+                clock_thread.join()
                 fps = (f1 - f0) / drag_s
                 rows.append(
                     [
@@ -448,21 +531,19 @@ def view_figures(
                 )
                 rows.append(
                     [
-                        "mouse moves sent / hand targets received",
-                        f"{n_moves} / {targets[0]}",
-                        "",
-                        f"{n_moves / drag_s:.0f} moves per s for {drag_s:.1f} s",
+                        "mouse moves the page took / hand targets received",
+                        f"{sent} / {targets[0]}",
+                        f"{1 / 0.016:.0f} per s",
+                        f"{sent / drag_s:.0f} moves per s for {drag_s:.1f} s",
                     ]
                 )
                 time.sleep(1.0)  # the person holds still, then clicks stop
                 say("drag done; stop")
-                stop = page.get_by_role("button", name="Stop and save")
                 t2 = time.perf_counter()
-                stop.click()
-                page.get_by_text("Saving the recording").or_(
-                    page.get_by_text("saved demo")
-                ).first.wait_for(timeout=60000)
-                t_answer = time.perf_counter() - t2
+                t_answer = page.evaluate(
+                    IN_PAGE_CLICK,
+                    {"button": "Stop and save", "texts": ["Saving the recording", "saved demo"]},
+                )
                 while sim.mode != "idle" and time.perf_counter() - t2 < 60:
                     time.sleep(0.02)
                 t_saved = time.perf_counter() - t2
@@ -475,14 +556,15 @@ def view_figures(
                     ]
                 )
                 say("stopped; start")
-                start = page.get_by_role("button", name="Start teaching")
                 page.wait_for_timeout(500)
                 t3 = time.perf_counter()
-                start.click()
-                page.get_by_text("Starting a session").or_(
-                    page.get_by_text("Teaching: drag the gizmo")
-                ).first.wait_for(timeout=60000)
-                t_answer = time.perf_counter() - t3
+                t_answer = page.evaluate(
+                    IN_PAGE_CLICK,
+                    {
+                        "button": "Start teaching",
+                        "texts": ["Starting a session", "Teaching: drag the gizmo"],
+                    },
+                )
                 while sim.mode != "teach" and time.perf_counter() - t3 < 60:
                     time.sleep(0.02)
                 rows.append(
@@ -497,6 +579,7 @@ def view_figures(
         finally:
             if sim.mode == "teach":
                 sim.teach_stop(save=False)
+            front.close()
             viewer.stop()
             sim.stop()
         demos = [d for d in store.list_demos() if d.get("name") == "bench drag"]
@@ -506,10 +589,56 @@ def view_figures(
         demo = store.load_demo(demos[0]["id"])
         t = np.asarray(demo.t)
         p = np.asarray(demo.position)
-        # the steady part: from half a second in to the end of the drag (no hold at the end)
-        keep = (t > 0.5) & (t < min(t[-1] - 1.0, drag_s - 0.2))
+        # the steady part of the drag: the recording may be cropped (its clock then starts
+        # later), so it is chosen by the hand's progress around the hub, 5 % to 95 % of it
+        rel_p = p - (hub + off * axis)
+        turned = np.unwrap(np.arctan2(rel_p @ e2, rel_p @ e1))
+        turned = np.abs(turned - turned[0])
+        total = float(turned.max())
+        keep = (turned > 0.05 * total) & (turned < 0.95 * total)
+        rows.append(
+            ["recording: turns around the hub", f"{total / (2 * math.pi):.2f}", f"{turns}", ""]
+        )
         radial, smooth, rate_period = _circle_errors(t[keep], p[keep], hub + off * axis, e1, e2)
         drag_period = drag_s / turns
+        # the recording's clock is the simulation's: on a loaded machine the 1 kHz loop can
+        # fall behind the wall clock, and the drag then spans fewer simulated seconds
+        rtf = sim_drag / wall_drag
+        rows.append(
+            [
+                "simulation's rate during the drag",
+                f"{rtf:.2f} x real time",
+                "1.00",
+                f"{sim_drag:.2f} simulated s in {wall_drag:.2f} s",
+            ]
+        )
+        sim_period = drag_period * rtf
+        # the drag as the simulation received it: each hand target on the simulated clock
+        wall_c, sim_c = np.array(clock).T
+        d_wall = np.array([w for w, _ in delivered if t_drag <= w <= wall_c[-1]])
+        d_pos = np.array([q for w, q in delivered if t_drag <= w <= wall_c[-1]])
+        d_sim = np.interp(d_wall, wall_c, sim_c)
+        rel_d = d_pos - (hub + off * axis)
+        d_angle = np.unwrap(np.arctan2(rel_d @ e2, rel_d @ e1))
+        d_rate = float(np.polyfit(d_sim, d_angle, 1)[0])
+        delivered_period = abs(2.0 * math.pi / d_rate)
+        rows.append(
+            [
+                "drag as delivered: hand targets, simulated clock",
+                f"{len(d_sim)} in {d_sim[-1] - d_sim[0]:.2f} s",
+                "",
+                f"period {delivered_period:.3f} s (angle vs simulated time)",
+            ]
+        )
+        # the recording against that drag: both angles aligned at half their progress
+        r_angle = np.unwrap(np.arctan2(rel_p @ e2, rel_p @ e1))
+        sign = 1.0 if r_angle[-1] >= r_angle[0] else -1.0
+        r_prog, d_prog = sign * (r_angle - r_angle[0]), sign * (d_angle - d_angle[0])
+        t_mid_r = float(np.interp(0.5 * r_prog.max(), np.maximum.accumulate(r_prog), t))
+        t_mid_d = float(np.interp(0.5 * d_prog.max(), np.maximum.accumulate(d_prog), d_sim))
+        follow = r_angle[0] + sign * np.interp(t[keep] - t_mid_r + t_mid_d, d_sim, d_prog)
+        rr = float(np.mean(np.hypot(rel_p[keep] @ e1, rel_p[keep] @ e2)))
+        along = rr * np.abs(np.angle(np.exp(1j * (r_angle[keep] - follow))))
         from app.fitting import FitError
 
         try:
@@ -527,10 +656,27 @@ def view_figures(
         )
         rows.append(
             [
+                "drag period (simulated clock) / recording's period (fit)",
+                f"{sim_period:.3f} / {fitted:.3f} s",
+                "within 3 %",
+                f"{abs(fitted - sim_period) / sim_period * 100:.1f} % off",
+            ]
+        )
+        rows.append(
+            [
+                "delivered drag's period / recording's period (fit)",
+                f"{delivered_period:.3f} / {fitted:.3f} s",
+                "within 3 %",
+                f"{abs(fitted - delivered_period) / delivered_period * 100:.1f} % off",
+            ]
+        )
+        rows.append(
+            [
                 "recording's constant-rate period (angle vs time)",
                 f"{rate_period:.3f} s",
                 "",
-                f"{abs(rate_period - drag_period) / drag_period * 100:.1f} % off the drag",
+                f"{abs(rate_period - sim_period) / sim_period * 100:.1f} % off the drag "
+                "(simulated clock)",
             ]
         )
         rows.append(["path: max distance from its circle", f"{radial * 1000:.1f} mm", "", ""])
@@ -540,6 +686,14 @@ def view_figures(
                 f"{smooth * 1000:.1f} mm",
                 "<= 5 mm",
                 "a staircase shows here",
+            ]
+        )
+        rows.append(
+            [
+                "path: max distance along the wheel from the delivered drag",
+                f"{float(along.max()) * 1000:.1f} mm",
+                "<= 5 mm",
+                f"median {float(np.median(along)) * 1000:.1f} mm; aligned at half the turns",
             ]
         )
     return rows
@@ -552,13 +706,19 @@ def main() -> None:
     parser.add_argument(
         "--view", action="store_true", help="only the 3D view figures (robot, fps, click, drag)"
     )
+    parser.add_argument(
+        "--query",
+        default="?fixedDpr=0.5",
+        help="appended to /viewer/ in --view (default: the pixel ratio the studio's page asks "
+        "for under software WebGL, static/js/viewer.js; '' for the client's own choice)",
+    )
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.view or not args.no_browser:
         table(
             "3D view in headless Chromium (software WebGL), a teaching session at 1 kHz",
             ["figure", "measured", "target", "note"],
-            view_figures(),
+            view_figures(query=args.query),
         )
         print(f"load average {os.getloadavg()[0]:.2f} after the 3D view figures")
         if args.view:

@@ -499,7 +499,9 @@ def test_viewer_enabled(browser: Browser, tmp_path: Path) -> None:
         info = httpx.get(srv.url + "/api/viewer", timeout=10.0).json()
         assert info["enabled"] is True
         page, console = _open(browser, srv.url + "/", [])
-        expect(page.locator("#viewer iframe")).to_have_attribute("src", info["url"])
+        # under software WebGL (as here) the page asks the viewer for a lower pixel ratio
+        src = re.compile("^" + re.escape(info["url"]) + r"(\?fixedDpr=[0-9.]+)?$")
+        expect(page.locator("#viewer iframe")).to_have_attribute("src", src)
         expect(page.locator("#viewer iframe")).to_have_attribute("title", "3D viewer")
         page.get_by_role("button", name="Show viewer circle in 3D").click()
         expect(page.locator("#viewer-status")).to_have_text(

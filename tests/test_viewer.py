@@ -494,8 +494,11 @@ def test_the_panel_follows_sessions_started_elsewhere(tmp_path: Path, store: Dem
         geo = sim.snapshot()["scene_geometry"]
         hub = np.asarray(geo["center"]) - float(geo["handle_offset"]) * np.asarray(geo["axis"])
         sim.set_hand_target(hub + 0.13 * np.asarray(geo["e2"]), q)
-        time.sleep(0.7)
+        # 0.7 s of the session's own clock (a loaded machine runs it slower than the wall's)
+        t_moved = float(sim.snapshot()["time"])
+        assert wait_until(lambda: float(sim.snapshot()["time"]) - t_moved > 0.7, timeout=20.0)
         gui.stop_teaching()  # stopped in the viewer: saved under the page's name
+        assert gui.teach_message.content.startswith("saved demo "), gui.teach_message.content
         assert [d["name"] for d in store.list_demos()].count("typed on the page") == 1
     finally:
         service.stop()

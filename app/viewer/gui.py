@@ -143,10 +143,10 @@ class ViewerGui:
             self.legend = gui.add_html(LEGEND_HTML)
         self.show.on_click(lambda _: self.show_selected())
         self.clear.on_click(lambda _: self.clear_all())
-        self.teach_start.on_click(lambda _: self.start_teaching())
-        self.teach_stop.on_click(lambda _: self.stop_teaching())
-        self.fit.on_click(lambda _: self.fit_and_compare())
-        self.replay.on_click(lambda _: self.replay_fitted())
+        self.teach_start.on_click(lambda _: self._answer(self.start_teaching))
+        self.teach_stop.on_click(lambda _: self._answer(self.stop_teaching))
+        self.fit.on_click(lambda _: self._answer(self.fit_and_compare))
+        self.replay.on_click(lambda _: self._answer(self.replay_fitted))
         self.offset.on_update(lambda _: self.service.set_offset(bool(self.offset.value)))
         self.name.on_update(lambda _: self.rename_session())
         if service.sim is None:
@@ -154,6 +154,12 @@ class ViewerGui:
                 handle.disabled = True
             self.teach_message.content = "Simulation off: teaching is unavailable."
         self.refresh()
+
+    def _answer(self, action: Any) -> None:
+        """A button's click: ``action`` runs in a thread of its own, so viser's callback pool
+        (which also carries the gizmo's drag updates) is free at once and the panel's first
+        message reaches the browser without waiting for the work (saving, building a scene)."""
+        threading.Thread(target=action, name="viewer-panel", daemon=True).start()
 
     def _bound_name(self) -> None:
         """A typed name is cleaned and cut as the API cleans names (control characters

@@ -177,7 +177,14 @@ class LiveView:
             return
         from viser.extras import ViserUrdf
 
-        from .robot import decimate_meshes, home_joints, joint_index, load_panda_urdf
+        from .robot import (
+            CheapMeshes,
+            decimate_meshes,
+            home_joints,
+            joint_index,
+            link_color,
+            load_panda_urdf,
+        )
 
         urdf = load_panda_urdf()
         if cancelled.is_set():
@@ -190,7 +197,13 @@ class LiveView:
         # Built outside the lock: sending the meshes to connected browsers takes seconds
         # under software rendering, and drawing demos or models (which take the lock) must
         # not wait for it; the robot's nodes live under /robot, apart from theirs.
-        robot = ViserUrdf(self.server, urdf, root_node_name="/robot")
+        colors = [link_color(m) for m in urdf.scene.geometry.values()]
+        robot = ViserUrdf(
+            CheapMeshes(self.server, colors),  # type: ignore[arg-type]
+            urdf,
+            root_node_name="/robot",
+            mesh_color_override=(0.8, 0.8, 0.8),  # plain meshes; CheapMeshes colours them
+        )
         with self._lock:
             if cancelled.is_set():
                 return

@@ -62,12 +62,13 @@ def home_joints() -> NDArray[np.float64]:
 
 
 #: Fraction of each visual mesh's triangles the viewer keeps (the Panda's visual meshes hold
-#: about 100,000 triangles: software WebGL draws the decimated arm many times faster).
-KEEP_FRACTION = 0.08
+#: about 100,000 triangles: software WebGL draws the decimated arm, about 6,000, many times
+#: faster).
+KEEP_FRACTION = 0.03
 #: Meshes with fewer triangles than this are kept whole.
-KEEP_WHOLE_BELOW = 400
+KEEP_WHOLE_BELOW = 120
 #: Bump when the decimation changes, so old cache files are not reused.
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 
 
 def mesh_cache_dir() -> Path:
@@ -183,3 +184,56 @@ def decimate_meshes(urdf: Any, urdf_path: Path | None = None, cache: Path | None
             del scene.geometry[names[i]]
         total += sum(len(f) for f in fs)
     return total
+
+
+#: Material of the robot's meshes: three.js's toon shading (diffuse light in three bands) costs
+#: a fraction of the default physically based material in software WebGL.
+ROBOT_MATERIAL = "toon3"
+
+
+def link_color(mesh: Any) -> tuple[int, int, int]:
+    """The colour covering most of a link's surface (the links are drawn in one colour each)."""
+    try:
+        colors = np.asarray(mesh.visual.face_colors, dtype=np.uint8)[:, :3]
+        area = np.asarray(mesh.area_faces, dtype=float)
+    except Exception:  # no usable visual: a neutral grey
+        return (200, 200, 200)
+    if len(colors) == 0 or len(area) != len(colors):
+        return (200, 200, 200)
+    unique, inverse = np.unique(colors, axis=0, return_inverse=True)
+    weight = np.bincount(inverse.ravel(), weights=area, minlength=len(unique))
+    r, g, b = (int(c) for c in unique[int(np.argmax(weight))])
+    return (r, g, b)
+
+
+class CheapMeshes:
+    """What :class:`viser.extras.ViserUrdf` is given as its target so that it draws every link
+    as a plain mesh in its own colour with :data:`ROBOT_MATERIAL` and flat shading (not as a
+    glTF with the physically based material); everything else goes to ``server`` unchanged.
+
+    ``colors`` are the links' colours in the order of ``urdf.scene.geometry`` (the order in
+    which ViserUrdf adds the meshes).
+    """
+
+    def __init__(self, server: Any, colors: list[tuple[int, int, int]]) -> None:
+        self._server = server
+        self._colors = list(colors)
+        self.scene = self
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._server.scene, name)
+
+    def add_mesh_simple(self, name: str, vertices: Any, faces: Any, **kwargs: Any) -> Any:
+        if self._colors:
+            kwargs["color"] = self._colors.pop(0)
+        kwargs.pop("opacity", None)
+        return self._server.scene.add_mesh_simple(
+            name,
+            np.asarray(vertices, dtype=np.float32),
+            np.asarray(faces, dtype=np.uint32),
+            material=ROBOT_MATERIAL,
+            flat_shading=True,
+            cast_shadow=False,
+            receive_shadow=False,
+            **kwargs,
+        )

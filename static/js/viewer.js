@@ -5,6 +5,29 @@ import { $, busy, h, say } from "./dom.js";
 import { api, guarded } from "./http.js";
 import { state } from "./state.js";
 
+// Pixel ratio the 3D view renders at when WebGL runs in software (no GPU, remote desktop):
+// a quarter of the pixels doubles the frame rate there; with a GPU the client picks its own.
+const SOFTWARE_DPR = 0.5;
+
+/** Whether this browser's WebGL is a software renderer (SwiftShader, llvmpipe). */
+function softwareWebGL() {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl");
+    if (!gl) return false;
+    const ext = gl.getExtension("WEBGL_debug_renderer_info");
+    const name = String(gl.getParameter(ext ? ext.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name);
+  } catch {
+    return false;
+  }
+}
+
+/** The viewer's address as the iframe opens it (a lower pixel ratio under software WebGL). */
+export function viewerSrc(url) {
+  if (!softwareWebGL()) return url;
+  return `${url}${url.includes("?") ? "&" : "?"}fixedDpr=${SOFTWARE_DPR}`;
+}
+
 export async function loadViewer() {
   say("viewer-error", "");
   try {
@@ -15,7 +38,7 @@ export async function loadViewer() {
     if (state.viewerEnabled) {
       const loading = "Loading the 3D view…";
       say("viewer-status", loading);
-      const iframe = h("iframe", { src: info.url, title: "3D viewer", class: "viewer" });
+      const iframe = h("iframe", { src: viewerSrc(info.url), title: "3D viewer", class: "viewer" });
       iframe.addEventListener("load", () => {
         if ($("viewer-status").textContent === loading) say("viewer-status", "");
       }, { once: true });
