@@ -379,6 +379,7 @@ def view_figures(
     turns: int = 4,
     turn_s: float = 3.0,
     query: str = "?fixedDpr=0.5",
+    sim_pace: bool = True,
 ) -> list[list[str]]:
     """The 3D view as a person uses it, in headless Chromium with software WebGL, while a
     teaching session runs at 1 kHz: the robot's first frame, frames per second while dragging
@@ -484,12 +485,19 @@ def view_figures(
                 def point(angle: float) -> np.ndarray:
                     return hub + off * axis + rad * (math.cos(angle) * e1 + math.sin(angle) * e2)
 
+                # a person's pace on the recording's clock: a loaded machine runs the 1 kHz
+                # loop slower than the wall clock, so the drag is slowed to match
+                w0, s0 = time.perf_counter(), float(sim.snapshot()["time"])
+                time.sleep(1.5)
+                rtf_before = (float(sim.snapshot()["time"]) - s0) / (time.perf_counter() - w0)
+                wall_turn = turn_s / min(1.0, max(0.25, rtf_before)) if sim_pace else turn_s
+                say(f"simulation at {rtf_before:.2f} x real time: {wall_turn:.1f} s per turn")
                 say("gizmo visible; dragging")
                 start_px = _project(cam, g + handle, width, height)
                 page.mouse.move(float(start_px[0]), float(start_px[1]))
                 page.mouse.down()
                 f0 = int(page.evaluate("window.__frames"))
-                n_moves = int(turns * turn_s / 0.016)
+                n_moves = int(turns * wall_turn / 0.016)
                 pts = [
                     [
                         float(c)
@@ -535,6 +543,15 @@ def view_figures(
                         f"{sent} / {targets[0]}",
                         f"{1 / 0.016:.0f} per s",
                         f"{sent / drag_s:.0f} moves per s for {drag_s:.1f} s",
+                    ]
+                )
+                rows.append(
+                    [
+                        "drag: turns, wall clock per turn",
+                        f"{turns} x {wall_turn:.1f} s",
+                        "2-4 s a turn",
+                        f"simulation at {rtf_before:.2f} x real time before the drag"
+                        + (" (drag slowed to match)" if sim_pace and rtf_before < 0.99 else ""),
                     ]
                 )
                 time.sleep(1.0)  # the person holds still, then clicks stop
@@ -636,14 +653,26 @@ def view_figures(
         r_prog, d_prog = sign * (r_angle - r_angle[0]), sign * (d_angle - d_angle[0])
         t_mid_r = float(np.interp(0.5 * r_prog.max(), np.maximum.accumulate(r_prog), t))
         t_mid_d = float(np.interp(0.5 * d_prog.max(), np.maximum.accumulate(d_prog), d_sim))
-        follow = r_angle[0] + sign * np.interp(t[keep] - t_mid_r + t_mid_d, d_sim, d_prog)
-        rr = float(np.mean(np.hypot(rel_p[keep] @ e1, rel_p[keep] @ e2)))
-        along = rr * np.abs(np.angle(np.exp(1j * (r_angle[keep] - follow))))
+        # the hand follows its target with a lag: the shift (within 1 s) that brings the
+        # recording closest to the delivered targets, then the distance that remains
+        tk, pk = t[keep], p[keep]
+
+        def gap(shift: float) -> np.ndarray:
+            ts = tk + shift
+            inside = (ts >= d_sim[0]) & (ts <= d_sim[-1])
+            target = np.stack([np.interp(ts[inside], d_sim, d_pos[:, i]) for i in range(3)], 1)
+            return np.asarray(np.linalg.norm(pk[inside] - target, axis=1))
+
+        base = t_mid_d - t_mid_r
+        shifts = base + np.arange(-1.0, 1.0, 0.005)
+        best = float(shifts[int(np.argmin([np.median(gap(x)) for x in shifts]))])
+        along = gap(best)
         from app.fitting import FitError
 
         try:
             fitted = float(fit_skill(demo, {}).metrics["period_s"])
         except FitError as exc:
+            say(f"no fit: {exc}")
             rows.append(["recording's period (fit)", "no fit", "within 3 %", str(exc)[:60]])
             return rows
         rows.append(
@@ -690,10 +719,11 @@ def view_figures(
         )
         rows.append(
             [
-                "path: max distance along the wheel from the delivered drag",
+                "path: max distance from the delivered targets (lag removed)",
                 f"{float(along.max()) * 1000:.1f} mm",
                 "<= 5 mm",
-                f"median {float(np.median(along)) * 1000:.1f} mm; aligned at half the turns",
+                f"median {float(np.median(along)) * 1000:.1f} mm, hand "
+                f"{(best - base) * 1000:+.0f} ms from the mid-turn alignment",
             ]
         )
     return rows
@@ -712,13 +742,18 @@ def main() -> None:
         help="appended to /viewer/ in --view (default: the pixel ratio the studio's page asks "
         "for under software WebGL, static/js/viewer.js; '' for the client's own choice)",
     )
+    parser.add_argument(
+        "--wall-pace",
+        action="store_true",
+        help="in --view, a turn every 3 s of wall clock even when the simulation runs slower",
+    )
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
     if args.view or not args.no_browser:
         table(
             "3D view in headless Chromium (software WebGL), a teaching session at 1 kHz",
             ["figure", "measured", "target", "note"],
-            view_figures(query=args.query),
+            view_figures(query=args.query, sim_pace=not args.wall_pace),
         )
         print(f"load average {os.getloadavg()[0]:.2f} after the 3D view figures")
         if args.view:
