@@ -964,3 +964,27 @@ def test_testing_cycles_are_one_smooth_period() -> None:
     np.testing.assert_allclose(np.ptp(p[:, 0]), 0.12, rtol=1e-3)
     jumps = np.linalg.norm(np.diff(p, axis=0, append=p[:1]), axis=-1)
     np.testing.assert_allclose(jumps[-1], 0.5 * (jumps[-2] + jumps[0]), rtol=0.01)
+
+
+@pytest.mark.parametrize("m", [2, 3])
+def test_spd_logs_of_nearby_points_match_the_eigendecomposition(m: int) -> None:
+    # Logs between nearby SPD points (consecutive samples) take a series; far ones an
+    # eigendecomposition: both agree with scipy's logm, in one batch mixing the two.
+    rng = np.random.default_rng(3)
+    spd = SPD(m)
+    base = spd.random_point(rng, 300)
+    a = rng.standard_normal((300, m, m))
+    a = 0.5 * (a + np.swapaxes(a, -1, -2))
+    size = np.r_[np.full(100, 1e-9), np.full(100, 0.05), np.full(100, 1.5)]
+    a *= (size / np.linalg.norm(a, axis=(1, 2)))[:, None, None]
+    half = np.array([scipy.linalg.sqrtm(b).real for b in base])
+    pts = half @ np.array([scipy.linalg.expm(x) for x in a]) @ half
+    (got,) = spd.log_coords_many((pts,), base)
+    want = spd.mandel(a)
+    # the rounding of building the points (about 1e-14 here) bounds the agreement
+    assert np.abs(got - want).max() < 1e-12
+    # exact for matrices commuting with the identity shift: diagonal steps
+    d = np.zeros((80, m, m))
+    d[:, range(m), range(m)] = rng.uniform(-0.1, 0.1, (80, m))
+    (diag,) = spd.log_coords_many((np.eye(m) * np.exp(d),), np.broadcast_to(np.eye(m), d.shape))
+    np.testing.assert_allclose(diag[:, :m], d[:, range(m), range(m)], rtol=1e-13, atol=1e-16)

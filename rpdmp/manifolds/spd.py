@@ -85,6 +85,27 @@ def clear_cache() -> None:
         _cache.clear()
 
 
+#: whitened matrices within this Frobenius distance of the identity take their log by a series
+SERIES_MAX_NORM = 0.2
+_EPS = float(np.finfo(float).eps)
+
+
+def _inv3(b: Array) -> Array:
+    """Inverses of symmetric 3x3 matrices ``[n, 3, 3]`` by their adjugates (well conditioned
+    here: the callers' matrices are within 0.2 of twice the identity)."""
+    a00, a11, a22 = b[:, 0, 0], b[:, 1, 1], b[:, 2, 2]
+    a01, a02, a12 = b[:, 0, 1], b[:, 0, 2], b[:, 1, 2]
+    c00 = a11 * a22 - a12 * a12
+    c11 = a00 * a22 - a02 * a02
+    c22 = a00 * a11 - a01 * a01
+    c01 = a02 * a12 - a22 * a01
+    c02 = a01 * a12 - a11 * a02
+    c12 = a01 * a02 - a00 * a12
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    out = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22], axis=-1) / det[:, None]
+    return out.reshape(-1, 3, 3)
+
+
 def _sqrt_and_invsqrt(s: Array) -> tuple[Array, Array]:
     lam, vec = eigh(s, remember=True)
     r = np.sqrt(lam)
@@ -202,8 +223,49 @@ class SPD(Manifold):
         for p in points:
             # eigh reads one triangle only: the whitened matrix needs no symmetrising
             inner = ihalf @ np.asarray(p, dtype=float) @ ihalf
-            out.append(self._mandel_funcm(inner, np.log))
+            out.append(self._log_whitened(inner))
         return out
+
+    def _log_whitened(self, inner: Array) -> Array:
+        """``mandel(logm(inner))`` of whitened matrices; those near the identity (a point's
+        log to a nearby one, such as consecutive samples) by a series, the others by eigh."""
+        if inner.ndim != 3 or inner.shape[0] < CACHE_MIN:
+            return self._mandel_funcm(inner, np.log)
+        e = inner - np.eye(self.m)
+        r = np.sqrt(np.einsum("...ij,...ij->...", e, e))  # bounds the spectral norm
+        near = r <= SERIES_MAX_NORM
+        if not np.any(near):
+            return self._mandel_funcm(inner, np.log)
+        if np.all(near):
+            return self._log_near_identity(e, float(r.max()))
+        out = np.empty((*inner.shape[:-2], self.dim))
+        out[near] = self._log_near_identity(e[near], float(r[near].max()))
+        out[~near] = self._mandel_funcm(inner[~near], np.log)
+        return out
+
+    def _log_near_identity(self, e: Array, r: float) -> Array:
+        """``mandel(logm(I + e))`` for symmetric ``e`` of spectral norm <= ``r`` < 2.
+
+        ``logm(I + e) = 2 atanh(x)`` with ``x = e (2I + e)^-1`` (symmetric: the factors
+        commute), ``|x| <= r / (2 - r)``: the odd series ``2 sum x^(2k+1) / (2k+1)`` is cut where
+        its remainder falls below a quarter of the rounding of its first term, so the result is
+        as accurate as the eigendecomposition's (more so for tiny ``e``).
+        """
+        eye = np.eye(self.m)
+        b = e + 2.0 * eye
+        x = e @ (_inv3(b) if self.m == 3 else np.linalg.inv(b))
+        xn = r / (2.0 - r)
+        # remainder after the x^(2K-1) term <= 2 xn^(2K+1) / ((2K+1)(1 - xn^2))
+        k = 1
+        while 2.0 * xn ** (2 * k + 1) / ((2 * k + 1) * (1.0 - xn * xn)) > 0.25 * _EPS * xn:
+            k += 1
+        if k == 1:
+            return 2.0 * self.mandel(x)
+        x2 = x @ x
+        poly = x2 * (1.0 / (2 * k - 1))
+        for j in range(k - 2, 0, -1):
+            poly = x2 @ (poly + eye * (1.0 / (2 * j + 1)))
+        return 2.0 * self.mandel(x @ (poly + eye))
 
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         half, _ = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
