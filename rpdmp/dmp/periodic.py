@@ -241,7 +241,9 @@ class PeriodicDMP:
         # The goal only has to be a fixed point near the centre of the cycle (the fit is exact
         # for whichever goal it uses), so the mean need not be converged to rounding error.
         g = (
-            self.manifold.mean(y[:: max(1, n // GOAL_SAMPLES)], tol=GOAL_TOL)
+            self.manifold.mean(
+                y[:: max(1, n // GOAL_SAMPLES)], tol=GOAL_TOL, initial=self.manifold._goal_start(y)
+            )
             if goal is None
             else self.manifold.check_point(goal, "goal")
         )

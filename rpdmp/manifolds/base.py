@@ -240,6 +240,12 @@ class Manifold(ABC):
     def _initial_mean(self, pts: Array, w: Array) -> Array:
         return pts[int(np.argmax(w))]
 
+    def _goal_start(self, samples: Array) -> Array | None:
+        """Where a fit's Karcher mean of a subsample of ``samples`` starts (None: the
+        subsample's own initial mean); a manifold overrides it when a start from every
+        sample costs nothing extra."""
+        return None
+
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
 

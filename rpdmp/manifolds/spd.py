@@ -145,6 +145,10 @@ class SPD(Manifold):
 
     # ---------------------------------------------------------------- validation
     def _check_constraint(self, arr: Array, name: str) -> None:
+        self._checked_clean(arr, name)
+
+    def _checked_clean(self, arr: Array, name: str) -> Array:
+        """Raise ValueError unless ``arr`` holds SPD matrices; return them symmetrised."""
         flat = arr.reshape(*arr.shape[:-2], self.m * self.m)
         off = self._flat[self.m :]  # upper entries against their mirrors below the diagonal
         low = self._cols[self.m :] * self.m + self._rows[self.m :]
@@ -163,9 +167,14 @@ class SPD(Manifold):
                 f"{name}: matrix is not positive definite (smallest eigenvalue "
                 f"{float(np.min(lam[..., 0])):.3g})"
             )
+        return clean
 
     def _clean(self, arr: Array) -> Array:
         return 0.5 * (arr + _mT(arr))
+
+    def check_point(self, x: ArrayLike, name: str = "point") -> Array:
+        arr = self._check_shape(x, name)
+        return self._checked_clean(arr, name)
 
     # ---------------------------------------------------------------- Mandel notation
     def mandel(self, sym: ArrayLike) -> Array:
@@ -213,8 +222,8 @@ class SPD(Manifold):
 
     def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
         ihalf = _invsqrt(np.asarray(base_point, dtype=float))
-        inner = ihalf @ np.asarray(point, dtype=float) @ ihalf
-        return self._mandel_funcm(0.5 * (inner + _mT(inner)), np.log)
+        # eigh reads one triangle only: the whitened matrix needs no symmetrising
+        return self._mandel_funcm(ihalf @ np.asarray(point, dtype=float) @ ihalf, np.log)
 
     def log_coords_many(self, points: tuple[ArrayLike, ...], base_point: ArrayLike) -> list[Array]:
         # one eigendecomposition of the base points serves every point array
@@ -233,11 +242,11 @@ class SPD(Manifold):
             return self._mandel_funcm(inner, np.log)
         e = inner - np.eye(self.m)
         r = np.sqrt(np.einsum("...ij,...ij->...", e, e))  # bounds the spectral norm
+        if r.max() <= SERIES_MAX_NORM:
+            return self._log_near_identity(e, float(r.max()))
         near = r <= SERIES_MAX_NORM
         if not np.any(near):
             return self._mandel_funcm(inner, np.log)
-        if np.all(near):
-            return self._log_near_identity(e, float(r.max()))
         out = np.empty((*inner.shape[:-2], self.dim))
         out[near] = self._log_near_identity(e[near], float(r[near].max()))
         out[~near] = self._mandel_funcm(inner[~near], np.log)
@@ -336,6 +345,12 @@ class SPD(Manifold):
     def _initial_mean(self, pts: Array, w: Array) -> Array:
         # The log-Euclidean mean is close to the affine-invariant one and always SPD.
         return sym_funcm(np.einsum("n,nij->ij", w, sym_funcm(pts, np.log, True)), np.exp)
+
+    def _goal_start(self, samples: Array) -> Array:
+        # the log-Euclidean mean of every sample, from the decomposition their validation
+        # remembered: no decomposition of the goal's subsample
+        w = np.full(samples.shape[0], 1.0 / samples.shape[0])
+        return self._initial_mean(samples, w)
 
     def random_point(
         self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
