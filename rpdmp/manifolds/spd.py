@@ -106,6 +106,49 @@ def _inv3(b: Array) -> Array:
     return out.reshape(-1, 3, 3)
 
 
+# the six entries (00, 11, 22, 01, 02, 12) of symmetric 3x3 matrices: the product of two that
+# commute is symmetric, entry i = sum_k a[_PA[i, k]] * b[_PB[i, k]]
+_UPPER3 = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))
+_PA = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2], [0, 3, 4], [0, 3, 4], [3, 1, 5]])
+_PB = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2], [3, 1, 5], [4, 5, 2], [4, 5, 2]])
+
+
+def _sym3_product(a: Array, b: Array) -> Array:
+    """Entries ``[6, n]`` of the products of commuting symmetric 3x3 matrices (entries)."""
+    return np.einsum("ikn,ikn->in", a[_PA], b[_PB])
+
+
+def _atanh_series3(e: Array, k: int) -> Array:
+    """Entries ``[6, n]`` of ``logm(I + e) = 2 sum_{j<k} x^(2j+1) / (2j+1)``,
+    ``x = e (2I + e)^-1``, for symmetric 3x3 ``e`` ``[n, 3, 3]``: products of commuting
+    symmetric matrices need only their six entries."""
+    ec = np.ascontiguousarray(e[:, _UPPER3[0], _UPPER3[1]].T)
+    b = ec.copy()
+    b[:3] += 2.0
+    # adjugate of b over its determinant
+    inv = np.stack(
+        [
+            b[1] * b[2] - b[5] * b[5],
+            b[0] * b[2] - b[4] * b[4],
+            b[0] * b[1] - b[3] * b[3],
+            b[4] * b[5] - b[2] * b[3],
+            b[3] * b[5] - b[1] * b[4],
+            b[3] * b[4] - b[0] * b[5],
+        ]
+    )
+    inv /= b[0] * inv[0] + b[3] * inv[3] + b[4] * inv[4]
+    x = _sym3_product(ec, inv)
+    if k == 1:
+        return 2.0 * x
+    x2 = _sym3_product(x, x)
+    poly = x2 * (1.0 / (2 * k - 1))
+    for j in range(k - 2, 0, -1):
+        poly[:3] += 1.0 / (2 * j + 1)
+        poly = _sym3_product(x2, poly)
+    poly[:3] += 1.0
+    return 2.0 * _sym3_product(x, poly)
+
+
 def _sqrt_and_invsqrt(s: Array) -> tuple[Array, Array]:
     lam, vec = eigh(s, remember=True)
     r = np.sqrt(lam)
@@ -260,14 +303,15 @@ class SPD(Manifold):
         its remainder falls below a quarter of the rounding of its first term, so the result is
         as accurate as the eigendecomposition's (more so for tiny ``e``).
         """
-        eye = np.eye(self.m)
-        b = e + 2.0 * eye
-        x = e @ (_inv3(b) if self.m == 3 else np.linalg.inv(b))
         xn = r / (2.0 - r)
         # remainder after the x^(2K-1) term <= 2 xn^(2K+1) / ((2K+1)(1 - xn^2))
         k = 1
         while 2.0 * xn ** (2 * k + 1) / ((2 * k + 1) * (1.0 - xn * xn)) > 0.25 * _EPS * xn:
             k += 1
+        if self.m == 3:
+            return _atanh_series3(e, k).T * self._scale
+        eye = np.eye(self.m)
+        x = e @ np.linalg.inv(e + 2.0 * eye)
         if k == 1:
             return 2.0 * self.mandel(x)
         x2 = x @ x
