@@ -20,7 +20,8 @@ about a third cheaper than that of full matrices: table 1 also gives the eigende
 Times are process CPU time (``time.process_time``, so other load on a shared machine counts
 less), the median and the best over ``--repeats`` runs; the runs of the two sides of each
 ratio alternate. The SPD decompositions a fit remembers are forgotten before every run, so
-each fit starts cold.
+each fit starts cold; table 1 also lists the batched eigendecompositions one cold fit computes
+(counted in an untimed run).
 """
 
 from __future__ import annotations
@@ -68,6 +69,25 @@ def alternate(
     return ta, tb
 
 
+def decompositions(fn: Callable[[], object]) -> list[int]:
+    """Sizes of the batched eigendecompositions one cold run of ``fn`` computes (untimed)."""
+    sizes: list[int] = []
+    eigh = np.linalg.eigh
+
+    def counting(a: np.ndarray) -> object:
+        if a.ndim >= 3:
+            sizes.append(int(np.prod(a.shape[:-2])))
+        return eigh(a)
+
+    clear_cache()
+    np.linalg.eigh = counting  # type: ignore[assignment]
+    try:
+        fn()
+    finally:
+        np.linalg.eigh = eigh  # type: ignore[assignment]
+    return sizes
+
+
 def row(label: str, times: list[float]) -> list[str]:
     return [label, f"{statistics.median(times) * 1e3:.2f}", f"{min(times) * 1e3:.2f}"]
 
@@ -85,6 +105,7 @@ def spd_figure(repeats: int) -> str:
     _, t_full = alternate(lambda: None, lambda: np.linalg.eigh(full), 3 * repeats)
     med = statistics.median(t_fit) / statistics.median(t_eigh)
     best = min(t_fit) / min(t_eigh)
+    sizes = decompositions(lambda: dmp.fit(samples, cycle.dt))
     rows = [
         row("PeriodicDMP(SPD(3)).fit, 1000 samples", t_fit),
         row("numpy.linalg.eigh, 1000 3x3 matrices", t_eigh),
@@ -96,6 +117,11 @@ def spd_figure(repeats: int) -> str:
             f"{min(t_fit) / min(t_full):.2f}",
         ],
         [f"target <= {SPD_RATIO_TARGET:g}x (median)", "", verdict(med, SPD_RATIO_TARGET)],
+        [
+            "batched eigh in one cold fit (matrices each)",
+            str(len(sizes)),
+            " ".join(map(str, sizes)),
+        ],
     ]
     return format_table(
         "1. SPD fit against one batched eigendecomposition (ms, CPU)", ["", "median", "best"], rows
