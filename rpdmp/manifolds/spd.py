@@ -47,8 +47,28 @@ def _eigh1(a: Array) -> tuple[Array, Array]:
 CACHE_SIZE = 4
 #: arrays smaller than this many matrices are decomposed again rather than looked up
 CACHE_MIN = 64
-_cache: OrderedDict[tuple[tuple[int, ...], bytes], tuple[Array, Array]] = OrderedDict()
 _cache_lock = threading.Lock()
+
+
+class _Key:
+    """An array's content as a cache key: hashed by its shape and ends (hashing every byte of
+    a thousand matrices costs a tenth of their decomposition), equal only to the same bytes."""
+
+    __slots__ = ("data", "hash", "shape")
+
+    def __init__(self, a: Array) -> None:
+        self.shape = a.shape
+        self.data = a.tobytes()
+        self.hash = hash((self.shape, self.data[:512], self.data[-512:]))
+
+    def __hash__(self) -> int:
+        return self.hash
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Key) and self.shape == other.shape and self.data == other.data
+
+
+_cache: OrderedDict[_Key, tuple[Array, Array]] = OrderedDict()
 
 
 def eigh(a: Array, remember: bool = False) -> tuple[Array, Array]:
@@ -63,7 +83,7 @@ def eigh(a: Array, remember: bool = False) -> tuple[Array, Array]:
         return _eigh1(a)
     if not remember or a.ndim < 3 or a.shape[0] < CACHE_MIN:
         return np.linalg.eigh(a)  # type: ignore[return-value]
-    key = (a.shape, a.tobytes())
+    key = _Key(a)
     with _cache_lock:
         hit = _cache.get(key)
         if hit is not None:
