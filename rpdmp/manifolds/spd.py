@@ -294,7 +294,12 @@ class SPD(Manifold):
         out = []
         for p in points:
             # eigh reads one triangle only: the whitened matrix needs no symmetrising
-            inner = ihalf @ np.asarray(p, dtype=float) @ ihalf
+            p = np.asarray(p, dtype=float)
+            if p.shape == self.point_shape and ihalf.ndim > 2:
+                # one point (the goal) against every base: its first product is one GEMM
+                inner = (ihalf.reshape(-1, self.m) @ p).reshape(ihalf.shape) @ ihalf
+            else:
+                inner = ihalf @ p @ ihalf
             out.append(self._log_whitened(inner))
         return out
 
