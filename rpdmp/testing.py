@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from .rotations import quaternion_multiply
+
 Array = NDArray[np.float64]
 
 __all__ = [
@@ -67,20 +69,6 @@ def matrix_from_quaternion(q: ArrayLike) -> Array:
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
     ]
     return np.stack([np.stack(r, axis=-1) for r in rows], axis=-2)
-
-
-def _qmul(a: Array, b: Array) -> Array:
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
 
 
 # ---------------------------------------------------------------------- distances
@@ -216,7 +204,7 @@ def smooth_quaternion_cycle(
     q = quaternion_from_rotvec(r)
     if center is not None:
         c = np.asarray(center, dtype=float)
-        q = _qmul(q, c / np.linalg.norm(c))
+        q = quaternion_multiply(q, c / np.linalg.norm(c))
     return q
 
 
@@ -448,7 +436,7 @@ def realistic_recording(
     centre = np.array([0.55, 0.05, 0.35])
     q_home = np.array([0.0, 1.0, 0.0, 0.0])
     q_centre = quaternion_from_rotvec(np.array([np.pi - 0.3, 0.2, 0.1]))
-    q_centre = _qmul(q_centre, np.array([1.0, 0.0, 0.0, 0.0]))
+    q_centre = quaternion_multiply(q_centre, np.array([1.0, 0.0, 0.0, 0.0]))
     tempo = tempo_jitter != 0.0 or tempo_drift != 0.0
     pause: tuple[float, float] | None = None
     n_pause = n_hold = 0
@@ -538,10 +526,10 @@ def realistic_recording(
     if orientation_drift != 0.0:
         axis = np.array([0.3, 1.0, 0.2]) / np.linalg.norm([0.3, 1.0, 0.2])
         turned = quaternion_from_rotvec(float(orientation_drift) * s[:, None] * axis)
-        q_mean = _qmul(turned, q_centre)
-        c_q = _qmul(quaternion_from_rotvec(c_rot), q_mean)
+        q_mean = quaternion_multiply(turned, q_centre)
+        c_q = quaternion_multiply(quaternion_from_rotvec(c_rot), q_mean)
     else:
-        c_q = np.stack([_qmul(quaternion_from_rotvec(r), q_centre) for r in c_rot])
+        c_q = np.stack([quaternion_multiply(quaternion_from_rotvec(r), q_centre) for r in c_rot])
 
     # rest, approach, cycles, retreat, rest
     n_rest, n_app, n_ret = (int(round(x / dt)) for x in (rest_s, approach_s, retreat_s))
@@ -555,8 +543,12 @@ def realistic_recording(
         parts_p.append(p0 + s * (p1 - p0))
         if float(q0 @ q1) < 0.0:
             q1 = -q1
-        rel = _rotvec_from_quaternion(_qmul(q1, q0 * np.array([1.0, -1.0, -1.0, -1.0])))
-        parts_q.append(np.stack([_qmul(quaternion_from_rotvec(si * rel), q0) for si in s[:, 0]]))
+        rel = _rotvec_from_quaternion(
+            quaternion_multiply(q1, q0 * np.array([1.0, -1.0, -1.0, -1.0]))
+        )
+        parts_q.append(
+            np.stack([quaternion_multiply(quaternion_from_rotvec(si * rel), q0) for si in s[:, 0]])
+        )
         parts_k.append(k0 + s[:, :, None] * (k1 - k0))
 
     move(home, home, q_home, q_home, k_home, k_home, n_rest)
@@ -585,7 +577,7 @@ def realistic_recording(
     q_noise = quaternion_from_rotvec(
         rng.standard_normal((n, 3)) * (float(noise) * rot_rms / math.sqrt(3.0))
     )
-    orientation = _qmul(q_noise, q)
+    orientation = quaternion_multiply(q_noise, q)
     stiff = None
     if stiffness:
         g = rng.standard_normal((n, 3, 3)) * (float(noise) * 20.0)

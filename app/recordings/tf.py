@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from app.recordings.errors import UnusableDemoError
+from rpdmp.rotations import quaternion_conjugate, quaternion_multiply, rotate_vector
 
 Array = NDArray[np.float64]
 
@@ -35,41 +36,14 @@ class Link:
     topics: set[str] = field(default_factory=set)
 
 
-def quat_multiply(a: Array, b: Array) -> Array:
-    """Hamilton product of w, x, y, z quaternions (broadcasting over leading axes)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
-
-
-def quat_rotate(q: Array, v: Array) -> Array:
-    """``v`` rotated by the unit quaternions ``q`` (w, x, y, z)."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)  # type: ignore[no-any-return]
-
-
-def quat_conjugate(q: Array) -> Array:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])  # type: ignore[no-any-return]
-
-
 def compose(p1: Array, q1: Array, p2: Array, q2: Array) -> tuple[Array, Array]:
     """(p1, q1) * (p2, q2): the pose 2 expressed in the frame of pose 1's parent."""
-    return p1 + quat_rotate(q1, p2), quat_multiply(q1, q2)
+    return p1 + rotate_vector(q1, p2), quaternion_multiply(q1, q2)
 
 
 def invert(p: Array, q: Array) -> tuple[Array, Array]:
-    qi = quat_conjugate(q)
-    return -quat_rotate(qi, p), qi
+    qi = quaternion_conjugate(q)
+    return -rotate_vector(qi, p), qi
 
 
 def slerp(q0: Array, q1: Array, w: Array) -> Array:
