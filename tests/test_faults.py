@@ -299,6 +299,10 @@ def test_a_teaching_session_stopped_at_once_is_refused_like_a_short_upload(
         if c.app.state.sim is None:  # type: ignore[attr-defined]
             pytest.skip("the simulation could not start here")
         assert c.post("/api/teach/start", json={"scene": "free"}).status_code == 200
+        state = c.get("/api/sim/state").json()
+        p = [state["drag_target"]["position"][0] + 0.01, *state["drag_target"]["position"][1:]]
+        body = {"position": p, "orientation": state["drag_target"]["orientation"]}
+        assert c.post("/api/teach/target", json=body).status_code == 200  # the person's drag
         time.sleep(0.2)
         r = c.post("/api/teach/stop", json={"name": "at once"})
         assert r.status_code == 409

@@ -227,6 +227,7 @@ def test_unreachable_hand_targets_leave_the_arm_finite_and_the_thread_alive(
             in (r.json()["detail"])
         )
     # inside the box but out of the arm's reach, or awkward: the arm stays finite
+    first_drag_s = None
     for target in ([0.85, -0.85, 1.1], [0.0, 0.0, 0.02], [0.2, 0.1, 0.05]):
         q = rng.normal(size=4)
         body = {"position": target, "orientation": (q / np.linalg.norm(q)).tolist()}
@@ -236,6 +237,13 @@ def test_unreachable_hand_targets_leave_the_arm_finite_and_the_thread_alive(
         assert state["mode"] == "teach"
         for key in ("joint_positions", "ee_position", "ee_orientation"):
             assert np.all(np.isfinite(state[key]))
+        first_drag_s = state["recorded_s"] if first_drag_s is None else first_drag_s
+    # the person's part must be as long as an upload needs (0.5 s of simulated time; on a
+    # loaded machine the simulation runs behind the wall clock)
+    deadline = time.monotonic() + 20.0
+    while client.get("/api/sim/state").json()["recorded_s"] < first_drag_s + 0.7:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
     r = client.post("/api/teach/stop")
     assert r.status_code == 200 and r.json()["n_samples"] > 0
     assert client.get("/api/sim/state").json()["mode"] == "idle"

@@ -461,6 +461,13 @@ def test_teaching_from_the_panel_moves_the_simulated_hand(tmp_path: Path, store:
         sim.stop()
 
 
+def held_for(sim: Any, seconds: float) -> None:
+    """Wait until the session has recorded ``seconds`` more of simulated time (the simulation
+    may run behind the wall clock on a loaded machine)."""
+    start = float(sim.snapshot().get("recorded_s", 0.0))
+    assert wait_until(lambda: float(sim.snapshot().get("recorded_s", 0.0)) >= start + seconds)
+
+
 def test_the_panel_follows_sessions_started_elsewhere(tmp_path: Path, store: DemoStore) -> None:
     """Messages belong to a session, and the session's name is the one every client saves."""
     from app.sim.service import SimService
@@ -480,7 +487,7 @@ def test_the_panel_follows_sessions_started_elsewhere(tmp_path: Path, store: Dem
         q = np.asarray(sim.snapshot()["drag_target"]["orientation"])
         sim.set_hand_target(p + np.array([0.01, 0.0, 0.0]), q)
         assert wait_until(lambda: len(live.live_path()) > 2)
-        time.sleep(0.7)  # an upload needs 0.5 s of motion too
+        held_for(sim, 0.7)  # an upload needs 0.5 s of motion too
         gui.stop_teaching()
         assert gui.teach_message.content.startswith("saved demo ")
         assert not gui.fit.disabled
@@ -494,7 +501,7 @@ def test_the_panel_follows_sessions_started_elsewhere(tmp_path: Path, store: Dem
         geo = sim.snapshot()["scene_geometry"]
         hub = np.asarray(geo["center"]) - float(geo["handle_offset"]) * np.asarray(geo["axis"])
         sim.set_hand_target(hub + 0.13 * np.asarray(geo["e2"]), q)
-        time.sleep(0.7)
+        held_for(sim, 0.7)
         gui.stop_teaching()  # stopped in the viewer: saved under the page's name
         assert [d["name"] for d in store.list_demos()].count("typed on the page") == 1
     finally:
