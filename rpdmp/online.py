@@ -20,7 +20,8 @@ learning"); in short, for every sample ``Y_t`` of every channel at time ``t``:
    (:class:`rpdmp.oscillator.AdaptiveOscillator`, a Fourier series of several harmonics) whose
    phase detector is the sample's lag along the learned cycle, every channel weighted by its
    residual variance: ``d = sum e . x'(phi) / sigma^2 / sum |x'(phi)|^2 / sigma^2`` (rad);
-4. *goal*: a running Frechet mean ``G <- Exp_G(k_t Log_G(Y_t))``, ``k_t = dt / tau_g``.
+4. *goal*: a running mean of the chart coordinates, ``g <- g + k_t (x_t - g)``, ``G = Exp_C(g)``,
+   ``k_t = dt / tau_g`` (the Frechet mean to second order in the spread about ``C``).
 
 A :class:`Skill` is made at any moment by sampling the learned cycle on a uniform phase grid
 and inverting the DMP integrator on it exactly, as :meth:`rpdmp.Skill.fit` does with its mean
@@ -42,6 +43,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.blas import dger
 
 from ._checks import TWO_PI, check_int, check_number
 from .dmp import DMPState, NotFittedError, PeriodicDMP, basis
@@ -93,13 +95,14 @@ UNIT_TOL = 1e-3
 MAX_LAG = 0.5
 #: a channel's noise counts as at least this fraction of its size in the phase detector
 LAG_NOISE_FLOOR = 0.005
-#: the running Frechet mean takes one geodesic step every this many samples (each step
+#: the goal's running mean takes one step every this many samples (each step
 #: weighs the time since the previous one)
 GOAL_EVERY = 8
 #: the oscillator's own Fourier series learns from every this many samples
 SERIES_EVERY = 8
 #: phase grid used to measure the learned cycle's size
 SIZE_GRID = 64
+SQRT2 = math.sqrt(2.0)
 
 
 @dataclass(slots=True)
@@ -200,6 +203,10 @@ class _Channel:
     last_error: float = math.nan
     last_point: Array | None = None
     goal_n: int = 0
+    #: "euclidean", "spd" or "other": picks the chart's fast path
+    kind: str = "other"
+    #: the running mean of the samples' chart coordinates (the goal is Exp_C of it)
+    goal_x: Array = field(default_factory=lambda: np.zeros(0))
 
 
 @dataclass
@@ -208,7 +215,12 @@ class _Group:
 
     names: tuple[str, ...]
     cols: slice | Array
+    #: the covariance is ``scale * cov`` (forgetting scales it; see ``_rls``)
     cov: Array
+    scale: float = 1.0
+
+    def full(self) -> Array:
+        return self.scale * self.cov
 
 
 class OnlineSkill:
@@ -226,7 +238,7 @@ class OnlineSkill:
     n_harmonics : harmonics of the oscillator's Fourier series
     forgetting_cycles : ``tau_w`` in periods: the RLS forgets with time constant this many
         cycles (``lambda = exp(-dt / tau_w)``)
-    goal_cycles : ``tau_g`` in periods: time constant of the running Frechet mean
+    goal_cycles : ``tau_g`` in periods: time constant of the goal's running mean
     phase_gain, frequency_gain, learning_rate : the oscillator's ``K_phi`` (1/s),
         ``K_omega`` (1/s^2) and ``eta`` (1/s), scaled by ``omega / (2 pi)`` at the warm start
         (the defaults are for a 1 s period)
@@ -313,10 +325,11 @@ class OnlineSkill:
         self._periods: list[float] = []
         self._steady = 0
         self._freq_change = math.nan
-        self._last_q: Array | None = None
+        self._last_q: tuple[float, float, float, float] | None = None
         self._x = np.zeros(0)
         self._err2 = np.zeros(0)
         self._err_n = np.zeros(0)
+        self._err_n_all = 0
         self._inv_scale = np.zeros(0)
         self._lag_weight = np.zeros(0)
         self._errors_cache: tuple[dict[str, float], dict[str, float]] | None = None
@@ -358,9 +371,13 @@ class OnlineSkill:
         return self._status.period
 
     def goal(self, name: str) -> Array:
-        """The running Frechet mean of channel ``name`` (a point of its manifold)."""
+        """The goal of channel ``name``: ``Exp_C`` of the running mean of its chart coordinates
+        (a point of its manifold; see ``docs/method.md``)."""
         ch = self._require_channel(name)
-        return ch.goal.copy()
+        return self._goal(ch)
+
+    def _goal(self, ch: _Channel) -> Array:
+        return np.asarray(ch.manifold.exp_coords(ch.goal_x, ch.centre))
 
     def set_phase(self, phase: float, *, t: float | None = None) -> None:
         """Move the oscillator to ``phase`` (rad), e.g. where a robot left the cycle after
@@ -382,27 +399,37 @@ class OnlineSkill:
             arr = np.asarray(value, dtype=float)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{name}: expected an array of numbers") from exc
-        if not math.isfinite(float(arr.sum())):  # one reduction; NaN and inf propagate
-            raise ValueError(f"{name}: contains NaN or infinite values")
+        shape = arr.shape
         if name == "position":
-            if arr.shape != (3,):
-                raise ValueError(f"position: expected shape (3,), got {arr.shape}")
+            if shape != (3,):
+                raise ValueError(f"position: expected shape (3,), got {shape}")
+            a, b, c = arr.tolist()  # scalar checks: cheaper than reductions of tiny arrays
+            if not math.isfinite(a + b + c):  # NaN and inf propagate
+                raise ValueError(f"{name}: contains NaN or infinite values")
             return arr
         if name == "orientation":
-            if arr.shape == (4,):
-                n = math.sqrt(float(arr @ arr))
+            if shape == (4,):
+                w, x, y, z = arr.tolist()
+                n = math.sqrt(w * w + x * x + y * y + z * z)
+                if not math.isfinite(n):
+                    raise ValueError(f"{name}: contains NaN or infinite values")
                 if abs(n - 1.0) > UNIT_TOL:
                     raise ValueError(
                         f"orientation: quaternion is not unit (| |q| - 1 | = {abs(n - 1):.3g} "
                         f"> {UNIT_TOL:g})"
                     )
-                q = arr / n
                 if self.orientation == "so3":
-                    return np.asarray(matrix_from_quaternion(q))
-                if self._last_q is not None and float(q @ self._last_q) < 0.0:
-                    q = -q  # q and -q are one rotation: keep the samples continuous on S^3
-                self._last_q = q
-                return q
+                    return np.asarray(matrix_from_quaternion(arr / n))
+                last = self._last_q
+                if last is not None and w * last[0] + x * last[1] + y * last[2] + z * last[3] < 0:
+                    n = -n  # q and -q are one rotation: keep the samples continuous on S^3
+                w, x, y, z = w / n, x / n, y / n, z / n
+                self._last_q = (w, x, y, z)
+                return np.array((w, x, y, z))
+        fast = name == "stiffness" and shape == (3, 3)  # checked in Python floats below
+        if not fast and not math.isfinite(float(arr.sum())):  # NaN and inf propagate
+            raise ValueError(f"{name}: contains NaN or infinite values")
+        if name == "orientation":
             if arr.shape == (3, 3):
                 dev = float(np.abs(arr.T @ arr - np.eye(3)).max())
                 if dev > UNIT_TOL or np.linalg.det(arr) <= 0.0:
@@ -418,6 +445,17 @@ class OnlineSkill:
             )
         if arr.ndim != 2 or arr.shape[0] != arr.shape[1] or arr.shape[0] not in (2, 3):
             raise ValueError(f"stiffness: expected shape (3, 3) or (2, 2), got {arr.shape}")
+        if shape == (3, 3):
+            (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = arr.tolist()
+            size = max(abs(a00), abs(a01), abs(a02), abs(a10), abs(a11), abs(a12))
+            size = max(size, abs(a20), abs(a21), abs(a22), 1e-300)
+            if not math.isfinite(a00 + a01 + a02 + a10 + a11 + a12 + a20 + a21 + a22):
+                raise ValueError(f"{name}: contains NaN or infinite values")
+            if max(abs(a01 - a10), abs(a02 - a20), abs(a12 - a21)) > 1e-6 * size:
+                raise ValueError("stiffness: matrix is not symmetric")
+            if a01 == a10 and a02 == a20 and a12 == a21:
+                return arr
+            return 0.5 * (arr + arr.T)
         size = float(np.abs(arr).max())
         if float(np.abs(arr - arr.T).max()) > 1e-6 * max(size, 1e-300):
             raise ValueError("stiffness: matrix is not symmetric")
@@ -506,7 +544,8 @@ class OnlineSkill:
             m = SPD(value.shape[0])
             m.check_point(value, "stiffness")
         start = self._weights.shape[1]
-        self._channels[name] = _Channel(name, m, m.dim, slice(start, start + m.dim))
+        kind = "euclidean" if name == "position" else "spd" if name == "stiffness" else "other"
+        self._channels[name] = _Channel(name, m, m.dim, slice(start, start + m.dim), kind=kind)
         self._weights = np.zeros((self.n_basis, start + m.dim))
 
     def _buffer_coords(self, names: list[str]) -> tuple[Array, Array] | None:
@@ -559,7 +598,7 @@ class OnlineSkill:
             pts = ch.manifold.make_continuous(np.stack([s[name] for _, s in window if name in s]))
             ch.centre = ch.manifold.mean(pts, tol=1e-8)
             ch.centre_frame = ch.manifold.frame1(ch.centre)
-            ch.goal = ch.centre.copy()
+            ch.goal_x = np.zeros(ch.dim)
             ch.goal_n = 0
             x = ch.manifold.log_coords(pts, ch.centre)
             ch.scale = max(float(np.sqrt(np.mean(np.sum(x * x, axis=1)))), 1e-9)
@@ -588,7 +627,7 @@ class OnlineSkill:
                 omega0 = slope
         # the least-squares model of the window (newer samples weigh more, as the RLS forgets)
         d = sum(ch.dim for ch in self._channels.values())
-        self._weights = np.zeros((self.n_basis, d))
+        self._weights = np.zeros((self.n_basis, d), order="F")  # updated in place by BLAS
         self._groups = []
         centres = basis.centers(self.n_basis)
         for name, ch in self._channels.items():
@@ -603,7 +642,7 @@ class OnlineSkill:
             self._weights[:, ch.cols] = np.linalg.solve(a, feats.T @ (w[:, None] * xs))
             res = xs - feats @ self._weights[:, ch.cols]
             ch.noise = float(np.sqrt(np.mean(np.sum(res * res, axis=1))))
-            self._groups.append(_Group((name,), ch.cols, np.linalg.inv(a)))
+            self._groups.append(_Group((name,), ch.cols, np.asfortranarray(np.linalg.inv(a))))
         if len(self._groups) > 1 and all(
             len([1 for _, s in window if n in s]) == len(window) for n in self._channels
         ):
@@ -628,6 +667,7 @@ class OnlineSkill:
         self._x = np.zeros(d)
         self._err2 = np.zeros(d)
         self._err_n = np.zeros(d)
+        self._err_n_all = 0
         self._inv_scale = np.concatenate(
             [np.full(ch.dim, 1.0 / ch.scale) for ch in self._channels.values()]
         )
@@ -678,19 +718,33 @@ class OnlineSkill:
         psi = np.exp(math.cos(phase) * self._hc + math.sin(phase) * self._hs - self._h)
         return psi / float(psi.sum())
 
-    def _chart(self, ch: _Channel, point: Array) -> Array:
-        m = ch.manifold
-        if isinstance(m, Euclidean):
+    def _chart(self, ch: _Channel, point: Array) -> Any:
+        """Chart coordinates of ``point`` at the channel's centre (an array or a tuple)."""
+        kind = ch.kind
+        if kind == "euclidean":
             return point - ch.centre
-        if isinstance(m, SPD):
+        if kind == "spd":
             ihalf = ch.centre_frame[1]
-            lam, vec = _eigh1(ihalf @ point @ ihalf)
+            lam, vec = _eigh1(np.dot(np.dot(ihalf, point), ihalf))
             if lam[0] <= 0.0:
                 raise ValueError(
                     f"stiffness: matrix is not positive definite (eigenvalue {lam[0]:.3g})"
                 )
-            return m.mandel((vec * np.log(lam)) @ vec.T)
-        return m.log1(point, ch.centre, ch.centre_frame)
+            if lam.size == 3:
+                # Mandel coordinates of V log(L) V^T in Python floats (no small arrays)
+                l0, l1, l2 = lam.tolist()
+                (a0, a1, a2), (b0, b1, b2), (c0, c1, c2) = vec.tolist()
+                g0, g1, g2 = math.log(l0), math.log(l1), math.log(l2)
+                return (
+                    a0 * a0 * g0 + a1 * a1 * g1 + a2 * a2 * g2,
+                    b0 * b0 * g0 + b1 * b1 * g1 + b2 * b2 * g2,
+                    c0 * c0 * g0 + c1 * c1 * g1 + c2 * c2 * g2,
+                    SQRT2 * (a0 * b0 * g0 + a1 * b1 * g1 + a2 * b2 * g2),
+                    SQRT2 * (a0 * c0 * g0 + a1 * c1 * g1 + a2 * c2 * g2),
+                    SQRT2 * (b0 * c0 * g0 + b1 * c1 * g1 + b2 * c2 * g2),
+                )
+            return ch.manifold.mandel((vec * np.log(lam)) @ vec.T)  # type: ignore[attr-defined]
+        return ch.manifold.log1(point, ch.centre, ch.centre_frame)
 
     def _learn(self, t: float, sample: dict[str, Array]) -> None:
         osc = self._osc
@@ -715,12 +769,12 @@ class OnlineSkill:
         psi = np.exp(c * self._hc + s * self._hs - self._h)
         total = float(psi.sum())
         feats = psi / total
-        pred = feats @ self._weights
+        pred = np.dot(feats, self._weights)
         err = x - pred
         complete = len(sample) == len(self._channels)
         if complete:
             self._err2 += err * err
-            self._err_n += 1.0
+            self._err_n_all += 1
         else:
             for name, ch in self._channels.items():
                 if name not in sample:
@@ -731,10 +785,10 @@ class OnlineSkill:
         if dt > 0.0:
             # slope of the learned cycle: d/dphi of (psi / sum psi) @ W
             dpsi = psi * (c * self._hs - s * self._hc)
-            slope = (dpsi @ self._weights - pred * float(dpsi.sum())) / total
+            slope = (np.dot(dpsi, self._weights) - pred * float(dpsi.sum())) / total
             ws = slope * self._lag_weight
-            den = float(ws @ slope) if complete else float(ws @ (slope * (err != 0.0)))
-            lag = max(-MAX_LAG, min(MAX_LAG, float(ws @ err) / den)) if den > 0.0 else None
+            den = float(np.dot(ws, slope)) if complete else float(ws @ (slope * (err != 0.0)))
+            lag = max(-MAX_LAG, min(MAX_LAG, float(np.dot(ws, err)) / den)) if den > 0.0 else None
             self._series_dt += dt
             self._series_k += 1
             if lag is None or self._series_k >= SERIES_EVERY:
@@ -763,8 +817,8 @@ class OnlineSkill:
             self._goal_k += 1
             if self._goal_k >= GOAL_EVERY:
                 k = self._goal_dt / (self.goal_cycles * period)
-                for name, value in sample.items():
-                    self._update_goal(self._channels[name], value, k)
+                for name in sample:
+                    self._update_goal(self._channels[name], x, k)
                 self._goal_dt, self._goal_k = 0.0, 0
         if dt > 0.0 and not gap and phase < phase_before - math.pi:
             # the phase wrapped: a cycle is complete (the wrap time interpolated)
@@ -797,18 +851,27 @@ class OnlineSkill:
         for g in self._groups:
             if g.names[0] not in present:
                 continue
-            px = g.cov @ feats
-            gain = px / (lam + float(feats @ px))
-            self._weights[:, g.cols] += gain[:, None] * err[g.cols]
-            cov = g.cov - gain[:, None] * px
+            # P = scale * cov; the update P <- (P - P f f^T P / (lam + f^T P f)) / lam is a
+            # symmetric rank-one update of cov in place and a division of the scalar scale
+            cf = np.dot(g.cov, feats)
+            sc = g.scale
+            den = lam + sc * float(np.dot(feats, cf))
+            cols = g.cols
+            if isinstance(cols, slice) and cols == slice(0, self._weights.shape[1]):
+                self._weights = dger(sc / den, cf, err, a=self._weights, overwrite_a=True)
+            else:
+                self._weights[:, cols] += (sc / den) * cf[:, None] * err[cols]
+            g.cov = dger(-sc / den, cf, cf, a=g.cov, overwrite_a=True)
             self._rls_n += 1
             if lam < 1.0:
                 # forgetting is suspended while a part of the cycle goes unvisited (a pause)
                 if self._rls_n % 64 == 0:
-                    self._windup = float(np.trace(cov)) > RLS_P_MAX
+                    self._windup = sc * float(np.trace(g.cov)) > RLS_P_MAX
                 if not self._windup:
-                    cov /= lam
-            g.cov = cov
+                    g.scale = sc / lam
+            if g.scale > 1e6 or g.scale < 1e-6:
+                g.cov = np.asfortranarray(g.full())  # fold the scale back in
+                g.scale = 1.0
 
     def _split(self, g: _Group, inside: tuple[str, ...]) -> None:
         outside = tuple(n for n in g.names if n not in inside)
@@ -820,18 +883,16 @@ class OnlineSkill:
                     for n in names
                 ]
             )
-            self._groups.append(_Group(names, cols, g.cov.copy()))
+            self._groups.append(_Group(names, cols, np.asfortranarray(g.full())))
 
-    def _update_goal(self, ch: _Channel, point: Array, k: float) -> None:
-        m = ch.manifold
+    def _update_goal(self, ch: _Channel, x: Array, k: float) -> None:
+        """One step of the running mean of the chart coordinates ``x[ch.cols]`` (the goal is
+        its point ``Exp_C``: the Frechet mean to second order in the spread about the centre
+        C, the warm start's Frechet mean; no manifold operation per sample)."""
         ch.goal_n += 1
         step = max(k, 1.0 / ch.goal_n)
-        if isinstance(m, Euclidean):
-            ch.goal = ch.goal + step * (point - ch.goal)
-            return
-        frame = m.frame1(ch.goal)
-        v = m.log1(point, ch.goal, frame)
-        ch.goal = m.exp1(step * v, ch.goal, frame)
+        g = ch.goal_x
+        g += step * (x[ch.cols] - g)
 
     def _set_lag_weight(self) -> None:
         """Weights of the channels in the phase detector: the inverse of each channel's
@@ -879,7 +940,7 @@ class OnlineSkill:
         for ch in self._channels.values():
             x = feats @ self._weights[:, ch.cols]
             ch.size = float(np.sqrt(np.mean(np.sum((x - x.mean(axis=0)) ** 2, axis=1))))
-            n = float(self._err_n[ch.cols.start])
+            n = float(self._err_n[ch.cols.start]) + self._err_n_all
             ch.last_error = math.sqrt(float(self._err2[ch.cols].sum()) / n) if n else math.nan
             if math.isfinite(ch.last_error):
                 ch.noise = ch.last_error
@@ -895,6 +956,7 @@ class OnlineSkill:
         self._steady = self._steady + 1 if steady else 0
         self._err2[:] = 0.0
         self._err_n[:] = 0.0
+        self._err_n_all = 0
         self._errors_cache = None
         self._set_lag_weight()
 
@@ -1000,7 +1062,7 @@ class OnlineSkill:
         for name, ch in self._channels.items():
             channels[name] = PeriodicDMP(
                 ch.manifold, self.n_basis, self.alpha_z, self.beta_z, width=self.width_param
-            ).fit(points[name], dt, goal=ch.goal, name=name)
+            ).fit(points[name], dt, goal=self._goal(ch), name=name)
         skill.channels_ = channels
         skill.period_ = float(period)
         skill.omega_ = float(next(iter(channels.values())).omega_)
