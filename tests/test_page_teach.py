@@ -174,3 +174,88 @@ def test_a_reloaded_page_shows_the_running_session_and_stops_it(
     assert stopped == [{"name": "named in the 3D view"}]
     assert console.errors == []
     page.context.close()
+
+
+def test_the_online_skill_is_shown_against_the_offline_fit_of_the_same_recording(
+    browser: Browser,  # noqa: F811
+    server: Server,
+) -> None:
+    """After a session that learned online, the stop saves the recording and the online skill;
+    one button fits the recording offline and shows both models side by side: a link to each,
+    their periods and their errors against the recording."""
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    running = {"mode": "teach", "status": "teaching", "session_id": "0123456789ab", "cycles": 5}
+    demo = {
+        "id": "20261218T130000-eeeeffff",
+        "name": "drill by hand",
+        "n_samples": 6000,
+        "duration_s": 12.0,
+        "period_s": 2.4,
+        "saved": True,
+    }
+    online = {
+        "id": "20261218T130001-online01",
+        "name": "drill by hand (online)",
+        "demo_id": demo["id"],
+        "period_s": 2.41,
+    }
+    offline = {
+        "id": "20261218T130002-offlin01",
+        "name": "drill by hand (offline)",
+        "demo_id": demo["id"],
+        "period_s": 2.38,
+    }
+    errors = {
+        online["id"]: {"position": 0.0061, "orientation": 0.05},
+        offline["id"]: {"position": 0.0042, "orientation": 0.04},
+    }
+    fits: list[dict[str, Any]] = []
+    rollouts: list[tuple[str, dict[str, Any]]] = []
+
+    def models(route: Route) -> None:
+        if route.request.method != "POST":
+            route.continue_()
+            return
+        fits.append(json.loads(route.request.post_data or "{}"))
+        _json(route, offline)
+
+    def rollout(route: Route) -> None:
+        model_id = route.request.url.split("/api/models/")[1].split("/")[0]
+        rollouts.append((model_id, json.loads(route.request.post_data or "{}")))
+        period = online["period_s"] if model_id == online["id"] else offline["period_s"]
+        _json(
+            route,
+            {
+                "model_id": model_id,
+                "period_s": period,
+                "errors": {
+                    c: {"mean": v, "max": 2 * v, "unit": "m" if c == "position" else "rad"}
+                    for c, v in errors[model_id].items()
+                },
+            },
+        )
+
+    page.route(
+        "**/api/health", lambda route: _json(route, {"status": "ok", "simulation": "running"})
+    )
+    page.route("**/api/sim/state", lambda route: _json(route, running))
+    page.route("**/api/teach/stop", lambda route: _json(route, {**demo, "online_model": online}))
+    page.route("**/api/models", models)
+    page.route("**/api/models/*/rollout", rollout)
+    page.reload()
+    page.get_by_role("button", name="Stop and save").click()
+    expect(page.locator("#teach-compare")).to_contain_text('"drill by hand (online)"')
+    page.get_by_role("button", name="Fit offline and compare with the online skill").click()
+    table = page.locator("#teach-compare-table")
+    expect(table.locator("tr[data-key='period_s'] td")).to_have_text(["2.41 s", "2.38 s"])
+    expect(table.locator("tr[data-key='position'] td")).to_have_text(["6.1 mm", "4.2 mm"])
+    expect(table.locator("tr[data-key='orientation'] td").first).to_contain_text("0.05 rad")
+    links = table.get_by_role("link")
+    expect(links).to_have_text(["drill by hand (online)", "drill by hand (offline)"])
+    assert links.first.get_attribute("href") == f"/api/models/{online['id']}"
+    assert fits == [{"demo_id": demo["id"], "name": "drill by hand (offline)"}]
+    # both rolled out over the whole recording (12 s at about 2.4 s a cycle), by the same request
+    assert sorted(r[0] for r in rollouts) == sorted([online["id"], offline["id"]])
+    assert rollouts[0][1] == rollouts[1][1] == {"periods": 6}
+    assert console.errors == []
+    page.context.close()

@@ -3,7 +3,7 @@
 
 import { $, busy, h, say } from "./dom.js";
 import { api, guarded } from "./http.js";
-import { reportView, valueText, wordsFor } from "./metrics.js";
+import { reportView, valueText, withUnit, wordsFor } from "./metrics.js";
 import { emit } from "./state.js";
 
 const POLL_MS = 500;
@@ -237,7 +237,73 @@ async function stopTeaching() {
     (typeof saved.period_s === "number" ? `, period ${saved.period_s.toFixed(2)} s.` : ", no period found."));
   if (saved.message) $("teach-live").append(h("p", { class: "hint" }, String(saved.message)));
   if (saved.id) offerFit(saved);
+  if (saved.id && demo.online_model && demo.online_model.id) offerOnlineCompare(saved, demo.online_model);
+  await emit("models");
   await emit("demos");
+}
+
+/** Rollouts of both models over the whole recording, from the same request. */
+async function rolloutErrors(model, periods) {
+  return api("POST", `/api/models/${encodeURIComponent(model.id)}/rollout`, { periods });
+}
+
+/**
+ * The online skill against the one fitted offline from the same recording: one button fits
+ * the recording, rolls both out over it and shows their period and errors side by side.
+ */
+function offerOnlineCompare(demo, online) {
+  const box = h("div", { id: "teach-compare", class: "online-compare" });
+  const run = async () => {
+    const body = { demo_id: demo.id };
+    if (demo.name) body.name = `${demo.name} (offline)`;
+    const offline = await guarded("teach-error", () => api("POST", "/api/models", body));
+    if (offline === undefined) return;
+    await emit("models");
+    const period = Number(online.period_s) || Number(offline.period_s) || 1;
+    const periods = Math.min(200, Math.max(1, Math.ceil((Number(demo.duration_s) || period) / period) + 1));
+    const rolls = await guarded("teach-error", () =>
+      Promise.all([rolloutErrors(online, periods), rolloutErrors(offline, periods)]));
+    if (rolls === undefined) return;
+    box.replaceChildren(onlineCompareTable([online, offline], rolls));
+  };
+  box.append(
+    h("p", {}, h("strong", {}, "Learned online: "), `"${online.name || online.id}"`,
+      typeof online.period_s === "number" ? `, period ${online.period_s.toFixed(2)} s` : "",
+      " (saved with the recording)."),
+    h("button", {
+      type: "button",
+      id: "teach-compare-run",
+      onclick: (ev) => busy(ev.currentTarget, run),
+    }, "Fit offline and compare with the online skill"));
+  $("teach-next").append(box);
+}
+
+/** Two models side by side: a link to each, its period, its errors against the recording. */
+export function onlineCompareTable(models, rolls) {
+  const names = [];
+  for (const r of rolls) for (const c of Object.keys((r && r.errors) || {})) if (!names.includes(c)) names.push(c);
+  const cell = (v, unit) => h("td", {}, typeof v === "number" ? withUnit(v, unit) : "–");
+  const link = (m) => h("a", { href: `/api/models/${encodeURIComponent(m.id)}`, download: `${m.id}.json` },
+    m.name || m.id);
+  return h("table", { class: "compare", id: "teach-compare-table" },
+    h("caption", {}, "The online skill and the offline fit of the same recording: each rolled "
+      + "out from its phase 0 over the recording and compared with it (mean distance, after the "
+      + "best phase shift for the online skill)"),
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, ""),
+      h("th", { scope: "col" }, "Online"), h("th", { scope: "col" }, "Offline"))),
+    h("tbody", {},
+      h("tr", {}, h("th", { scope: "row" }, "Model"), models.map((m) => h("td", {}, link(m)))),
+      h("tr", { "data-key": "period_s" }, h("th", { scope: "row" }, "Period"),
+        rolls.map((r, i) => cell(r && typeof r.period_s === "number" ? r.period_s : models[i].period_s, "s"))),
+      names.map((c) => h("tr", { "data-key": c }, h("th", { scope: "row" }, `${wordsFor(c)[0]} error`),
+        rolls.map((r) => {
+          const e = r && r.errors && r.errors[c];
+          return cell(e ? e.mean : null, e ? e.unit : "");
+        }))),
+      h("tr", {}, h("th", { scope: "row" }, ""), models.map((m) => h("td", {},
+        h("button", { type: "button", class: "secondary", onclick: () => emit("compare", m) },
+          "Roll out and plot")))),
+    ));
 }
 
 async function replay(ev) {
