@@ -304,6 +304,12 @@ class OnlineSkill:
         self._hc = self.width * np.cos(c)
         self._hs = self.width * np.sin(c)
         self._h = self.width
+        # the same as one complex product: w e^{i (c_j - phi)} = (hc + i hs) e^{-i phi}; its real
+        # part is the exponent (before - w), its imaginary part the derivative's factor
+        self._hz = self._hc + 1j * self._hs
+        self._z = np.empty(self.n_basis, dtype=complex)  # buffers of one update
+        self._fb = np.empty((2, self.n_basis))  # psi and d psi / d phi
+        self._sums = np.empty(2)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -766,10 +772,16 @@ class OnlineSkill:
         # there and its slope along the cycle give the sample's phase lag
         phase_pred = (st.phase + dt * st.omega) % TWO_PI
         c, s = math.cos(phase_pred), math.sin(phase_pred)
-        psi = np.exp(c * self._hc + s * self._hs - self._h)
-        total = float(psi.sum())
+        z = np.multiply(self._hz, complex(c, -s), out=self._z)
+        fb = self._fb
+        psi = fb[0]
+        np.subtract(z.real, self._h, out=psi)
+        np.exp(psi, out=psi)
+        np.multiply(psi, z.imag, out=fb[1])  # d psi / d phi = psi w sin(c_j - phi)
+        both = np.dot(fb, self._weights)  # [psi; dpsi] @ W
+        total, dsum = fb.sum(axis=1, out=self._sums).tolist()
         feats = psi / total
-        pred = np.dot(feats, self._weights)
+        pred = both[0] / total
         err = x - pred
         complete = len(sample) == len(self._channels)
         if complete:
@@ -784,8 +796,7 @@ class OnlineSkill:
             self._err2 += err * err
         if dt > 0.0:
             # slope of the learned cycle: d/dphi of (psi / sum psi) @ W
-            dpsi = psi * (c * self._hs - s * self._hc)
-            slope = (np.dot(dpsi, self._weights) - pred * float(dpsi.sum())) / total
+            slope = (both[1] - pred * dsum) / total
             ws = slope * self._lag_weight
             den = float(np.dot(ws, slope)) if complete else float(ws @ (slope * (err != 0.0)))
             lag = max(-MAX_LAG, min(MAX_LAG, float(np.dot(ws, err)) / den)) if den > 0.0 else None
