@@ -2,7 +2,7 @@
 hand-over.
 
 Run: ``.venv/bin/python bench/bench_online.py [--seeds 3] [--sim]`` (about a minute; ``--sim``
-adds the simulated drill hand-over, about a minute more).
+adds the simulated drill and saw hand-overs, about two minutes more per seed).
 
 Recordings: :func:`rpdmp.testing.realistic_recording` without rest or approach (the learner
 starts with the motion), mean period 1.6 s, rate wavering by 10 %, noise and tremor 5 % of the
@@ -32,7 +32,11 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
 - ``--sim``: the drill in the simulation: a scripted person drags 4 turns (the teaching
   session's own drag guide, 50 Hz), hands over, the robot turns 5 more under impedance
   control of the online skill, then the person takes the arm back for one more turn. The
-  distance of every robot sample from the positions of the last demonstrated cycle.
+  distance of every robot sample from the positions of the last demonstrated cycle. Then the
+  saw: 4 strokes dragged (the partner pulls 20 N for half of its own 2 s cycle), 5 robot
+  strokes, once with the hand-over's "taught" stiffness (the person's hand, 2000 N/m, that held
+  the taught stroke) and once with the "learned" one (the table's stiffness as recorded, which
+  is compliant while the partner pulls); the same distance from the last taught stroke.
 
 Each cell is the worst over ``--seeds`` seeds.
 """
@@ -256,7 +260,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def sim_rows(seeds: int) -> None:
-    """The simulated drill: a scripted person drags 4 turns, hands over, the robot turns 5."""
+    """The simulated drill: a scripted person drags 4 turns, hands over, the robot turns 5;
+    the saw: 4 strokes, then 5 robot strokes, with either hand-over stiffness."""
     from app.sim.online import run_scripted_handover
 
     reports = []
@@ -284,6 +289,19 @@ def sim_rows(seeds: int) -> None:
     after = min(r["learner_samples_after_takeback"] for r in reports)
     line("taken back; learner samples after it", f"{taken} {after}")
     line("wall time per run (s)", f"{max(r['wall_s'] for r in reports):.0f}")
+
+    print()
+    print(f"Simulated saw hand-over after 4 strokes, 5 robot strokes, worst of {seeds} seeds")
+    print(f"{'hand-over stiffness':<30} {'mean (mm)':>12} {'max (mm)':>12}")
+    for stiffness in ("taught", "learned"):
+        saw = [
+            run_scripted_handover("saw", 4, 5, seed=seed, stiffness=stiffness)["report"]
+            for seed in range(seeds)
+        ]
+        mean = max(r["deviation_mean_m"] for r in saw) * 1000
+        worst = max(r["deviation_max_m"] for r in saw) * 1000
+        label = {"taught": "taught (the hand's)", "learned": "learned (the table's)"}[stiffness]
+        print(f"{label:<30} {mean:>12.2f} {worst:>12.2f}")
 
 
 if __name__ == "__main__":

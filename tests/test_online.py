@@ -336,3 +336,18 @@ def test_drill_hand_over_after_four_turns_then_take_back() -> None:
     assert demo.duration_s > handover["end_s"] - 0.1  # the recording holds all of it
     doc = out["skill"].to_dict()
     assert Skill.from_dict(json.loads(json.dumps(doc))).period_ == pytest.approx(rep["period_s"])
+
+
+@pytest.mark.slow
+def test_saw_hand_over_follows_the_taught_stroke_with_the_hands_stiffness() -> None:
+    """The partner pulls with 20 N for half its own cycle, whatever the stroke's phase: the
+    robot hands over with the stiffness that held the taught stroke (the person's hand), not
+    the table's (compliant while the partner pulls), and stays on the taught stroke."""
+    from app.sim.online import run_scripted_handover
+
+    rep = run_scripted_handover("saw", 4, 3, seed=1)["report"]
+    assert rep["stiffness"] == "taught"
+    assert rep["robot_cycles"] >= 3.0
+    assert rep["deviation_max_m"] < 0.015  # the hand's 2000 N/m give 10 mm under 20 N
+    assert rep["deviation_mean_m"] < 0.004
+    assert rep["handover_start_m"] < 0.002

@@ -9,7 +9,9 @@ how steady they were, in words).
 Once the period has been steady for two cycles, :meth:`OnlineTeaching.handover` lets the robot
 go on by itself: the online skill, started at the learner's current phase *where the hand is*
 (no jump), becomes the reference of the Cartesian impedance controller
-(:mod:`app.sim.controller`) at 1 kHz. :meth:`OnlineTeaching.takeback` (or the person dragging
+(:mod:`app.sim.controller`) at 1 kHz, with the skill's stiffness, or on the saw the stiffness
+that held the taught stroke (the person's hand's; see :meth:`OnlineTeaching.handover_stiffness`
+and docs/teaching.md). :meth:`OnlineTeaching.takeback` (or the person dragging
 again) returns the arm to the virtual hand at the pose it has reached; the learner continues
 from the robot's phase. The recording goes on through both, and the online skill is saved next
 to it (:func:`save_online_model`).
@@ -40,6 +42,11 @@ logger = logging.getLogger(__name__)
 CYCLE_WORDS = {"drill": "turns", "saw": "strokes", "free": "cycles"}
 #: the learner's prior on the period (s); the warm start does not depend on it
 PERIOD_GUESS = 2.0
+#: the hand-over's stiffness: "taught" is the stiffness that held the taught motion (on the
+#: saw, the person's hand: the table's stiffness was only recorded while teaching, and it is
+#: compliant while the partner pulls, which would let the partner drag the stroke away);
+#: "learned" is the online skill's stiffness channel (the table's as recorded)
+HANDOVER_STIFFNESS = ("taught", "learned")
 #: drilling profile of the stiffness in use (N/m), as the saved recording's
 DRILL_K_MAX = 3000.0
 DRILL_K_MIN = 300.0
@@ -62,8 +69,11 @@ def _json(value: Any) -> Any:
 class OnlineTeaching:
     """The online learner of one teaching session and its hand-over (see the module)."""
 
-    def __init__(self, session: InteractiveSession) -> None:
+    def __init__(self, session: InteractiveSession, *, stiffness: str = "taught") -> None:
+        if stiffness not in HANDOVER_STIFFNESS:
+            raise ValueError(f"stiffness: expected one of {list(HANDOVER_STIFFNESS)}")
         self.session = session
+        self.stiffness = stiffness
         self.learner = OnlineSkill(n_basis=30, period_guess=PERIOD_GUESS)
         self.error = ""  # why the learner stopped (a sample it refused), "" while it runs
         self.driving = False
@@ -118,6 +128,14 @@ class OnlineTeaching:
             logger.warning("online learner stopped: %s", exc)
 
     # ------------------------------------------------------------------ hand-over
+    def handover_stiffness(self) -> Array | None:
+        """The constant stiffness (3, 3) N/m the robot runs the skill with, or None for the
+        skill's own stiffness channel. On the saw with ``stiffness="taught"``: the stiffness of
+        the person's hand that held the taught stroke against the partner's pull."""
+        if self.stiffness == "taught" and isinstance(self.session.world.scene, SawScene):
+            return float(self.session.session.hand.stiffness) * np.eye(3)
+        return None
+
     def ready(self) -> tuple[bool, str]:
         """Whether the robot can take over now, and why not."""
         if self.driving:
@@ -185,7 +203,10 @@ class OnlineTeaching:
         values = self.state.values
         vel = self.state.velocities
         p, q = values["position"], values["orientation"]
-        if "stiffness" in values:
+        held = self.handover_stiffness()
+        if held is not None:
+            k = held
+        elif "stiffness" in values:
             k = np.asarray(values["stiffness"], dtype=float)
         else:
             k = self.controller.constant_stiffness()[0]
@@ -309,6 +330,7 @@ def run_scripted_handover(
     seed: int = 0,
     drag_every_s: float = 0.02,
     max_wait_periods: int = 6,
+    stiffness: str = "taught",
 ) -> dict[str, Any]:
     """A scripted person drags ``handover_after`` cycles in ``scene``, hands over (waiting up
     to ``max_wait_periods`` more cycles for the period to be steady), the robot runs
@@ -320,7 +342,7 @@ def run_scripted_handover(
     cycles taught before the hand-over, the robot's cycles (the drill's turns on the drill),
     the distance (m, mean and max) of the robot's hand from the last demonstrated cycle, the
     largest step of the reference against the hand at the hand-over (m) and the learner's
-    state in words.
+    state in words. ``stiffness`` is the hand-over's (:data:`HANDOVER_STIFFNESS`).
     """
     from .teaching import InteractiveSession
 
@@ -328,6 +350,9 @@ def run_scripted_handover(
     session = InteractiveSession(scene)
     try:
         online = session.online
+        if stiffness not in HANDOVER_STIFFNESS:
+            raise ValueError(f"stiffness: expected one of {list(HANDOVER_STIFFNESS)}")
+        online.stiffness = stiffness
         drag = _drag_source(session, rng)
         every = max(1, round(drag_every_s / DT))
         world = session.world
@@ -401,6 +426,7 @@ def run_scripted_handover(
             "robot_cycles": done,
             "robot_s": robot_s,
             "period_s": online.skill.period_,
+            "stiffness": stiffness,
             "deviation_mean_m": float(dev.mean()),
             "deviation_max_m": float(dev.max()),
             "handover_start_m": float(np.linalg.norm(first_ref - hand)),
