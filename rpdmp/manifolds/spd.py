@@ -47,8 +47,28 @@ def _eigh1(a: Array) -> tuple[Array, Array]:
 CACHE_SIZE = 4
 #: arrays smaller than this many matrices are decomposed again rather than looked up
 CACHE_MIN = 64
-_cache: OrderedDict[tuple[tuple[int, ...], bytes], tuple[Array, Array]] = OrderedDict()
 _cache_lock = threading.Lock()
+
+
+class _Key:
+    """An array's content as a cache key: hashed by its shape and ends (hashing every byte of
+    a thousand matrices costs a tenth of their decomposition), equal only to the same bytes."""
+
+    __slots__ = ("data", "hash", "shape")
+
+    def __init__(self, a: Array) -> None:
+        self.shape = a.shape
+        self.data = a.tobytes()
+        self.hash = hash((self.shape, self.data[:512], self.data[-512:]))
+
+    def __hash__(self) -> int:
+        return self.hash
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _Key) and self.shape == other.shape and self.data == other.data
+
+
+_cache: OrderedDict[_Key, tuple[Array, Array]] = OrderedDict()
 
 
 def eigh(a: Array, remember: bool = False) -> tuple[Array, Array]:
@@ -63,7 +83,7 @@ def eigh(a: Array, remember: bool = False) -> tuple[Array, Array]:
         return _eigh1(a)
     if not remember or a.ndim < 3 or a.shape[0] < CACHE_MIN:
         return np.linalg.eigh(a)  # type: ignore[return-value]
-    key = (a.shape, a.tobytes())
+    key = _Key(a)
     with _cache_lock:
         hit = _cache.get(key)
         if hit is not None:
@@ -83,6 +103,70 @@ def clear_cache() -> None:
     """Forget every remembered decomposition (benchmarks time a fit from cold)."""
     with _cache_lock:
         _cache.clear()
+
+
+#: whitened matrices within this Frobenius distance of the identity take their log by a series
+SERIES_MAX_NORM = 0.2
+_EPS = float(np.finfo(float).eps)
+
+
+def _inv3(b: Array) -> Array:
+    """Inverses of symmetric 3x3 matrices ``[n, 3, 3]`` by their adjugates (well conditioned
+    here: the callers' matrices are within 0.2 of twice the identity)."""
+    a00, a11, a22 = b[:, 0, 0], b[:, 1, 1], b[:, 2, 2]
+    a01, a02, a12 = b[:, 0, 1], b[:, 0, 2], b[:, 1, 2]
+    c00 = a11 * a22 - a12 * a12
+    c11 = a00 * a22 - a02 * a02
+    c22 = a00 * a11 - a01 * a01
+    c01 = a02 * a12 - a22 * a01
+    c02 = a01 * a12 - a11 * a02
+    c12 = a01 * a02 - a00 * a12
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    out = np.stack([c00, c01, c02, c01, c11, c12, c02, c12, c22], axis=-1) / det[:, None]
+    return out.reshape(-1, 3, 3)
+
+
+# the six entries (00, 11, 22, 01, 02, 12) of symmetric 3x3 matrices: the product of two that
+# commute is symmetric, entry i = sum_k a[_PA[i, k]] * b[_PB[i, k]]
+_UPPER3 = (np.array([0, 1, 2, 0, 0, 1]), np.array([0, 1, 2, 1, 2, 2]))
+_PA = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2], [0, 3, 4], [0, 3, 4], [3, 1, 5]])
+_PB = np.array([[0, 3, 4], [3, 1, 5], [4, 5, 2], [3, 1, 5], [4, 5, 2], [4, 5, 2]])
+
+
+def _sym3_product(a: Array, b: Array) -> Array:
+    """Entries ``[6, n]`` of the products of commuting symmetric 3x3 matrices (entries)."""
+    return np.einsum("ikn,ikn->in", a[_PA], b[_PB])
+
+
+def _atanh_series3(e: Array, k: int) -> Array:
+    """Entries ``[6, n]`` of ``logm(I + e) = 2 sum_{j<k} x^(2j+1) / (2j+1)``,
+    ``x = e (2I + e)^-1``, for symmetric 3x3 ``e`` ``[n, 3, 3]``: products of commuting
+    symmetric matrices need only their six entries."""
+    ec = np.ascontiguousarray(e[:, _UPPER3[0], _UPPER3[1]].T)
+    b = ec.copy()
+    b[:3] += 2.0
+    # adjugate of b over its determinant
+    inv = np.stack(
+        [
+            b[1] * b[2] - b[5] * b[5],
+            b[0] * b[2] - b[4] * b[4],
+            b[0] * b[1] - b[3] * b[3],
+            b[4] * b[5] - b[2] * b[3],
+            b[3] * b[5] - b[1] * b[4],
+            b[3] * b[4] - b[0] * b[5],
+        ]
+    )
+    inv /= b[0] * inv[0] + b[3] * inv[3] + b[4] * inv[4]
+    x = _sym3_product(ec, inv)
+    if k == 1:
+        return 2.0 * x
+    x2 = _sym3_product(x, x)
+    poly = x2 * (1.0 / (2 * k - 1))
+    for j in range(k - 2, 0, -1):
+        poly[:3] += 1.0 / (2 * j + 1)
+        poly = _sym3_product(x2, poly)
+    poly[:3] += 1.0
+    return 2.0 * _sym3_product(x, poly)
 
 
 def _sqrt_and_invsqrt(s: Array) -> tuple[Array, Array]:
@@ -124,6 +208,10 @@ class SPD(Manifold):
 
     # ---------------------------------------------------------------- validation
     def _check_constraint(self, arr: Array, name: str) -> None:
+        self._checked_clean(arr, name)
+
+    def _checked_clean(self, arr: Array, name: str) -> Array:
+        """Raise ValueError unless ``arr`` holds SPD matrices; return them symmetrised."""
         flat = arr.reshape(*arr.shape[:-2], self.m * self.m)
         off = self._flat[self.m :]  # upper entries against their mirrors below the diagonal
         low = self._cols[self.m :] * self.m + self._rows[self.m :]
@@ -142,9 +230,14 @@ class SPD(Manifold):
                 f"{name}: matrix is not positive definite (smallest eigenvalue "
                 f"{float(np.min(lam[..., 0])):.3g})"
             )
+        return clean
 
     def _clean(self, arr: Array) -> Array:
         return 0.5 * (arr + _mT(arr))
+
+    def check_point(self, x: ArrayLike, name: str = "point") -> Array:
+        arr = self._check_shape(x, name)
+        return self._checked_clean(arr, name)
 
     # ---------------------------------------------------------------- Mandel notation
     def mandel(self, sym: ArrayLike) -> Array:
@@ -192,8 +285,8 @@ class SPD(Manifold):
 
     def log_coords(self, point: ArrayLike, base_point: ArrayLike) -> Array:
         ihalf = _invsqrt(np.asarray(base_point, dtype=float))
-        inner = ihalf @ np.asarray(point, dtype=float) @ ihalf
-        return self._mandel_funcm(0.5 * (inner + _mT(inner)), np.log)
+        # eigh reads one triangle only: the whitened matrix needs no symmetrising
+        return self._mandel_funcm(ihalf @ np.asarray(point, dtype=float) @ ihalf, np.log)
 
     def log_coords_many(self, points: tuple[ArrayLike, ...], base_point: ArrayLike) -> list[Array]:
         # one eigendecomposition of the base points serves every point array
@@ -201,9 +294,56 @@ class SPD(Manifold):
         out = []
         for p in points:
             # eigh reads one triangle only: the whitened matrix needs no symmetrising
-            inner = ihalf @ np.asarray(p, dtype=float) @ ihalf
-            out.append(self._mandel_funcm(inner, np.log))
+            p = np.asarray(p, dtype=float)
+            if p.shape == self.point_shape and ihalf.ndim > 2:
+                # one point (the goal) against every base: its first product is one GEMM
+                inner = (ihalf.reshape(-1, self.m) @ p).reshape(ihalf.shape) @ ihalf
+            else:
+                inner = ihalf @ p @ ihalf
+            out.append(self._log_whitened(inner))
         return out
+
+    def _log_whitened(self, inner: Array) -> Array:
+        """``mandel(logm(inner))`` of whitened matrices; those near the identity (a point's
+        log to a nearby one, such as consecutive samples) by a series, the others by eigh."""
+        if inner.ndim != 3 or inner.shape[0] < CACHE_MIN:
+            return self._mandel_funcm(inner, np.log)
+        e = inner - np.eye(self.m)
+        r = np.sqrt(np.einsum("...ij,...ij->...", e, e))  # bounds the spectral norm
+        if r.max() <= SERIES_MAX_NORM:
+            return self._log_near_identity(e, float(r.max()))
+        near = r <= SERIES_MAX_NORM
+        if not np.any(near):
+            return self._mandel_funcm(inner, np.log)
+        out = np.empty((*inner.shape[:-2], self.dim))
+        out[near] = self._log_near_identity(e[near], float(r[near].max()))
+        out[~near] = self._mandel_funcm(inner[~near], np.log)
+        return out
+
+    def _log_near_identity(self, e: Array, r: float) -> Array:
+        """``mandel(logm(I + e))`` for symmetric ``e`` of spectral norm <= ``r`` < 2.
+
+        ``logm(I + e) = 2 atanh(x)`` with ``x = e (2I + e)^-1`` (symmetric: the factors
+        commute), ``|x| <= r / (2 - r)``: the odd series ``2 sum x^(2k+1) / (2k+1)`` is cut where
+        its remainder falls below a quarter of the rounding of its first term, so the result is
+        as accurate as the eigendecomposition's (more so for tiny ``e``).
+        """
+        xn = r / (2.0 - r)
+        # remainder after the x^(2K-1) term <= 2 xn^(2K+1) / ((2K+1)(1 - xn^2))
+        k = 1
+        while 2.0 * xn ** (2 * k + 1) / ((2 * k + 1) * (1.0 - xn * xn)) > 0.25 * _EPS * xn:
+            k += 1
+        if self.m == 3:
+            return _atanh_series3(e, k).T * self._scale
+        eye = np.eye(self.m)
+        x = e @ np.linalg.inv(e + 2.0 * eye)
+        if k == 1:
+            return 2.0 * self.mandel(x)
+        x2 = x @ x
+        poly = x2 * (1.0 / (2 * k - 1))
+        for j in range(k - 2, 0, -1):
+            poly = x2 @ (poly + eye * (1.0 / (2 * j + 1)))
+        return 2.0 * self.mandel(x @ (poly + eye))
 
     def exp_coords(self, coords: ArrayLike, base_point: ArrayLike) -> Array:
         half, _ = _sqrt_and_invsqrt(np.asarray(base_point, dtype=float))
@@ -274,6 +414,12 @@ class SPD(Manifold):
     def _initial_mean(self, pts: Array, w: Array) -> Array:
         # The log-Euclidean mean is close to the affine-invariant one and always SPD.
         return sym_funcm(np.einsum("n,nij->ij", w, sym_funcm(pts, np.log, True)), np.exp)
+
+    def _goal_start(self, samples: Array) -> Array:
+        # the log-Euclidean mean of every sample, from the decomposition their validation
+        # remembered: no decomposition of the goal's subsample
+        w = np.full(samples.shape[0], 1.0 / samples.shape[0])
+        return self._initial_mean(samples, w)
 
     def random_point(
         self, rng: np.random.Generator, size: int | tuple[int, ...] | None = None
