@@ -547,21 +547,29 @@ def cut_cycles(
     shape = 1.0 - np.clip(dots, 0.0, None) ** 2 / (own * med_sq)
     size = math.sqrt(med_sq / CYCLE_POINTS)
     # tempo: against the median duration of the neighbours (a drifting tempo is allowed)
-    tempo = np.empty(k)
-    for c in range(k):
-        nb = np.r_[max(0, c - 3) : c, c + 1 : min(k, c + 4)]
-        tempo[c] = duration[c] / float(np.median(duration[nb])) if nb.size else 1.0
+    # the up to six neighbours of every cycle (three either side), as a masked window
+    off = np.array([-3, -2, -1, 1, 2, 3])
+    nb = np.arange(k)[:, None] + off[None, :]
+    inside = (nb >= 0) & (nb < k)
+    nbc = np.clip(nb, 0, k - 1)
+    has = inside.any(axis=1)
+    near = np.where(inside, duration[nbc], np.nan)
+    med_nb = np.nanmedian(np.where(has[:, None], near, 1.0), axis=1)
+    tempo = np.where(has, duration / np.where(has, med_nb, 1.0), 1.0)
     sane = (shape < 0.5) & (np.abs(np.log(np.maximum(tempo, 1e-300))) < math.log(1.5))
-    centre = np.full(k, math.inf)
-    for c in range(k):
-        nb = np.r_[max(0, c - 3) : c, c + 1 : min(k, c + 4)]
-        nb = nb[sane[nb]]
-        if nb.size == 0:
-            continue
-        if nb.size >= 2 and np.ptp(nb) > 0:
-            coef = np.polyfit(nb.astype(float), centres[nb], 1)
-            pred = coef[0] * c + coef[1]
-        else:
-            pred = centres[nb].mean(axis=0)
-        centre[c] = float(np.linalg.norm(centres[c] - pred)) / size
+    # the line through the sane neighbours' centres (least squares), or their mean
+    w = (inside & sane[nbc]).astype(float)
+    xs = nb.astype(float)
+    s0, s1, s2 = w.sum(axis=1), (w * xs).sum(axis=1), (w * xs * xs).sum(axis=1)
+    y = centres[nbc]  # (k, 6, d)
+    sy = np.einsum("kn,knd->kd", w, y)
+    sxy = np.einsum("kn,knd->kd", w * xs, y)
+    det = s0 * s2 - s1 * s1
+    line = (s0 >= 2) & (det > 0)
+    safe_det = np.where(line, det, 1.0)
+    slope = (s0[:, None] * sxy - s1[:, None] * sy) / safe_det[:, None]
+    icpt = (s2[:, None] * sy - s1[:, None] * sxy) / safe_det[:, None]
+    mean = sy / np.maximum(s0, 1e-300)[:, None]
+    pred = np.where(line[:, None], slope * np.arange(k)[:, None] + icpt, mean)
+    centre = np.where(s0 > 0, np.linalg.norm(centres - pred, axis=1) / size, math.inf)
     return Cycles(bounds, duration, shape, gain, centre, tempo, curves)

@@ -634,6 +634,8 @@ STILL_SPEED = 0.25
 MIN_RUN_SHARE = 0.3
 #: samples per cycle the cycles are cut and compared on (finer recordings are thinned)
 CYCLE_SAMPLES = 100
+#: samples a second the rhythm is sought on (eight per period of the fastest one)
+FUNDAMENTAL_RATE = 40.0
 #: bad cycles bridged inside a span: one, or up to this many around a pause
 PAUSE_BRIDGE = 3
 #: cycle-cut offsets tried (fractions of a cycle); the one keeping the most cycles is used
@@ -727,8 +729,10 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     moving = [n for n in kinematic if float(np.sqrt(np.mean(np.var(chans[n], axis=0)))) > STILL]
     if not moving:
         raise PeriodError("demonstration: every channel is constant; there is no cycle")
+    # the rhythm (at most MAX_FUNDAMENTAL_HZ) needs no more than FUNDAMENTAL_RATE samples a second
+    kf = max(1, int(1.0 / (dt * FUNDAMENTAL_RATE)))
     try:
-        p0, _ = fundamental(tu, [chans[n] for n in moving])
+        p0, _ = fundamental(tu[::kf], [chans[n][::kf] for n in moving])
     except PeriodError as exc:
         raise PeriodError(
             f"{exc}: {WHAT_TO_DO}", best_period=exc.best_period, best_difference=exc.best_difference
@@ -761,7 +765,9 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     theta = _hold_phase(fundamental_phase(zw, dt, p0), zw, dt, p0)
 
     best: tuple[int, float, Cycles, Array, dict[str, Array], tuple[int, int, list[int]] | None]
-    best = (-2, 0.0, cut_cycles(theta, zw, zr, dt), np.zeros(0, bool), {}, None)
+    z0 = np.zeros(0)
+    empty = Cycles(z0, z0, z0, z0, z0, z0, np.zeros((0, 1, 1)))
+    best = (-2, 0.0, empty, np.zeros(0, bool), {}, None)
     for off in CUT_OFFSETS:
         cyc = cut_cycles(theta, zw, zr, dt, offset=TWO_PI * off)
         good, reasons = _judge(cyc)
@@ -910,36 +916,69 @@ def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> 
     on both sides inside the span and on the inner side at its ends.
     """
     m = template.shape[0]
-    grid = np.arange(m, dtype=float)
     out = bounds.copy()
     n = z.shape[0]
     shifts = np.linspace(-0.25, 0.25, 41)
-    for k in range(max(i, 0), min(j, bounds.size - 1) + 1):
-        b = bounds[k]
-        left = bounds[k] - bounds[k - 1] if k > 0 else bounds[k + 1] - bounds[k]
-        right = bounds[k + 1] - bounds[k] if k + 1 < bounds.size else left
-        per = 0.5 * (left + right)
-        lo = b - 0.5 * per if k > i else b
-        hi = b + 0.5 * per if k < j else b
-        idx = np.arange(max(0, math.ceil(lo)), min(n, math.floor(hi) + 1))
-        if idx.size < 4:
-            continue
-        x = z[idx]
-        u = ((idx[None, :] - b - shifts[:, None] * per) / per * m).ravel()
-        model = np.stack(
-            [np.interp(u, grid, template[:, c], period=m) for c in range(x.shape[1])], axis=1
-        ).reshape(shifts.size, idx.size, x.shape[1])
-        r = x[None] - model
-        r -= r.mean(axis=1, keepdims=True)
-        errs = np.sum(r * r, axis=(1, 2))
-        q = int(np.argmin(errs))
-        off = shifts[q]
-        if 0 < q < shifts.size - 1:
-            a_, b_, c_ = errs[q - 1 : q + 2]
-            den = a_ - 2.0 * b_ + c_
-            if den > 0:
-                off += 0.5 * (a_ - c_) / den * (shifts[1] - shifts[0])
-        out[k] = b + off * per
+    ks = np.arange(max(i, 0), min(j, bounds.size - 1) + 1)
+    if ks.size == 0:
+        return out
+    # every boundary at once: its window of samples padded to the longest, masked
+    b = bounds[ks]
+    nxt = np.minimum(ks + 1, bounds.size - 1)
+    prv = np.maximum(ks - 1, 0)
+    left = np.where(ks > 0, bounds[ks] - bounds[prv], bounds[nxt] - bounds[ks])
+    right = np.where(ks + 1 < bounds.size, bounds[nxt] - bounds[ks], left)
+    per = 0.5 * (left + right)
+    lo = np.where(ks > i, b - 0.5 * per, b)
+    hi = np.where(ks < j, b + 0.5 * per, b)
+    first = np.maximum(0, np.ceil(lo)).astype(int)
+    last = np.minimum(n - 1, np.floor(hi)).astype(int)
+    count = last - first + 1
+    use = count >= 4
+    if not use.any():
+        return out
+    ks, b, per, first, count = ks[use], b[use], per[use], first[use], count[use]
+    width = int(count.max())
+    idx = first[:, None] + np.arange(width)[None, :]  # (K, L)
+    mask = np.arange(width)[None, :] < count[:, None]
+    x = z[np.minimum(idx, n - 1)]  # (K, L, d)
+    w = mask[:, None, :, None]
+    rows = np.arange(ks.size)
+
+    def errors(sh: Array) -> Array:
+        """Squared misfit (K, S) of each boundary's window at shifts ``sh`` (K, S)."""
+        u = (
+            (idx[:, None, :] - b[:, None, None] - sh[:, :, None] * per[:, None, None])
+            / per[:, None, None]
+            * m
+        )  # (K, S, L)
+        u = np.mod(u, m)
+        i0 = np.floor(u).astype(int)
+        frac = (u - i0)[..., None]
+        i0 %= m
+        model = template[i0] * (1.0 - frac) + template[(i0 + 1) % m] * frac  # (K, S, L, d)
+        r = (x[:, None] - model) * w
+        r -= (r.sum(axis=2, keepdims=True) / count[:, None, None, None]) * w
+        return np.asarray(np.sum(r * r, axis=(2, 3)))
+
+    # the best of every fourth shift, then every shift within four of it
+    coarse = np.arange(0, shifts.size, 4)
+    qc = coarse[np.argmin(errors(np.broadcast_to(shifts[coarse], (ks.size, coarse.size))), axis=1)]
+    near = np.clip(qc[:, None] + np.arange(-5, 6)[None, :], 0, shifts.size - 1)  # (K, 11)
+    e_near = errors(shifts[near])
+    errs = np.full((ks.size, shifts.size), np.inf)
+    errs[rows[:, None], near] = e_near
+    q = np.argmin(errs, axis=1)
+    off = shifts[q]
+    inner = (q > 0) & (q < shifts.size - 1)
+    qa, qc = np.clip(q - 1, 0, shifts.size - 1), np.clip(q + 1, 0, shifts.size - 1)
+    ea, eb, ec = errs[rows, qa], errs[rows, q], errs[rows, qc]
+    den = ea - 2.0 * eb + ec
+    ok = inner & (den > 0) & np.isfinite(den)
+    off = off + np.where(ok, 0.5 * (ea - ec) / np.where(ok, den, 1.0), 0.0) * (
+        shifts[1] - shifts[0]
+    )
+    out[ks] = b + off * per
     out[i : j + 1] = np.maximum.accumulate(out[i : j + 1])
     return out
 
