@@ -322,7 +322,9 @@ def find_span(
             raise PeriodError(
                 str(exc), best_period=exc.best_period, best_difference=exc.best_difference
             ) from None
-    if found.bridged:
+    if found.bridged or found.n_cycles >= INTERIOR_PERIOD:
+        # a pause, or enough unbroken cycles that their boundaries place the ends and the
+        # period as well as one smooth phase over the span would
         return found
     # Where the cycles run unbroken, the phase model over the repeating part (one smooth
     # phase for the whole span) places the ends and the period more precisely than cycle
@@ -722,7 +724,8 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     The rhythm comes from the velocity spectrum; the recording is cut into cycles at its
     phase; every cycle is compared with the median cycle (shape at any size, place against its
     neighbours, duration against theirs); the span is the longest run of good cycles, across a
-    single bad cycle or a pause; the period is the mean duration of its interior good cycles.
+    single bad cycle or a pause; the period is the span's duration over its cycles where it is
+    unbroken, and the mean duration of its interior good cycles across a pause.
     """
     kinematic = [n for n in coords if n != "stiffness"] or list(coords)
     tu, dt, chans = _uniform_channels(tt, coords, a, b)
@@ -795,7 +798,10 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     near = {c + d for c in bridged for d in (-1, 1)}
     steady = [c for c in interior if c not in near] or interior
     per = float(np.mean(duration[steady]))
-    if len(steady) >= INTERIOR_PERIOD:
+    if not bridged:
+        # an unbroken run: its whole time over its whole cycles (no stroke left out)
+        per = float((bounds[j] - bounds[i]) * dt / (j - i))
+    elif len(steady) >= INTERIOR_PERIOD:
         # a drifting tempo: the cycles left out are not average; the trend of the kept ones
         # over the whole span says what they were
         coef = np.polyfit(np.asarray(steady, dtype=float), duration[steady], 1)
