@@ -24,7 +24,11 @@ Tables:
    of position drift, small first strokes, a 2 s pause after which the stroke axis has turned
    up to 24 degrees, a hold before the retreat, NaN and missing samples), passed through
    :func:`rpdmp.gaps.fill_gaps` and ``Skill.find_span``: the span's ends, the period, the
-   strokes and the gaps against the truth;
+   strokes and the gaps against the truth; the period against the generator's mean stroke
+   (the target) and, for scale, against the true mean cycle over the kept span alone (its
+   time less the pause over the true phase's turns in it): the strokes' tempo varies 6-7 %,
+   so a period measured on some strokes differs from the mean of all by about that over the
+   square root of the strokes left out;
 6. the wheelchair-propulsion recording (real motion capture, each hand's pose from its marker
    cluster): the period against the median stroke duration measured by the peaks of the
    hand's forward coordinate, whole strokes, every gap, and the fit's errors.
@@ -214,6 +218,7 @@ def speed(repeats: int) -> str:
 def real_like(n: int) -> str:
     ends = strokes_ok = gaps_ok = refused = 0
     per_err: list[float] = []
+    kept_err: list[float] = []
     d_start: list[float] = []
     d_end: list[float] = []
     for i in range(n):
@@ -235,7 +240,16 @@ def real_like(n: int) -> str:
         ends += abs(d0) <= 1.0 and abs(d1) <= 1.0
         strokes_ok += abs(span.n_strokes - rec.n_cycles) <= 1
         per_err.append(abs(span.period / rec.period - 1.0) * 100.0)
+        # the true mean cycle over the kept span alone: its time less the pause over the
+        # cycles the true phase ran through in it
+        tr, ok = rec.t - rec.t[0], np.isfinite(rec.phase)
+        t0, t1 = t[span.start], t[min(span.stop, t.size - 1)]
+        turns = float(np.diff(np.interp([t0, t1], tr[ok], rec.phase[ok]))[0]) / (2.0 * np.pi)
+        a0, a1 = max(t0, rec.start_s), min(t1, rec.end_s)
+        held = 0.0 if rec.pause is None else max(0.0, min(a1, rec.pause[1]) - max(a0, rec.pause[0]))
+        kept_err.append(abs(span.period * turns / (a1 - a0 - held) - 1.0) * 100.0)
     pe = np.asarray(per_err) if per_err else np.asarray([np.inf])
+    ke = np.asarray(kept_err) if kept_err else np.asarray([np.inf])
     need = round(58 * n / 60)
     rows = [
         ["span within one cycle at both ends", f"{ends} / {n}", f">= {need} / {n}",
@@ -245,6 +259,8 @@ def real_like(n: int) -> str:
         ["period error, mean (%)", f"{pe.mean():.3f}", "-", "-"],
         ["period error, max (%)", f"{pe.max():.3f}", "<= 1", verdict(float(pe.max()), 1.0)],
         ["recordings with period error <= 1 %", f"{int(np.sum(pe <= 1.0))} / {n}", "-", "-"],
+        ["  against the kept span's own mean cycle: mean, max (%)",
+         f"{ke.mean():.3f}, {ke.max():.3f}", "-", "-"],
         ["strokes counted within one", f"{strokes_ok} / {n}", f"{n} / {n}",
          "PASS" if strokes_ok == n else "FAIL"],
         ["every gap reported", f"{gaps_ok} / {n}", f"{n} / {n}",
