@@ -647,20 +647,34 @@ class Skill:
         own_cycles: list[dict[str, Array]] = []
         if len(recs) > 1:
             offsets, own_cycles = _align(recs, spans, means, grid_n, n_harm)
-        phases = [s.phase[s.start : s.stop] - off for s, off in zip(spans, offsets, strict=True)]
+        # a cycle bridged across a pause is in the span but not in the mean cycle: its samples
+        # (the hand holding, regripping) are left out of the regression and the errors
+        own_ids = [
+            np.clip(np.floor(s.phase[s.start : s.stop] / TWO_PI + 1e-9), 0, s.n_cycles - 1).astype(
+                int
+            )
+            for s in spans
+        ]
+        use = [~np.isin(c, s.bridged) for c, s in zip(own_ids, spans, strict=True)]
+        n_fitted = [s.n_cycles - len(set(s.bridged)) for s in spans]
+        phases = [
+            (s.phase[s.start : s.stop] - off)[u]
+            for s, off, u in zip(spans, offsets, use, strict=True)
+        ]
         groups = np.concatenate([np.full(p.size, k) for k, p in enumerate(phases)])
-        cycle_base = np.cumsum([0] + [s.n_cycles for s in spans])
+        cycle_base = np.cumsum([0, *n_fitted])
         cycle_id = np.concatenate(
             [
                 cycle_base[k]
-                + np.clip(np.floor(s.phase[s.start : s.stop] / TWO_PI + 1e-9), 0, s.n_cycles - 1)
-                for k, s in enumerate(spans)
+                + c[u]
+                - np.searchsorted(np.unique(np.asarray(s.bridged, dtype=int)), c[u])
+                for k, (s, c, u) in enumerate(zip(spans, own_ids, use, strict=True))
             ]
         ).astype(int)
         ph_used = np.concatenate(phases)
         regression = CycleRegression(
             ph_used,
-            n_cycles,
+            int(sum(n_fitted)),
             grid_n,
             n_harm,
             [DRIFT_DEGREE if s.n_cycles >= 2 else 0 for s in spans],
@@ -678,17 +692,23 @@ class Skill:
         # rollout from phase 0 repeats every period, so one period of it serves every cycle)
         time_phase = np.concatenate(
             [
-                TWO_PI * (r.t[s.start : s.stop] - r.t[s.start]) / per - off
-                for r, s, off in zip(recs, spans, offsets, strict=True)
+                (TWO_PI * (r.t[s.start : s.stop] - r.t[s.start]) / per - off)[u]
+                for r, s, off, u in zip(recs, spans, offsets, use, strict=True)
             ]
         )
         single_period = n_cycles < 2
         for name, (m, _) in recs[0].data.items():
             kept = np.concatenate(
-                [r.data[name][1][s.start : s.stop] for r, s in zip(recs, spans, strict=True)]
+                [
+                    r.data[name][1][s.start : s.stop][u]
+                    for r, s, u in zip(recs, spans, use, strict=True)
+                ]
             )
             kept_coords = np.concatenate(
-                [r.coords[name][s.start : s.stop] for r, s in zip(recs, spans, strict=True)]
+                [
+                    r.coords[name][s.start : s.stop][u]
+                    for r, s, u in zip(recs, spans, use, strict=True)
+                ]
             )
             mc = regression.fit(m, kept, kept_coords, means[name])
             cycle, dist, per_cycle = mc.grid, mc.dist, mc.per_cycle
@@ -780,13 +800,25 @@ class Skill:
                     "the period is the declared single period; it is not verified by repetition"
                 )
             t_start = float(r.t[s.start] - r.t[0])
+            span_rep: dict[str, Any] = {
+                "start_s": t_start,
+                "end_s": t_start + s.n_cycles * s.period,
+                "n_cycles": int(s.n_cycles),
+            }
+            if s.bridged:
+                # across a pause the span lasts longer than its cycles at the period: its own
+                # end, and the cycles bridged (in the span, not in the mean cycle)
+                ph = s.phase[s.start : s.stop]
+                tk = r.t[s.start : s.stop] - r.t[0]
+                span_rep["end_s"] = float(r.t[s.stop - 1] - r.t[0])
+                span_rep["bridged_s"] = [
+                    [float(tk[ph >= TWO_PI * q][0]), float(tk[ph < TWO_PI * (q + 1)][-1])]
+                    for q in sorted(set(s.bridged))
+                    if np.any(ph >= TWO_PI * q) and np.any(ph < TWO_PI * (q + 1))
+                ]
             demos.append(
                 {
-                    "span": {
-                        "start_s": t_start,
-                        "end_s": t_start + s.n_cycles * s.period,
-                        "n_cycles": int(s.n_cycles),
-                    },
+                    "span": span_rep,
                     "n_cycles": int(s.n_cycles),
                     "period_s": float(s.period),
                     "period_verified": bool(s.verified),

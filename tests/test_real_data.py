@@ -54,6 +54,25 @@ def test_a_real_like_recording_keeps_its_strokes_across_the_pause(seed: int) -> 
     assert any("paused" in w for w in span.warnings)
 
 
+@pytest.mark.parametrize("seed", [0, 5])
+def test_a_fit_across_a_pause_leaves_it_out_and_reports_it(seed: int) -> None:
+    rec = realistic_recording(**real_like_options(seed))
+    assert rec.pause is not None
+    g = fill_gaps(rec.t, {"position": rec.position, "orientation": rec.orientation})
+    skill = Skill().fit(g.t, **g.channels)
+    span = skill.fit_report_["span"]
+    pause = (rec.pause[0] - rec.t[0], rec.pause[1] - rec.t[0])
+    # the span ends where the recording's last kept cycle ends (the pause lengthens it), not
+    # a whole number of periods after its start
+    assert abs(span["end_s"] - rec.end_s) <= rec.period
+    assert span["end_s"] - span["start_s"] > span["n_cycles"] * skill.period_ + 0.5
+    # the cycles bridged across the pause are named, and they hold most of it
+    bridged = span["bridged_s"]
+    assert bridged and all(a < b for a, b in bridged)
+    held = sum(max(0.0, min(b, pause[1]) - max(a, pause[0])) for a, b in bridged)
+    assert held >= 0.5 * (pause[1] - pause[0])
+
+
 def test_orientation_drift_larger_than_its_swing_does_not_set_the_period() -> None:
     # the orientation swings 0.05 rad and drifts 0.16 rad; the position carries the rhythm
     opts = real_like_options(2) | {"orientation_drift": 0.16, "pause_s": 0.0, "hold_s": 0.0}
