@@ -788,10 +788,23 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
         _refuse(k, found, cyc, good, reasons, cycle_times, p0, max(score, 0))
     assert run is not None
     i, j, bridged = run
-    inside = [c for c in range(i, j) if c not in bridged]
-    interior = inside[1:-1] if len(inside) >= INTERIOR_PERIOD else inside
-    template = np.median(cyc.curves[inside], axis=0)
-    bounds = _refine_bounds(cyc.bounds, zr, template, i, j)
+    while True:
+        inside = [c for c in range(i, j) if c not in bridged]
+        interior = inside[1:-1] if len(inside) >= INTERIOR_PERIOD else inside
+        template = np.median(cyc.curves[inside], axis=0)
+        bounds = _refine_bounds(cyc.bounds, zr, template, i, j)
+        # a cycle whose refined boundary lies past either end of the signal is not whole
+        # there (its samples are missing): it is left out while two cycles remain
+        if len(inside) > 2 and bounds[j] > theta.size - 1:
+            j -= 1
+        elif len(inside) > 2 and bounds[i] < 0.0:
+            i += 1
+        else:
+            break
+        bridged = [c for c in bridged if i < c < j - 1]
+    # with too few cycles to drop one, an end off the signal keeps its cut boundary
+    outside = (bounds < 0.0) | (bounds > theta.size - 1)
+    bounds = np.where(outside, cyc.bounds, bounds)
     duration = np.diff(bounds) * dt
     # next to a pause the fundamental's phase runs on into the stillness: those cycles are
     # accepted but their durations are left out of the period

@@ -344,3 +344,19 @@ def test_run_guard_names_what_went_wrong() -> None:
         assert guard.check(state(0.0), np.zeros(9), 0.5, 1e-3)
     assert not guard.check(state(0.0), np.zeros(9), 0.5, 1e-3)
     assert guard.status == "tracking_lost"
+
+
+def test_a_short_sawing_demo_whose_last_stroke_runs_into_the_end_is_fitted() -> None:
+    """Four taught strokes with the partner (0.5 Hz): the last stroke's boundary lies past the
+    motion's end, so that stroke is left out rather than given a phase the recording does not
+    have (a fit once failed here with NaN in the mean cycle)."""
+    demo = teach_scripted("saw", 4, seed=0)
+    skill = Skill().fit(
+        demo.t, position=demo.position, orientation=demo.orientation, stiffness=demo.stiffness
+    )
+    report = skill.fit_report_
+    assert report["n_cycles"] >= 2
+    assert skill.period_ == pytest.approx(2.0, rel=0.05)
+    assert report["span"]["end_s"] <= float(demo.t[-1] - demo.t[0]) + 1e-9
+    for channel in ("position", "orientation", "stiffness"):
+        assert np.all(np.isfinite(skill.rollout(500, dt=0.004)[channel]))
