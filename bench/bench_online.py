@@ -25,10 +25,13 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
   warm start; median and 90th percentile of 2000 calls (us, wall clock) and the median CPU
   time of the calling thread (what the call costs when the machine is shared). Target:
   < 100 us;
-- *hand-over jump*: the skill started with ``start_state`` at the current sample: the
-  distance from the hand to the first reference sample (0) and the first step's motion
-  against the largest per-step motion of the learned cycle at 2 ms (the hand's noisy sample
-  lies off the cycle, so the attractor adds a little to the first step);
+- *hand-over jump*: the skill handed over with ``hand_over`` at the current sample (its state
+  on the learned cycle, the hand's offset from the cycle decaying to zero): the distance from
+  the hand to the first reference (0), and the first step's motion and the largest step's over
+  the next 2 periods at 2 ms, against the largest per-step motion of the learned cycle at 2 ms
+  (the skill's rollout over 3 periods)
+  (each in the channel manifold's metric), per channel. For comparison, the first step of
+  ``start_state`` at the hand (the attractor pulls the hand's noisy sample toward the cycle);
 - ``--sim``: the drill in the simulation: a scripted person drags 4 turns (the teaching
   session's own drag guide, 50 Hz), hands over, the robot turns 5 more under impedance
   control of the online skill, then the person takes the arm back for one more turn. The
@@ -125,7 +128,6 @@ def run_seed(seed: int) -> dict[str, float]:
             out["period_3_mean"] = abs(st.period - rec.period) / rec.period
         if i == i5:
             skill5 = learner.to_skill()
-            state_at5 = (i, learner)
     # phase error after 5 cycles, constant offset removed
     sel = np.arange(i5, n - 1)
     diff = np.angle(np.exp(1j * (phases[sel] - rec.phase[sel])))
@@ -190,29 +192,48 @@ def run_seed(seed: int) -> dict[str, float]:
         tiny.append(time.perf_counter() - c)
     out["numpy_op_us"] = 1e6 * statistics.median(tiny)
 
-    # hand-over: start the skill where the hand is, at the current phase
-    i_h, lrn = state_at5
+    # hand-over: the skill on the learned cycle at the current phase, the hand's offset from
+    # the cycle decaying (``hand_over``), against the older start at the hand (``start_state``)
+    # (at the last sample fed: the learner's phase is that sample's)
+    i_h, lrn = n - 1, learner
     skill = lrn.to_skill()
-    state = lrn.start_state(
-        skill,
-        position=rec.position[i_h],
-        orientation=rec.orientation[i_h],
-        stiffness=rec.stiffness[i_h],
-    )
+    hand = {
+        "position": rec.position[i_h],
+        "orientation": rec.orientation[i_h],
+        "stiffness": rec.stiffness[i_h],
+    }
     dt = 0.002
-    first = skill.step(state, dt)
-    jump_p = float(np.linalg.norm(state.channels["position"].y - rec.position[i_h]))
-    step_p = float(np.linalg.norm(first.channels["position"].y - state.channels["position"].y))
-    roll = skill.rollout(int(round(skill.period_ / dt)) + 1, dt=dt)
-    max_step_p = float(np.max(np.linalg.norm(np.diff(roll["position"], axis=0), axis=1)))
-    q0, q1 = state.channels["orientation"].y, first.channels["orientation"].y
-    step_q = float(fit_errors.rotation_angle(q0, q1))
-    max_step_q = float(
-        np.max(fit_errors.rotation_angle(roll["orientation"][1:], roll["orientation"][:-1]))
+    # the learned cycle's steps: the skill's rollout over as long as the hand-over runs
+    roll = skill.rollout(int(round(3 * skill.period_ / dt)) + 1, dt=dt)
+    largest = {
+        name: float(np.max(dmp.manifold.dist(roll[name][1:], roll[name][:-1])))
+        for name, dmp in skill.channels_.items()
+    }
+    ho = lrn.hand_over(skill, **hand)
+    prev = ho.values
+    out["handover_start_m"] = float(np.linalg.norm(prev["position"] - rec.position[i_h]))
+    out["handover_start_rad"] = float(
+        fit_errors.rotation_angle(prev["orientation"], rec.orientation[i_h])
     )
-    out["handover_start_m"] = jump_p
-    out["handover_step_ratio_position"] = step_p / max_step_p
-    out["handover_step_ratio_orientation"] = step_q / max_step_q
+    worst = dict.fromkeys(CHANNELS, 0.0)
+    for k in range(int(round(2 * skill.period_ / dt))):
+        ho.step(dt)
+        cur = ho.values
+        for name in CHANNELS:
+            d = float(skill.channels_[name].manifold.dist(prev[name], cur[name])) / largest[name]
+            if k == 0:
+                out[f"handover_first_{name}"] = d
+            worst[name] = max(worst[name], d)
+        prev = cur
+    for name in CHANNELS:
+        out[f"handover_worst_{name}"] = worst[name]
+    out["handover_decay_periods"] = ho.duration / skill.period_
+    state = lrn.start_state(skill, **hand)
+    first = skill.step(state, dt)
+    for name in CHANNELS:
+        m = skill.channels_[name].manifold
+        d = float(m.dist(state.channels[name].y, first.channels[name].y)) / largest[name]
+        out[f"start_state_first_{name}"] = d
     return out
 
 
@@ -244,16 +265,24 @@ def main(argv: list[str] | None = None) -> int:
     row("update, median CPU time of the thread (us)", worst["update_cpu_median_us"], "", ".1f")
     row("  (one 3-vector np.add on this machine now, us)", worst["numpy_op_us"], "", ".2f")
     row("hand-over: hand to first reference (m)", worst["handover_start_m"], "0")
-    row(
-        "hand-over: first step / max cycle step, position",
-        worst["handover_step_ratio_position"],
-        "<= 1.2",
-    )
-    row(
-        "hand-over: first step / max cycle step, orientation",
-        worst["handover_step_ratio_orientation"],
-        "<= 1.2",
-    )
+    row("hand-over: hand to first reference (rad)", worst["handover_start_rad"], "0")
+    for name in CHANNELS:
+        row(
+            f"hand-over: first step / max cycle step, {name}",
+            worst[f"handover_first_{name}"],
+            "<= 1",
+        )
+        row(
+            "  largest step over 2 periods / max cycle step",
+            worst[f"handover_worst_{name}"],
+            "<= 1",
+        )
+        row(
+            "  start_state (attractor from the hand): first step",
+            worst[f"start_state_first_{name}"],
+            "",
+        )
+    row("hand-over: offset decay time (periods)", worst["handover_decay_periods"], "")
     if args.sim:
         sim_rows(args.sim_seeds)
     return 0

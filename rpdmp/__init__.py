@@ -10,7 +10,7 @@ doi:10.1016/j.robot.2024.104763.
 from __future__ import annotations
 
 from .dmp import DMPState, NotFittedError, PeriodicDMP
-from .online import OnlineSkill, OnlineStatus
+from .online import Handover, OnlineSkill, OnlineStatus
 from .options import FitOptions
 from .period import PeriodError, estimate_period
 from .skill import Skill, SkillState
@@ -18,6 +18,7 @@ from .skill import Skill, SkillState
 __all__ = [
     "DMPState",
     "FitOptions",
+    "Handover",
     "NotFittedError",
     "OnlineSkill",
     "OnlineStatus",

@@ -55,7 +55,7 @@ from .period import PeriodError, coarse_period, estimate_phase
 from .rotations import matrix_from_quaternion, quaternion_from_matrix
 from .skill import GRID_DT, MAX_GRID, MIN_GRID, ORIENTATIONS, Skill, SkillState
 
-__all__ = ["OnlineSkill", "OnlineStatus"]
+__all__ = ["Handover", "OnlineSkill", "OnlineStatus"]
 
 logger = logging.getLogger(__name__)
 
@@ -102,6 +102,15 @@ GOAL_EVERY = 8
 SERIES_EVERY = 8
 #: phase grid used to measure the learned cycle's size
 SIZE_GRID = 64
+#: the hand-over's offset from the learned cycle decays over at least this many periods ...
+HANDOVER_DECAY_PERIODS = 0.25
+#: ... and at most at this fraction of the cycle's largest speed (per channel)
+HANDOVER_DECAY_SHARE = 0.5
+#: the decay's step fits below this fraction of the cycle's largest step (a margin for the
+#: difference between the learned cycle and the DMP's rollout of it)
+HANDOVER_STEP_MARGIN = 0.98
+#: the largest slope of the decay profile ``s(u) = 1 - u^3 (10 - 15 u + 6 u^2)``: 30/16
+DECAY_SLOPE = 1.875
 SQRT2 = math.sqrt(2.0)
 
 
@@ -1124,6 +1133,171 @@ class OnlineSkill:
                 y = -y
             states[name] = dmp.initial_state(y0=y, z0=z, phase=phase)
         return SkillState(phase, states, skill.orientation)
+
+    def hand_over(
+        self,
+        skill: Skill,
+        *,
+        position: ArrayLike | None = None,
+        orientation: ArrayLike | None = None,
+        stiffness: ArrayLike | None = None,
+    ) -> Handover:
+        """The robot's take-over of ``skill`` (from :meth:`to_skill`) at the current phase,
+        starting at the given points (where the hand is) with no jump (see :class:`Handover`).
+
+        The skill's state starts *on* the learned cycle at the current phase with the cycle's
+        velocity there (:meth:`start_state` without points), and the hand's offset from the
+        cycle is added to its reference, decaying smoothly to zero. A channel not given has no
+        offset.
+        """
+        state = self.start_state(skill)
+        given = {"position": position, "orientation": orientation, "stiffness": stiffness}
+        offsets: dict[str, Array] = {}
+        for name, dmp in skill.channels_.items():
+            value = given.get(name)
+            if value is not None:
+                y = self._check_sample(name, value)
+                base = state.channels[name].y
+                if isinstance(dmp.manifold, UnitQuaternion) and float(y @ base) < 0.0:
+                    y = -y  # the same rotation, the short way
+                offsets[name] = dmp.manifold.log_coords(y, base)
+        return Handover(skill, state, offsets)
+
+
+def _decay(u: float) -> tuple[float, float]:
+    """The decay profile ``s(u) = 1 - u^3 (10 - 15 u + 6 u^2)`` on [0, 1] and its slope (zero
+    slope and curvature at both ends; the largest slope is ``DECAY_SLOPE``)."""
+    u = min(max(u, 0.0), 1.0)
+    return 1.0 - u**3 * (10.0 - 15.0 * u + 6.0 * u * u), -30.0 * u * u * (1.0 - u) ** 2
+
+
+class Handover:
+    """A skill taking over from the hand: its state on the learned cycle plus the hand's
+    offset from the cycle, which decays smoothly to zero (made by :meth:`OnlineSkill.hand_over`;
+    the equations are in ``docs/method.md``, "Hand-over").
+
+    The reference of channel ``c`` is ``y_c = Exp_{x_c}(s v_c)`` (the manifold's own chart:
+    ``x + s v`` for position, ``exp(s v / 2) x`` for a quaternion, ``exp(s v) X`` for a
+    rotation matrix, ``X^1/2 exp(s V) X^1/2`` for SPD), where ``x_c`` is the DMP's state on
+    the cycle and ``v_c = Log_{x_c(0)}(hand)``; at the start ``s = 1`` (the reference is the
+    hand). ``s(u)`` is the profile of :func:`_decay` of a clock ``u`` that runs from 0 to 1 in
+    ``T = max(HANDOVER_DECAY_PERIODS period, DECAY_SLOPE |v_c| / (HANDOVER_DECAY_SHARE
+    V_c))`` (``V_c`` the cycle's largest speed), slowed in every step so that the decay's
+    motion fits in what the cycle's own step leaves of its largest one:
+    ``du = dt / T min(1, min_c (m V_c - |dx_c| / dt) T / (DECAY_SLOPE |v_c|))``
+    (``m = HANDOVER_STEP_MARGIN``). By the triangle
+    inequality (the metrics of position and rotations are invariant, so the offset moves the
+    reference by ``|ds| |v_c|`` at most), every step moves the reference by at most
+    ``max(|dx_c|, m V_c dt)``: the cycle's own step or its largest one, never more (on SPD the
+    same holds to first order in the offset).
+
+    Attributes
+    ----------
+    skill, state : the skill and its state on the cycle (advanced by :meth:`step`)
+    offsets : channel -> ``v_c`` (chart coordinates)
+    max_speed : channel -> ``V_c`` (units of the channel per s)
+    duration : s, ``T``
+    progress : ``u`` in [0, 1] (1: the offset is gone)
+    """
+
+    def __init__(self, skill: Skill, state: SkillState, offsets: Mapping[str, Array]) -> None:
+        self.skill = skill
+        self.state = state
+        self.offsets = {k: np.asarray(v, dtype=float) for k, v in offsets.items()}
+        self.max_speed: dict[str, float] = {}
+        self._size: dict[str, float] = {}
+        duration = HANDOVER_DECAY_PERIODS * skill.period_
+        # the largest speed of the skill's own rollout of one period (a little below the
+        # learned cycle's samples': the DMP smooths them)
+        n = max(2, round(skill.period_ / skill.dt_))
+        roll = skill.rollout(n + 1, dt=skill.dt_) if self.offsets else {}
+        for name, v in self.offsets.items():
+            m = skill.channels_[name].manifold
+            key = "rotation_matrix" if isinstance(m, SO3) else name
+            steps = m.dist(roll[key][1:], roll[key][:-1])
+            self.max_speed[name] = float(np.max(steps)) / float(skill.dt_)
+            base = state.channels[name].y
+            self._size[name] = float(m.dist(base, m.exp_coords(v, base)))
+            if self.max_speed[name] > 0.0:
+                duration = max(
+                    duration,
+                    DECAY_SLOPE * self._size[name] / (HANDOVER_DECAY_SHARE * self.max_speed[name]),
+                )
+        self.duration = float(duration)
+        self.progress = 0.0
+        self._rate = 0.0  # ds/dt of the last step
+
+    @property
+    def phase(self) -> float:
+        return self.state.phase
+
+    @property
+    def weight(self) -> float:
+        """``s``: the fraction of the hand's offset still in the reference (1 to 0)."""
+        return _decay(self.progress)[0]
+
+    def _points(self) -> dict[str, Array]:
+        s = self.weight
+        out = {}
+        for name, st in self.state.channels.items():
+            v = self.offsets.get(name)
+            if v is None or s == 0.0:
+                out[name] = st.y
+            else:
+                out[name] = self.skill.channels_[name].manifold.exp_coords(s * v, st.y)
+        return out
+
+    @property
+    def values(self) -> dict[str, Array]:
+        """The reference point of each channel (as :attr:`rpdmp.SkillState.values`)."""
+        out = self._points()
+        if self.state.orientation == "so3" and "orientation" in out:
+            out["rotation_matrix"] = out["orientation"]
+            out["orientation"] = quaternion_from_matrix(out["orientation"])
+        return out
+
+    @property
+    def velocities(self) -> dict[str, Array]:
+        """The reference's velocity coordinates: the cycle's plus the decay's ``ds/dt v``
+        (orientation: world-frame rad/s; the cycle's turned by the offset's rotation)."""
+        s, rate = self.weight, self._rate
+        out = {}
+        for name, st in self.state.channels.items():
+            vel = np.asarray(st.velocity, dtype=float)
+            v = self.offsets.get(name)
+            if v is not None:
+                if name == "orientation":
+                    rot = matrix_from_quaternion(
+                        UnitQuaternion().exp_coords(s * v, np.array([1.0, 0.0, 0.0, 0.0]))
+                    )
+                    vel = rot @ vel
+                vel = vel + rate * v
+            out[name] = vel
+        return out
+
+    def step(self, dt: float, **kwargs: Any) -> Handover:
+        """Advance by ``dt`` (s) in place (``kwargs`` go to :meth:`rpdmp.Skill.step`); returns
+        ``self``."""
+        dt = check_number(dt, "dt", low=0.0, strict=True)
+        nxt = self.skill.step(self.state, dt, **kwargs)
+        u = self.progress
+        if u < 1.0 and self.offsets:
+            factor = 1.0
+            for name in self.offsets:
+                size = self._size[name]
+                if size <= 0.0:
+                    continue
+                m = self.skill.channels_[name].manifold
+                own = float(m.dist(self.state.channels[name].y, nxt.channels[name].y)) / dt
+                slack = max(0.0, HANDOVER_STEP_MARGIN * self.max_speed[name] - own)
+                factor = min(factor, slack * self.duration / (DECAY_SLOPE * size))
+            s_before = _decay(u)[0]
+            self.progress = min(1.0, u + factor * dt / self.duration)
+            self._rate = (_decay(self.progress)[0] - s_before) / dt
+        else:
+            self._rate = 0.0
+        self.state = nxt
+        return self
 
 
 def _json_safe(value: Any) -> Any:

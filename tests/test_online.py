@@ -11,6 +11,7 @@ import pytest
 
 from rpdmp import NotFittedError, OnlineSkill, Skill
 from rpdmp import errors as fit_errors
+from rpdmp.manifolds import UnitQuaternion
 from rpdmp.testing import (
     drilling_stiffness_cycle,
     realistic_recording,
@@ -25,7 +26,7 @@ PERIOD_TOL = 0.03
 PHASE_RMS_TOL = 0.1
 SHAPE_RATIO_TOL = 1.5
 #: the hand-over's first step against the learned cycle's largest step at the control rate
-JUMP_RATIO = 1.2
+JUMP_RATIO = 1.0
 
 
 def _recording(seed: int = 0, n_cycles: int = 8):
@@ -131,28 +132,97 @@ def test_skill_document_has_the_batch_layout_and_runs(pose_run) -> None:
     assert float(d.min(axis=1).max()) < 0.01
 
 
+def _cycle_steps(skill, dt: float) -> dict[str, float]:
+    """The learned cycle's largest per-step motion at the control rate, per channel (in the
+    channel manifold's metric: m, rad on S^3 (half the rotation angle), affine-invariant)."""
+    roll = skill.rollout(round(3 * skill.period_ / dt) + 1, dt=dt)
+    out = {}
+    for name, dmp in skill.channels_.items():
+        out[name] = float(np.max(dmp.manifold.dist(roll[name][1:], roll[name][:-1])))
+    return out
+
+
+def _run_handover(learner, skill, hand, dt: float, periods: float = 2.0):
+    ho = learner.hand_over(skill, **hand)
+    ho.start_phase = ho.phase
+    first = ho.values
+    prev, steps, bounds = first, [], []
+    for _ in range(round(periods * skill.period_ / dt)):
+        before = {n: st.y.copy() for n, st in ho.state.channels.items()}
+        ho.step(dt)
+        cur = ho.values
+        steps.append(
+            {n: float(skill.channels_[n].manifold.dist(prev[n], cur[n])) for n in ho.offsets}
+        )
+        # the cycle's own step and the largest the decay may add to it
+        bounds.append(
+            {
+                n: max(
+                    float(skill.channels_[n].manifold.dist(before[n], ho.state.channels[n].y)),
+                    ho.max_speed[n] * dt,
+                )
+                for n in ho.offsets
+            }
+        )
+        prev = cur
+    return ho, first, steps, bounds
+
+
 def test_hand_over_starts_where_the_hand_is_without_a_jump(pose_run) -> None:
     rec, learner, _, i5 = pose_run
     skill = learner.to_skill()
-    state = learner.start_state(
-        skill,
-        position=rec.position[i5],
-        orientation=rec.orientation[i5],
-        stiffness=rec.stiffness[i5],
-    )
-    np.testing.assert_allclose(state.channels["position"].y, rec.position[i5])
-    assert state.phase == pytest.approx(learner.phase)
+    hand = {
+        "position": rec.position[i5],
+        "orientation": rec.orientation[i5],
+        "stiffness": rec.stiffness[i5],
+    }
     dt = 0.002
-    nxt = skill.step(state, dt)
-    roll = skill.rollout(round(skill.period_ / dt) + 1, dt=dt)
-    step = np.linalg.norm(nxt.channels["position"].y - state.channels["position"].y)
-    assert step <= JUMP_RATIO * np.max(np.linalg.norm(np.diff(roll["position"], axis=0), axis=1))
-    q0, q1 = state.channels["orientation"].y, nxt.channels["orientation"].y
-    turn = fit_errors.rotation_angle(q0, q1)
-    # the hand's orientation is noisy (off the cycle): the attractor adds a little to the step
-    ori = roll["orientation"]
-    cycle_step = np.max(fit_errors.rotation_angle(ori[1:], ori[:-1]))
-    assert turn <= JUMP_RATIO * cycle_step
+    ho, first, steps, bounds = _run_handover(learner, skill, hand, dt)
+    # the first reference is the hand (no jump at t = 0), at the learner's phase
+    np.testing.assert_allclose(first["position"], rec.position[i5], atol=1e-12)
+    assert fit_errors.rotation_angle(first["orientation"], rec.orientation[i5]) < 1e-9
+    k0 = fit_errors.channel_distance("stiffness", first["stiffness"][None], rec.stiffness[i5][None])
+    assert float(k0[0]) < 1e-9
+    assert ho.start_phase == pytest.approx(learner.phase)
+    # the hand's noisy sample lies off the cycle: that offset has decayed to zero ...
+    assert ho.progress == 1.0 and ho.weight == 0.0
+    for name, st in ho.state.channels.items():
+        np.testing.assert_allclose(ho.values[name], st.y)
+    # ... and no step moved the reference more than the learned cycle's largest step (pose)
+    largest = _cycle_steps(skill, dt)
+    for name in ("position", "orientation"):
+        worst = max(s[name] for s in steps)
+        assert worst <= JUMP_RATIO * largest[name] * (1 + 1e-3), (name, worst / largest[name])
+        assert steps[0][name] <= JUMP_RATIO * largest[name], name
+    # (the decay keeps its steps to HANDOVER_STEP_MARGIN of the cycle's largest speed)
+    # every step: at most the cycle's own step or its largest speed times dt (the bound the
+    # decay is built to keep; exact on position and rotations, to first order on SPD)
+    for s, b in zip(steps, bounds, strict=True):
+        for name in ("position", "orientation"):
+            assert s[name] <= b[name] * (1 + 1e-9) + 1e-12, name
+        assert s["stiffness"] <= b["stiffness"] * (1 + 1e-3), "stiffness"
+    assert max(s["stiffness"] for s in steps) <= JUMP_RATIO * largest["stiffness"] * (1 + 1e-3)
+
+
+def test_hand_over_far_off_the_cycle_decays_slower_and_still_without_a_jump(pose_run) -> None:
+    rec, learner, _, i5 = pose_run
+    skill = learner.to_skill()
+    off = np.array([0.03, -0.02, 0.01])  # the hand 3.7 cm off the cycle
+    turn = UnitQuaternion().exp_coords(np.array([0.0, 0.2, 0.0]), rec.orientation[i5])
+    hand = {"position": rec.position[i5] + off, "orientation": turn}
+    dt = 0.002
+    ho, first, steps, bounds = _run_handover(learner, skill, hand, dt, periods=4.0)
+    np.testing.assert_allclose(first["position"], rec.position[i5] + off, atol=1e-12)
+    assert ho.duration > 0.25 * skill.period_  # slower than the minimum: the offset is large
+    assert "stiffness" not in ho.offsets  # a channel not given has no offset
+    assert ho.progress == 1.0
+    largest = _cycle_steps(skill, dt)
+    for name in ("position", "orientation"):
+        worst = max(s[name] for s in steps)
+        assert worst <= JUMP_RATIO * largest[name] * (1 + 1e-3), (name, worst / largest[name])
+    for s, b in zip(steps, bounds, strict=True):
+        assert s["position"] <= b["position"] * (1 + 1e-9) + 1e-12
+        assert s["orientation"] <= b["orientation"] * (1 + 1e-9) + 1e-12
 
 
 def test_rotation_matrices_and_so3(pose_run) -> None:

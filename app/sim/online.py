@@ -25,7 +25,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from rpdmp import OnlineSkill, Skill, SkillState
+from rpdmp import OnlineSkill, Skill
+from rpdmp.online import Handover
 
 from .controller import CartesianImpedanceController, Command, ImpedanceGains
 from .guide import guide_for
@@ -78,7 +79,7 @@ class OnlineTeaching:
         self.error = ""  # why the learner stopped (a sample it refused), "" while it runs
         self.driving = False
         self.skill: Skill | None = None
-        self.state: SkillState | None = None
+        self.state: Handover | None = None
         self.controller: CartesianImpedanceController | None = None
         self.handovers: list[dict[str, float | None]] = []
         scene = session.world.scene
@@ -164,7 +165,7 @@ class OnlineTeaching:
         given: dict[str, Any] = {"position": st.position, "orientation": st.orientation}
         if "stiffness" in skill.channels_ and k is not None:
             given["stiffness"] = k
-        self.state = self.learner.start_state(skill, **given)
+        self.state = self.learner.hand_over(skill, **given)
         self.skill = skill
         self.controller = CartesianImpedanceController(ImpedanceGains(), rest=st.q[:7].copy())
         self.driving = True
@@ -199,7 +200,7 @@ class OnlineTeaching:
         """One 1 ms step of the robot running the skill under impedance control."""
         assert self.skill is not None and self.state is not None and self.controller is not None
         session, teach, world = self.session, self.session.session, self.session.world
-        self.state = self.skill.step(self.state, DT)
+        self.state = self.state.step(DT)
         values = self.state.values
         vel = self.state.velocities
         p, q = values["position"], values["orientation"]
