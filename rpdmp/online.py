@@ -103,7 +103,7 @@ SERIES_EVERY = 8
 #: phase grid used to measure the learned cycle's size
 SIZE_GRID = 64
 #: the hand-over's offset from the learned cycle decays over at least this many periods ...
-HANDOVER_DECAY_PERIODS = 0.25
+HANDOVER_DECAY_PERIODS = 0.1
 #: ... and at most at this fraction of the cycle's largest speed (per channel)
 HANDOVER_DECAY_SHARE = 0.5
 #: the decay's step fits below this fraction of the cycle's largest step (a margin for the

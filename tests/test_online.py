@@ -12,6 +12,7 @@ import pytest
 from rpdmp import NotFittedError, OnlineSkill, Skill
 from rpdmp import errors as fit_errors
 from rpdmp.manifolds import UnitQuaternion
+from rpdmp.online import HANDOVER_DECAY_PERIODS
 from rpdmp.testing import (
     drilling_stiffness_cycle,
     realistic_recording,
@@ -213,7 +214,8 @@ def test_hand_over_far_off_the_cycle_decays_slower_and_still_without_a_jump(pose
     dt = 0.002
     ho, first, steps, bounds = _run_handover(learner, skill, hand, dt, periods=4.0)
     np.testing.assert_allclose(first["position"], rec.position[i5] + off, atol=1e-12)
-    assert ho.duration > 0.25 * skill.period_  # slower than the minimum: the offset is large
+    # slower than the minimum: the offset is large
+    assert ho.duration > HANDOVER_DECAY_PERIODS * skill.period_
     assert "stiffness" not in ho.offsets  # a channel not given has no offset
     assert ho.progress == 1.0
     largest = _cycle_steps(skill, dt)
