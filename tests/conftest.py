@@ -87,6 +87,33 @@ def client(settings: Settings) -> Iterator[TestClient]:
         yield c
 
 
+@contextmanager
+def sim_router_client(store: Any) -> Iterator[TestClient]:
+    """A client of the simulation and teaching routes alone, on ``store``, with a running
+    simulation (started and stopped with the app)."""
+    from contextlib import asynccontextmanager
+
+    from fastapi import FastAPI
+
+    from app.api.sim import router
+    from app.sim.service import SimService
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> Any:
+        sim = SimService(store=store)
+        sim.start()
+        app.state.sim, app.state.store = sim, store
+        try:
+            yield
+        finally:
+            sim.stop()
+
+    app = FastAPI(lifespan=lifespan)
+    app.include_router(router)
+    with TestClient(app) as c:
+        yield c
+
+
 CHROMIUM = Path("/usr/bin/chromium")
 #: Debian's Chromium driven by Playwright, offline and without a GPU
 CHROMIUM_ARGS = [

@@ -336,30 +336,11 @@ def test_time_must_increase_and_channels_are_fixed_after_the_warm_start(pose_run
 # ---------------------------------------------------------------------- in the studio
 @pytest.fixture
 def sim_client(tmp_path):
-    from contextlib import asynccontextmanager
-
-    from fastapi import FastAPI
-    from fastapi.testclient import TestClient
-
-    from app.api.sim import router
-    from app.sim.service import SimService
     from app.store import DemoStore
+    from tests.conftest import sim_router_client
 
     store = DemoStore(tmp_path / "recordings")
-
-    @asynccontextmanager
-    async def lifespan(app: FastAPI):
-        sim = SimService(store=store)
-        sim.start()
-        app.state.sim, app.state.store = sim, store
-        try:
-            yield
-        finally:
-            sim.stop()
-
-    app = FastAPI(lifespan=lifespan)
-    app.include_router(router)
-    with TestClient(app) as c:
+    with sim_router_client(store) as c:
         yield c, store
 
 

@@ -34,16 +34,8 @@ from app.demo import Demonstration
 from app.main import create_app
 from app.mcap import write_demo
 from app.settings import DEFAULT_STATIC_DIR, Settings
+from tests.conftest import CHROMIUM, CHROMIUM_ARGS
 
-CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = [
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-    "--no-first-run",
-]
 TOKEN = "page-test-token"
 #: every wait on the page (ms); fits of a few hundred samples take well under a second
 WAIT_MS = 15_000

@@ -5,22 +5,20 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import AsyncIterator, Iterator
-from contextlib import asynccontextmanager
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
-from app.api.sim import router
 from app.sim.scenes import DrillScene
 from app.sim.service import SimService, SimStateError, SimUnavailableError
 from app.sim.world import World
 from app.store import DemoStore
 from rpdmp import Skill
+from tests.conftest import sim_router_client
 
 
 def crank_skill(period: float = 2.0) -> Skill:
@@ -49,19 +47,7 @@ def store(tmp_path: Path) -> DemoStore:
 
 @pytest.fixture
 def client(store: DemoStore) -> Iterator[TestClient]:
-    @asynccontextmanager
-    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        sim = SimService(store=store)
-        sim.start()
-        app.state.sim, app.state.store = sim, store
-        try:
-            yield
-        finally:
-            sim.stop()
-
-    app = FastAPI(lifespan=lifespan)
-    app.include_router(router)
-    with TestClient(app) as c:
+    with sim_router_client(store) as c:
         yield c
 
 

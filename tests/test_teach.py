@@ -6,29 +6,26 @@ import json
 import math
 import os
 import time
-from collections.abc import AsyncIterator, Iterator
-from contextlib import asynccontextmanager
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from fastapi import FastAPI
 from fastapi.testclient import TestClient
 
 import app.sim.service as service_module
 import app.sim.teaching as teaching_module
-from app.api.sim import router
 from app.cli import main as cli_main
 from app.fitting import rollout_demo
 from app.sim.guide import CrankGuide, SlideGuide
 from app.sim.scenes import DrillScene, SawScene
-from app.sim.service import SimService
 from app.sim.tasks import replay_skill
 from app.sim.teaching import InteractiveSession
 from app.sim.world import DT
 from app.store import DemoStore
 from rpdmp import Skill
+from tests.conftest import sim_router_client
 
 
 @pytest.fixture
@@ -38,19 +35,7 @@ def store(tmp_path: Path) -> DemoStore:
 
 @pytest.fixture
 def client(store: DemoStore) -> Iterator[TestClient]:
-    @asynccontextmanager
-    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        sim = SimService(store=store)
-        sim.start()
-        app.state.sim, app.state.store = sim, store
-        try:
-            yield
-        finally:
-            sim.stop()
-
-    app = FastAPI(lifespan=lifespan)
-    app.include_router(router)
-    with TestClient(app) as c:
+    with sim_router_client(store) as c:
         yield c
 
 
