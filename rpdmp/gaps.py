@@ -139,20 +139,20 @@ def fill_gaps(
     lost[dts < MISSING_STEP * step] = 0
     missing_at: list[tuple[int, int]] = []  # (index in the new arrays, count)
     if lost.any():
-        new_t = [tt[:1]]
-        offset = 0
-        for k in range(dts.size):
-            if lost[k]:
-                n = int(lost[k])
-                ins = tt[k] + (tt[k + 1] - tt[k]) * np.arange(1, n + 1) / (n + 1)
-                new_t.append(ins)
-                missing_at.append((k + 1 + offset, n))
-                offset += n
-            new_t.append(tt[k + 1 : k + 2])
-        tt_new = np.concatenate(new_t)
-        inserted = np.zeros(tt_new.size, dtype=bool)
-        for i, n in missing_at:
-            inserted[i : i + n] = True
+        # every sample moves up by the samples missing before it; the missing ones are spread
+        # evenly over their interval
+        ks = np.flatnonzero(lost)
+        counts = lost[ks]
+        kept_at = np.arange(tt.size) + np.concatenate(([0], np.cumsum(lost)))
+        tt_new = np.empty(tt.size + int(counts.sum()))
+        tt_new[kept_at] = tt
+        inserted = np.ones(tt_new.size, dtype=bool)
+        inserted[kept_at] = False
+        k_of = np.repeat(ks, counts)
+        n_of = np.repeat(counts, counts)
+        within = np.arange(n_of.size) - np.repeat(np.cumsum(counts) - counts, counts) + 1
+        tt_new[inserted] = tt[k_of] + (tt[k_of + 1] - tt[k_of]) * within / (n_of + 1)
+        missing_at = [(int(kept_at[k]) + 1, int(c)) for k, c in zip(ks, counts, strict=True)]
         for name, arr in data.items():
             full = np.full((tt_new.size, *arr.shape[1:]), np.nan)
             full[~inserted] = arr

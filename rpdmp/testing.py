@@ -529,7 +529,7 @@ def realistic_recording(
         q_mean = quaternion_multiply(turned, q_centre)
         c_q = quaternion_multiply(quaternion_from_rotvec(c_rot), q_mean)
     else:
-        c_q = np.stack([quaternion_multiply(quaternion_from_rotvec(r), q_centre) for r in c_rot])
+        c_q = quaternion_multiply(quaternion_from_rotvec(c_rot), q_centre)
 
     # rest, approach, cycles, retreat, rest
     n_rest, n_app, n_ret = (int(round(x / dt)) for x in (rest_s, approach_s, retreat_s))
@@ -546,9 +546,7 @@ def realistic_recording(
         rel = _rotvec_from_quaternion(
             quaternion_multiply(q1, q0 * np.array([1.0, -1.0, -1.0, -1.0]))
         )
-        parts_q.append(
-            np.stack([quaternion_multiply(quaternion_from_rotvec(si * rel), q0) for si in s[:, 0]])
-        )
+        parts_q.append(quaternion_multiply(quaternion_from_rotvec(s * rel), q0))
         parts_k.append(k0 + s[:, :, None] * (k1 - k0))
 
     move(home, home, q_home, q_home, k_home, k_home, n_rest)
