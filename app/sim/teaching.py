@@ -444,7 +444,7 @@ class InteractiveSession:
             return "nothing was dragged in this session: there is no motion of yours to keep"
         start, stop = self.person_span()
         n = stop - start
-        if n < MIN_SAMPLES or n * rec.dt < MIN_DEMO_DURATION_S:
+        if self.too_short:
             return (
                 f"the session recorded {n} samples ({n * rec.dt:.2f} s) of your motion; at "
                 f"least {MIN_SAMPLES} samples and {MIN_DEMO_DURATION_S:g} s are needed (as for "
