@@ -70,11 +70,14 @@ def test_the_viewer_page_with_the_session_cookie(viewer_client: TestClient) -> N
 
 
 def _handshake(client: TestClient, **headers: str) -> list[bytes]:
-    """Open the viewer websocket as the viser client does; return the first messages."""
+    """Open the viewer websocket as the viser client does; return its first message.
+
+    viser sends its scene in windows of messages, so how many frames arrive at connect depends
+    on timing; one always does (the initial scene), and nothing more is waited for."""
     protocol = f"{VISER_PROTOCOL}{_viser_version()}"
     with client.websocket_connect("/viewer", subprotocols=[protocol], headers=headers) as ws:
         assert ws.accepted_subprotocol == protocol
-        return [ws.receive_bytes() for _ in range(3)]
+        return [ws.receive_bytes()]
 
 
 def test_the_websocket_is_relayed_with_the_cookie_from_the_same_origin(
