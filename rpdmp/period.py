@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -351,23 +352,33 @@ def velocity_spectrum(xu: Array, dt: float) -> tuple[Array, Array]:
     v = np.diff(_detrend(xu), axis=0) / dt
     n = v.shape[0]
     size = 1 << int(math.ceil(math.log2(8 * n)))  # zero padding: a finely sampled spectrum
-    spec = np.fft.rfft(v * np.hanning(n)[:, None], size, axis=0)
+    spec = _transform_columns(np.fft.rfft, v * np.hanning(n)[:, None], size)
     return np.fft.rfftfreq(size, dt), np.sum(np.abs(spec) ** 2, axis=1)
 
 
-def _normalised_difference(x: Array, lag: int) -> float:
-    """mean |x(t + lag) - x(t)|^2 over twice the variance (0 = repeats, 1 = unrelated)."""
+def _transform_columns(fft: Callable[..., Array], x: Array, size: int | None = None) -> Array:
+    """``fft(x, size, axis=0)`` of a signal [n, d], each column transformed as a contiguous
+    row (the same numbers, several times faster than along the first axis)."""
+    return np.asarray(fft(np.ascontiguousarray(x.T), size, axis=-1).T)
+
+
+def _normalised_difference(x: Array, lag: int, spread: float | None = None) -> float:
+    """mean |x(t + lag) - x(t)|^2 over twice the variance (0 = repeats, 1 = unrelated);
+    ``spread``: ``x``'s summed variance, when known."""
     if lag < 1 or lag >= x.shape[0] - 1:
         return math.inf
     d = float(np.mean(np.sum((x[lag:] - x[:-lag]) ** 2, axis=1)))
-    return d / max(2.0 * float(np.sum(np.var(x, axis=0))), 1e-300)
+    if spread is None:
+        spread = float(np.sum(np.var(x, axis=0)))
+    return d / max(2.0 * spread, 1e-300)
 
 
 def _best_lag_difference(x: Array, lag: float) -> float:
     """The lowest normalised difference within 15 % of ``lag`` (samples): a wavering tempo."""
     lo, hi = max(1, int(0.85 * lag)), int(math.ceil(1.15 * lag))
     lags = np.unique(np.linspace(lo, hi, 12).astype(int))
-    return min(_normalised_difference(x, int(k)) for k in lags)
+    spread = float(np.sum(np.var(x, axis=0)))
+    return min(_normalised_difference(x, int(k), spread) for k in lags)
 
 
 def fundamental(
@@ -458,11 +469,12 @@ def fundamental_phase(z: Array, dt: float, period: float) -> Array:
     n = z.shape[0]
     pad = min(n - 1, int(round(period / dt)))
     zp = np.concatenate([z[:pad][::-1], z, z[n - pad :][::-1]])
-    spec = np.fft.fft(zp, axis=0)
+    spec = _transform_columns(np.fft.fft, zp)
     freq = np.fft.fftfreq(zp.shape[0], dt)
     f0 = 1.0 / period
     band = (freq > PHASE_BAND[0] * f0) & (freq < PHASE_BAND[1] * f0)
-    an = np.fft.ifft(np.where(band[:, None], 2.0 * spec, 0.0), axis=0)[pad : pad + n]
+    full = _transform_columns(np.fft.ifft, np.where(band[:, None], 2.0 * spec, 0.0))
+    an = np.ascontiguousarray(full[pad : pad + n])
     power = np.mean(np.abs(an) ** 2, axis=0)
     ref = an[:, int(np.argmax(power))]
     rot = np.sum(an * np.conj(ref)[:, None], axis=0)

@@ -650,6 +650,8 @@ CHANNEL_SHARE = 0.5
 INTERIOR_PERIOD = 8
 #: the smooth phase model's span is used when its period is this close to the cycles'
 AGREE_PERIOD = 0.03
+#: numbers per block when cycle boundaries are refined (a block's arrays stay in cache)
+REFINE_BLOCK = 40_000
 
 
 def _uniform_channels(
@@ -669,7 +671,9 @@ def _uniform_channels(
 def _harmonic_share(x: Array, dt: float, period: float) -> float:
     """Share of a signal's power (above half the fundamental) at its first four harmonics."""
     n = x.shape[0]
-    spec = np.sum(np.abs(np.fft.rfft(x * np.hanning(n)[:, None], axis=0)) ** 2, axis=1)
+    # each column transformed as a contiguous row: the same numbers as along axis 0, faster
+    rows = np.ascontiguousarray((x * np.hanning(n)[:, None]).T)
+    spec = np.sum(np.abs(np.fft.rfft(rows, axis=-1).T) ** 2, axis=1)
     f = np.fft.rfftfreq(n, dt) * period  # in harmonics of the fundamental
     above = f > 0.5
     near = np.zeros_like(above)
@@ -960,25 +964,41 @@ def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> 
     width = int(count.max())
     idx = first[:, None] + np.arange(width)[None, :]  # (K, L)
     mask = np.arange(width)[None, :] < count[:, None]
-    x = z[np.minimum(idx, n - 1)]  # (K, L, d)
-    w = mask[:, None, :, None]
+    # channel-major copies (d, K, L): the per-sample arithmetic then runs along the samples
+    xt = np.ascontiguousarray(np.moveaxis(z[np.minimum(idx, n - 1)], 2, 0))
+    tpl = np.ascontiguousarray(template.T)  # (d, m), and each column's successor
+    tpl_next = np.ascontiguousarray(np.roll(template, -1, axis=0).T)
     rows = np.arange(ks.size)
 
     def errors(sh: Array) -> Array:
         """Squared misfit (K, S) of each boundary's window at shifts ``sh`` (K, S)."""
-        u = (
-            (idx[:, None, :] - b[:, None, None] - sh[:, :, None] * per[:, None, None])
-            / per[:, None, None]
-            * m
-        )  # (K, S, L)
-        u = np.mod(u, m)
-        i0 = np.floor(u).astype(int)
-        frac = (u - i0)[..., None]
-        i0 %= m
-        model = template[i0] * (1.0 - frac) + template[(i0 + 1) % m] * frac  # (K, S, L, d)
-        r = (x[:, None] - model) * w
-        r -= (r.sum(axis=2, keepdims=True) / count[:, None, None, None]) * w
-        return np.asarray(np.sum(r * r, axis=(2, 3)))
+        out = np.empty(sh.shape)
+        # boundaries per block: a block's arrays stay in cache
+        block = max(1, REFINE_BLOCK // (sh.shape[1] * width * z.shape[1]))
+        for k0 in range(0, ks.size, block):
+            kb = slice(k0, k0 + block)
+            pk = per[kb, None, None]
+            u = (idx[kb, None, :] - b[kb, None, None] - sh[kb, :, None] * pk) / pk * m
+            u = np.mod(u, m)  # (k, S, L)
+            i0 = np.floor(u).astype(int)
+            frac = u - i0
+            i0 %= m
+            model = tpl.take(i0, axis=1)  # (d, k, S, L)
+            upper = tpl_next.take(i0, axis=1)
+            model *= 1.0 - frac
+            upper *= frac
+            model += upper
+            r = np.subtract(xt[:, kb, None, :], model, out=model)
+            mk = mask[None, kb, None, :]
+            r *= mk
+            # each window's sum in sample order, as the sum over samples of (K, S, L, d) adds
+            total = np.cumsum(r, axis=-1, out=upper)[..., -1]
+            r -= (total / count[None, kb, None])[..., None]
+            r *= mk
+            r *= r
+            # summed over samples and channels in (K, S, L, d) order
+            out[kb] = np.sum(np.ascontiguousarray(r.transpose(1, 2, 3, 0)), axis=(2, 3))
+        return out
 
     # the best of every fourth shift, then every shift within four of it
     coarse = np.arange(0, shifts.size, 4)
