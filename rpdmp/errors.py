@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from .manifolds.base import Array
-from .rotations import quaternion_from_matrix
+from .rotations import quaternion_from_matrix, row_norm
 
 #: the unit each channel's errors are given in
 UNITS = {"position": "m", "orientation": "rad", "stiffness": "N/m"}
@@ -46,7 +46,7 @@ def rotation_angle(a: Array, b: Array) -> Array:
     is not.
     """
     sign = np.where(np.sum(a * b, axis=-1) < 0.0, -1.0, 1.0)[..., None]
-    chord = np.linalg.norm(a - sign * b, axis=-1)
+    chord = row_norm(a - sign * b)
     return np.asarray(4.0 * np.arcsin(np.clip(chord / 2.0, 0.0, 1.0)))
 
 
@@ -96,7 +96,7 @@ def interpolate_cycle(name: str, cycle: Array, phase: Array) -> Array:
     w = (u - i).reshape((-1,) + (1,) * (c.ndim - 1))
     out = (1.0 - w) * closed[i] + w * closed[i + 1]
     if name == "orientation":
-        out = out / np.linalg.norm(out, axis=-1, keepdims=True)
+        out = out / row_norm(out, keepdims=True)
     return np.asarray(out)
 
 

@@ -23,6 +23,17 @@ Array = NDArray[Any]
 SMALL_ANGLE = EPS ** (1.0 / 6.0)
 
 
+def row_norm(x: Array, keepdims: bool = False) -> Array:
+    """``np.linalg.norm(x, axis=-1)`` for a short last axis (3-vectors, quaternions): the
+    squares added column by column in order, the same numbers numpy's reduction gives, a few
+    times faster on many rows."""
+    s = x[..., 0] * x[..., 0]
+    for k in range(1, x.shape[-1]):
+        s = s + x[..., k] * x[..., k]
+    n = np.sqrt(s)
+    return n[..., None] if keepdims else n
+
+
 def quaternion_multiply(a: Array, b: Array) -> Array:
     """Hamilton product ``a * b`` of quaternions ``[..., 4]`` (w, x, y, z)."""
     aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
@@ -56,7 +67,7 @@ def sinc(x: Array) -> Array:
 
 def quaternion_exp(v: Array) -> Array:
     """exp of a pure quaternion ``(0, v)``, ``v`` ``[..., 3]``: ``(cos|v|, sinc(|v|) v)``."""
-    n = np.linalg.norm(v, axis=-1)
+    n = row_norm(v)
     return np.concatenate([np.cos(n)[..., None], sinc(n)[..., None] * v], axis=-1)
 
 
@@ -68,7 +79,7 @@ def quaternion_log(q: Array) -> Array:
     """
     w = q[..., 0]
     v = q[..., 1:]
-    s = np.linalg.norm(v, axis=-1)
+    s = row_norm(v)
     theta = np.arctan2(s, w)
     # theta / s = atan(x) / (x w) with x = s / w; series atan(x)/x = 1 - x^2/3 + x^4/5 near 0
     small = s < SMALL_ANGLE
@@ -140,7 +151,7 @@ def quaternion_from_matrix(r: Array) -> Array:
     pivots = np.stack([tr, m00, m11, m22], axis=-1)
     idx = np.argmax(pivots, axis=-1)
     q = np.take_along_axis(cand, idx[..., None, None], axis=-2)[..., 0, :]
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    q = q / row_norm(q, keepdims=True)
     return np.where(q[..., :1] < 0, -q, q)
 
 
@@ -152,7 +163,7 @@ def rotvec_from_matrix(r: Array) -> Array:
 def matrix_from_rotvec(w: Array) -> Array:
     """Rodrigues' formula with Taylor branches near 0."""
     w = np.asarray(w, dtype=float)
-    theta = np.linalg.norm(w, axis=-1)
+    theta = row_norm(w)
     small = theta < SMALL_ANGLE
     t = np.where(small, 1.0, theta)
     t2 = theta * theta

@@ -56,6 +56,8 @@ GOAL_TOL = 1e-3
 #: reason a hundred or so place it as well as every sample, and on SPD each Karcher iteration
 #: costs a batched eigendecomposition of the samples it averages
 GOAL_SAMPLES = 128
+#: steps a float rollout collects before writing them to its array
+ROLLOUT_CHUNK = 4096
 
 
 class NotFittedError(ValueError):
@@ -436,6 +438,10 @@ class PeriodicDMP:
         # the same numbers): the per-step call overhead is a third of a long rollout's time
         c = 0.5 * h * a
         keep, gain, den = 1.0 - c, a * b, 1.0 + c
+        if m.float_steps:
+            # on plain floats: numpy's per-call overhead is most of a step's time on a point of
+            # a few numbers
+            return _rollout_floats(m, out, y, z, g, forcing, h, keep, gain, den)
         frame1, log1, exp1 = m.frame1, m.log1, m.exp1
         for k in range(n_steps):
             out[k] = y
@@ -513,6 +519,39 @@ class PeriodicDMP:
 
     def copy(self) -> PeriodicDMP:
         return copy.deepcopy(self)
+
+
+def _rollout_floats(
+    m: Manifold,
+    out: Array,
+    y: Array,
+    z: Array,
+    goal: Array,
+    forcing: Array,
+    h: float,
+    keep: float,
+    gain: float,
+    den: float,
+) -> Array:
+    """The rollout's leapfrog steps (no transport) on lists of floats, written to ``out``
+    (n_steps, *point_shape) in chunks: the same operations as the numpy loop."""
+    log1, exp1 = m.log1_floats, m.exp1_floats
+    gl, yl, zl = goal.ravel().tolist(), y.ravel().tolist(), z.tolist()
+    flat = out.reshape(out.shape[0], -1)
+    chunk = ROLLOUT_CHUNK
+    for k0 in range(0, out.shape[0], chunk):
+        rows = []
+        for fk in forcing[k0 : k0 + chunk].tolist():
+            rows.append(yl)
+            att = log1(gl, yl)
+            ul = [
+                (zi * keep + h * (gain * ai + fi)) / den
+                for zi, ai, fi in zip(zl, att, fk, strict=True)
+            ]
+            yl = exp1([h * ui for ui in ul], yl)
+            zl = ul
+        flat[k0 : k0 + len(rows)] = rows
+    return out
 
 
 def _array_field(d: dict[str, Any], name: str, shape: tuple[int, ...]) -> Array:

@@ -174,6 +174,21 @@ class Manifold(ABC):
         """``transport_coords`` for a single point (fast path)."""
         return self.transport_coords(coords, base_point, end_point)
 
+    #: True when :meth:`log1_floats` and :meth:`exp1_floats` work on plain floats: a rollout
+    #: then integrates without a numpy call per step
+    float_steps: bool = False
+
+    def log1_floats(self, point: list[float], base_point: list[float]) -> list[float]:
+        """:meth:`log1` of one point given as a flat list of floats (``float_steps``)."""
+        shape = self.point_shape
+        p, q = np.reshape(point, shape), np.reshape(base_point, shape)
+        return list(self.log1(p, q, self.frame1(q)).tolist())
+
+    def exp1_floats(self, coords: list[float], base_point: list[float]) -> list[float]:
+        """:meth:`exp1` at one point given as a flat list of floats (``float_steps``)."""
+        q = np.reshape(base_point, self.point_shape)
+        return list(self.exp1(np.asarray(coords, dtype=float), q, self.frame1(q)).ravel().tolist())
+
     def norm(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
         """Riemannian norm of an ambient tangent vector."""
         return np.sqrt(np.maximum(self.inner(tangent_vec, tangent_vec, base_point), 0.0))

@@ -50,6 +50,14 @@ class Euclidean(Manifold):
     def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
         return base_point + coords
 
+    float_steps = True
+
+    def log1_floats(self, point: list[float], base_point: list[float]) -> list[float]:
+        return [p - q for p, q in zip(point, base_point, strict=True)]
+
+    def exp1_floats(self, coords: list[float], base_point: list[float]) -> list[float]:
+        return [q + c for q, c in zip(base_point, coords, strict=True)]
+
     def transport1(
         self, coords: Array, base_point: Array, end_point: Array, frame: Any, end_frame: Any
     ) -> Array:

@@ -23,6 +23,7 @@ from ..rotations import (
     quaternion_log,
     quaternion_multiply,
     rotate_vector,
+    row_norm,
     sinc,
 )
 from .base import FULL_TURN_HINT, Array, Manifold
@@ -38,7 +39,7 @@ class UnitQuaternion(Manifold):
         self.unit_tol = float(unit_tol)
 
     def _check_constraint(self, arr: Array, name: str) -> None:
-        dev = np.abs(np.linalg.norm(arr, axis=-1) - 1.0)
+        dev = np.abs(row_norm(arr) - 1.0)
         if dev.size and float(dev.max()) > self.unit_tol:
             i = np.unravel_index(int(np.argmax(dev)), dev.shape)
             raise ValueError(
@@ -47,7 +48,7 @@ class UnitQuaternion(Manifold):
             )
 
     def _clean(self, arr: Array) -> Array:
-        return arr / np.linalg.norm(arr, axis=-1, keepdims=True)
+        return arr / row_norm(arr, keepdims=True)
 
     def check_cycle(self, points: Array, goal: Array, name: str = "samples") -> None:
         # A full turn per period ends the sign-continuous cycle near -q0: another point of S^3.
@@ -70,16 +71,16 @@ class UnitQuaternion(Manifold):
     def exp(self, tangent_vec: ArrayLike, base_point: ArrayLike) -> Array:
         v = np.asarray(tangent_vec, dtype=float)
         q = np.asarray(base_point, dtype=float)
-        n = np.linalg.norm(v, axis=-1, keepdims=True)
+        n = row_norm(v, keepdims=True)
         out = np.cos(n) * q + sinc(n) * v
-        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+        return out / row_norm(out, keepdims=True)
 
     def log(self, point: ArrayLike, base_point: ArrayLike) -> Array:
         p = np.asarray(point, dtype=float)
         q = np.asarray(base_point, dtype=float)
         d = np.sum(p * q, axis=-1, keepdims=True)
         u = p - d * q
-        s = np.linalg.norm(u, axis=-1, keepdims=True)
+        s = row_norm(u, keepdims=True)
         theta = np.arctan2(s, d)
         # Taylor branch only near the base point; near the antipode theta / s is well defined
         # for any s > 0 (and at s == 0 exactly every direction is a valid answer).
@@ -116,7 +117,7 @@ class UnitQuaternion(Manifold):
         w = np.asarray(coords, dtype=float)
         q = np.asarray(base_point, dtype=float)
         out = quaternion_multiply(quaternion_exp(0.5 * w), q)
-        return out / np.linalg.norm(out, axis=-1, keepdims=True)
+        return out / row_norm(out, keepdims=True)
 
     # ---------------------------------------------------------------- fast paths (one point)
     velocity_coords_parallel = True
@@ -125,8 +126,16 @@ class UnitQuaternion(Manifold):
         return base_point.tolist()
 
     def log1(self, point: Array, base_point: Array, frame: Any) -> Array:
-        qw, qx, qy, qz = frame
-        pw, px, py, pz = point.tolist()
+        return np.array(self.log1_floats(point.tolist(), frame))
+
+    def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
+        return np.array(self.exp1_floats(coords.tolist(), frame))
+
+    float_steps = True
+
+    def log1_floats(self, point: list[float], base_point: list[float]) -> list[float]:
+        qw, qx, qy, qz = base_point
+        pw, px, py, pz = point
         w = pw * qw + px * qx + py * qy + pz * qz
         x = -pw * qx + px * qw - py * qz + pz * qy
         y = -pw * qy + px * qz + py * qw - pz * qx
@@ -134,30 +143,27 @@ class UnitQuaternion(Manifold):
         s = math.sqrt(x * x + y * y + z * z)
         if s < SMALL_ANGLE:
             if w <= 0:
-                return self.log_coords(point, base_point)
+                return list(self.log_coords(np.array(point), np.array(base_point)).tolist())
             x2 = (s / w) ** 2
             f = 2.0 * (1.0 - x2 / 3.0 + x2 * x2 / 5.0) / w
         else:
             f = 2.0 * math.atan2(s, w) / s
-        return np.array([f * x, f * y, f * z])
+        return [f * x, f * y, f * z]
 
-    def exp1(self, coords: Array, base_point: Array, frame: Any) -> Array:
-        qw, qx, qy, qz = frame
-        vx, vy, vz = (0.5 * coords).tolist()
+    def exp1_floats(self, coords: list[float], base_point: list[float]) -> list[float]:
+        qw, qx, qy, qz = base_point
+        vx, vy, vz = 0.5 * coords[0], 0.5 * coords[1], 0.5 * coords[2]
         n = math.sqrt(vx * vx + vy * vy + vz * vz)
         c = math.cos(n)
         n2 = n * n
         sc = 1.0 - n2 / 6.0 + n2 * n2 / 120.0 if n < SMALL_ANGLE else math.sin(n) / n
         aw, ax, ay, az = c, sc * vx, sc * vy, sc * vz
-        out = np.array(
-            [
-                aw * qw - ax * qx - ay * qy - az * qz,
-                aw * qx + ax * qw + ay * qz - az * qy,
-                aw * qy - ax * qz + ay * qw + az * qx,
-                aw * qz + ax * qy - ay * qx + az * qw,
-            ]
-        )
-        return out / math.sqrt(float(out @ out))
+        ow = aw * qw - ax * qx - ay * qy - az * qz
+        ox = aw * qx + ax * qw + ay * qz - az * qy
+        oy = aw * qy - ax * qz + ay * qw + az * qx
+        oz = aw * qz + ax * qy - ay * qx + az * qw
+        size = math.sqrt(ow * ow + ox * ox + oy * oy + oz * oz)
+        return [ow / size, ox / size, oy / size, oz / size]
 
     def inner(self, tangent_a: ArrayLike, tangent_b: ArrayLike, base_point: ArrayLike) -> Array:
         return np.sum(np.asarray(tangent_a, float) * np.asarray(tangent_b, float), axis=-1)
@@ -169,7 +175,7 @@ class UnitQuaternion(Manifold):
         a = np.asarray(point_a, dtype=float)
         b = np.asarray(point_b, dtype=float)
         # 2 atan2(|a - b|, |a + b|) = arccos(a . b), accurate at 0 and pi
-        return 2.0 * np.arctan2(np.linalg.norm(a - b, axis=-1), np.linalg.norm(a + b, axis=-1))
+        return 2.0 * np.arctan2(row_norm(a - b), row_norm(a + b))
 
     def parallel_transport(
         self, tangent_vec: ArrayLike, base_point: ArrayLike, end_point: ArrayLike
@@ -199,7 +205,7 @@ class UnitQuaternion(Manifold):
     ) -> Array:
         shape = () if size is None else ((size,) if isinstance(size, int) else tuple(size))
         q = rng.standard_normal((*shape, 4))
-        return q / np.linalg.norm(q, axis=-1, keepdims=True)
+        return q / row_norm(q, keepdims=True)
 
     def to_dict(self) -> dict[str, Any]:
         return {"type": "UnitQuaternion"}
