@@ -349,7 +349,12 @@ def velocity_spectrum(xu: Array, dt: float) -> tuple[Array, Array]:
     The velocity has no drift of the mean (a slow drift has almost none), so its spectrum peaks
     at the motion's rhythm even where the mean wanders more than the motion swings.
     """
-    v = np.diff(_detrend(xu), axis=0) / dt
+    return _detrended_velocity_spectrum(_detrend(xu), dt)
+
+
+def _detrended_velocity_spectrum(xd: Array, dt: float) -> tuple[Array, Array]:
+    """:func:`velocity_spectrum` of a signal whose line is already removed."""
+    v = np.diff(xd, axis=0) / dt
     n = v.shape[0]
     size = 1 << int(math.ceil(math.log2(8 * n)))  # zero padding: a finely sampled spectrum
     spec = _transform_columns(np.fft.rfft, v * np.hanning(n)[:, None], size)
@@ -401,11 +406,12 @@ def fundamental(
     uniform = []
     for c in channels:
         xu = np.stack([np.interp(tu, tt, c[:, j]) for j in range(c.shape[1])], axis=1)
-        freq, p = velocity_spectrum(xu, dt)
+        xd = _detrend(xu)
+        freq, p = _detrended_velocity_spectrum(xd, dt)
         s = float(p.sum())
         if s <= 0.0 or not math.isfinite(s):
             continue
-        uniform.append(xu)
+        uniform.append((xu, xd))
         total = p / s if total is None else total + p / s
     if total is None:
         raise PeriodError("demonstration: the signal is constant; there is no period to find")
@@ -429,7 +435,7 @@ def fundamental(
     f = _peak_frequency(freq, total, i)
     share = float(total[max(i - 4, 0) : i + 5].sum() / max(total[band].sum(), 1e-300))
     x = np.concatenate(
-        [_detrend(u) / max(float(np.sqrt(np.sum(np.var(u, axis=0)))), 1e-300) for u in uniform],
+        [xd / max(float(np.sqrt(np.sum(np.var(u, axis=0)))), 1e-300) for u, xd in uniform],
         axis=1,
     )
     best = _best_lag_difference(x, 1.0 / (f * dt))
@@ -517,6 +523,18 @@ class Cycles:
         return float(np.median(num / np.maximum(den, 1e-300)))
 
 
+def _row_nanmedian(a: Array) -> Array:
+    """``np.nanmedian(a, axis=1)`` of a (k, n) array with a number in every row: the middle of
+    each sorted row (NaN sorts last), the mean of the two middle ones for an even count (the
+    same numbers, without masked arrays' overhead)."""
+    s = np.sort(a, axis=1)
+    c = np.sum(~np.isnan(a), axis=1)
+    hi = c // 2
+    lo = np.where(c % 2 == 1, hi, hi - 1)
+    rows = np.arange(a.shape[0])
+    return np.asarray((s[rows, lo] + s[rows, hi]) / 2.0)
+
+
 def cut_cycles(
     theta: Array, within: Array, raw: Array, dt: float, *, offset: float = 0.0
 ) -> Cycles:
@@ -566,7 +584,7 @@ def cut_cycles(
     nbc = np.clip(nb, 0, k - 1)
     has = inside.any(axis=1)
     near = np.where(inside, duration[nbc], np.nan)
-    med_nb = np.nanmedian(np.where(has[:, None], near, 1.0), axis=1)
+    med_nb = _row_nanmedian(np.where(has[:, None], near, 1.0))
     tempo = np.where(has, duration / np.where(has, med_nb, 1.0), 1.0)
     sane = (shape < 0.5) & (np.abs(np.log(np.maximum(tempo, 1e-300))) < math.log(1.5))
     # the line through the sane neighbours' centres (least squares), or their mean

@@ -978,35 +978,37 @@ def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> 
         for k0 in range(0, ks.size, block):
             kb = slice(k0, k0 + block)
             pk = per[kb, None, None]
-            u = (idx[kb, None, :] - b[kb, None, None] - sh[kb, :, None] * pk) / pk * m
-            u = np.mod(u, m)  # (k, S, L)
+            u = (idx[kb, :, None] - b[kb, None, None] - sh[kb, None, :] * pk) / pk * m
+            u = np.mod(u, m)  # (k, L, S)
             i0 = np.floor(u).astype(int)
             frac = u - i0
             i0 %= m
-            model = tpl.take(i0, axis=1)  # (d, k, S, L)
+            model = tpl.take(i0, axis=1)  # (d, k, L, S)
             upper = tpl_next.take(i0, axis=1)
             model *= 1.0 - frac
             upper *= frac
             model += upper
-            r = np.subtract(xt[:, kb, None, :], model, out=model)
-            mk = mask[None, kb, None, :]
+            r = np.subtract(xt[:, kb, :, None], model, out=model)
+            mk = mask[None, kb, :, None]
             r *= mk
-            # each window's sum in sample order, as the sum over samples of (K, S, L, d) adds
-            total = np.cumsum(r, axis=-1, out=upper)[..., -1]
-            r -= (total / count[None, kb, None])[..., None]
+            # each window's sum over its samples, added in sample order (as over (K, S, L, d))
+            r -= (np.sum(r, axis=2) / count[None, kb, None])[:, :, None, :]
             r *= mk
             r *= r
             # summed over samples and channels in (K, S, L, d) order
-            out[kb] = np.sum(np.ascontiguousarray(r.transpose(1, 2, 3, 0)), axis=(2, 3))
+            out[kb] = np.sum(np.ascontiguousarray(r.transpose(1, 3, 2, 0)), axis=(2, 3))
         return out
 
     # the best of every fourth shift, then every shift within four of it
     coarse = np.arange(0, shifts.size, 4)
-    qc = coarse[np.argmin(errors(np.broadcast_to(shifts[coarse], (ks.size, coarse.size))), axis=1)]
-    near = np.clip(qc[:, None] + np.arange(-5, 6)[None, :], 0, shifts.size - 1)  # (K, 11)
-    e_near = errors(shifts[near])
+    e_coarse = errors(np.broadcast_to(shifts[coarse], (ks.size, coarse.size)))
+    qc = coarse[np.argmin(e_coarse, axis=1)]
+    # every shift within five of the best coarse one: those at four and at zero are known
     errs = np.full((ks.size, shifts.size), np.inf)
-    errs[rows[:, None], near] = e_near
+    known = np.clip(qc[:, None] + np.array([-4, 0, 4])[None, :], 0, shifts.size - 1)
+    errs[rows[:, None], known] = e_coarse[rows[:, None], known // 4]
+    new = np.clip(qc[:, None] + np.array([-5, -3, -2, -1, 1, 2, 3, 5]), 0, shifts.size - 1)
+    errs[rows[:, None], new] = errors(shifts[new])
     q = np.argmin(errs, axis=1)
     off = shifts[q]
     inner = (q > 0) & (q < shifts.size - 1)

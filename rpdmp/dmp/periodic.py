@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from .._checks import TWO_PI, check_int, check_positive
 from .._document import check_header
-from ..manifolds import Manifold, manifold_from_dict
+from ..manifolds import Euclidean, Manifold, manifold_from_dict
 from ..manifolds.base import Array
 from . import basis
 from .regression import RecursiveLeastSquares, check_method, fit_lstsq, fit_lwr
@@ -535,9 +535,20 @@ def _rollout_floats(
 ) -> Array:
     """The rollout's leapfrog steps (no transport) on lists of floats, written to ``out``
     (n_steps, *point_shape) in chunks: the same operations as the numpy loop."""
+    flat = out.reshape(out.shape[0], -1)
+    if isinstance(m, Euclidean):
+        # R^n: log is g - y and exp is y + v, so every coordinate runs on its own
+        for c, (gc, yc, zc) in enumerate(zip(goal.tolist(), y.tolist(), z.tolist(), strict=True)):
+            col = []
+            for fc in forcing[:, c].tolist():
+                col.append(yc)
+                uc = (zc * keep + h * (gain * (gc - yc) + fc)) / den
+                yc = yc + h * uc
+                zc = uc
+            flat[:, c] = col
+        return out
     log1, exp1 = m.log1_floats, m.exp1_floats
     gl, yl, zl = goal.ravel().tolist(), y.ravel().tolist(), z.tolist()
-    flat = out.reshape(out.shape[0], -1)
     chunk = ROLLOUT_CHUNK
     for k0 in range(0, out.shape[0], chunk):
         rows = []
