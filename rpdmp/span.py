@@ -978,25 +978,27 @@ def _refine_bounds(bounds: Array, z: Array, template: Array, i: int, j: int) -> 
         for k0 in range(0, ks.size, block):
             kb = slice(k0, k0 + block)
             pk = per[kb, None, None]
-            u = (idx[kb, :, None] - b[kb, None, None] - sh[kb, None, :] * pk) / pk * m
-            u = np.mod(u, m)  # (k, L, S)
+            u = (idx[kb, None, :] - b[kb, None, None] - sh[kb, :, None] * pk) / pk * m
+            u = np.mod(u, m)  # (k, S, L)
             i0 = np.floor(u).astype(int)
             frac = u - i0
             i0 %= m
-            model = tpl.take(i0, axis=1)  # (d, k, L, S)
+            model = tpl.take(i0, axis=1)  # (d, k, S, L)
             upper = tpl_next.take(i0, axis=1)
             model *= 1.0 - frac
             upper *= frac
             model += upper
-            r = np.subtract(xt[:, kb, :, None], model, out=model)
-            mk = mask[None, kb, :, None]
+            r = np.subtract(xt[:, kb, None, :], model, out=model)
+            mk = mask[None, kb, None, :]
             r *= mk
-            # each window's sum over its samples, added in sample order (as over (K, S, L, d))
-            r -= (np.sum(r, axis=2) / count[None, kb, None])[:, :, None, :]
+            # each window's sum over its samples, added in sample order (as over (K, S, L, d)):
+            # samples first, so that the sum runs along them
+            by_sample = np.ascontiguousarray(np.moveaxis(r, -1, 0))
+            r -= (np.sum(by_sample, axis=0) / count[None, kb, None])[..., None]
             r *= mk
             r *= r
             # summed over samples and channels in (K, S, L, d) order
-            out[kb] = np.sum(np.ascontiguousarray(r.transpose(1, 3, 2, 0)), axis=(2, 3))
+            out[kb] = np.sum(np.ascontiguousarray(r.transpose(1, 2, 3, 0)), axis=(2, 3))
         return out
 
     # the best of every fourth shift, then every shift within four of it
