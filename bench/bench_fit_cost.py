@@ -11,7 +11,8 @@ Run: ``.venv/bin/python bench/bench_fit_cost.py [--repeats 15]`` (about a minute
    thinned position over the kept span) plus ``PeriodicDMP.fit`` of each channel's mean cycle
    (the Skill's own cycle, same grid; target: the Skill within 1.5x). For scale, also against
    the fit's own span finding (``Skill.find_span``: active range, period, phase, whole cycles)
-   plus the same DMP fits: what the fit adds beyond finding the span.
+   plus the same DMP fits: what the fit adds beyond finding the span; and ``find_span`` alone
+   against the phase estimate and DMP fits (the share of the figure span finding takes).
 
 The drilling samples have zero x-z and y-z entries, which makes their own eigendecomposition
 about a third cheaper than that of full matrices: table 1 also gives the eigendecomposition of
@@ -152,6 +153,7 @@ def skill_figure(repeats: int) -> str:
 
     t_skill, t_floor = alternate(lambda: Skill().fit(rec.t, **chans), floor, repeats)
     _, t_span = alternate(lambda: None, with_span, repeats)
+    _, t_find = alternate(lambda: None, lambda: Skill().find_span(rec.t, **chans), repeats)
     med = statistics.median(t_skill) / statistics.median(t_floor)
     best = min(t_skill) / min(t_floor)
     med_span = statistics.median(t_skill) / statistics.median(t_span)
@@ -168,6 +170,12 @@ def skill_figure(repeats: int) -> str:
             "ratio Skill / (span finding + DMP fits)",
             f"{med_span:.2f}",
             f"{min(t_skill) / min(t_span):.2f}",
+        ],
+        row("  of which Skill().find_span alone", t_find),
+        [
+            "  find_span / (phase + DMP fits)",
+            f"{statistics.median(t_find) / statistics.median(t_floor):.2f}",
+            f"{min(t_find) / min(t_floor):.2f}",
         ],
         [f"target <= {SKILL_RATIO_TARGET:g}x (median)", "", verdict(med, SKILL_RATIO_TARGET)],
     ]

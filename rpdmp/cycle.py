@@ -16,19 +16,28 @@ from ._checks import TWO_PI
 from .manifolds.base import Array, Manifold
 
 
-def fourier_design(phase: Array, n_harmonics: int) -> Array:
-    """Columns ``1, cos(k phi), sin(k phi)`` for k = 1 .. n_harmonics."""
+def fourier_rows(phase: Array, n_harmonics: int) -> Array:
+    """Rows ``1, cos(k phi), sin(k phi)`` for k = 1 .. n_harmonics, shape (1 + 2 K, n)."""
     phase = np.asarray(phase, dtype=float)
-    out = np.empty((phase.size, 1 + 2 * n_harmonics))
-    out[:, 0] = 1.0
+    out = np.empty((1 + 2 * n_harmonics, phase.size))
+    out[0] = 1.0
     if n_harmonics:
         # e^{ik phi} as powers of e^{i phi}: one sine and cosine per sample instead of one per
         # harmonic (the product's rounding grows like k eps, negligible for a few hundred)
         z = np.exp(1j * phase)
-        powers = np.cumprod(np.broadcast_to(z[:, None], (phase.size, n_harmonics)), axis=1)
-        out[:, 1 : 1 + n_harmonics] = powers.real
-        out[:, 1 + n_harmonics :] = powers.imag
+        power = z
+        for k in range(n_harmonics):
+            if k:
+                power = power * z
+            out[1 + k] = power.real
+            out[1 + n_harmonics + k] = power.imag
     return out
+
+
+def fourier_design(phase: Array, n_harmonics: int) -> Array:
+    """Columns ``1, cos(k phi), sin(k phi)`` for k = 1 .. n_harmonics (a view of
+    :func:`fourier_rows`: rows are written along the samples, several times faster)."""
+    return np.asarray(fourier_rows(phase, n_harmonics).T)
 
 
 def drift_design(s: Array, degree: int) -> Array:
@@ -82,7 +91,7 @@ class CycleRegression:
     ) -> None:
         self.phase = phase
         self.n_cycles = n_cycles
-        self.design = fourier_design(phase, n_harmonics)
+        fourier = fourier_rows(phase, n_harmonics)
         group = np.zeros(phase.size, dtype=int) if groups is None else np.asarray(groups, dtype=int)
         n_groups = int(group.max()) + 1 if group.size else 1
         degrees = (
@@ -90,14 +99,18 @@ class CycleRegression:
             if isinstance(drift_degree, (int, np.integer))
             else [int(d) for d in drift_degree]
         )
-        blocks = []
+        # the design is held as rows (one per column, along the samples): built and multiplied
+        # without strided copies
+        blocks = [fourier]
         for g in range(n_groups):
             rows = np.flatnonzero(group == g)
-            block = np.zeros((phase.size, degrees[g]))
-            block[rows] = drift_design(np.linspace(-1.0, 1.0, rows.size), degrees[g])
+            block = np.zeros((degrees[g], phase.size))
+            block[:, rows] = drift_design(np.linspace(-1.0, 1.0, rows.size), degrees[g]).T
             blocks.append(block)
-        self.drift = np.concatenate(blocks, axis=1) if blocks else np.zeros((phase.size, 0))
-        self.full = np.concatenate([self.design, self.drift], axis=1)
+        full = np.concatenate(blocks, axis=0)
+        nf = fourier.shape[0]
+        self.full = full.T
+        self.design, self.drift = self.full[:, :nf], self.full[:, nf:]
         self.grid_phase = TWO_PI * np.arange(grid_n) / grid_n
         self.grid_design = fourier_design(self.grid_phase, n_harmonics)
         if cycle_id is None:
@@ -105,7 +118,7 @@ class CycleRegression:
         self.cycle_id = np.clip(np.asarray(cycle_id, dtype=int), 0, max(n_cycles - 1, 0))
         # the Fourier and drift columns are near-orthogonal: the normal equations are well
         # conditioned
-        gram = self.full.T @ self.full
+        gram = full @ full.T
         gram[np.diag_indices_from(gram)] += 1e-12 * np.trace(gram) / gram.shape[0]
         self._chol = np.linalg.cholesky(gram)
 
