@@ -523,6 +523,23 @@ class Cycles:
         return float(np.median(num / np.maximum(den, 1e-300)))
 
 
+def _interp_samples(pos: Array, signals: tuple[Array, ...]) -> list[Array]:
+    """Each signal [n, d] at fractional sample positions ``pos`` (every column as
+    ``np.interp(pos, arange(n), column)`` computes it: the same numbers, one lookup for all)."""
+    n = signals[0].shape[0]
+    j = np.clip(np.floor(pos).astype(np.intp), 0, max(n - 2, 0))
+    frac = (pos - j)[:, None]
+    right, left = pos >= n - 1, pos < 0
+    out = []
+    for x in signals:
+        lo = x[j]
+        y = (x[np.minimum(j + 1, n - 1)] - lo) * frac + lo
+        y[right] = x[n - 1]
+        y[left] = x[0]
+        out.append(y)
+    return out
+
+
 def _row_nanmedian(a: Array) -> Array:
     """``np.nanmedian(a, axis=1)`` of a (k, n) array with a number in every row: the middle of
     each sorted row (NaN sorts last), the mean of the two middle ones for an even count (the
@@ -564,8 +581,7 @@ def cut_cycles(
     # every cycle on the same phase grid at once (the phase is non-decreasing)
     target = (levels[:-1, None] + TWO_PI * grid[None, :]).ravel()
     pos = np.interp(target, theta, idx)
-    cur = np.stack([np.interp(pos, idx, within[:, m]) for m in range(d)], axis=1)
-    rawc = np.stack([np.interp(pos, idx, raw[:, m]) for m in range(d)], axis=1)
+    cur, rawc = _interp_samples(pos, (within, raw))
     cur = cur.reshape(k, CYCLE_POINTS, d)
     curves = cur - cur.mean(axis=1, keepdims=True)
     centres = rawc.reshape(k, CYCLE_POINTS, d).mean(axis=1)
