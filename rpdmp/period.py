@@ -354,10 +354,11 @@ def velocity_spectrum(xu: Array, dt: float) -> tuple[Array, Array]:
 
 def _detrended_velocity_spectrum(xd: Array, dt: float) -> tuple[Array, Array]:
     """:func:`velocity_spectrum` of a signal whose line is already removed."""
-    v = np.diff(xd, axis=0) / dt
-    n = v.shape[0]
+    # channels as rows (the same numbers as along the first axis, faster)
+    v = np.diff(np.ascontiguousarray(xd.T), axis=1) / dt
+    n = v.shape[1]
     size = 1 << int(math.ceil(math.log2(8 * n)))  # zero padding: a finely sampled spectrum
-    spec = _transform_columns(np.fft.rfft, v * np.hanning(n)[:, None], size)
+    spec = np.fft.rfft(v * np.hanning(n), size, axis=-1).T
     return np.fft.rfftfreq(size, dt), np.sum(np.abs(spec) ** 2, axis=1)
 
 
@@ -383,7 +384,22 @@ def _best_lag_difference(x: Array, lag: float) -> float:
     lo, hi = max(1, int(0.85 * lag)), int(math.ceil(1.15 * lag))
     lags = np.unique(np.linspace(lo, hi, 12).astype(int))
     spread = float(np.sum(np.var(x, axis=0)))
+    if x.shape[1] < 8:
+        # channels as rows: each sample's squares are added channel by channel in order, as the
+        # sum along a short last axis adds them (the same numbers, fewer strided passes)
+        xt = np.ascontiguousarray(x.T)
+        return min(_lag_difference_rows(xt, int(k), spread) for k in lags)
     return min(_normalised_difference(x, int(k), spread) for k in lags)
+
+
+def _lag_difference_rows(xt: Array, lag: int, spread: float) -> float:
+    """:func:`_normalised_difference` of a signal given as rows [d, n] (d < 8)."""
+    if lag < 1 or lag >= xt.shape[1] - 1:
+        return math.inf
+    dd = xt[:, lag:] - xt[:, :-lag]
+    dd *= dd
+    d = float(np.mean(np.sum(dd, axis=0)))
+    return d / max(2.0 * spread, 1e-300)
 
 
 def fundamental(

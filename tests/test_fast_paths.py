@@ -11,7 +11,12 @@ from rpdmp import PeriodicDMP
 from rpdmp.dmp import basis
 from rpdmp.dmp.periodic import integrate_step
 from rpdmp.manifolds import Euclidean, Manifold, UnitQuaternion
-from rpdmp.period import _interp_samples, _row_nanmedian
+from rpdmp.period import (
+    _interp_samples,
+    _lag_difference_rows,
+    _normalised_difference,
+    _row_nanmedian,
+)
 from rpdmp.rotations import row_norm
 from rpdmp.testing import position_cycle, smooth_quaternion_cycle
 
@@ -45,6 +50,16 @@ def test_row_median_is_numpys_nanmedian() -> None:
         a[rng.random((k, 6)) < 0.4] = np.nan
         a[:, 0] = np.where(np.isnan(a).all(axis=1), 1.0, a[:, 0])
         assert np.array_equal(_row_nanmedian(a), np.nanmedian(a, axis=1))
+
+
+@pytest.mark.parametrize("width", [1, 3, 6, 7])
+def test_the_lag_difference_on_rows_is_the_one_on_columns(width: int) -> None:
+    rng = np.random.default_rng(6)
+    x = rng.standard_normal((900, width)) * 50.0
+    spread = float(np.sum(np.var(x, axis=0)))
+    rows = np.ascontiguousarray(x.T)
+    for lag in (0, 1, 7, 133, 898, 899):
+        assert _lag_difference_rows(rows, lag, spread) == _normalised_difference(x, lag, spread)
 
 
 def _reference_rollout(dmp: PeriodicDMP, n_steps: int) -> np.ndarray:
