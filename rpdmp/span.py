@@ -790,7 +790,6 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     i, j, bridged = run
     while True:
         inside = [c for c in range(i, j) if c not in bridged]
-        interior = inside[1:-1] if len(inside) >= INTERIOR_PERIOD else inside
         template = np.median(cyc.curves[inside], axis=0)
         bounds = _refine_bounds(cyc.bounds, zr, template, i, j)
         # a cycle whose refined boundary lies past either end of the signal is not whole
@@ -806,19 +805,16 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     outside = (bounds < 0.0) | (bounds > theta.size - 1)
     bounds = np.where(outside, cyc.bounds, bounds)
     duration = np.diff(bounds) * dt
-    # next to a pause the fundamental's phase runs on into the stillness: those cycles are
-    # accepted but their durations are left out of the period
-    near = {c + d for c in bridged for d in (-1, 1)}
-    steady = [c for c in interior if c not in near] or interior
-    per = float(np.mean(duration[steady]))
-    if not bridged:
-        # an unbroken run: its whole time over its whole cycles (no stroke left out)
-        per = float((bounds[j] - bounds[i]) * dt / (j - i))
-    elif len(steady) >= INTERIOR_PERIOD:
-        # a drifting tempo: the cycles left out are not average; the trend of the kept ones
-        # over the whole span says what they were
-        coef = np.polyfit(np.asarray(steady, dtype=float), duration[steady], 1)
-        per = float(np.mean(np.polyval(coef, np.arange(i, j, dtype=float))))
+    # where the hand holds still: the speed of the features with their drift, against its
+    # median over the span (a hold before the retreat, a pause to regrip)
+    loc = float(np.median(duration[i:j]))
+    speed, h = _speed(zr, dt, loc), max(1, int(round(0.1 * loc / dt)))
+    ref = float(np.median(speed[int(bounds[i]) : int(math.ceil(bounds[j])) + 1]))
+    # an end cycle may run into the hold before the retreat (the hold looks like the cycle
+    # stopped at its boundary): the held time is left out of the period
+    held_i = _end_hold(speed, ref, bounds[i], bounds[i + 1], h, at_end=False)
+    held_j = _end_hold(speed, ref, bounds[j - 1], bounds[j], h, at_end=True)
+    per, strokes = _mean_stroke(bounds, i, j, bridged, speed, ref, h, dt, (held_i, held_j))
     t_start = float(tu[0] + bounds[i] * dt)
     t_stop = float(tu[0] + bounds[j] * dt)
     start = int(np.searchsorted(tt, t_start - 1e-9 * dt))
@@ -842,18 +838,8 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
                 f"the motion paused in cycle {q - i + 1} of the span ({cycle_times[q]:.3g} - "
                 f"{cycle_times[q + 1]:.3g} s, {cyc.duration[q]:.3g} s long); the span bridges it"
             )
+    inside = [c for c in range(i, j) if c not in bridged]
     repeat = cyc.consecutive_difference(np.asarray(inside))
-    # strokes: each accepted cycle, and in a bridged stretch its moving time over the period
-    strokes = len(inside)
-    from scipy.ndimage import uniform_filter1d
-
-    speed = _speed(zw, dt, per)
-    ref = float(np.median(speed[int(bounds[i]) : int(math.ceil(bounds[j])) + 1]))
-    for g0, g1 in _groups(bridged):
-        gap = float(np.sum(duration[g0:g1]))
-        gap_speed = speed[int(bounds[g0]) : int(math.ceil(bounds[g1])) + 1]
-        still = float(np.sum(gap_speed < STILL_SPEED * ref)) * dt
-        strokes += max(1, round((gap - still) / per))
     span = Span(
         per,
         phase,
@@ -870,6 +856,139 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
         strokes,
     )
     return span
+
+
+def _end_stroke(duration: Array, i: int, j: int, c: int, held: float) -> tuple[float, float]:
+    """The strokes in end cycle ``c`` of the span [i, j), holding ``held`` s of stillness, and
+    the time (s) they took.
+
+    The boundary at the span's end is placed where the median cycle fits best, and next to a
+    hold, an approach or a stroke cut short it fits in more than one place: an end cycle
+    moving for more than TEMPO_MAX times its next three neighbours' median holds one stroke
+    of about their median duration (the rest is not a stroke), one moving for less than its
+    inverse a part of one (its moving time over their median).
+    """
+    moving = max(float(duration[c]) - held, 0.0)
+    nb = duration[c + 1 : min(c + 4, j)] if c == i else duration[max(c - 3, i) : c]
+    if nb.size < 2:
+        return 1.0, moving
+    med = float(np.median(nb))
+    ratio = moving / med
+    if ratio > TEMPO_MAX:
+        return 1.0, med
+    if ratio < 1.0 / TEMPO_MAX:
+        return ratio, moving
+    return 1.0, moving
+
+
+def _end_hold(speed: Array, ref: float, lo: float, hi: float, h: int, *, at_end: bool) -> float:
+    """Samples (fractional) of the cycle [lo, hi] during which the hand holds still at its end
+    (``at_end``) or its start: a still run (speed under STILL_SPEED of ``ref`` for h samples
+    or more) reaching the boundary."""
+    n = speed.size
+    a, b = max(int(math.floor(lo)), 0), min(int(math.ceil(hi)), n - 1)
+    if b - a < 4:
+        return 0.0
+    still = speed[a : b + 1] < STILL_SPEED * ref
+    if at_end:
+        if not still[-1]:
+            return 0.0
+        moving = np.flatnonzero(~still)
+        r0 = a + (int(moving[-1]) + 1 if moving.size else 0)
+        if b + 1 - r0 < h:
+            return 0.0
+        return float(np.clip(hi - _stop_edge(speed, r0, 1, h), 0.0, hi - lo))
+    if not still[0]:
+        return 0.0
+    moving = np.flatnonzero(~still)
+    r1 = a + (int(moving[0]) if moving.size else still.size)
+    if r1 - a < h:
+        return 0.0
+    return float(np.clip(_stop_edge(speed, r1 - 1, -1, h) - lo, 0.0, hi - lo))
+
+
+def _mean_stroke(
+    bounds: Array,
+    i: int,
+    j: int,
+    bridged: list[int],
+    speed: Array,
+    ref: float,
+    h: int,
+    dt: float,
+    held_ends: tuple[float, float],
+) -> tuple[float, int]:
+    """Mean stroke duration (s) and the strokes in the span [i, j) of cycles.
+
+    The period is the time the hand moved in the span over the strokes it made: every stroke
+    counts (the tempo varies, and a mean over some strokes is not the recording's), the time
+    it held still does not. Unbroken, the span's cycles are its strokes; the hold at either
+    end (``held_ends``, samples) is left out. Across a pause, the stretch of the bridged
+    cycles and their neighbours (whose boundaries the stillness moves) holds whole strokes
+    and the pause: the time the hand held still there is measured and left out, and its
+    strokes are the rest over the other cycles' median duration.
+    """
+    duration = np.diff(bounds) * dt
+    total = float(bounds[j] - bounds[i]) * dt
+    # the end cycles' strokes and moving time (a part of a stroke, or a stroke and more,
+    # where a boundary went astray)
+    ends = 0.0
+    for c, held in ((i, held_ends[0]), (j - 1, held_ends[1])) if j - i > 1 else ():
+        share, moving = _end_stroke(duration, i, j, c, held * dt)
+        ends += share - 1.0
+        total -= float(duration[c]) - moving
+    if not bridged:
+        if ends == 0.0 and total == float(bounds[j] - bounds[i]) * dt:
+            return total / (j - i), j - i
+        return total / (j - i + ends), max(1, round(j - i + ends))
+    stretches: list[tuple[int, int]] = []
+    for g0, g1 in _groups(bridged):
+        p, q = max(g0 - 1, i), min(g1 + 1, j)
+        if stretches and p <= stretches[-1][1]:
+            stretches[-1] = (stretches[-1][0], q)
+        else:
+            stretches.append((p, q))
+    spanned = {c for p, q in stretches for c in range(p, q)}
+    outside = [c for c in range(i, j) if c not in spanned]
+    loc = float(np.median(duration[outside])) if outside else total / (j - i)
+    strokes, still = len(outside), 0.0
+    for p, q in stretches:
+        a, b = int(math.floor(bounds[p])), min(int(math.ceil(bounds[q])) + 1, speed.size)
+        run = _longest_run(speed[a:b] < STILL_SPEED * ref)
+        held = 0.0 if run is None else _held_time(speed, a + run[0], a + run[1], h) * dt
+        if held < 0.5 * loc:
+            held = 0.0  # a slow stroke, not a pause
+        moving = float(bounds[q] - bounds[p]) * dt - held
+        strokes += max(1, round(moving / loc))
+        still += held
+    return (total - still) / (strokes + ends), max(1, round(strokes + ends))
+
+
+def _held_time(speed: Array, r0: int, r1: int, h: int) -> float:
+    """Samples (fractional) the hand held still around the still run [r0, r1)."""
+    return max(_stop_edge(speed, r1 - 1, -1, h) - _stop_edge(speed, r0, 1, h), 0.0)
+
+
+def _stop_edge(speed: Array, r: int, step: int, h: int) -> float:
+    """Where (fractional sample) the hand stopped before still sample ``r`` (``step`` = 1) or
+    started again after it (``step`` = -1).
+
+    The speed is a difference over 2h samples: where the hand stops at a sample it falls from
+    the speed before the stop (h samples earlier) to zero (h samples later), and crosses half
+    the speed before at the stop itself; likewise where it starts again.
+    """
+    n = speed.size
+    far = int(np.clip(r - step * 2 * h, 0, n - 1))
+    half = 0.5 * float(speed[far])
+    k = r
+    while 0 < k < n - 1 and k != far and speed[k - step] < half:
+        k -= step
+    k0 = k - step  # at or above half; k below it
+    if not 0 <= k0 < n:
+        return float(k)
+    v0, v1 = float(speed[k0]), float(speed[k])
+    frac = (v0 - half) / (v0 - v1) if v0 > v1 else 0.0
+    return k0 + step * float(np.clip(frac, 0.0, 1.0))
 
 
 def _speed(z: Array, dt: float, per: float) -> Array:
