@@ -1,7 +1,7 @@
 """Whole recordings as a person makes them: span finding, period, cycles, errors, fit time.
 
 Run: ``.venv/bin/python bench/bench_recordings.py`` (about a minute on 2 cores; ``--quick`` for
-12 recordings instead of 60).
+12 recordings instead of 60; ``--real`` for tables 5, 5b and 6 only).
 
 Recordings come from :func:`rpdmp.testing.realistic_recording` (the generator the tests use):
 0.5 s rest at the robot's home pose, a 1.5 s approach, 3..20 cycles (period 1.6 s at a rate
@@ -28,7 +28,8 @@ Tables:
    (the target) and, for scale, against the true mean cycle over the kept span alone (its
    time less the pause over the true phase's turns in it): the strokes' tempo varies 6-7 %,
    so a period measured on some strokes differs from the mean of all by about that over the
-   square root of the strokes left out;
+   square root of the strokes left out; 5b is the same on a second set of 60 recordings (seeds
+   3000-3059), which no constant was chosen on;
 6. the wheelchair-propulsion recording (real motion capture, each hand's pose from its marker
    cluster): the period against the median stroke duration measured by the peaks of the
    hand's forward coordinate, whole strokes, every gap, and the fit's errors.
@@ -215,14 +216,14 @@ def speed(repeats: int) -> str:
     )
 
 
-def real_like(n: int) -> str:
+def real_like(n: int, first_seed: int = 2000, label: str = "5") -> str:
     ends = strokes_ok = gaps_ok = refused = 0
     per_err: list[float] = []
     kept_err: list[float] = []
     d_start: list[float] = []
     d_end: list[float] = []
     for i in range(n):
-        rec = realistic_recording(**real_like_options(2000 + i))
+        rec = realistic_recording(**real_like_options(first_seed + i))
         g = fill_gaps(rec.t, {"position": rec.position, "orientation": rec.orientation})
         n_nan = sum(x.kind == "nan" for x in g.gaps)
         n_missing = sum(x.n_samples for x in g.gaps if x.kind == "missing")
@@ -268,8 +269,9 @@ def real_like(n: int) -> str:
         ["refused", f"{refused} / {n}", "0", "PASS" if refused == 0 else "FAIL"],
     ]  # fmt: skip
     return format_table(
-        f"5. real-like recordings ({n}: 16-26 strokes, tempo jitter and drift, orientation and "
-        "position drift, small first strokes, a pause with a turned axis, a hold, gaps)",
+        f"{label}. real-like recordings ({n}, seeds {first_seed}-{first_seed + n - 1}: 16-26 "
+        "strokes, tempo jitter and drift, orientation and position drift, small first strokes, "
+        "a pause with a turned axis, a hold, gaps)",
         ["figure", "value", "target", ""],
         rows,
     )
@@ -314,11 +316,12 @@ def wheelchair_table() -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="12 recordings instead of 60")
-    parser.add_argument("--real", action="store_true", help="only tables 5 and 6")
+    parser.add_argument("--real", action="store_true", help="only tables 5, 5b and 6")
     args = parser.parse_args()
     n = 12 if args.quick else 60
     if args.real:
         print(real_like(n))
+        print(real_like(n, 3000, "5b"))
         print(wheelchair_table())
         return
     t1, t2 = spans(n)
@@ -327,6 +330,7 @@ def main() -> None:
     print(single_periods(6 if args.quick else 20))
     print(speed(2 if args.quick else 5))
     print(real_like(n))
+    print(real_like(n, 3000, "5b"))
     print(wheelchair_table())
 
 

@@ -886,7 +886,12 @@ def _end_hold(speed: Array, ref: float, lo: float, hi: float, h: int, *, at_end:
     (``at_end``) or its start: a still run (speed under STILL_SPEED of ``ref`` for h samples
     or more) reaching the boundary."""
     n = speed.size
-    a, b = max(int(math.floor(lo)), 0), min(int(math.ceil(hi)), n - 1)
+    # the run is sought up to h samples beyond the boundary: a hold the boundary has just
+    # entered is still under way there
+    if at_end:
+        a, b = max(int(math.floor(lo)), 0), min(int(math.ceil(hi)) + h, n - 1)
+    else:
+        a, b = max(int(math.floor(lo)) - h, 0), min(int(math.ceil(hi)), n - 1)
     if b - a < 4:
         return 0.0
     still = speed[a : b + 1] < STILL_SPEED * ref

@@ -24,10 +24,12 @@ from rpdmp.testing import (
 
 from . import wheelchair
 
-#: the period of a span against the mean of the recording's true cycles (the kept interior
-#: cycles of a 6-7 % stroke-to-stroke tempo are a sample of them: about 1 % apart, 2 % at most
-#: over 60 recordings in bench/bench_recordings.py)
+#: the period of a span against the mean of the recording's true cycles (the span's ends, in
+#: an approach or a hold, are known to a fraction of a cycle: 1.2 % at most over 60 recordings
+#: in bench/bench_recordings.py, 1.9 % over a second 60)
 REAL_LIKE_PERIOD = 0.025
+#: the same for recordings whose span holds every stroke and ends where they do
+REAL_LIKE_MEAN_STROKE = 0.01
 #: the period of a real recording against its median stroke duration
 REAL_PERIOD = 0.02
 
@@ -52,6 +54,19 @@ def test_a_real_like_recording_keeps_its_strokes_across_the_pause(seed: int) -> 
     assert span.period == pytest.approx(rec.period, rel=REAL_LIKE_PERIOD)
     assert span.verified and span.source == "estimated"
     assert any("paused" in w for w in span.warnings)
+
+
+@pytest.mark.parametrize("seed", [17, 19])
+def test_the_period_across_a_pause_is_the_mean_stroke(seed: int) -> None:
+    # the tempo drifts by 10-20 % and varies 6-7 % stroke to stroke, and the hand pauses 2 s
+    # mid-recording: the period is the strokes' whole moving time over their number (the
+    # pause measured and left out), not a trend fitted to some of them
+    rec = realistic_recording(**real_like_options(seed))
+    opts = real_like_options(seed)
+    assert opts["tempo_drift"] >= 0.1 and opts["tempo_jitter"] >= 0.06 and rec.pause is not None
+    _, span = span_of(rec)
+    assert span.bridged and span.n_strokes == rec.n_cycles
+    assert span.period == pytest.approx(rec.period, rel=REAL_LIKE_MEAN_STROKE)
 
 
 @pytest.mark.parametrize("seed", [0, 5])
