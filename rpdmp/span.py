@@ -650,6 +650,9 @@ CHANNEL_SHARE = 0.5
 INTERIOR_PERIOD = 8
 #: the smooth phase model's span is used when its period is this close to the cycles'
 AGREE_PERIOD = 0.03
+#: the point of the cycle the hand holds at before the retreat sets the strokes in the last
+#: cycle when it agrees with its moving time to this fraction of a cycle
+HELD_PHASE_SLACK = 0.25
 
 
 def _uniform_channels(
@@ -814,7 +817,12 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     # stopped at its boundary): the held time is left out of the period
     held_i = _end_hold(speed, ref, bounds[i], bounds[i + 1], h, at_end=False)
     held_j = _end_hold(speed, ref, bounds[j - 1], bounds[j], h, at_end=True)
-    per, strokes = _mean_stroke(bounds, i, j, bridged, speed, ref, h, dt, (held_i, held_j))
+    # where the hand holds at the end, the point of the cycle it holds at says how much of
+    # the last cycle it made
+    made = _held_phase(
+        zr, np.median(cyc.curves[max(i, j - 5) : j - 1], axis=0), bounds, j, held_j, h
+    )
+    per, strokes = _mean_stroke(bounds, i, j, bridged, speed, ref, h, dt, (held_i, held_j), made)
     t_start = float(tu[0] + bounds[i] * dt)
     t_stop = float(tu[0] + bounds[j] * dt)
     start = int(np.searchsorted(tt, t_start - 1e-9 * dt))
@@ -858,15 +866,19 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     return span
 
 
-def _end_stroke(duration: Array, i: int, j: int, c: int, held: float) -> tuple[float, float]:
+def _end_stroke(
+    duration: Array, i: int, j: int, c: int, held: float, made: float | None = None
+) -> tuple[float, float]:
     """The strokes in end cycle ``c`` of the span [i, j), holding ``held`` s of stillness, and
     the time (s) they took.
 
     The boundary at the span's end is placed where the median cycle fits best, and next to a
-    hold, an approach or a stroke cut short it fits in more than one place: an end cycle
-    moving for more than TEMPO_MAX times its next three neighbours' median holds one stroke
-    of about their median duration (the rest is not a stroke), one moving for less than its
-    inverse a part of one (its moving time over their median).
+    hold, an approach or a stroke cut short it fits in more than one place. Where the hand
+    holds, ``made`` (the fraction of a cycle at which it stopped, see :func:`_held_phase`)
+    counts, when it agrees with the moving time over the next three neighbours' median to
+    HELD_PHASE_SLACK. Otherwise an end cycle moving for more than TEMPO_MAX times that
+    median holds one stroke of about the median duration (the rest is not a stroke), one
+    moving for less than its inverse a part of one (its moving time over the median).
     """
     moving = max(float(duration[c]) - held, 0.0)
     nb = duration[c + 1 : min(c + 4, j)] if c == i else duration[max(c - 3, i) : c]
@@ -874,11 +886,39 @@ def _end_stroke(duration: Array, i: int, j: int, c: int, held: float) -> tuple[f
         return 1.0, moving
     med = float(np.median(nb))
     ratio = moving / med
+    if made is not None:
+        share = made + max(0, round(ratio - made))
+        if abs(share - ratio) < HELD_PHASE_SLACK:
+            return share, moving
     if ratio > TEMPO_MAX:
         return 1.0, med
     if ratio < 1.0 / TEMPO_MAX:
         return ratio, moving
     return 1.0, moving
+
+
+def _held_phase(
+    z: Array, template: Array, bounds: Array, j: int, held: float, h: int
+) -> float | None:
+    """The cycles (fraction, past the last cycle's start) the hand made before it stopped for
+    the hold at the span's end, from the point of the median cycle ``template`` it holds at;
+    None without a hold."""
+    if held <= 0.0 or j < 2:
+        return None
+    n = z.shape[0]
+    e = int(math.ceil(bounds[j] - held))
+    if e >= n or int(bounds[j - 1]) <= int(bounds[j - 2]):
+        return None
+    at = z[e : min(e + h, n)].mean(axis=0)
+    # the cycle before the last, whole: its mean places the median cycle (drift allowed)
+    centre = z[int(math.ceil(bounds[j - 2])) : int(math.floor(bounds[j - 1])) + 1].mean(axis=0)
+    m = template.shape[0]
+    fine = np.arange(10 * m) / 10.0
+    k0 = np.floor(fine).astype(int)
+    frac = (fine - k0)[:, None]
+    path = template[k0 % m] * (1.0 - frac) + template[(k0 + 1) % m] * frac
+    q = int(np.argmin(np.sum((path - (at - centre)) ** 2, axis=1)))
+    return q / (10.0 * m)
 
 
 def _end_hold(speed: Array, ref: float, lo: float, hi: float, h: int, *, at_end: bool) -> float:
@@ -922,6 +962,7 @@ def _mean_stroke(
     h: int,
     dt: float,
     held_ends: tuple[float, float],
+    made: float | None = None,
 ) -> tuple[float, int]:
     """Mean stroke duration (s) and the strokes in the span [i, j) of cycles.
 
@@ -939,7 +980,7 @@ def _mean_stroke(
     # where a boundary went astray)
     ends = 0.0
     for c, held in ((i, held_ends[0]), (j - 1, held_ends[1])) if j - i > 1 else ():
-        share, moving = _end_stroke(duration, i, j, c, held * dt)
+        share, moving = _end_stroke(duration, i, j, c, held * dt, made if c == j - 1 else None)
         ends += share - 1.0
         total -= float(duration[c]) - moving
     if not bridged:
