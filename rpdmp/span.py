@@ -815,13 +815,16 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     ref = float(np.median(speed[int(bounds[i]) : int(math.ceil(bounds[j])) + 1]))
     # an end cycle may run into the hold before the retreat (the hold looks like the cycle
     # stopped at its boundary): the held time is left out of the period
-    held_i = _end_hold(speed, ref, bounds[i], bounds[i + 1], h, at_end=False)
-    held_j = _end_hold(speed, ref, bounds[j - 1], bounds[j], h, at_end=True)
+    held_i = _start_rest(speed, ref, bounds[i], bounds[i + 1], h)
+    stop_at = _hold_start(speed, ref, bounds[j - 1], bounds[j], h)
+    # (negative where the hand stops after the last boundary: it moved until then)
+    held_j = 0.0 if stop_at is None else float(bounds[j]) - stop_at
     # where the hand holds at the end, the point of the cycle it holds at says how much of
     # the last cycle it made
-    made = _held_phase(
-        zr, np.median(cyc.curves[max(i, j - 5) : j - 1], axis=0), bounds, j, held_j, h
-    )
+    made = None
+    if stop_at is not None and j - i >= 2:
+        template = np.median(cyc.curves[max(i, j - 5) : j - 1], axis=0)
+        made = _held_phase(zr, template, bounds, j, stop_at, h)
     per, strokes = _mean_stroke(bounds, i, j, bridged, speed, ref, h, dt, (held_i, held_j), made)
     t_start = float(tu[0] + bounds[i] * dt)
     t_stop = float(tu[0] + bounds[j] * dt)
@@ -880,16 +883,18 @@ def _end_stroke(
     median holds one stroke of about the median duration (the rest is not a stroke), one
     moving for less than its inverse a part of one (its moving time over the median).
     """
-    moving = max(float(duration[c]) - held, 0.0)
+    # a negative ``held``: the hand stopped after the boundary, and moved until then
+    moving = max(float(duration[c]) - max(held, 0.0), 0.0)
     nb = duration[c + 1 : min(c + 4, j)] if c == i else duration[max(c - 3, i) : c]
     if nb.size < 2:
         return 1.0, moving
     med = float(np.median(nb))
     ratio = moving / med
     if made is not None:
-        share = made + max(0, round(ratio - made))
-        if abs(share - ratio) < HELD_PHASE_SLACK:
-            return share, moving
+        until = max(float(duration[c]) - held, 0.0)
+        share = made + max(0, round(until / med - made))
+        if abs(share - until / med) < HELD_PHASE_SLACK:
+            return share, until
     if ratio > TEMPO_MAX:
         return 1.0, med
     if ratio < 1.0 / TEMPO_MAX:
@@ -897,18 +902,12 @@ def _end_stroke(
     return 1.0, moving
 
 
-def _held_phase(
-    z: Array, template: Array, bounds: Array, j: int, held: float, h: int
-) -> float | None:
-    """The cycles (fraction, past the last cycle's start) the hand made before it stopped for
-    the hold at the span's end, from the point of the median cycle ``template`` it holds at;
-    None without a hold."""
-    if held <= 0.0 or j < 2:
-        return None
+def _held_phase(z: Array, template: Array, bounds: Array, j: int, stop_at: float, h: int) -> float:
+    """The cycles (fraction, past the last cycle's start) the hand made before it stopped at
+    ``stop_at`` (sample) for the hold at the span's end, from the point of the median cycle
+    ``template`` (the last few cycles', on the phase grid from a boundary) it holds at."""
     n = z.shape[0]
-    e = int(math.ceil(bounds[j] - held))
-    if e >= n or int(bounds[j - 1]) <= int(bounds[j - 2]):
-        return None
+    e = min(int(math.ceil(stop_at)), n - 1)
     at = z[e : min(e + h, n)].mean(axis=0)
     # the cycle before the last, whole: its mean places the median cycle (drift allowed)
     centre = z[int(math.ceil(bounds[j - 2])) : int(math.floor(bounds[j - 1])) + 1].mean(axis=0)
@@ -921,28 +920,15 @@ def _held_phase(
     return q / (10.0 * m)
 
 
-def _end_hold(speed: Array, ref: float, lo: float, hi: float, h: int, *, at_end: bool) -> float:
-    """Samples (fractional) of the cycle [lo, hi] during which the hand holds still at its end
-    (``at_end``) or its start: a still run (speed under STILL_SPEED of ``ref`` for h samples
-    or more) reaching the boundary."""
+def _start_rest(speed: Array, ref: float, lo: float, hi: float, h: int) -> float:
+    """Samples (fractional) at the start of the first cycle [lo, hi] during which the hand is
+    still: a still run (speed under STILL_SPEED of ``ref`` for h samples or more, sought from
+    h samples before the boundary) reaching into the cycle."""
     n = speed.size
-    # the run is sought up to h samples beyond the boundary: a hold the boundary has just
-    # entered is still under way there
-    if at_end:
-        a, b = max(int(math.floor(lo)), 0), min(int(math.ceil(hi)) + h, n - 1)
-    else:
-        a, b = max(int(math.floor(lo)) - h, 0), min(int(math.ceil(hi)), n - 1)
+    a, b = max(int(math.floor(lo)) - h, 0), min(int(math.ceil(hi)), n - 1)
     if b - a < 4:
         return 0.0
     still = speed[a : b + 1] < STILL_SPEED * ref
-    if at_end:
-        if not still[-1]:
-            return 0.0
-        moving = np.flatnonzero(~still)
-        r0 = a + (int(moving[-1]) + 1 if moving.size else 0)
-        if b + 1 - r0 < h:
-            return 0.0
-        return float(np.clip(hi - _stop_edge(speed, r0, 1, h), 0.0, hi - lo))
     if not still[0]:
         return 0.0
     moving = np.flatnonzero(~still)
@@ -950,6 +936,24 @@ def _end_hold(speed: Array, ref: float, lo: float, hi: float, h: int, *, at_end:
     if r1 - a < h:
         return 0.0
     return float(np.clip(_stop_edge(speed, r1 - 1, -1, h) - lo, 0.0, hi - lo))
+
+
+def _hold_start(speed: Array, ref: float, lo: float, hi: float, h: int) -> float | None:
+    """Where (fractional sample) the hand stops for a hold that begins in the last cycle
+    [lo, hi] or just after it (within 2h samples), or None: a still run (speed under
+    STILL_SPEED of ``ref`` for h samples or more) reaching 2h samples past the boundary."""
+    n = speed.size
+    a, b = max(int(math.floor(lo)), 0), min(int(math.ceil(hi)) + 2 * h, n - 1)
+    if b - a < 4:
+        return None
+    still = speed[a : b + 1] < STILL_SPEED * ref
+    if not still[-1]:
+        return None
+    moving = np.flatnonzero(~still)
+    r0 = a + (int(moving[-1]) + 1 if moving.size else 0)
+    if b + 1 - r0 < h:
+        return None
+    return max(_stop_edge(speed, r0, 1, h), float(lo))
 
 
 def _mean_stroke(
