@@ -29,7 +29,7 @@ Tables:
    time less the pause over the true phase's turns in it): the strokes' tempo varies 6-7 %,
    so a period measured on some strokes differs from the mean of all by about that over the
    square root of the strokes left out; 5b is the same on a second set of 60 recordings (seeds
-   3000-3059), which no constant was chosen on;
+   3000-3059), a check that the estimate holds beyond the first set;
 6. the wheelchair-propulsion recording (real motion capture, each hand's pose from its marker
    cluster): the period against the median stroke duration measured by the peaks of the
    hand's forward coordinate, whole strokes, every gap, and the fit's errors.

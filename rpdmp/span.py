@@ -645,8 +645,8 @@ CUT_OFFSETS = (0.0, 0.25, 0.5, 0.75)
 #: a channel whose within-cycle motion has less than this share of the best channel's
 #: periodicity does not set the phase
 CHANNEL_SHARE = 0.5
-#: with this many accepted cycles or more the period comes from the interior ones (the first
-#: and last border an approach, a hold or the recording's edge); fewer, from all of them
+#: an unbroken span of fewer cycles than this is checked by the smooth phase model, which
+#: places the ends and the period more precisely over so few cycles
 INTERIOR_PERIOD = 8
 #: the smooth phase model's span is used when its period is this close to the cycles'
 AGREE_PERIOD = 0.03
@@ -727,8 +727,8 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     The rhythm comes from the velocity spectrum; the recording is cut into cycles at its
     phase; every cycle is compared with the median cycle (shape at any size, place against its
     neighbours, duration against theirs); the span is the longest run of good cycles, across a
-    single bad cycle or a pause; the period is the span's duration over its cycles where it is
-    unbroken, and the mean duration of its interior good cycles across a pause.
+    single bad cycle or a pause; the period is the time the hand moved in the span over the
+    strokes it made (see :func:`_mean_stroke`).
     """
     kinematic = [n for n in coords if n != "stiffness"] or list(coords)
     tu, dt, chans = _uniform_channels(tt, coords, a, b)

@@ -24,11 +24,10 @@ from rpdmp.testing import (
 
 from . import wheelchair
 
-#: the period of a span against the mean of the recording's true cycles (the span's ends, in
-#: an approach or a hold, are known to a fraction of a cycle: 1.2 % at most over 60 recordings
-#: in bench/bench_recordings.py, 1.9 % over a second 60)
-REAL_LIKE_PERIOD = 0.025
-#: the same for recordings whose span holds every stroke and ends where they do
+#: the period of a span against the mean of the recording's true strokes (0.84 % at most over
+#: 60 recordings in bench/bench_recordings.py, 0.96 % over a second 60)
+REAL_LIKE_PERIOD = 0.015
+#: the same, where the pause and the hold are measured (the target of the bench's table 5)
 REAL_LIKE_MEAN_STROKE = 0.01
 #: the period of a real recording against its median stroke duration
 REAL_PERIOD = 0.02
