@@ -902,15 +902,21 @@ def _end_stroke(
     return 1.0, moving
 
 
-def _held_phase(z: Array, template: Array, bounds: Array, j: int, stop_at: float, h: int) -> float:
+def _held_phase(
+    z: Array, template: Array, bounds: Array, j: int, stop_at: float, h: int
+) -> float | None:
     """The cycles (fraction, past the last cycle's start) the hand made before it stopped at
     ``stop_at`` (sample) for the hold at the span's end, from the point of the median cycle
-    ``template`` (the last few cycles', on the phase grid from a boundary) it holds at."""
+    ``template`` (the last few cycles', on the phase grid from a boundary) it holds at; None
+    where the cycle before the last holds no sample."""
     n = z.shape[0]
     e = min(int(math.ceil(stop_at)), n - 1)
     at = z[e : min(e + h, n)].mean(axis=0)
     # the cycle before the last, whole: its mean places the median cycle (drift allowed)
-    centre = z[int(math.ceil(bounds[j - 2])) : int(math.floor(bounds[j - 1])) + 1].mean(axis=0)
+    before = z[int(math.ceil(bounds[j - 2])) : int(math.floor(bounds[j - 1])) + 1]
+    if before.shape[0] == 0:
+        return None
+    centre = before.mean(axis=0)
     m = template.shape[0]
     fine = np.arange(10 * m) / 10.0
     k0 = np.floor(fine).astype(int)
@@ -972,11 +978,12 @@ def _mean_stroke(
 
     The period is the time the hand moved in the span over the strokes it made: every stroke
     counts (the tempo varies, and a mean over some strokes is not the recording's), the time
-    it held still does not. Unbroken, the span's cycles are its strokes; the hold at either
-    end (``held_ends``, samples) is left out. Across a pause, the stretch of the bridged
-    cycles and their neighbours (whose boundaries the stillness moves) holds whole strokes
-    and the pause: the time the hand held still there is measured and left out, and its
-    strokes are the rest over the other cycles' median duration.
+    it held still does not. Unbroken, the span's cycles are its strokes; at either end the
+    hand's stillness (``held_ends``, samples) is left out and the end cycles counted by
+    :func:`_end_stroke` (``made``: see :func:`_held_phase`). Across a pause, the stretch of
+    the bridged cycles and their neighbours (whose boundaries the stillness moves) holds
+    whole strokes and the pause: the time the hand held still there is measured and left
+    out, and its strokes are the rest over the other cycles' median duration.
     """
     duration = np.diff(bounds) * dt
     total = float(bounds[j] - bounds[i]) * dt
@@ -989,7 +996,7 @@ def _mean_stroke(
         total -= float(duration[c]) - moving
     if not bridged:
         if ends == 0.0 and total == float(bounds[j] - bounds[i]) * dt:
-            return total / (j - i), j - i
+            return total / (j - i), j - i  # nothing at the ends: the span's time, as it is
         return total / (j - i + ends), max(1, round(j - i + ends))
     stretches: list[tuple[int, int]] = []
     for g0, g1 in _groups(bridged):
