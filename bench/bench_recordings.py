@@ -217,7 +217,7 @@ def speed(repeats: int) -> str:
 
 
 def real_like(n: int, first_seed: int = 2000, label: str = "5") -> str:
-    ends = strokes_ok = gaps_ok = refused = 0
+    ends = strokes_ok = strokes_exact = gaps_ok = refused = 0
     per_err: list[float] = []
     kept_err: list[float] = []
     d_start: list[float] = []
@@ -240,6 +240,7 @@ def real_like(n: int, first_seed: int = 2000, label: str = "5") -> str:
         d_end.append(d1)
         ends += abs(d0) <= 1.0 and abs(d1) <= 1.0
         strokes_ok += abs(span.n_strokes - rec.n_cycles) <= 1
+        strokes_exact += span.n_strokes == rec.n_cycles
         per_err.append(abs(span.period / rec.period - 1.0) * 100.0)
         # the true mean cycle over the kept span alone: its time less the pause over the
         # cycles the true phase ran through in it
@@ -264,6 +265,7 @@ def real_like(n: int, first_seed: int = 2000, label: str = "5") -> str:
          f"{ke.mean():.3f}, {ke.max():.3f}", "-", "-"],
         ["strokes counted within one", f"{strokes_ok} / {n}", f"{n} / {n}",
          "PASS" if strokes_ok == n else "FAIL"],
+        ["  counted exactly", f"{strokes_exact} / {n}", "-", "-"],
         ["every gap reported", f"{gaps_ok} / {n}", f"{n} / {n}",
          "PASS" if gaps_ok == n else "FAIL"],
         ["refused", f"{refused} / {n}", "0", "PASS" if refused == 0 else "FAIL"],
