@@ -387,46 +387,91 @@ def run_heavy(n: int = 20) -> None:
 
 # ------------------------------------------------------------------------------ slow clients
 
+#: what each half-open connection sends: a request whose headers never end
+HALF_OPEN_HEAD = b"GET /api/demos HTTP/1.1\r\nHost: 127.0.0.1\r\nX-a: "
+
 
 def _flood(port: int, n: int, seconds: float, report: Any) -> None:
     """``n`` half-open connections (headers never finished, a byte sent every 5 s; reopened
-    when the server closes them) for ``seconds``; puts the number the server closed into
-    ``report``."""
+    when the server closes them) for ``seconds``; puts the number the server closed and this
+    process's CPU seconds into ``report``.
+
+    Plain non-blocking sockets on one selector: the attacker shares the machine's cores with
+    the server, so it must cost far less than the server (an asyncio client with a task per
+    connection and a ``wait_for`` per byte cost about as much CPU as the server itself)."""
+    import collections
+    import errno
+    import selectors
+
     _soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
+    sel = selectors.DefaultSelector()
     closed = 0
     stop = time.monotonic() + seconds
+    dribble: collections.deque[tuple[float, socket.socket]] = collections.deque()
+    retry: collections.deque[float] = collections.deque()  # when to try a failed open again
 
-    async def half_open() -> None:
+    def open_one() -> None:
+        try:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        except OSError:  # out of descriptors here: try again later
+            retry.append(time.monotonic() + 0.5)
+            return
+        sock.setblocking(False)
+        code = sock.connect_ex(("127.0.0.1", port))
+        if code not in (0, errno.EINPROGRESS):
+            sock.close()
+            retry.append(time.monotonic() + 0.5)
+            return
+        sel.register(sock, selectors.EVENT_WRITE, "connecting")
+
+    def drop(sock: socket.socket, by_server: bool) -> None:
         nonlocal closed
-        while time.monotonic() < stop:
-            try:
-                reader, writer = await asyncio.open_connection("127.0.0.1", port)
-            except OSError:
-                await asyncio.sleep(0.5)
-                continue
-            try:
-                writer.write(b"GET /api/demos HTTP/1.1\r\nHost: 127.0.0.1\r\nX-a: ")
-                await writer.drain()
-                while time.monotonic() < stop:  # a byte every 5 s, never the end
-                    try:
-                        data = await asyncio.wait_for(reader.read(1), timeout=5.0)
-                    except (asyncio.TimeoutError, TimeoutError):
-                        writer.write(b"a")
-                        continue
-                    if not data:
-                        closed += 1
-                        break
-            except OSError:
-                closed += 1
-            finally:
-                writer.close()
+        closed += by_server
+        sel.unregister(sock)
+        sock.close()
+        open_one()
 
-    async def main() -> None:
-        await asyncio.gather(*(half_open() for _ in range(n)), return_exceptions=True)
-
-    asyncio.run(main())
-    report.put(closed)
+    for _ in range(n):
+        open_one()
+    while (now := time.monotonic()) < stop:
+        for key, _events in sel.select(timeout=0.1):
+            sock = key.fileobj
+            assert isinstance(sock, socket.socket)
+            if key.data == "connecting":
+                if sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR):
+                    sel.unregister(sock)
+                    sock.close()
+                    retry.append(now + 0.5)
+                    continue
+                try:
+                    sock.send(HALF_OPEN_HEAD)
+                except OSError:
+                    drop(sock, True)
+                    continue
+                sel.modify(sock, selectors.EVENT_READ, "open")
+                dribble.append((now + 5.0, sock))
+            else:  # readable: the server answered or closed; either way it let go
+                try:
+                    data = sock.recv(65536)
+                except OSError:
+                    data = b""
+                if not data:
+                    drop(sock, True)
+        while dribble and dribble[0][0] <= now:  # a byte every 5 s, never the end
+            _due, sock = dribble.popleft()
+            if sock.fileno() < 0:
+                continue  # closed meanwhile (reopened as a new socket)
+            try:
+                sock.send(b"a")
+                dribble.append((now + 5.0, sock))
+            except OSError:
+                drop(sock, True)
+        while retry and retry[0] <= now:
+            retry.popleft()
+            open_one()
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    report.put((closed, usage.ru_utime + usage.ru_stime))
 
 
 def _raw_get(port: int, path: str, timeout: float = 5.0) -> int:
@@ -445,52 +490,123 @@ def _raw_get(port: int, path: str, timeout: float = 5.0) -> int:
         return 0
 
 
-def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> None:
-    """``n`` half-open connections from another process, held for ``seconds``, while a real
-    client asks for /api/health every 100 ms (a fresh connection each time, a raw client)."""
-    import multiprocessing
+def _run_delay_s(pid: int, tid: int | None = None) -> float:
+    """Seconds thread ``tid`` of ``pid`` (its main thread by default) has spent runnable but
+    waiting for a CPU, from /proc's schedstat (0 where the kernel does not keep it)."""
+    try:
+        path = f"/proc/{pid}/task/{tid or pid}/schedstat"
+        return int(Path(path).read_text().split()[1]) / 1e9
+    except (OSError, IndexError, ValueError):
+        return 0.0
 
+
+def _listen_drops() -> int:
+    """Connections the kernel refused because a listening socket's queue was full (this
+    network namespace, every socket): TcpExt ListenOverflows plus ListenDrops."""
+    try:
+        lines = Path("/proc/net/netstat").read_text().splitlines()
+    except OSError:
+        return 0
+    for names, values in zip(lines[::2], lines[1::2], strict=False):
+        if names.startswith("TcpExt:"):
+            row = dict(zip(names.split()[1:], map(int, values.split()[1:]), strict=False))
+            return row.get("ListenOverflows", 0) + row.get("ListenDrops", 0)
+    return 0
+
+
+#: the figures the half-open section is held to
+SLOW_MAX_S = 1.0
+SLOW_LOG_MAX = 1 << 20
+
+
+def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> bool:
+    """``n`` half-open connections from another process, held for ``seconds``, while a real
+    client asks for /api/health every 100 ms (a fresh connection each time, a raw client).
+
+    Beside each request's time the server's event-loop thread's wait for a CPU (schedstat)
+    over the same interval is recorded: on a machine whose cores are busy with other work, a
+    slow answer whose time is mostly that wait was held up by the machine, not by the
+    server. Returns whether the figures hold."""
+    import multiprocessing
+    import threading
+
+    load0 = os.getloadavg()
+    drops0 = _listen_drops()
     with tempfile.TemporaryDirectory() as data:
         log = Path(data) / "server.log"
         srv = Server(ROOT, Path(data) / "store", log=log)
         try:
             log0 = srv.log_bytes()
-            latencies: list[float] = []
-            settled: list[float] = []  # after the flood's first 10 s (its opening burst)
-            failures = 0
+            cpu0 = srv.cpu_s()
+            # (start, seconds, status, server's CPU wait meanwhile, this thread's CPU wait)
+            rows: list[tuple[float, float, int, float, float]] = []
             report: Any = multiprocessing.Queue()
             flood = multiprocessing.Process(target=_flood, args=(srv.port, n, seconds, report))
             flood.start()
             started = time.monotonic()
+            me = threading.get_native_id()
             time.sleep(3.0)  # the flood first
             stop = time.monotonic() + seconds - 4.0
             while time.monotonic() < stop:
+                waited, waited_me = _run_delay_s(srv.proc.pid), _run_delay_s(os.getpid(), me)
                 t0 = time.perf_counter()
-                ok = _raw_get(srv.port, "/api/health") == 200
-                latencies.append(time.perf_counter() - t0)
-                if time.monotonic() - started > 10.0:
-                    settled.append(latencies[-1])
-                failures += not ok
+                status = _raw_get(srv.port, "/api/health")
+                took = time.perf_counter() - t0
+                rows.append(
+                    (
+                        time.monotonic() - started - took,
+                        took,
+                        status,
+                        _run_delay_s(srv.proc.pid) - waited,
+                        _run_delay_s(os.getpid(), me) - waited_me,
+                    )
+                )
                 time.sleep(0.1)
-            closed = report.get(timeout=seconds + 60)
+            closed, flood_cpu = report.get(timeout=seconds + 60)
             flood.join(30)
+            server_cpu = srv.cpu_s() - cpu0
             grown = srv.log_bytes() - log0
         finally:
             srv.stop()
-    latencies.sort()
-    settled.sort()
-    p99 = latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))] * 1000
-    s99 = settled[min(len(settled) - 1, int(0.99 * len(settled)))] * 1000 if settled else 0.0
+    load1 = os.getloadavg()
+    drops = _listen_drops() - drops0
+    times = sorted(r[1] for r in rows)
+    settled = sorted(r[1] for r in rows if r[0] > 10.0)  # after the flood's opening burst
+    failures = sum(r[2] != 200 for r in rows)
+
+    def p99(values: list[float]) -> float:
+        return values[min(len(values) - 1, int(0.99 * len(values)))] * 1000 if values else 0.0
+
     print(
         "| half-open | held s | real requests | failed | p99 ms | max ms | after 10 s: p99 ms "
-        "| after 10 s: max ms | closed by the server | log grew |"
+        "| after 10 s: max ms | closed by the server | log grew | refused by a full queue |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     print(
-        f"| {n} | {seconds:g} | {len(latencies)} | {failures} | {p99:.0f} | "
-        f"{latencies[-1] * 1000:.0f} | {s99:.0f} | {(settled or [0.0])[-1] * 1000:.0f} | "
-        f"{closed} | {grown / 1024:.1f} kB |"
+        f"| {n} | {seconds:g} | {len(rows)} | {failures} | {p99(times):.0f} | "
+        f"{times[-1] * 1000:.0f} | {p99(settled):.0f} | {(settled or [0.0])[-1] * 1000:.0f} | "
+        f"{closed} | {grown / 1024:.1f} kB | {drops} |"
     )
+    print(
+        f"\nCPU s over the run: server {server_cpu:.1f}, flood {flood_cpu:.1f}. "
+        f"Load average {load0[0]:.2f} before, {load1[0]:.2f} after ({os.cpu_count()} cores)."
+    )
+    print("\nThe slowest real requests, with the time spent waiting for a CPU meanwhile:\n")
+    print("| at s | ms | status | server's loop thread waited ms | this client waited ms |")
+    print("| --- | --- | --- | --- | --- |")
+    for at, took, status, waited, waited_me in sorted(rows, key=lambda r: -r[1])[:5]:
+        print(
+            f"| {at:.1f} | {took * 1000:.0f} | {status} | {waited * 1000:.0f} | "
+            f"{waited_me * 1000:.0f} |"
+        )
+    slow = max(times) if times else float("inf")
+    ok = failures == 0 and slow <= SLOW_MAX_S and grown < SLOW_LOG_MAX
+    print(
+        f"\nReal requests answered within {SLOW_MAX_S:g} s throughout (max {slow * 1000:.0f} "
+        f"ms, {failures} failed) and the log under 1 MB ({grown / 1024:.1f} kB): "
+        f"{'PASS' if ok else 'FAIL'}"
+    )
+    return ok
 
 
 async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, path: str) -> int:
@@ -533,6 +649,10 @@ async def _load(url: str, clients: int, seconds: float) -> tuple[float, int]:
     return done / (time.monotonic() - t0), errors
 
 
+#: how far this tree's median rate may fall below the baseline's
+THROUGHPUT_MARGIN = 0.10
+
+
 def throughput(source: Path, seconds: float, clients: int = 50) -> tuple[float, int, float]:
     """Requests/s, errors and the server's CPU ms per request (less sensitive than the rate
     to other load on the machine)."""
@@ -563,6 +683,7 @@ def main() -> None:
         help="run only these sections (repeatable)",
     )
     ap.add_argument("--slow-seconds", type=float, default=30.0)
+    ap.add_argument("--slow-runs", type=int, default=1, help="repeat the half-open section")
     args = ap.parse_args()
     only = set(args.only or ["attacks", "backdoor", "json", "heavy", "slow", "throughput"])
     if "attacks" in only:
@@ -579,7 +700,10 @@ def main() -> None:
         run_heavy()
     if "slow" in only:
         print("\n## Half-open connections while a real client polls /api/health\n")
-        run_slow_clients(seconds=args.slow_seconds)
+        for run in range(args.slow_runs):
+            if args.slow_runs > 1:
+                print(f"\n### Run {run + 1} of {args.slow_runs}\n")
+            run_slow_clients(seconds=args.slow_seconds)
     if "throughput" not in only:
         return
     print("\n## Throughput, 50 concurrent clients (GET /api/demos and /api/health, 10 demos)\n")
@@ -597,6 +721,15 @@ def main() -> None:
     for label in rates:
         rate, cpu = statistics.median(rates[label]), statistics.median(cpus[label])
         print(f"| {label} | median | {rate:.0f} | {cpu:.2f} | |")
+    if args.baseline:
+        now, then = statistics.median(rates["this tree"]), statistics.median(rates["baseline"])
+        ok = now >= (1 - THROUGHPUT_MARGIN) * then
+        print(
+            f"\nThroughput within {THROUGHPUT_MARGIN:.0%} of the baseline's (or above): "
+            f"{now:.0f} vs {then:.0f} requests/s ({now / then - 1:+.0%}), "
+            f"server CPU per request {statistics.median(cpus['this tree']):.2f} vs "
+            f"{statistics.median(cpus['baseline']):.2f} ms: {'PASS' if ok else 'FAIL'}"
+        )
 
 
 if __name__ == "__main__":
