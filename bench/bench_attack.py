@@ -1,17 +1,24 @@
 """The studio under attack: server memory and time while refusing hostile inputs (bombs, large
 JSON bodies), websocket handshakes on the viewer's internal port, 20 concurrent maximal fits
 with /api/health sampled throughout, 5,000 half-open connections against a real client, and
-the throughput of 50 concurrent clients against this code and another checkout (main).
+the throughput of 50 concurrent clients against this code and another checkout.
 
     .venv/bin/python bench/bench_attack.py [--baseline DIR] [--seconds S] [--only SECTION]
+                                           [--slow-runs N]
 
 Each attack runs against a fresh real uvicorn subprocess (``rpdmp serve``, simulation off),
 whose peak resident memory is read from /proc (VmHWM, the kernel's high-water mark) against
 its idle size. For the attacks the server's address space is capped at 4 GiB, so an
 unbounded input fails there instead of taking the machine (the throughput runs are uncapped:
 the cap counts every thread's reserved stack and malloc arena). ``--baseline DIR`` is a
-source tree of the code to compare throughput with (e.g. ``git archive main | tar -x -C
-DIR``); it runs with this venv.
+source tree of the code to compare throughput with, run with this venv; the figure is
+against the studio before its slow-client, body and heavy-work bounds (``git archive f6d424e
+| tar -x -C DIR``). The half-open section (``--only slow``, ``--slow-runs N`` to repeat it)
+and the throughput section end with PASS/FAIL against their figures. The half-open section
+shares the machine's cores between the server, the flood and the real client: beside the
+slowest requests it prints how long the server's event-loop thread waited for a CPU
+meanwhile (schedstat), so that a machine busy with other work can be told from a server
+that stalls.
 """
 
 from __future__ import annotations

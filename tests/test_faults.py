@@ -169,6 +169,57 @@ def test_a_flood_of_half_open_connections_does_not_lock_out_a_real_client(
                 sock.close()
 
 
+class _Transport:
+    """Just enough of an asyncio transport for a protocol's bookkeeping."""
+
+    def __init__(self) -> None:
+        self.closed = False
+
+    def get_extra_info(self, name: str, default: object = None) -> object:
+        return default
+
+    def is_closing(self) -> bool:
+        return self.closed
+
+    def close(self) -> None:
+        self.closed = True
+
+
+def test_connections_opened_together_get_header_deadlines_spread_apart() -> None:
+    """A flood opened at once is closed (and reopened by its sender) over a span of time,
+    not in one burst: each connection's header timeout is drawn from T to 1.5 T."""
+    from uvicorn.server import ServerState
+
+    loop = asyncio.new_event_loop()
+    try:
+        config = connections.uvicorn.Config(_never_called, **connections.uvicorn_options())
+        config.load()
+        state = ServerState()
+        t = connections.HEADER_TIMEOUT_S
+        start = loop.time()
+        opened = []
+        for _ in range(200):
+            protocol = connections.GuardedH11Protocol(config, state, {}, _loop=loop)
+            protocol.connection_made(_Transport())  # type: ignore[arg-type]
+            opened.append(protocol)
+        after = loop.time()
+        deadlines = [p._deadline.when() for p in opened]
+        assert all(start + t <= d <= after + 1.5 * t for d in deadlines)
+        assert max(deadlines) - min(deadlines) > 0.25 * t  # spread, not one instant
+        # every one of them waits for its request, oldest first, for the connection cap
+        assert list(state.rpdmp_waiting) == opened  # type: ignore[attr-defined]
+        for protocol in opened:
+            protocol._header_timeout()  # the timer fires: the connection is let go
+            assert protocol.transport.is_closing() and protocol._deadline is None
+        assert not state.rpdmp_waiting  # type: ignore[attr-defined]
+    finally:
+        loop.close()
+
+
+async def _never_called(scope: object, receive: object, send: object) -> None:
+    raise AssertionError("no request reaches the app")
+
+
 def test_a_flood_of_refusals_is_logged_at_a_bounded_rate() -> None:
     import logging
 
