@@ -86,6 +86,8 @@ class Server:
             "RPDMP_VISER_PORT": str(_free_port()),
             "RPDMP_DATA_DIR": str(data),
             "RPDMP_MAX_UPLOAD_MB": str(upload_mb),
+            # fits and rollouts in worker processes, as `rpdmp serve` runs them
+            "RPDMP_WORK_PROCESSES": os.environ.get("RPDMP_WORK_PROCESSES", "1"),
             "OPENBLAS_NUM_THREADS": "1",
             # fewer malloc arenas: the address-space cap then leaves room for the thread pool
             "MALLOC_ARENA_MAX": "2",
@@ -179,8 +181,8 @@ def _upload(url: str, data: bytes) -> httpx.Response:
     return httpx.post(url + "/api/demos", files={"file": ("x.mcap", data)}, timeout=120)
 
 
-def attacks() -> list[tuple[str, float, object]]:
-    """(name, upload limit MB, request function)."""
+def attacks() -> list[tuple[str, float, object, int]]:
+    """(name, upload limit MB, request function, bytes it sends)."""
     zstd = attack.zstd_bomb(2 << 30)
     lz4 = attack.lz4_bomb(400 << 20)
     many = attack.many_messages_bomb(20_000_000)
@@ -193,17 +195,32 @@ def attacks() -> list[tuple[str, float, object]]:
         )
 
     return [
-        (f"zstd chunk: {len(zstd) // 1024} kB -> 2 GiB", 1, lambda u: _upload(u, zstd)),
-        (f"lz4 chunk: {len(lz4) // 1024} kB -> 400 MiB", 2, lambda u: _upload(u, lz4)),
-        (f"20 M messages in {len(many) // 1024} kB", 1, lambda u: _upload(u, many)),
-        ("fit with period_s=1e-7", 256, fit_1e7),
+        (f"zstd chunk: {len(zstd) // 1024} kB -> 2 GiB", 1, lambda u: _upload(u, zstd), len(zstd)),
+        (f"lz4 chunk: {len(lz4) // 1024} kB -> 400 MiB", 2, lambda u: _upload(u, lz4), len(lz4)),
+        (f"20 M messages in {len(many) // 1024} kB", 1, lambda u: _upload(u, many), len(many)),
+        ("fit with period_s=1e-7", 256, fit_1e7, len(demo)),
     ]
 
 
-def run_attacks() -> None:
-    print("| input | status | time s | peak above idle MB | detail |")
-    print("| --- | --- | --- | --- | --- |")
-    for name, upload_mb, fn in attacks():
+#: peak memory above idle allowed for an upload: this many times its size, plus ALLOWANCE_MB
+UPLOAD_FACTOR = 4
+ALLOWANCE_MB = 200
+JSON_PEAK_MB = 50
+HEAVY_RSS_MB = 1536
+HEALTH_P99_MS = 100.0
+
+
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def run_attacks() -> bool:
+    """Each hostile input against a fresh server; returns whether every peak kept within
+    :data:`UPLOAD_FACTOR` times the bytes sent plus :data:`ALLOWANCE_MB`."""
+    print("| input | status | time s | peak above idle MB | budget MB | detail |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    held = True
+    for name, upload_mb, fn, size in attacks():
         with tempfile.TemporaryDirectory() as data:
             srv = Server(ROOT, Path(data), upload_mb, capped=True)
             try:
@@ -218,7 +235,14 @@ def run_attacks() -> None:
                 above = srv.peak_mb() - idle
             finally:
                 srv.stop()
-        print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {detail} |")
+        budget = UPLOAD_FACTOR * size / 2**20 + ALLOWANCE_MB
+        held &= above <= budget and status != "error"
+        print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {budget:.0f} | {detail} |")
+    print(
+        f"\nPeak above idle <= {UPLOAD_FACTOR}x the bytes sent + {ALLOWANCE_MB} MB, every input "
+        f"answered: {_verdict(held)}"
+    )
+    return held
 
 
 # ------------------------------------------------------------------------------ back door
@@ -247,8 +271,9 @@ def _direct_handshake(port: int, origin: str | None, key: str | None = None) -> 
     return int(status_line.split()[1])
 
 
-def run_backdoor(attempts: int = 60) -> None:
-    """Websocket handshakes on viser's internal port and on the studio's, counted by answer."""
+def run_backdoor(attempts: int = 60) -> bool:
+    """Websocket handshakes on viser's internal port and on the studio's, counted by answer;
+    returns whether none was accepted anywhere but the studio's /viewer."""
     print("| port | origin | handshakes | accepted (101) | refused |")
     print("| --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as data:
@@ -256,15 +281,18 @@ def run_backdoor(attempts: int = 60) -> None:
         try:
             viser_port = httpx.get(srv.url + "/api/viewer", timeout=10).json()["port"]
             origins = [None, "http://evil.example", f"http://127.0.0.1:{viser_port}", "null"]
+            accepted = 0
             for origin in origins:
                 codes = [_direct_handshake(viser_port, origin) for _ in range(attempts)]
                 ok = codes.count(101)
+                accepted += ok
                 print(
                     f"| internal {viser_port} | {origin or '(none)'} | {attempts} | {ok} | "
                     f"{attempts - ok} ({', '.join(sorted(set(map(str, codes))))}) |"
                 )
             codes = [_direct_handshake(srv.port, None) for _ in range(attempts)]
             ok = codes.count(101)
+            accepted += ok
             print(f"| studio {srv.port} (/) | (none) | {attempts} | {ok} | {attempts - ok} |")
             import viser
             from websockets.sync.client import connect
@@ -278,6 +306,12 @@ def run_backdoor(attempts: int = 60) -> None:
             print(f"| studio {srv.port} (/viewer) | (none) | 1 | {int(relayed)} | 0 |")
         finally:
             srv.stop()
+    held = accepted == 0 and relayed
+    print(
+        f"\n{accepted} handshakes accepted other than the studio's /viewer (which relayed: "
+        f"{relayed}): {_verdict(held)}"
+    )
+    return held
 
 
 # ------------------------------------------------------------------------------ JSON bodies
@@ -290,8 +324,9 @@ def _chunks(total: int, piece: int = 1 << 20) -> object:
     yield b'"}'
 
 
-def run_json_bodies(mb: int = 64) -> None:
-    """Peak server memory above idle for large JSON bodies (declared length and chunked)."""
+def run_json_bodies(mb: int = 64) -> bool:
+    """Peak server memory above idle for large JSON bodies (declared length and chunked);
+    returns whether every peak kept within :data:`JSON_PEAK_MB`."""
     print("| body | status | time s | peak above idle MB | detail |")
     print("| --- | --- | --- | --- | --- |")
     size = mb << 20
@@ -301,6 +336,7 @@ def run_json_bodies(mb: int = 64) -> None:
         (f"PUT table, {mb} MB, chunked", "/api/collaboration/table", None),
         (f"POST fit options, {mb} MB padded", "/api/models", padded),
     ]
+    worst = 0.0
     for name, path, body in cases:
         with tempfile.TemporaryDirectory() as data:
             srv = Server(ROOT, Path(data), capped=True)
@@ -324,14 +360,20 @@ def run_json_bodies(mb: int = 64) -> None:
                 above = srv.peak_mb() - idle
             finally:
                 srv.stop()
+        worst = max(worst, above)
         print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {str(detail)[:60]} |")
+    held = worst <= JSON_PEAK_MB
+    print(f"\nPeak above idle <= {JSON_PEAK_MB} MB (worst {worst:.0f} MB): {_verdict(held)}")
+    return held
 
 
 # ------------------------------------------------------------------------------ heavy work
 
 
-def run_heavy(n: int = 20) -> None:
-    """``n`` concurrent fits at the largest allowed options; /api/health sampled throughout."""
+def run_heavy(n: int = 20) -> bool:
+    """``n`` concurrent fits at the largest allowed options; /api/health sampled throughout.
+    Returns whether RSS kept within :data:`HEAVY_RSS_MB` above idle and the probes' p99 under
+    :data:`HEALTH_P99_MS`."""
     demo = mcap_bytes(periodic_demo(n_cycles=20, rate=500, noise=0.001))
     maximal = {"n_basis": 500, "samples_per_cycle": 20000, "harmonics": 500}
     with tempfile.TemporaryDirectory() as data:
@@ -379,7 +421,7 @@ def run_heavy(n: int = 20) -> None:
     health.sort()
     p99 = health[min(len(health) - 1, int(0.99 * len(health)))] * 1000
     counts = ", ".join(f"{statuses.count(c)} x {c}" for c in sorted(set(statuses)))
-    where = "worker processes" if os.environ.get("RPDMP_WORK_PROCESSES") == "1" else "threads"
+    where = "worker processes" if os.environ.get("RPDMP_WORK_PROCESSES", "1") == "1" else "threads"
     print(f"fits in the server's {where} (RPDMP_WORK_PROCESSES); RSS counts every process\n")
     print(
         "| fits | answers | time s | RSS above idle MB (sampled / high-water) | "
@@ -390,6 +432,14 @@ def run_heavy(n: int = 20) -> None:
         f"| {n} at {maximal} | {counts} | {took:.1f} | {peak[0] - idle:.0f} / "
         f"{hwm - idle:.0f} | {len(health)} | {p99:.1f} | {health[-1] * 1000:.1f} |"
     )
+    rss = max(peak[0], hwm) - idle
+    held = rss <= HEAVY_RSS_MB and p99 < HEALTH_P99_MS
+    print(
+        f"\nRSS above idle <= {HEAVY_RSS_MB} MB ({rss:.0f}) and /api/health p99 < "
+        f"{HEALTH_P99_MS:g} ms ({p99:.1f}); load average {os.getloadavg()[0]:.2f}: "
+        f"{_verdict(held)}"
+    )
+    return held
 
 
 # ------------------------------------------------------------------------------ slow clients
@@ -693,50 +743,68 @@ def main() -> None:
     ap.add_argument("--slow-runs", type=int, default=1, help="repeat the half-open section")
     args = ap.parse_args()
     only = set(args.only or ["attacks", "backdoor", "json", "heavy", "slow", "throughput"])
+    verdicts: list[tuple[str, bool]] = []
     if "attacks" in only:
         print("## Refusing hostile inputs (fresh server each; RPDMP_MAX_UPLOAD_MB as noted)\n")
-        run_attacks()
+        verdicts.append(("hostile uploads: peak memory", run_attacks()))
     if "backdoor" in only:
         print("\n## The viewer's internal port: websocket handshakes not from the studio\n")
-        run_backdoor()
+        verdicts.append(("back door: handshakes accepted", run_backdoor()))
     if "json" in only:
         print("\n## Large JSON bodies (fresh server each)\n")
-        run_json_bodies()
+        verdicts.append(("JSON bodies: peak memory", run_json_bodies()))
     if "heavy" in only:
         print("\n## Concurrent maximal fits (RPDMP_HEAVY_WORKERS default: the cores)\n")
-        run_heavy()
+        verdicts.append(("20 maximal fits: RSS, /api/health p99", run_heavy()))
     if "slow" in only:
         print("\n## Half-open connections while a real client polls /api/health\n")
         for run in range(args.slow_runs):
             if args.slow_runs > 1:
                 print(f"\n### Run {run + 1} of {args.slow_runs}\n")
-            run_slow_clients(seconds=args.slow_seconds)
-    if "throughput" not in only:
-        return
+            held = run_slow_clients(seconds=args.slow_seconds)
+            verdicts.append((f"5,000 half-open: answers within 1 s, log (run {run + 1})", held))
+    if "throughput" in only:
+        held = run_throughput(args.baseline, args.seconds, args.rounds)
+        if held is not None:
+            verdicts.append(("50-client throughput against the baseline", held))
+    if len(verdicts) > 1:
+        print("\n## Figures\n")
+        print("| figure | verdict |")
+        print("| --- | --- |")
+        for name, held in verdicts:
+            print(f"| {name} | {_verdict(held)} |")
+
+
+def run_throughput(baseline: Path | None, seconds: float, rounds: int) -> bool | None:
+    """Both trees in alternation; returns whether this tree's median rate is within
+    :data:`THROUGHPUT_MARGIN` of the baseline's (None without a baseline)."""
     print("\n## Throughput, 50 concurrent clients (GET /api/demos and /api/health, 10 demos)\n")
     print("| code | round | requests/s | server CPU ms/request | errors |")
     print("| --- | --- | --- | --- | --- |")
-    trees = [("this tree", ROOT)] + ([("baseline", args.baseline)] if args.baseline else [])
+    trees = [("this tree", ROOT)] + ([("baseline", baseline)] if baseline else [])
     rates: dict[str, list[float]] = {label: [] for label, _ in trees}
     cpus: dict[str, list[float]] = {label: [] for label, _ in trees}
-    for rnd in range(args.rounds):  # alternate, so load from elsewhere hits both alike
+    for rnd in range(rounds):  # alternate, so load from elsewhere hits both alike
         for label, tree in trees:
-            rate, errors, cpu = throughput(tree, args.seconds)
+            rate, errors, cpu = throughput(tree, seconds)
             rates[label].append(rate)
             cpus[label].append(cpu)
             print(f"| {label} | {rnd + 1} | {rate:.0f} | {cpu:.2f} | {errors} |")
     for label in rates:
         rate, cpu = statistics.median(rates[label]), statistics.median(cpus[label])
         print(f"| {label} | median | {rate:.0f} | {cpu:.2f} | |")
-    if args.baseline:
-        now, then = statistics.median(rates["this tree"]), statistics.median(rates["baseline"])
-        ok = now >= (1 - THROUGHPUT_MARGIN) * then
-        print(
-            f"\nThroughput within {THROUGHPUT_MARGIN:.0%} of the baseline's (or above): "
-            f"{now:.0f} vs {then:.0f} requests/s ({now / then - 1:+.0%}), "
-            f"server CPU per request {statistics.median(cpus['this tree']):.2f} vs "
-            f"{statistics.median(cpus['baseline']):.2f} ms: {'PASS' if ok else 'FAIL'}"
-        )
+    if baseline is None:
+        return None
+    now, then = statistics.median(rates["this tree"]), statistics.median(rates["baseline"])
+    held = now >= (1 - THROUGHPUT_MARGIN) * then
+    print(
+        f"\nThroughput within {THROUGHPUT_MARGIN:.0%} of the baseline's (or above): "
+        f"{now:.0f} vs {then:.0f} requests/s ({now / then - 1:+.0%}), "
+        f"server CPU per request {statistics.median(cpus['this tree']):.2f} vs "
+        f"{statistics.median(cpus['baseline']):.2f} ms; load average "
+        f"{os.getloadavg()[0]:.2f}: {_verdict(held)}"
+    )
+    return held
 
 
 if __name__ == "__main__":
