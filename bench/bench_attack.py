@@ -1,17 +1,24 @@
 """The studio under attack: server memory and time while refusing hostile inputs (bombs, large
 JSON bodies), websocket handshakes on the viewer's internal port, 20 concurrent maximal fits
 with /api/health sampled throughout, 5,000 half-open connections against a real client, and
-the throughput of 50 concurrent clients against this code and another checkout (main).
+the throughput of 50 concurrent clients against this code and another checkout.
 
     .venv/bin/python bench/bench_attack.py [--baseline DIR] [--seconds S] [--only SECTION]
+                                           [--slow-runs N]
 
 Each attack runs against a fresh real uvicorn subprocess (``rpdmp serve``, simulation off),
 whose peak resident memory is read from /proc (VmHWM, the kernel's high-water mark) against
 its idle size. For the attacks the server's address space is capped at 4 GiB, so an
 unbounded input fails there instead of taking the machine (the throughput runs are uncapped:
 the cap counts every thread's reserved stack and malloc arena). ``--baseline DIR`` is a
-source tree of the code to compare throughput with (e.g. ``git archive main | tar -x -C
-DIR``); it runs with this venv.
+source tree of the code to compare throughput with, run with this venv; the figure is
+against the studio before its slow-client, body and heavy-work bounds (``git archive f6d424e
+| tar -x -C DIR``). The half-open section (``--only slow``, ``--slow-runs N`` to repeat it)
+and the throughput section end with PASS/FAIL against their figures. The half-open section
+shares the machine's cores between the server, the flood and the real client: beside the
+slowest requests it prints how long the server's event-loop thread waited for a CPU
+meanwhile (schedstat), so that a machine busy with other work can be told from a server
+that stalls.
 """
 
 from __future__ import annotations
@@ -79,6 +86,8 @@ class Server:
             "RPDMP_VISER_PORT": str(_free_port()),
             "RPDMP_DATA_DIR": str(data),
             "RPDMP_MAX_UPLOAD_MB": str(upload_mb),
+            # fits and rollouts in worker processes, as `rpdmp serve` runs them
+            "RPDMP_WORK_PROCESSES": os.environ.get("RPDMP_WORK_PROCESSES", "1"),
             "OPENBLAS_NUM_THREADS": "1",
             # fewer malloc arenas: the address-space cap then leaves room for the thread pool
             "MALLOC_ARENA_MAX": "2",
@@ -172,8 +181,8 @@ def _upload(url: str, data: bytes) -> httpx.Response:
     return httpx.post(url + "/api/demos", files={"file": ("x.mcap", data)}, timeout=120)
 
 
-def attacks() -> list[tuple[str, float, object]]:
-    """(name, upload limit MB, request function)."""
+def attacks() -> list[tuple[str, float, object, int]]:
+    """(name, upload limit MB, request function, bytes it sends)."""
     zstd = attack.zstd_bomb(2 << 30)
     lz4 = attack.lz4_bomb(400 << 20)
     many = attack.many_messages_bomb(20_000_000)
@@ -186,17 +195,32 @@ def attacks() -> list[tuple[str, float, object]]:
         )
 
     return [
-        (f"zstd chunk: {len(zstd) // 1024} kB -> 2 GiB", 1, lambda u: _upload(u, zstd)),
-        (f"lz4 chunk: {len(lz4) // 1024} kB -> 400 MiB", 2, lambda u: _upload(u, lz4)),
-        (f"20 M messages in {len(many) // 1024} kB", 1, lambda u: _upload(u, many)),
-        ("fit with period_s=1e-7", 256, fit_1e7),
+        (f"zstd chunk: {len(zstd) // 1024} kB -> 2 GiB", 1, lambda u: _upload(u, zstd), len(zstd)),
+        (f"lz4 chunk: {len(lz4) // 1024} kB -> 400 MiB", 2, lambda u: _upload(u, lz4), len(lz4)),
+        (f"20 M messages in {len(many) // 1024} kB", 1, lambda u: _upload(u, many), len(many)),
+        ("fit with period_s=1e-7", 256, fit_1e7, len(demo)),
     ]
 
 
-def run_attacks() -> None:
-    print("| input | status | time s | peak above idle MB | detail |")
-    print("| --- | --- | --- | --- | --- |")
-    for name, upload_mb, fn in attacks():
+#: peak memory above idle allowed for an upload: this many times its size, plus ALLOWANCE_MB
+UPLOAD_FACTOR = 4
+ALLOWANCE_MB = 200
+JSON_PEAK_MB = 50
+HEAVY_RSS_MB = 1536
+HEALTH_P99_MS = 100.0
+
+
+def _verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def run_attacks() -> bool:
+    """Each hostile input against a fresh server; returns whether every peak kept within
+    :data:`UPLOAD_FACTOR` times the bytes sent plus :data:`ALLOWANCE_MB`."""
+    print("| input | status | time s | peak above idle MB | budget MB | detail |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    held = True
+    for name, upload_mb, fn, size in attacks():
         with tempfile.TemporaryDirectory() as data:
             srv = Server(ROOT, Path(data), upload_mb, capped=True)
             try:
@@ -211,7 +235,14 @@ def run_attacks() -> None:
                 above = srv.peak_mb() - idle
             finally:
                 srv.stop()
-        print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {detail} |")
+        budget = UPLOAD_FACTOR * size / 2**20 + ALLOWANCE_MB
+        held &= above <= budget and status != "error"
+        print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {budget:.0f} | {detail} |")
+    print(
+        f"\nPeak above idle <= {UPLOAD_FACTOR}x the bytes sent + {ALLOWANCE_MB} MB, every input "
+        f"answered: {_verdict(held)}"
+    )
+    return held
 
 
 # ------------------------------------------------------------------------------ back door
@@ -240,8 +271,9 @@ def _direct_handshake(port: int, origin: str | None, key: str | None = None) -> 
     return int(status_line.split()[1])
 
 
-def run_backdoor(attempts: int = 60) -> None:
-    """Websocket handshakes on viser's internal port and on the studio's, counted by answer."""
+def run_backdoor(attempts: int = 60) -> bool:
+    """Websocket handshakes on viser's internal port and on the studio's, counted by answer;
+    returns whether none was accepted anywhere but the studio's /viewer."""
     print("| port | origin | handshakes | accepted (101) | refused |")
     print("| --- | --- | --- | --- | --- |")
     with tempfile.TemporaryDirectory() as data:
@@ -249,15 +281,18 @@ def run_backdoor(attempts: int = 60) -> None:
         try:
             viser_port = httpx.get(srv.url + "/api/viewer", timeout=10).json()["port"]
             origins = [None, "http://evil.example", f"http://127.0.0.1:{viser_port}", "null"]
+            accepted = 0
             for origin in origins:
                 codes = [_direct_handshake(viser_port, origin) for _ in range(attempts)]
                 ok = codes.count(101)
+                accepted += ok
                 print(
                     f"| internal {viser_port} | {origin or '(none)'} | {attempts} | {ok} | "
                     f"{attempts - ok} ({', '.join(sorted(set(map(str, codes))))}) |"
                 )
             codes = [_direct_handshake(srv.port, None) for _ in range(attempts)]
             ok = codes.count(101)
+            accepted += ok
             print(f"| studio {srv.port} (/) | (none) | {attempts} | {ok} | {attempts - ok} |")
             import viser
             from websockets.sync.client import connect
@@ -271,6 +306,12 @@ def run_backdoor(attempts: int = 60) -> None:
             print(f"| studio {srv.port} (/viewer) | (none) | 1 | {int(relayed)} | 0 |")
         finally:
             srv.stop()
+    held = accepted == 0 and relayed
+    print(
+        f"\n{accepted} handshakes accepted other than the studio's /viewer (which relayed: "
+        f"{relayed}): {_verdict(held)}"
+    )
+    return held
 
 
 # ------------------------------------------------------------------------------ JSON bodies
@@ -283,8 +324,9 @@ def _chunks(total: int, piece: int = 1 << 20) -> object:
     yield b'"}'
 
 
-def run_json_bodies(mb: int = 64) -> None:
-    """Peak server memory above idle for large JSON bodies (declared length and chunked)."""
+def run_json_bodies(mb: int = 64) -> bool:
+    """Peak server memory above idle for large JSON bodies (declared length and chunked);
+    returns whether every peak kept within :data:`JSON_PEAK_MB`."""
     print("| body | status | time s | peak above idle MB | detail |")
     print("| --- | --- | --- | --- | --- |")
     size = mb << 20
@@ -294,6 +336,7 @@ def run_json_bodies(mb: int = 64) -> None:
         (f"PUT table, {mb} MB, chunked", "/api/collaboration/table", None),
         (f"POST fit options, {mb} MB padded", "/api/models", padded),
     ]
+    worst = 0.0
     for name, path, body in cases:
         with tempfile.TemporaryDirectory() as data:
             srv = Server(ROOT, Path(data), capped=True)
@@ -317,14 +360,20 @@ def run_json_bodies(mb: int = 64) -> None:
                 above = srv.peak_mb() - idle
             finally:
                 srv.stop()
+        worst = max(worst, above)
         print(f"| {name} | {status} | {took:.2f} | {above:.0f} | {str(detail)[:60]} |")
+    held = worst <= JSON_PEAK_MB
+    print(f"\nPeak above idle <= {JSON_PEAK_MB} MB (worst {worst:.0f} MB): {_verdict(held)}")
+    return held
 
 
 # ------------------------------------------------------------------------------ heavy work
 
 
-def run_heavy(n: int = 20) -> None:
-    """``n`` concurrent fits at the largest allowed options; /api/health sampled throughout."""
+def run_heavy(n: int = 20) -> bool:
+    """``n`` concurrent fits at the largest allowed options; /api/health sampled throughout.
+    Returns whether RSS kept within :data:`HEAVY_RSS_MB` above idle and the probes' p99 under
+    :data:`HEALTH_P99_MS`."""
     demo = mcap_bytes(periodic_demo(n_cycles=20, rate=500, noise=0.001))
     maximal = {"n_basis": 500, "samples_per_cycle": 20000, "harmonics": 500}
     with tempfile.TemporaryDirectory() as data:
@@ -372,7 +421,7 @@ def run_heavy(n: int = 20) -> None:
     health.sort()
     p99 = health[min(len(health) - 1, int(0.99 * len(health)))] * 1000
     counts = ", ".join(f"{statuses.count(c)} x {c}" for c in sorted(set(statuses)))
-    where = "worker processes" if os.environ.get("RPDMP_WORK_PROCESSES") == "1" else "threads"
+    where = "worker processes" if os.environ.get("RPDMP_WORK_PROCESSES", "1") == "1" else "threads"
     print(f"fits in the server's {where} (RPDMP_WORK_PROCESSES); RSS counts every process\n")
     print(
         "| fits | answers | time s | RSS above idle MB (sampled / high-water) | "
@@ -383,50 +432,103 @@ def run_heavy(n: int = 20) -> None:
         f"| {n} at {maximal} | {counts} | {took:.1f} | {peak[0] - idle:.0f} / "
         f"{hwm - idle:.0f} | {len(health)} | {p99:.1f} | {health[-1] * 1000:.1f} |"
     )
+    rss = max(peak[0], hwm) - idle
+    held = rss <= HEAVY_RSS_MB and p99 < HEALTH_P99_MS
+    print(
+        f"\nRSS above idle <= {HEAVY_RSS_MB} MB ({rss:.0f}) and /api/health p99 < "
+        f"{HEALTH_P99_MS:g} ms ({p99:.1f}); load average {os.getloadavg()[0]:.2f}: "
+        f"{_verdict(held)}"
+    )
+    return held
 
 
 # ------------------------------------------------------------------------------ slow clients
 
+#: what each half-open connection sends: a request whose headers never end
+HALF_OPEN_HEAD = b"GET /api/demos HTTP/1.1\r\nHost: 127.0.0.1\r\nX-a: "
+
 
 def _flood(port: int, n: int, seconds: float, report: Any) -> None:
     """``n`` half-open connections (headers never finished, a byte sent every 5 s; reopened
-    when the server closes them) for ``seconds``; puts the number the server closed into
-    ``report``."""
+    when the server closes them) for ``seconds``; puts the number the server closed and this
+    process's CPU seconds into ``report``.
+
+    Plain non-blocking sockets on one selector: the attacker shares the machine's cores with
+    the server, so it must cost far less than the server (an asyncio client with a task per
+    connection and a ``wait_for`` per byte cost about as much CPU as the server itself)."""
+    import collections
+    import errno
+    import selectors
+
     _soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
     resource.setrlimit(resource.RLIMIT_NOFILE, (hard, hard))
+    sel = selectors.DefaultSelector()
     closed = 0
     stop = time.monotonic() + seconds
+    dribble: collections.deque[tuple[float, socket.socket]] = collections.deque()
+    retry: collections.deque[float] = collections.deque()  # when to try a failed open again
 
-    async def half_open() -> None:
+    def open_one() -> None:
+        try:
+            sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        except OSError:  # out of descriptors here: try again later
+            retry.append(time.monotonic() + 0.5)
+            return
+        sock.setblocking(False)
+        code = sock.connect_ex(("127.0.0.1", port))
+        if code not in (0, errno.EINPROGRESS):
+            sock.close()
+            retry.append(time.monotonic() + 0.5)
+            return
+        sel.register(sock, selectors.EVENT_WRITE, "connecting")
+
+    def drop(sock: socket.socket, by_server: bool) -> None:
         nonlocal closed
-        while time.monotonic() < stop:
-            try:
-                reader, writer = await asyncio.open_connection("127.0.0.1", port)
-            except OSError:
-                await asyncio.sleep(0.5)
-                continue
-            try:
-                writer.write(b"GET /api/demos HTTP/1.1\r\nHost: 127.0.0.1\r\nX-a: ")
-                await writer.drain()
-                while time.monotonic() < stop:  # a byte every 5 s, never the end
-                    try:
-                        data = await asyncio.wait_for(reader.read(1), timeout=5.0)
-                    except (asyncio.TimeoutError, TimeoutError):
-                        writer.write(b"a")
-                        continue
-                    if not data:
-                        closed += 1
-                        break
-            except OSError:
-                closed += 1
-            finally:
-                writer.close()
+        closed += by_server
+        sel.unregister(sock)
+        sock.close()
+        open_one()
 
-    async def main() -> None:
-        await asyncio.gather(*(half_open() for _ in range(n)), return_exceptions=True)
-
-    asyncio.run(main())
-    report.put(closed)
+    for _ in range(n):
+        open_one()
+    while (now := time.monotonic()) < stop:
+        for key, _events in sel.select(timeout=0.1):
+            sock = key.fileobj
+            assert isinstance(sock, socket.socket)
+            if key.data == "connecting":
+                if sock.getsockopt(socket.SOL_SOCKET, socket.SO_ERROR):
+                    sel.unregister(sock)
+                    sock.close()
+                    retry.append(now + 0.5)
+                    continue
+                try:
+                    sock.send(HALF_OPEN_HEAD)
+                except OSError:
+                    drop(sock, True)
+                    continue
+                sel.modify(sock, selectors.EVENT_READ, "open")
+                dribble.append((now + 5.0, sock))
+            else:  # readable: the server answered or closed; either way it let go
+                try:
+                    data = sock.recv(65536)
+                except OSError:
+                    data = b""
+                if not data:
+                    drop(sock, True)
+        while dribble and dribble[0][0] <= now:  # a byte every 5 s, never the end
+            _due, sock = dribble.popleft()
+            if sock.fileno() < 0:
+                continue  # closed meanwhile (reopened as a new socket)
+            try:
+                sock.send(b"a")
+                dribble.append((now + 5.0, sock))
+            except OSError:
+                drop(sock, True)
+        while retry and retry[0] <= now:
+            retry.popleft()
+            open_one()
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    report.put((closed, usage.ru_utime + usage.ru_stime))
 
 
 def _raw_get(port: int, path: str, timeout: float = 5.0) -> int:
@@ -445,52 +547,123 @@ def _raw_get(port: int, path: str, timeout: float = 5.0) -> int:
         return 0
 
 
-def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> None:
-    """``n`` half-open connections from another process, held for ``seconds``, while a real
-    client asks for /api/health every 100 ms (a fresh connection each time, a raw client)."""
-    import multiprocessing
+def _run_delay_s(pid: int, tid: int | None = None) -> float:
+    """Seconds thread ``tid`` of ``pid`` (its main thread by default) has spent runnable but
+    waiting for a CPU, from /proc's schedstat (0 where the kernel does not keep it)."""
+    try:
+        path = f"/proc/{pid}/task/{tid or pid}/schedstat"
+        return int(Path(path).read_text().split()[1]) / 1e9
+    except (OSError, IndexError, ValueError):
+        return 0.0
 
+
+def _listen_drops() -> int:
+    """Connections the kernel refused because a listening socket's queue was full (this
+    network namespace, every socket): TcpExt ListenOverflows plus ListenDrops."""
+    try:
+        lines = Path("/proc/net/netstat").read_text().splitlines()
+    except OSError:
+        return 0
+    for names, values in zip(lines[::2], lines[1::2], strict=False):
+        if names.startswith("TcpExt:"):
+            row = dict(zip(names.split()[1:], map(int, values.split()[1:]), strict=False))
+            return row.get("ListenOverflows", 0) + row.get("ListenDrops", 0)
+    return 0
+
+
+#: the figures the half-open section is held to
+SLOW_MAX_S = 1.0
+SLOW_LOG_MAX = 1 << 20
+
+
+def run_slow_clients(n: int = 5000, seconds: float = 30.0) -> bool:
+    """``n`` half-open connections from another process, held for ``seconds``, while a real
+    client asks for /api/health every 100 ms (a fresh connection each time, a raw client).
+
+    Beside each request's time the server's event-loop thread's wait for a CPU (schedstat)
+    over the same interval is recorded: on a machine whose cores are busy with other work, a
+    slow answer whose time is mostly that wait was held up by the machine, not by the
+    server. Returns whether the figures hold."""
+    import multiprocessing
+    import threading
+
+    load0 = os.getloadavg()
+    drops0 = _listen_drops()
     with tempfile.TemporaryDirectory() as data:
         log = Path(data) / "server.log"
         srv = Server(ROOT, Path(data) / "store", log=log)
         try:
             log0 = srv.log_bytes()
-            latencies: list[float] = []
-            settled: list[float] = []  # after the flood's first 10 s (its opening burst)
-            failures = 0
+            cpu0 = srv.cpu_s()
+            # (start, seconds, status, server's CPU wait meanwhile, this thread's CPU wait)
+            rows: list[tuple[float, float, int, float, float]] = []
             report: Any = multiprocessing.Queue()
             flood = multiprocessing.Process(target=_flood, args=(srv.port, n, seconds, report))
             flood.start()
             started = time.monotonic()
+            me = threading.get_native_id()
             time.sleep(3.0)  # the flood first
             stop = time.monotonic() + seconds - 4.0
             while time.monotonic() < stop:
+                waited, waited_me = _run_delay_s(srv.proc.pid), _run_delay_s(os.getpid(), me)
                 t0 = time.perf_counter()
-                ok = _raw_get(srv.port, "/api/health") == 200
-                latencies.append(time.perf_counter() - t0)
-                if time.monotonic() - started > 10.0:
-                    settled.append(latencies[-1])
-                failures += not ok
+                status = _raw_get(srv.port, "/api/health")
+                took = time.perf_counter() - t0
+                rows.append(
+                    (
+                        time.monotonic() - started - took,
+                        took,
+                        status,
+                        _run_delay_s(srv.proc.pid) - waited,
+                        _run_delay_s(os.getpid(), me) - waited_me,
+                    )
+                )
                 time.sleep(0.1)
-            closed = report.get(timeout=seconds + 60)
+            closed, flood_cpu = report.get(timeout=seconds + 60)
             flood.join(30)
+            server_cpu = srv.cpu_s() - cpu0
             grown = srv.log_bytes() - log0
         finally:
             srv.stop()
-    latencies.sort()
-    settled.sort()
-    p99 = latencies[min(len(latencies) - 1, int(0.99 * len(latencies)))] * 1000
-    s99 = settled[min(len(settled) - 1, int(0.99 * len(settled)))] * 1000 if settled else 0.0
+    load1 = os.getloadavg()
+    drops = _listen_drops() - drops0
+    times = sorted(r[1] for r in rows)
+    settled = sorted(r[1] for r in rows if r[0] > 10.0)  # after the flood's opening burst
+    failures = sum(r[2] != 200 for r in rows)
+
+    def p99(values: list[float]) -> float:
+        return values[min(len(values) - 1, int(0.99 * len(values)))] * 1000 if values else 0.0
+
     print(
         "| half-open | held s | real requests | failed | p99 ms | max ms | after 10 s: p99 ms "
-        "| after 10 s: max ms | closed by the server | log grew |"
+        "| after 10 s: max ms | closed by the server | log grew | refused by a full queue |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
     print(
-        f"| {n} | {seconds:g} | {len(latencies)} | {failures} | {p99:.0f} | "
-        f"{latencies[-1] * 1000:.0f} | {s99:.0f} | {(settled or [0.0])[-1] * 1000:.0f} | "
-        f"{closed} | {grown / 1024:.1f} kB |"
+        f"| {n} | {seconds:g} | {len(rows)} | {failures} | {p99(times):.0f} | "
+        f"{times[-1] * 1000:.0f} | {p99(settled):.0f} | {(settled or [0.0])[-1] * 1000:.0f} | "
+        f"{closed} | {grown / 1024:.1f} kB | {drops} |"
     )
+    print(
+        f"\nCPU s over the run: server {server_cpu:.1f}, flood {flood_cpu:.1f}. "
+        f"Load average {load0[0]:.2f} before, {load1[0]:.2f} after ({os.cpu_count()} cores)."
+    )
+    print("\nThe slowest real requests, with the time spent waiting for a CPU meanwhile:\n")
+    print("| at s | ms | status | server's loop thread waited ms | this client waited ms |")
+    print("| --- | --- | --- | --- | --- |")
+    for at, took, status, waited, waited_me in sorted(rows, key=lambda r: -r[1])[:5]:
+        print(
+            f"| {at:.1f} | {took * 1000:.0f} | {status} | {waited * 1000:.0f} | "
+            f"{waited_me * 1000:.0f} |"
+        )
+    slow = max(times) if times else float("inf")
+    ok = failures == 0 and slow <= SLOW_MAX_S and grown < SLOW_LOG_MAX
+    print(
+        f"\nReal requests answered within {SLOW_MAX_S:g} s throughout (max {slow * 1000:.0f} "
+        f"ms, {failures} failed) and the log under 1 MB ({grown / 1024:.1f} kB): "
+        f"{'PASS' if ok else 'FAIL'}"
+    )
+    return ok
 
 
 async def _get(reader: asyncio.StreamReader, writer: asyncio.StreamWriter, path: str) -> int:
@@ -533,6 +706,10 @@ async def _load(url: str, clients: int, seconds: float) -> tuple[float, int]:
     return done / (time.monotonic() - t0), errors
 
 
+#: how far this tree's median rate may fall below the baseline's
+THROUGHPUT_MARGIN = 0.10
+
+
 def throughput(source: Path, seconds: float, clients: int = 50) -> tuple[float, int, float]:
     """Requests/s, errors and the server's CPU ms per request (less sensitive than the rate
     to other load on the machine)."""
@@ -563,40 +740,71 @@ def main() -> None:
         help="run only these sections (repeatable)",
     )
     ap.add_argument("--slow-seconds", type=float, default=30.0)
+    ap.add_argument("--slow-runs", type=int, default=1, help="repeat the half-open section")
     args = ap.parse_args()
     only = set(args.only or ["attacks", "backdoor", "json", "heavy", "slow", "throughput"])
+    verdicts: list[tuple[str, bool]] = []
     if "attacks" in only:
         print("## Refusing hostile inputs (fresh server each; RPDMP_MAX_UPLOAD_MB as noted)\n")
-        run_attacks()
+        verdicts.append(("hostile uploads: peak memory", run_attacks()))
     if "backdoor" in only:
         print("\n## The viewer's internal port: websocket handshakes not from the studio\n")
-        run_backdoor()
+        verdicts.append(("back door: handshakes accepted", run_backdoor()))
     if "json" in only:
         print("\n## Large JSON bodies (fresh server each)\n")
-        run_json_bodies()
+        verdicts.append(("JSON bodies: peak memory", run_json_bodies()))
     if "heavy" in only:
         print("\n## Concurrent maximal fits (RPDMP_HEAVY_WORKERS default: the cores)\n")
-        run_heavy()
+        verdicts.append(("20 maximal fits: RSS, /api/health p99", run_heavy()))
     if "slow" in only:
         print("\n## Half-open connections while a real client polls /api/health\n")
-        run_slow_clients(seconds=args.slow_seconds)
-    if "throughput" not in only:
-        return
+        for run in range(args.slow_runs):
+            if args.slow_runs > 1:
+                print(f"\n### Run {run + 1} of {args.slow_runs}\n")
+            held = run_slow_clients(seconds=args.slow_seconds)
+            verdicts.append((f"5,000 half-open: answers within 1 s, log (run {run + 1})", held))
+    if "throughput" in only:
+        held = run_throughput(args.baseline, args.seconds, args.rounds)
+        if held is not None:
+            verdicts.append(("50-client throughput against the baseline", held))
+    if len(verdicts) > 1:
+        print("\n## Figures\n")
+        print("| figure | verdict |")
+        print("| --- | --- |")
+        for name, held in verdicts:
+            print(f"| {name} | {_verdict(held)} |")
+
+
+def run_throughput(baseline: Path | None, seconds: float, rounds: int) -> bool | None:
+    """Both trees in alternation; returns whether this tree's median rate is within
+    :data:`THROUGHPUT_MARGIN` of the baseline's (None without a baseline)."""
     print("\n## Throughput, 50 concurrent clients (GET /api/demos and /api/health, 10 demos)\n")
     print("| code | round | requests/s | server CPU ms/request | errors |")
     print("| --- | --- | --- | --- | --- |")
-    trees = [("this tree", ROOT)] + ([("baseline", args.baseline)] if args.baseline else [])
+    trees = [("this tree", ROOT)] + ([("baseline", baseline)] if baseline else [])
     rates: dict[str, list[float]] = {label: [] for label, _ in trees}
     cpus: dict[str, list[float]] = {label: [] for label, _ in trees}
-    for rnd in range(args.rounds):  # alternate, so load from elsewhere hits both alike
+    for rnd in range(rounds):  # alternate, so load from elsewhere hits both alike
         for label, tree in trees:
-            rate, errors, cpu = throughput(tree, args.seconds)
+            rate, errors, cpu = throughput(tree, seconds)
             rates[label].append(rate)
             cpus[label].append(cpu)
             print(f"| {label} | {rnd + 1} | {rate:.0f} | {cpu:.2f} | {errors} |")
     for label in rates:
         rate, cpu = statistics.median(rates[label]), statistics.median(cpus[label])
         print(f"| {label} | median | {rate:.0f} | {cpu:.2f} | |")
+    if baseline is None:
+        return None
+    now, then = statistics.median(rates["this tree"]), statistics.median(rates["baseline"])
+    held = now >= (1 - THROUGHPUT_MARGIN) * then
+    print(
+        f"\nThroughput within {THROUGHPUT_MARGIN:.0%} of the baseline's (or above): "
+        f"{now:.0f} vs {then:.0f} requests/s ({now / then - 1:+.0%}), "
+        f"server CPU per request {statistics.median(cpus['this tree']):.2f} vs "
+        f"{statistics.median(cpus['baseline']):.2f} ms; load average "
+        f"{os.getloadavg()[0]:.2f}: {_verdict(held)}"
+    )
+    return held
 
 
 if __name__ == "__main__":
