@@ -16,6 +16,7 @@ from app.store import DamagedFileError, DemoStore
 from app.workpool import WorkPool, fit_demos_job, fit_job
 
 if TYPE_CHECKING:
+    from app.demo import Demonstration
     from rpdmp import Skill
 
 logger = logging.getLogger(__name__)
@@ -36,17 +37,22 @@ def fit_and_store(
     Raises ``NotFoundError`` (no such demo), ``DemoFormatError`` (its file no longer reads),
     ``FitError`` (the options or the demonstrations are refused) or ``StorageError``.
 
-    With ``pool`` (:class:`app.workpool.WorkPool`) the demos are read and fitted in a worker
-    process (raises ``WorkerLostError`` when it dies); the model is stored here either way."""
+    With ``pool`` (:class:`app.workpool.WorkPool`) the demos are fitted in a worker process
+    (raises ``WorkerLostError`` when it dies): those the store holds decoded are sent as
+    arrays, the others are read there; the model is stored here either way."""
     several = not isinstance(demo_id, str)
     demo_ids = list(demo_id) if several else [str(demo_id)]
     summaries = [store.get_demo(i) for i in demo_ids]
     labels = [f"demo {i!r}" for i in demo_ids] if several else None
     if pool is not None:
-        sources = [
-            (str(store.demo_path(i)), s.get("topic"))
-            for i, s in zip(demo_ids, summaries, strict=True)
-        ]
+        # A demo decoded when it was stored (or last loaded) goes to the worker as arrays, so
+        # the worker does not decode the file a second time; any other is read there.
+        sources: list[tuple[str, str | None] | Demonstration] = []
+        for i, s in zip(demo_ids, summaries, strict=True):
+            cached = store.cached_demo(i)
+            sources.append(
+                cached if cached is not None else (str(store.demo_path(i)), s.get("topic"))
+            )
         skill_dict, metrics, channels = pool.run(fit_job, sources, options, labels)
     else:
         demos = [store.load_demo(i) for i in demo_ids]

@@ -6,8 +6,10 @@ in a :class:`concurrent.futures.ProcessPoolExecutor` (``forkserver`` start: the 
 from a small clean process, not from the server with its threads) with as many workers as
 fits and rollouts may run at once (``RPDMP_HEAVY_WORKERS``). The worker does the numeric work
 only; reading the store's index and writing models stay in the server
-(:mod:`app.modelling`). ``RPDMP_WORK_PROCESSES=0`` runs the jobs in the calling thread
-instead (see the README's settings).
+(:mod:`app.modelling`). A demonstration the server has decoded already (an upload is decoded
+to validate it) is sent to the worker as arrays rather than read from its file again.
+``RPDMP_WORK_PROCESSES=0`` runs the jobs in the calling thread instead (see the README's
+settings).
 
 A worker that dies mid-job (killed, out of memory) answers :class:`WorkerLostError` (503)
 and the pool is replaced, so the next job runs. The workers run at a lower CPU priority
@@ -128,16 +130,19 @@ def _worker_start() -> None:
 
 
 def fit_job(
-    sources: Sequence[tuple[str, str | None]],
+    sources: Sequence[tuple[str, str | None] | Any],
     options: dict[str, Any],
     labels: Sequence[str] | None,
 ) -> tuple[dict[str, Any], dict[str, Any], list[str]]:
-    """Read the demos at ``sources`` (MCAP path, pose topic) and fit one skill to them;
+    """Fit one skill to the demos at ``sources``: each an ``(MCAP path, pose topic)`` pair,
+    read here, or a decoded :class:`~app.demo.Demonstration` (sent as arrays, not read again);
     returns ``(skill.to_dict(), metrics, channels of the first demo)``. Raises ``FitError``
     or ``DemoFormatError`` as :func:`app.fitting.fit_skill_to_demos` and ``read_demo`` do."""
     from app.mcap import read_demo
 
-    demos = [read_demo(Path(path), topic=topic) for path, topic in sources]
+    demos = [
+        read_demo(Path(src[0]), topic=src[1]) if isinstance(src, tuple) else src for src in sources
+    ]
     return fit_demos_job(demos, options, labels)
 
 

@@ -71,6 +71,33 @@ def test_the_tf_chain_composes_to_the_product_of_its_links(
     np.testing.assert_allclose(inv.position, -r.inv().apply(p), atol=CHAIN_TOL)
 
 
+def test_tf_messages_unlike_their_neighbours_are_each_decoded_right(tmp_path: Path) -> None:
+    """Most messages share one layout (decoded over whole blocks); some list the links in
+    another order or carry one more link: those are decoded on their own, rows kept in order."""
+    from scipy.spatial.transform import Rotation
+
+    msgs, t = rf.messages(4.0, 100.0, pose=False, joints=False)
+    T = rf._types(rf._store(False))
+    mixed = []
+    for j, (topic, type_name, ns, m) in enumerate(msgs):
+        if topic == "/tf" and j % 7 == 3:
+            m = T["tf"](transforms=list(reversed(m.transforms)))
+        elif topic == "/tf" and j % 11 == 5:
+            tool = rf._tstamped(T, ns, "hand", "tool", [0.0, 0.0, 0.1], Rotation.identity(), False)
+            m = T["tf"](transforms=[*m.transforms, tool])
+        mixed.append((topic, type_name, ns, m))
+    path = rf.storage_file(rf.write_ros2(tmp_path / "mixed", mixed, "sqlite3"))
+    demo = read_demo(path, TF)
+    p, q = rf.chain_truth(t)
+    assert demo.n_samples == 400
+    np.testing.assert_allclose(demo.t, t, atol=1e-9)
+    np.testing.assert_allclose(demo.position, p, atol=CHAIN_TOL)
+    assert _same_rotation(demo.orientation, q) < CHAIN_TOL
+    tool = read_demo(path, ImportOptions(parent_frame="hand", child_frame="tool"))
+    assert tool.n_samples == sum(1 for j in range(1, 401) if j % 11 == 5 and j % 7 != 3)
+    np.testing.assert_allclose(tool.position, np.tile([0.0, 0.0, 0.1], (tool.n_samples, 1)))
+
+
 @pytest.mark.parametrize("kind", ["db3", "mcap", "bag-lz4"])
 def test_pose_stamped_and_joint_states_are_read(bags: dict[str, Path], kind: str) -> None:
     demo = read_demo(bags[kind], ImportOptions(topic="/pose"))

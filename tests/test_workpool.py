@@ -3,16 +3,19 @@ threads; a worker killed mid-job answers 503 with a detail and the next job runs
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
 
+from app.demo import Demonstration
 from app.fitting import FitError
 from app.main import create_app
 from app.settings import Settings
@@ -50,6 +53,32 @@ def test_the_route_fits_in_a_worker_process_and_stores_the_model(pooled: TestCli
     assert two.status_code == 201, two.text
     assert [d["demo_id"] for d in two.json()["metrics"]["demos"]] == two.json()["demo_ids"]
     assert two.json()["demo_ids"][0] == demo_id
+
+
+def test_an_uploaded_demo_goes_to_the_worker_decoded_and_fits_as_its_file_does(
+    pooled: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    pool = pooled.app.state.pool  # type: ignore[attr-defined]
+    real_run = pool.run
+    sent: list[object] = []
+
+    def spy(fn: Any, *args: Any) -> Any:
+        if fn is fit_job:
+            sent.extend(args[0])
+        return real_run(fn, *args)
+
+    monkeypatch.setattr(pool, "run", spy)
+    demo_id = _upload(pooled, n_cycles=6, seed=3)
+    r = pooled.post("/api/models", json={"demo_id": demo_id, "n_basis": 15})
+    assert r.status_code == 201, r.text
+    # decoded once, at upload: the worker got the arrays, not the path to read again
+    assert len(sent) == 1 and isinstance(sent[0], Demonstration)
+    store = pooled.app.state.store  # type: ignore[attr-defined]
+    by_file, _, _ = real_run(
+        fit_job, [(str(store.demo_path(demo_id)), None)], {"n_basis": 15}, None
+    )
+    stored = pooled.get(f"/api/models/{r.json()['id']}").json()
+    assert stored == json.loads(json.dumps(by_file))
 
 
 def test_rollouts_run_in_a_worker_and_match_the_in_thread_answer(

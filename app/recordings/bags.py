@@ -11,6 +11,7 @@ from __future__ import annotations
 import bz2
 import sqlite3
 import time
+from operator import itemgetter
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +26,7 @@ ROS1_MAGIC = b"#ROSBAG V2.0\n"
 MIN_CDR_BYTES = 12
 #: rows fetched from sqlite at once
 BATCH_ROWS = 20_000
+_FIRST, _SECOND = itemgetter(0), itemgetter(1)
 #: longest a sqlite query may run before it is stopped (a view or a damaged file)
 SQLITE_DEADLINE_S = 60.0
 
@@ -78,7 +80,8 @@ def read_db3(
             )
             n = 0
             while rows := cur.fetchmany(BATCH_ROWS):
-                log, datas = zip(*rows, strict=True)
+                log = list(map(_FIRST, rows))
+                datas = list(map(_SECOND, rows))
                 least = min(map(len, datas))
                 if least < MIN_CDR_BYTES:
                     raise CorruptRecordingError(
@@ -88,7 +91,7 @@ def read_db3(
                 n += len(rows)
                 total += len(rows)
                 _limit_messages(total, limits)
-                sink.feed(name, type_name, flavour, list(log), list(datas))
+                sink.feed(name, type_name, flavour, log, datas)
             counts[tid] = n
         listing = [(str(name), str(t), int(counts.get(tid, -1))) for tid, name, t, _ in topics]
     except sqlite3.OperationalError as exc:

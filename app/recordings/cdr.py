@@ -280,8 +280,13 @@ def _decode_group(
         vals = np.empty((m, k, 7))
         for j in range(k):
             stamps[:, j] = _stamps(sub, m, size, lay.stamps[j], lay.end)
-            for c in range(7):
-                vals[:, j, c] = _column(sub, m, size, lay.doubles[j] + 8 * c, lay.end + "f8")
+            vals[:, j] = np.ndarray(
+                (m, 7),
+                dtype=lay.end + "f8",
+                buffer=sub,
+                offset=lay.doubles[j],
+                strides=(size, 8),
+            )
         parts.append(
             PoseRows(
                 np.repeat(index[good], k),

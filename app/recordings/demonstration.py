@@ -129,14 +129,15 @@ def times(topic: str, stamps: ArrayLike, log_ns: ArrayLike, what: str) -> NDArra
 
 def check_finite(a: Array, what: str, topic: str, bound: float | None = None) -> None:
     flat = a.reshape(len(a), -1)
-    bad = ~np.isfinite(flat).all(axis=1)
-    if bad.any():
+    finite = np.isfinite(flat)
+    if not finite.all():  # where, only when there is something to report
+        bad = ~finite.all(axis=1)
         i = int(np.flatnonzero(bad)[0])
         raise UnusableDemoError(
             f"{what} holds NaN or infinite values ({int(bad.sum())} samples, first at sample "
             f"{i} of {topic})"
         )
-    if bound is not None and flat.size:
+    if bound is not None and flat.size and float(np.abs(flat).max()) > bound:
         big = (np.abs(flat) > bound).any(axis=1)
         if big.any():
             i = int(np.flatnonzero(big)[0])
@@ -203,6 +204,10 @@ def read_joints(
     return None, [], None, None, None
 
 
+_NO_NS = np.zeros(0, dtype=np.int64)
+_NO_VALUES = np.zeros((0, 7))
+
+
 def tf_links(dec: Decoded) -> dict[str, tf.Link]:
     """Every parent -> child link of the tf channels (``/tf``, ``/tf_static`` and any other
     TFMessage or TransformStamped channel), keyed by child frame."""
@@ -210,25 +215,27 @@ def tf_links(dec: Decoded) -> dict[str, tf.Link]:
     for s in dec.series.values():
         if s.kind not in ("tf", "transform") or not s.stamp:
             continue
-        log, stamps, vals = s.rows()
-        ns = np.where(stamps > 0, stamps, log)
         static = "static" in s.topic
-        codes, pairs = s.frames()
-        for k, (par, chi) in enumerate(pairs):
-            sel = codes == k
-            rows.setdefault((par, chi), []).append((ns[sel], vals[sel], static, s.topic))
+        by_pair = s.by_pair()
+        for k, (par, chi) in enumerate(s.pairs):
+            log, stamps, vals = by_pair.get(k) or (_NO_NS, _NO_NS, _NO_VALUES)
+            ns = np.where(stamps > 0, stamps, log)
+            rows.setdefault((par, chi), []).append((ns, vals, static, s.topic))
     links: dict[str, tf.Link] = {}
     for (par, chi), parts in rows.items():
         if not chi or (chi in links and links[chi].parent != par):
             continue  # a frame with two parents: the first wins, as in tf2
-        ns = np.concatenate([p[0] for p in parts])
-        vals = np.concatenate([p[1] for p in parts])
+        ns = parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+        vals = parts[0][1] if len(parts) == 1 else np.concatenate([p[1] for p in parts])
         static = all(p[2] for p in parts)
-        if len(parts) > 1 or not np.all(np.diff(ns) > 0):
+        rising = np.diff(ns) > 0
+        if len(parts) > 1 or not rising.all():
             order = np.argsort(ns, kind="stable")
             ns, vals = ns[order], vals[order]
-        keep = np.r_[True, np.diff(ns) > 0]  # repeated stamps: the first
-        ns, vals = ns[keep], vals[keep]
+            rising = np.diff(ns) > 0
+        if not rising.all():  # repeated stamps: the first
+            keep = np.r_[True, rising]
+            ns, vals = ns[keep], vals[keep]
         check_finite(vals, f"transform {par} -> {chi}", parts[0][3], MAX_ABS_POSITION_M)
         links[chi] = tf.Link(
             par,

@@ -54,6 +54,30 @@ class Series:
             return z, z, np.zeros((0, 7 if self.kind != "stiffness" else 9))
         return np.concatenate(self.log), np.concatenate(self.stamp), np.concatenate(self.values)
 
+    def by_pair(self) -> dict[int, tuple[NDArray[np.int64], NDArray[np.int64], Any]]:
+        """Per frame pair (its index in :attr:`pairs`) the log times, stamps and values of its
+        rows, in row order. A batch whose messages each hold the same pairs in the same order
+        (a TFMessage of a fixed set of links) is cut into strided slices, not searched."""
+        parts: dict[int, list[tuple[Any, Any, Any]]] = {}
+        batches = zip(self.log, self.stamp, self.values, self.codes, strict=True)
+        for log, stamp, vals, codes in batches:
+            k = _period(codes)
+            if k:
+                for j, code in enumerate(codes[:k].tolist()):
+                    parts.setdefault(code, []).append((log[j::k], stamp[j::k], vals[j::k]))
+                continue
+            for code in np.unique(codes).tolist():
+                sel = codes == code
+                parts.setdefault(code, []).append((log[sel], stamp[sel], vals[sel]))
+        out: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], Any]] = {}
+        for code, got in parts.items():
+            out[code] = (
+                np.concatenate([g[0] for g in got]),
+                np.concatenate([g[1] for g in got]),
+                np.concatenate([g[2] for g in got]),
+            )
+        return out
+
     def frames(self) -> tuple[NDArray[np.int32], list[tuple[str, str]]]:
         """Per row the index of its (parent, child) frame names, and the names."""
         codes = np.concatenate(self.codes) if self.codes else np.zeros(0, dtype=np.int32)
@@ -136,6 +160,18 @@ class SeriesSink:
         if flavour == "protobuf":
             return decoders.protobuf_poses(topic, schema, kind, self._protobuf[topic], datas)
         return decoders.ros_poses(topic, schema, datas, flavour == "ros1")
+
+
+def _period(codes: NDArray[np.int32]) -> int:
+    """``k`` when ``codes`` is its first ``k`` (distinct) values repeated, else 0."""
+    n = len(codes)
+    if not n:
+        return 0
+    starts = np.flatnonzero(codes == codes[0])
+    k = int(starts[1]) if len(starts) > 1 else n
+    if n % k or len(starts) != n // k or len(set(codes[:k].tolist())) != k:
+        return 0
+    return k if bool((codes.reshape(-1, k) == codes[:k]).all()) else 0
 
 
 def _held(s: Series) -> int:

@@ -13,6 +13,7 @@ Quaternions are w, x, y, z here.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -80,6 +81,53 @@ def sample(link: Link, t: NDArray[np.int64]) -> tuple[Array, Array]:
     return p, slerp(link.rotation[i], link.rotation[i + 1], w)
 
 
+# The chain is multiplied out on columns (x, y, z and w, x, y, z as separate contiguous arrays,
+# or scalars for a static link): the same products and sums in the same order as
+# :func:`compose` and :func:`invert`, so the same numbers, without strided rows.
+Columns = tuple[list[Any], list[Any]]
+
+
+def _columns(p: Array, q: Array) -> Columns:
+    def split(a: Array) -> list[Any]:
+        if a.strides[0] == 0:  # one row broadcast (a static link)
+            return [a[0, j] for j in range(a.shape[1])]
+        return list(np.ascontiguousarray(a.T))
+
+    return split(p), split(q)
+
+
+def _cross(a: list[Any], b: list[Any]) -> list[Any]:
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
+
+
+def _rotate(q: list[Any], v: list[Any]) -> list[Any]:
+    qv = q[1:]
+    t = [2.0 * c for c in _cross(qv, v)]
+    c2 = _cross(qv, t)
+    return [v[i] + q[0] * t[i] + c2[i] for i in range(3)]
+
+
+def _compose(a: Columns, b: Columns) -> Columns:
+    (p1, q1), (p2, q2) = a, b
+    r = _rotate(q1, p2)
+    aw, ax, ay, az = q1
+    bw, bx, by, bz = q2
+    return [p1[i] + r[i] for i in range(3)], [
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ]
+
+
+def _invert(a: Columns) -> Columns:
+    p, q = a
+    qi = [q[0], q[1] * -1.0, q[2] * -1.0, q[3] * -1.0]
+    return [-c for c in _rotate(qi, p)], qi
+
+
 def frames_of(links: dict[str, Link]) -> list[str]:
     names = {link.parent for link in links.values()} | set(links)
     return sorted(names)
@@ -140,15 +188,19 @@ def resolve(links: dict[str, Link], parent_frame: str, child_frame: str) -> Reso
     for lk in dynamic:
         keep &= (t >= lk.stamps[0]) & (t <= lk.stamps[-1])
     t = t[keep]
+    # parent_frame -> common: inverses of the links above parent_frame, nearest first; then
+    # down to child_frame. The first link is taken as it is (composing it with the identity
+    # changes nothing).
+    steps = [_invert(_columns(*sample(links[f], t))) for f in up]
+    steps += [_columns(*sample(links[f], t)) for f in reversed(down)]
+    acc = steps[0]
+    for step in steps[1:]:
+        acc = _compose(acc, step)
     n = len(t)
-    pos = np.zeros((n, 3))
-    rot = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (n, 1))
-    # parent_frame -> common: inverses of the links above parent_frame, nearest first
-    for f in up:
-        p, q = sample(links[f], t)
-        pos, rot = compose(pos, rot, *invert(p, q))
-    for f in reversed(down):
-        p, q = sample(links[f], t)
-        pos, rot = compose(pos, rot, p, q)
+    pos, rot = np.empty((n, 3)), np.empty((n, 4))
+    for j in range(3):
+        pos[:, j] = acc[0][j]
+    for j in range(4):
+        rot[:, j] = acc[1][j]
     chain = [*up, common, *reversed(down)]
     return Resolved(t, pos, rot, chain, int((~keep).sum()))

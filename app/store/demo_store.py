@@ -362,6 +362,15 @@ class DemoStore:
         with self._lock:
             return self.demos.get(demo_id)
 
+    def cached_demo(self, demo_id: str) -> Demonstration | None:
+        """The decoded demonstration if it is held in memory (decoded when it was stored or
+        last loaded), else None; nothing is read."""
+        with self._lock:
+            demo = self._cache.get(demo_id)
+            if demo is not None:
+                self._cache.move_to_end(demo_id)
+            return demo
+
     def load_demo(self, demo_id: str) -> Demonstration:
         """The decoded demonstration (the pose topic chosen at insert)."""
         summary = self.get_demo(demo_id)
