@@ -248,7 +248,7 @@ def json_stiffness(topic: str, schema: str, datas: list[bytes]) -> tuple[NDArray
                 st = np.fromiter(map(_SEC, ts), np.int64, n) * 1_000_000_000
                 st += np.fromiter(map(_NSEC, ts), np.int64, n)
                 mats = list(map(_MATRIX, fast))
-                if all(len(r) == 9 for r in mats):
+                if not n or (min(map(len, mats)) == 9 and sum(map(len, mats)) == 9 * n):
                     k = np.fromiter(chain.from_iterable(mats), np.float64, 9 * n).reshape(n, 9)
                     st_parts.append(st)
                     k_parts.append(k)

@@ -117,7 +117,7 @@ class SeriesSink:
             raise UnusableDemoError(
                 f"log times of {topic} lie beyond the year 2262 (64-bit nanoseconds)"
             ) from None
-        before = _held(s)
+        parts = len(s.log), len(s.joint_cols)
         if kind in ("pose", "transform", "tf"):
             rows = self._poses(topic, schema, flavour, kind, datas)
             s.log.append(log[rows.msg])
@@ -148,7 +148,7 @@ class SeriesSink:
             s.stamp.append(stamps)
             s.joint_cols.append(cols)
         s.n_messages += len(datas)
-        self.budget.take(_held(s) - before, f"the decoded samples of {topic}")
+        self.budget.take(_held(s, *parts), f"the decoded samples of {topic}")
 
     def _poses(
         self, topic: str, schema: str, flavour: str, kind: str, datas: list[bytes]
@@ -174,8 +174,9 @@ def _period(codes: NDArray[np.int32]) -> int:
     return k if bool((codes.reshape(-1, k) == codes[:k]).all()) else 0
 
 
-def _held(s: Series) -> int:
-    n = sum(a.nbytes for a in s.log) + sum(a.nbytes for a in s.stamp)
-    n += sum(a.nbytes for a in s.values) + sum(a.nbytes for a in s.codes)
-    n += sum(c.nbytes for cols in s.joint_cols for c in cols if c is not None)
+def _held(s: Series, start: int = 0, joint_start: int = 0) -> int:
+    """Bytes of the columns of ``s`` from batch ``start`` (joint columns: ``joint_start``) on."""
+    n = sum(a.nbytes for a in s.log[start:]) + sum(a.nbytes for a in s.stamp[start:])
+    n += sum(a.nbytes for a in s.values[start:]) + sum(a.nbytes for a in s.codes[start:])
+    n += sum(c.nbytes for cols in s.joint_cols[joint_start:] for c in cols if c is not None)
     return n
