@@ -4,7 +4,8 @@
     .venv/bin/python bench/bench_import.py [--quick]
 
 Figures (see README "Recordings"): the 60 s, 500 Hz pose + stiffness demo read at >= 100 MB/s
-of uncompressed message data; upload + fit <= 1.3x ``Skill.fit`` of the same arrays; the
+of uncompressed message data; upload + fit <= 1.3x ``Skill.fit`` of the same arrays (measured
+with the work pool on, as ``rpdmp serve`` runs, and off; the steps of the route timed alone); the
 10-minute bag (/tf at 1 kHz, a 3-link chain) imported in < 2 s, the composed pose equal to the
 chain's product to 1e-9; every hostile input refused (or read) in < 2 s within 4x its size +
 200 MB above idle.
@@ -33,6 +34,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from fastapi.testclient import TestClient  # noqa: E402
 
+from app.demo import Demonstration  # noqa: E402
 from app.main import create_app  # noqa: E402
 from app.recordings import ImportOptions, read_demo, write_demo  # noqa: E402
 from app.recordings.reader import read_raw_from  # noqa: E402
@@ -60,6 +62,119 @@ def table(title: str, header: tuple[str, ...], rows: list[tuple[object, ...]]) -
         print("| " + " | ".join(cells) + " |")
 
 
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def cpu_timed(fn: Callable[[], object], repeats: int) -> float:
+    """Median process CPU time (s) of ``fn``."""
+    out = []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        fn()
+        out.append(time.process_time() - t0)
+    return statistics.median(out)
+
+
+def route_steps(d: Demonstration, data: bytes, repeats: int) -> list[tuple[object, ...]]:
+    """The steps of the upload and fit routes, each timed alone (median wall ms)."""
+    from app.fitting import check_demo_usable
+    from app.modelling import fit_and_store
+    from app.recordings import ReadLimits
+    from app.store import DemoStore
+    from app.store.demo_store import file_sha256
+    from app.store.summaries import demo_summary
+
+    limits = ReadLimits.for_file(len(data))
+    loaded = read_demo(data)
+    rows: list[tuple[object, ...]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        store = DemoStore(Path(tmp) / "store")
+        path = Path(tmp) / "d.mcap"
+        path.write_bytes(data)
+        ids: list[str] = []
+
+        def store_file() -> None:  # the whole of storing an upload, decode included
+            vbuf = io.BytesIO()
+            write_demo(dataclasses.replace(d, name=f"step {len(ids)}"), vbuf)
+            up = store.tmp_dir / "x.upload"
+            up.write_bytes(vbuf.getvalue())
+            t0 = time.perf_counter()
+            s = store.add_demo_file(
+                up, move=True, dedupe=True, check=check_demo_usable, limits=limits
+            )
+            times.append(time.perf_counter() - t0)
+            ids.append(s["id"])
+
+        times: list[float] = []
+        for _ in range(repeats):
+            store_file()
+        steps: tuple[tuple[str, Callable[[], object]], ...] = (
+            ("  sha256 of the file", lambda: file_sha256(path)),
+            ("  read_demo (decode + validate)", lambda: read_demo(path, limits=limits)),
+            ("  check_demo_usable", lambda: check_demo_usable(loaded)),
+            ("  summary (period estimate)", lambda: demo_summary(loaded, "x", "x", len(data))),
+        )
+        for label, step in steps:
+            rows.append((label, timed(step, repeats) * 1e3, ""))
+        rows.append(
+            (
+                "  store.add_demo_file (all of the above, sidecar, index)",
+                statistics.median(times) * 1e3,
+                "",
+            )
+        )
+        rows.append(
+            (
+                "  fit_and_store (demo held decoded, no pool)",
+                timed(lambda: fit_and_store(store, ids[-1], {}), repeats) * 1e3,
+                "",
+            )
+        )
+    return rows
+
+
+def upload_and_fit(
+    variants: list[bytes], fit_alone: Callable[[], None], repeats: int, pool: bool
+) -> tuple[float, float, float, float]:
+    """Median ms of: Skill.fit alone, upload + fit, upload, fit request (interleaved, so both
+    see the same load), through the HTTP routes with the work pool on or off."""
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = Settings(
+            data_dir=Path(tmp) / "recordings",
+            simulation=False,
+            work_processes=pool,
+            heavy_workers=1,
+        )
+        with TestClient(create_app(settings)) as client:
+            up_t: list[float] = []
+            fit_req_t: list[float] = []
+
+            def upload_fit() -> None:
+                t0 = time.perf_counter()
+                r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
+                assert r.status_code == 201, r.text
+                t1 = time.perf_counter()
+                r = client.post("/api/models", json={"demo_id": r.json()["id"]})
+                assert r.status_code == 201, r.text
+                up_t.append(t1 - t0)
+                fit_req_t.append(time.perf_counter() - t1)
+
+            upload_fit()
+            up_t.clear()
+            fit_req_t.clear()
+            fit_t, both_t = [], []
+            for _ in range(repeats):
+                fit_t.append(timed(fit_alone, 1))
+                both_t.append(timed(upload_fit, 1))
+    return (
+        statistics.median(fit_t) * 1e3,
+        statistics.median(both_t) * 1e3,
+        statistics.median(up_t) * 1e3,
+        statistics.median(fit_req_t) * 1e3,
+    )
+
+
 def bench_read_and_fit(repeats: int) -> None:
     d = demo(60.0, 500.0, joints=False)
     buf = io.BytesIO()
@@ -67,13 +182,9 @@ def bench_read_and_fit(repeats: int) -> None:
     data = buf.getvalue()
     raw = read_raw_from(data)
     payload = sum(len(m) for tp in raw.topics.values() for m in tp.data)
+    read_demo(data)
     read_s = timed(lambda: read_demo(data), repeats)
-    cpu = []
-    for _ in range(repeats):
-        t0 = time.process_time()
-        read_demo(data)
-        cpu.append(time.process_time() - t0)
-    read_cpu = statistics.median(cpu)
+    read_cpu = cpu_timed(lambda: read_demo(data), repeats)
     loaded = read_demo(data)
 
     def fit_alone() -> None:
@@ -87,38 +198,44 @@ def bench_read_and_fit(repeats: int) -> None:
     # every upload a file of its own (another name in its metadata): identical bytes would
     # be recognised as already stored and not read again
     variants = []
-    for i in range(repeats + 1):
+    for i in range(2 * repeats + 2):
         vbuf = io.BytesIO()
         write_demo(dataclasses.replace(d, name=f"bench {i}"), vbuf)
         variants.append(vbuf.getvalue())
-
-    with tempfile.TemporaryDirectory() as tmp:
-        settings = Settings(data_dir=Path(tmp) / "recordings", simulation=False)
-        with TestClient(create_app(settings)) as client:
-
-            def upload_fit() -> None:
-                r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
-                assert r.status_code == 201, r.text
-                r = client.post("/api/models", json={"demo_id": r.json()["id"]})
-                assert r.status_code == 201, r.text
-
-            upload_fit()
-            # interleaved, so both see the same load on the machine
-            fit_t, both_t = [], []
-            for _ in range(repeats):
-                fit_t.append(timed(fit_alone, 1))
-                both_t.append(timed(upload_fit, 1))
-    fit_s, both_s = statistics.median(fit_t), statistics.median(both_t)
+    rows: list[tuple[object, ...]] = [
+        (
+            "read_demo (wall)",
+            read_s * 1e3,
+            f"{payload / read_s / 1e6:.0f} MB/s (>= 100) {verdict(payload / read_s >= 100e6)}",
+        ),
+        (
+            "read_demo (CPU)",
+            read_cpu * 1e3,
+            f"{payload / read_cpu / 1e6:.0f} MB/s (>= 100) {verdict(payload / read_cpu >= 100e6)}",
+        ),
+    ]
+    for pool in (True, False):
+        fit_ms, both_ms, up_ms, req_ms = upload_and_fit(variants, fit_alone, repeats, pool)
+        how = "work pool on, as `rpdmp serve` runs" if pool else "work pool off"
+        ratio = both_ms / fit_ms
+        rows += [
+            (f"Skill.fit of the arrays ({how})", fit_ms, ""),
+            (
+                f"upload + fit (HTTP, {how})",
+                both_ms,
+                f"{ratio:.2f}x Skill.fit (<= 1.3) {verdict(ratio <= 1.3)}"
+                + (" <- the figure" if pool else ""),
+            ),
+            ("  POST /api/demos", up_ms, ""),
+            ("  POST /api/models", req_ms, ""),
+        ]
+    rows += route_steps(d, data, repeats)
     table(
         f"Read and fit: 60 s at 500 Hz, poses + stiffness ({len(d.t)} + {len(d.t)} messages, "
-        f"file {len(data) / 1e6:.2f} MB, {payload / 1e6:.2f} MB of message data)",
+        f"file {len(data) / 1e6:.2f} MB, {payload / 1e6:.2f} MB of message data); "
+        f"load average {os.getloadavg()[0]:.2f}",
         ("step", "median ms", "figure"),
-        [
-            ("read_demo (wall)", read_s * 1e3, f"{payload / read_s / 1e6:.0f} MB/s (>= 100)"),
-            ("read_demo (CPU)", read_cpu * 1e3, f"{payload / read_cpu / 1e6:.0f} MB/s"),
-            ("Skill.fit of the arrays", fit_s * 1e3, ""),
-            ("upload + fit (HTTP)", both_s * 1e3, f"{both_s / fit_s:.2f}x Skill.fit (<= 1.3)"),
-        ],
+        rows,
     )
 
 
@@ -187,15 +304,24 @@ def bench_tf_bag(minutes: float, repeats: int) -> None:
         size = db3.stat().st_size
     table(
         f"ROS 2 .db3 bag: {minutes:g} min of /tf at 1 kHz (3 dynamic links + 1 static), "
-        f"{len(t)} messages, {size / 1e6:.0f} MB (written in {made:.0f} s)",
+        f"{len(t)} messages, {size / 1e6:.0f} MB (written in {made:.0f} s); "
+        f"load average {os.getloadavg()[0]:.2f}",
         ("step", "value", "figure"),
         [
-            ("import world -> hand (median s)", statistics.median(best), "< 2 s"),
+            (
+                "import world -> hand (median s)",
+                statistics.median(best),
+                f"< 2 s {verdict(statistics.median(best) < 2)}",
+            ),
             ("import (min s)", min(best), ""),
-            ("import (CPU s, median)", statistics.median(cpu), "< 2 s"),
-            ("poses", d.n_samples, ""),
-            ("max |position - chain product| (m)", dp, "<= 1e-9"),
-            ("max |1 - |<q, chain product>|| ", dq, "<= 1e-9"),
+            (
+                "import (CPU s, median)",
+                statistics.median(cpu),
+                f"< 2 s {verdict(statistics.median(cpu) < 2)}",
+            ),
+            ("poses", d.n_samples, f"{len(t)} {verdict(d.n_samples == len(t))}"),
+            ("max |position - chain product| (m)", dp, f"<= 1e-9 {verdict(dp <= 1e-9)}"),
+            ("max |1 - |<q, chain product>|| ", dq, f"<= 1e-9 {verdict(dq <= 1e-9)}"),
         ],
     )
 
@@ -362,6 +488,7 @@ def bench_hostile() -> None:
             got = measure(path, opts, via)
             budget = 4 * min(size, stored if stored else size) + 200 * 2**20
             peak = int(got["peak"])  # type: ignore[call-overload]
+            ok = float(got["s"]) < 2 and peak < min(budget, 300 * 10**6)  # type: ignore[arg-type]
             rows.append(
                 (
                     label,
@@ -369,13 +496,14 @@ def bench_hostile() -> None:
                     f"{got['s']:.2f}",
                     f"{peak / 2**20:.0f}",
                     f"{budget / 2**20:.0f}",
+                    verdict(ok),
                     str(got["outcome"])[:90],
                 )
             )
     table(
         "Hostile inputs (fresh process each; peak RSS above idle; budget 4x the bytes on disk + "
         "200 MiB; target < 2 s and < 300 MB)",
-        ("input", "file MiB", "s", "peak MiB", "budget MiB", "outcome"),
+        ("input", "file MiB", "s", "peak MiB", "budget MiB", "< 2 s and budget", "outcome"),
         rows,
     )
 

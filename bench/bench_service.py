@@ -1,4 +1,5 @@
-"""Service benchmarks: upload-to-model latency, listing 1000 demos, MCAP write/read throughput.
+"""Service benchmarks: upload-to-model latency (work pool on and off), listing 1000 demos, MCAP
+write/read throughput.
 
     .venv/bin/python bench/bench_service.py [--quick]
 
@@ -12,6 +13,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as `rpdmp serve` runs (before numpy)
 
 import argparse
+import dataclasses
 import io
 import statistics
 import sys
@@ -30,6 +32,7 @@ from app.demo import Demonstration
 from app.fitting import fit_skill
 from app.main import create_app
 from app.recordings import read_demo, write_demo
+from app.recordings.reader import read_raw_from
 from app.settings import Settings
 from app.store import DemoStore, estimate_demo_period
 
@@ -76,18 +79,34 @@ def table(title: str, header: tuple[str, ...], rows: list[tuple[object, ...]]) -
         print("| " + " | ".join(cells) + " |")
 
 
-def bench_upload_to_model(repeats: int) -> None:
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def bench_upload_to_model(repeats: int, pool: bool) -> None:
     d = demo(60.0, 500.0, joints=False)
     buf = io.BytesIO()
     write_demo(d, buf)
     data = buf.getvalue()
+    # every upload a file of its own (another name in its metadata): identical bytes are
+    # recognised as already stored (200) and not read again
+    variants = []
+    for i in range(3 * repeats + 1):
+        vbuf = io.BytesIO()
+        write_demo(dataclasses.replace(d, name=f"bench {i}"), vbuf)
+        variants.append(vbuf.getvalue())
     rows: list[tuple[object, ...]] = []
     with tempfile.TemporaryDirectory() as tmp:
-        settings = Settings(data_dir=Path(tmp) / "recordings", simulation=False)
+        settings = Settings(
+            data_dir=Path(tmp) / "recordings",
+            simulation=False,
+            work_processes=pool,
+            heavy_workers=1,
+        )
         with TestClient(create_app(settings)) as client:
 
             def upload() -> str:
-                r = client.post("/api/demos", files={"file": ("d.mcap", data)})
+                r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
                 assert r.status_code == 201, r.text
                 return str(r.json()["id"])
 
@@ -107,7 +126,8 @@ def bench_upload_to_model(repeats: int) -> None:
                 ("upload + fit", both),
             ):
                 med, best = timed(fn, repeats)
-                rows.append((label, med * 1e3, best * 1e3))
+                target = f"< 300 ms {verdict(med < 0.3)}" if fn is both else ""
+                rows.append((label, med * 1e3, best * 1e3, target))
     loaded = read_demo(data)
     steps: tuple[tuple[str, Callable[[], object]], ...] = (
         ("  read + validate MCAP", lambda: read_demo(data)),
@@ -116,11 +136,12 @@ def bench_upload_to_model(repeats: int) -> None:
     )
     for label, step in steps:
         med, best = timed(step, repeats)
-        rows.append((label, med * 1e3, best * 1e3))
+        rows.append((label, med * 1e3, best * 1e3, ""))
+    how = "work pool on, as `rpdmp serve` runs" if pool else "work pool off"
     table(
         f"Upload-to-model, 60 s at 500 Hz ({len(d.t)} poses + stiffness, {len(data) / 1e6:.1f} "
-        f"MB), target < 300 ms",
-        ("step", "median ms", "min ms"),
+        f"MB), {how}, target < 300 ms; load average {os.getloadavg()[0]:.2f}",
+        ("step", "median ms", "min ms", "target"),
         rows,
     )
 
@@ -170,6 +191,7 @@ def bench_throughput(repeats: int) -> None:
         size = len(buf.getvalue())
         w_med, _ = timed(lambda d=d: write_demo(d, io.BytesIO()), repeats)  # type: ignore[misc]
         data = buf.getvalue()
+        payload = sum(len(m) for tp in read_raw_from(data).topics.values() for m in tp.data)
         r_med, _ = timed(lambda data=data: read_demo(data), repeats)  # type: ignore[misc]
         label = "poses + stiffness" + (" + joints" if joints else "")
         rows.append(
@@ -180,11 +202,20 @@ def bench_throughput(repeats: int) -> None:
                 n_msgs / w_med / 1e3,
                 n_msgs / r_med / 1e3,
                 size / r_med / 1e6,
+                f"{payload / r_med / 1e6:.0f} (>= 100) {verdict(payload / r_med >= 100e6)}",
             )
         )
     table(
-        "MCAP throughput (studio layout, 60 s at 500 Hz, zstd chunks)",
-        ("channels", "messages", "file MB", "write k msg/s", "read k msg/s", "read MB/s"),
+        "MCAP throughput (studio layout, 60 s at 500 Hz, zstd chunks; wall time, medians)",
+        (
+            "channels",
+            "messages",
+            "file MB",
+            "write k msg/s",
+            "read k msg/s",
+            "read file MB/s",
+            "read message-data MB/s",
+        ),
         rows,
     )
 
@@ -195,7 +226,8 @@ def main() -> None:
     args = parser.parse_args()
     repeats = 3 if args.quick else 7
     print(f"python {sys.version.split()[0]}, numpy {np.__version__}, {os.cpu_count()} cores")
-    bench_upload_to_model(repeats)
+    bench_upload_to_model(repeats, pool=True)
+    bench_upload_to_model(repeats, pool=False)
     bench_list(200 if args.quick else 1000, repeats)
     bench_throughput(repeats)
 

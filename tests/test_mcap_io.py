@@ -177,6 +177,51 @@ def test_backwards_timestamps_are_refused() -> None:
         read_demo(pose_file(poses))
 
 
+@pytest.mark.parametrize(
+    ("matrix", "detail"),
+    [
+        ([[1.0] * 9, [1.0] * 9], None),
+        ([[1.0] * 9, [1.0] * 8], "must hold 9 numbers|malformed rpdmp.Stiffness"),
+        ([[1.0] * 8, [1.0] * 8], "must hold 9 numbers"),
+        ([[1.0] * 9, [1.0] * 10], "must hold 9 numbers|malformed rpdmp.Stiffness"),
+        ([[1.0] * 9, ["1"] + [1.0] * 8], None),
+        ([[1.0] * 9, [None] + [1.0] * 8], "stiffness holds NaN"),
+    ],
+)
+def test_stiffness_rows_must_hold_nine_numbers(matrix: list[list[Any]], detail: str | None) -> None:
+    """Typed decoding takes exactly 9 numbers; anything else is decoded again by the standard
+    library, which refuses it or reads it as it always did."""
+    buf = io.BytesIO()
+    w = Writer(buf)
+    w.start()
+    sid = w.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+    cid = w.register_channel("/ee_pose", "json", sid)
+    kid = w.register_channel(
+        "/stiffness", "json", w.register_schema("rpdmp.Stiffness", "jsonschema", b"{}")
+    )
+    for i, (ns, p, _) in enumerate(good_poses()):
+        pose = {
+            "timestamp": {"sec": ns // 10**9, "nsec": ns % 10**9},
+            "frame_id": "world",
+            "pose": {
+                "position": dict(zip("xyz", p, strict=True)),
+                "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+            },
+        }
+        w.add_message(cid, log_time=ns, data=json.dumps(pose).encode(), publish_time=ns)
+        row = matrix[min(i, 1)] if i in (0, 7) else matrix[0]
+        stiff = {"timestamp": pose["timestamp"], "frame_id": "world", "matrix": row}
+        w.add_message(kid, log_time=ns, data=json.dumps(stiff).encode(), publish_time=ns)
+    w.finish()
+    if detail is None:
+        demo = read_demo(buf.getvalue())
+        assert demo.stiffness is not None and demo.stiffness.shape == (40, 3, 3)
+        np.testing.assert_array_equal(demo.stiffness, np.ones((40, 3, 3)))
+    else:
+        with pytest.raises(UnusableDemoError, match=detail):
+            read_demo(buf.getvalue())
+
+
 def test_too_short() -> None:
     with pytest.raises(
         UnusableDemoError,

@@ -247,20 +247,15 @@ def json_stiffness(topic: str, schema: str, datas: list[bytes]) -> tuple[NDArray
                 ts = list(map(_TIMESTAMP, fast))
                 st = np.fromiter(map(_SEC, ts), np.int64, n) * 1_000_000_000
                 st += np.fromiter(map(_NSEC, ts), np.int64, n)
-                mats = list(map(_MATRIX, fast))
-                if not n or (min(map(len, mats)) == 9 and sum(map(len, mats)) == 9 * n):
-                    k = np.fromiter(chain.from_iterable(mats), np.float64, 9 * n).reshape(n, 9)
-                    st_parts.append(st)
-                    k_parts.append(k)
-                    continue
-                stamps = st.tolist()
-                rows = mats
-            else:
-                msgs = load_json(topic, schema, part)
-                stamps = [
-                    stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"], topic) for m in msgs
-                ]
-                rows = [m["matrix"] for m in msgs]
+                # typed as exactly 9 numbers (messages.Matrix3): another count is not "fast"
+                entries = map(messages.MATRIX_ENTRIES, map(_MATRIX, fast))
+                k = np.fromiter(chain.from_iterable(entries), np.float64, 9 * n).reshape(n, 9)
+                st_parts.append(st)
+                k_parts.append(k)
+                continue
+            msgs = load_json(topic, schema, part)
+            stamps = [stamp_ns(m["timestamp"]["sec"], m["timestamp"]["nsec"], topic) for m in msgs]
+            rows = [m["matrix"] for m in msgs]
             k = np.asarray(rows, dtype=np.float64)
         except UnusableDemoError:
             raise

@@ -12,6 +12,7 @@ Stamps are bounded so that ``sec * 1e9 + nsec`` fits a signed 64-bit nanosecond 
 
 from __future__ import annotations
 
+from operator import attrgetter
 from typing import Annotated, Any
 
 import msgspec
@@ -82,6 +83,32 @@ class JointState(msgspec.Struct, gc=False, kw_only=True):
     effort: list[float] = msgspec.field(default_factory=list)
 
 
+class Matrix3(msgspec.Struct, array_like=True, gc=False, forbid_unknown_fields=True):
+    """A 3x3 matrix as the JSON array of its 9 entries, row-major: exactly 9 numbers (read as
+    one struct, not a list of 9 floats)."""
+
+    m00: float
+    m01: float
+    m02: float
+    m10: float
+    m11: float
+    m12: float
+    m20: float
+    m21: float
+    m22: float
+
+
+class StiffnessRead(msgspec.Struct, gc=False, kw_only=True):
+    """``rpdmp.Stiffness`` as it is read: the same JSON as :class:`Stiffness`."""
+
+    timestamp: Time
+    frame_id: str = ""
+    matrix: Matrix3
+
+
+#: the entries of a :class:`Matrix3`, row-major
+MATRIX_ENTRIES = attrgetter(*Matrix3.__struct_fields__)
+
 #: schema name -> message type
 MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {
     "foxglove.PoseInFrame": PoseInFrame,
@@ -89,10 +116,12 @@ MESSAGE_TYPES: dict[str, type[msgspec.Struct]] = {
     "rpdmp.Stiffness": Stiffness,
     "rpdmp.JointState": JointState,
 }
+#: schema name -> the type its messages are decoded as, where reading wants another shape
+READ_TYPES: dict[str, type[msgspec.Struct]] = {**MESSAGE_TYPES, "rpdmp.Stiffness": StiffnessRead}
 
 _DECODERS: dict[str, msgspec.json.Decoder[Any]] = {
     name: msgspec.json.Decoder(list[kind])  # type: ignore[valid-type]
-    for name, kind in MESSAGE_TYPES.items()
+    for name, kind in READ_TYPES.items()
 }
 _ENCODER = msgspec.json.Encoder()
 
