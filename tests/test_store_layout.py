@@ -7,6 +7,7 @@ identical bytes uploaded again answer with the stored demo."""
 from __future__ import annotations
 
 import errno
+import hashlib
 import json
 import shutil
 import tempfile
@@ -280,7 +281,7 @@ def test_identical_bytes_uploaded_again_answer_with_the_stored_demo(tmp_path: Pa
         again = _upload(c, data, name="second name")
         assert again.status_code == 200
         assert again.json() == first.json()  # the stored demo, its name as stored
-        assert len(first.json()["sha256"]) == 64
+        assert first.json()["sha256"] == hashlib.sha256(data).hexdigest()  # hashed as received
         other = _upload(c, mcap_bytes(periodic_demo(name="other")))
         assert other.status_code == 201 and other.json()["id"] != first.json()["id"]
         assert [d["id"] for d in c.get("/api/demos").json()] == [

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hashlib
 from pathlib import PurePath
 from typing import Annotated, Any
 
@@ -124,7 +125,8 @@ def upload_demo(
         file, topic, format, parent_frame, child_frame, markers, quaternion_order, units
     )
     with store.upload_file() as tmp:
-        copied = _copy_upload(file, tmp, limit)
+        digest = hashlib.sha256()
+        copied = _copy_upload(file, tmp, limit, digest)
         default = clean_label(PurePath(file.filename).stem) if file.filename else None
         limits = ReadLimits.for_file(copied, upload_limit=limit)
         with open(tmp, "rb") as f:
@@ -140,6 +142,7 @@ def upload_demo(
                 limits=limits,
                 check=check_demo_usable,
                 dedupe=True,
+                sha256=digest.hexdigest(),
             )
             if summary.pop("existing", False):
                 response.status_code = status.HTTP_200_OK
@@ -187,7 +190,8 @@ def _options(
     )
 
 
-def _copy_upload(file: UploadFile, tmp: Any, limit: int) -> int:
+def _copy_upload(file: UploadFile, tmp: Any, limit: int, digest: Any = None) -> int:
+    """Stream the upload into ``tmp`` (413 beyond ``limit``), hashing it into ``digest``."""
     with open(tmp, "wb") as out, storage_errors("the upload"):
         copied = 0
         while chunk := file.file.read(1 << 20):
@@ -195,6 +199,8 @@ def _copy_upload(file: UploadFile, tmp: Any, limit: int) -> int:
             if copied > limit:
                 raise HTTPException(413, detail=too_large_detail(limit))
             out.write(chunk)
+            if digest is not None:
+                digest.update(chunk)
     return copied
 
 

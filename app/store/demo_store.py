@@ -272,6 +272,7 @@ class DemoStore:
         limits: ReadLimits | None = None,
         check: Callable[[Demonstration], None] | None = None,
         dedupe: bool = False,
+        sha256: str | None = None,
     ) -> dict[str, Any]:
         """Validate an MCAP file by reading it, then store it unchanged; return its summary.
 
@@ -283,9 +284,11 @@ class DemoStore:
         ``check`` (which raises ValueError) refuses a decoded demonstration before it is stored.
         With ``dedupe=True``, bytes already stored (read through the same ``topic``) are not
         stored again: the stored demo's summary comes back with ``"existing": True``.
+        ``sha256``: the SHA-256 (hex) of ``source``'s bytes when the caller computed it while
+        receiving them (else the file is read once more to hash it).
         """
         size = len(source) if isinstance(source, bytes) else Path(source).stat().st_size
-        sha256 = file_sha256(source)
+        sha256 = sha256 or file_sha256(source)
         if dedupe:
             found = self.find_identical(sha256, size, topic)
             if found is not None:
