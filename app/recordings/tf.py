@@ -12,6 +12,7 @@ Quaternions are w, x, y, z here.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -191,10 +192,13 @@ def resolve(links: dict[str, Link], parent_frame: str, child_frame: str) -> Reso
     # parent_frame -> common: inverses of the links above parent_frame, nearest first; then
     # down to child_frame. The first link is taken as it is (composing it with the identity
     # changes nothing).
-    steps = [_invert(_columns(*sample(links[f], t))) for f in up]
-    steps += [_columns(*sample(links[f], t)) for f in reversed(down)]
-    acc = steps[0]
-    for step in steps[1:]:
+    # one link sampled at a time, so that only it and the product so far are held
+    steps = itertools.chain(
+        (_invert(_columns(*sample(links[f], t))) for f in up),
+        (_columns(*sample(links[f], t)) for f in reversed(down)),
+    )
+    acc = next(steps)
+    for step in steps:
         acc = _compose(acc, step)
     n = len(t)
     pos, rot = np.empty((n, 3)), np.empty((n, 4))
