@@ -54,6 +54,30 @@ class Series:
             return z, z, np.zeros((0, 7 if self.kind != "stiffness" else 9))
         return np.concatenate(self.log), np.concatenate(self.stamp), np.concatenate(self.values)
 
+    def by_pair(self) -> dict[int, tuple[NDArray[np.int64], NDArray[np.int64], Any]]:
+        """Per frame pair (its index in :attr:`pairs`) the log times, stamps and values of its
+        rows, in row order. A batch whose messages each hold the same pairs in the same order
+        (a TFMessage of a fixed set of links) is cut into strided slices, not searched."""
+        parts: dict[int, list[tuple[Any, Any, Any]]] = {}
+        batches = zip(self.log, self.stamp, self.values, self.codes, strict=True)
+        for log, stamp, vals, codes in batches:
+            k = _period(codes)
+            if k:
+                for j, code in enumerate(codes[:k].tolist()):
+                    parts.setdefault(code, []).append((log[j::k], stamp[j::k], vals[j::k]))
+                continue
+            for code in np.unique(codes).tolist():
+                sel = codes == code
+                parts.setdefault(code, []).append((log[sel], stamp[sel], vals[sel]))
+        out: dict[int, tuple[NDArray[np.int64], NDArray[np.int64], Any]] = {}
+        for code, got in parts.items():
+            out[code] = (
+                np.concatenate([g[0] for g in got]),
+                np.concatenate([g[1] for g in got]),
+                np.concatenate([g[2] for g in got]),
+            )
+        return out
+
     def frames(self) -> tuple[NDArray[np.int32], list[tuple[str, str]]]:
         """Per row the index of its (parent, child) frame names, and the names."""
         codes = np.concatenate(self.codes) if self.codes else np.zeros(0, dtype=np.int32)
@@ -93,7 +117,7 @@ class SeriesSink:
             raise UnusableDemoError(
                 f"log times of {topic} lie beyond the year 2262 (64-bit nanoseconds)"
             ) from None
-        before = _held(s)
+        parts = len(s.log), len(s.joint_cols)
         if kind in ("pose", "transform", "tf"):
             rows = self._poses(topic, schema, flavour, kind, datas)
             s.log.append(log[rows.msg])
@@ -124,7 +148,7 @@ class SeriesSink:
             s.stamp.append(stamps)
             s.joint_cols.append(cols)
         s.n_messages += len(datas)
-        self.budget.take(_held(s) - before, f"the decoded samples of {topic}")
+        self.budget.take(_held(s, *parts), f"the decoded samples of {topic}")
 
     def _poses(
         self, topic: str, schema: str, flavour: str, kind: str, datas: list[bytes]
@@ -138,8 +162,21 @@ class SeriesSink:
         return decoders.ros_poses(topic, schema, datas, flavour == "ros1")
 
 
-def _held(s: Series) -> int:
-    n = sum(a.nbytes for a in s.log) + sum(a.nbytes for a in s.stamp)
-    n += sum(a.nbytes for a in s.values) + sum(a.nbytes for a in s.codes)
-    n += sum(c.nbytes for cols in s.joint_cols for c in cols if c is not None)
+def _period(codes: NDArray[np.int32]) -> int:
+    """``k`` when ``codes`` is its first ``k`` (distinct) values repeated, else 0."""
+    n = len(codes)
+    if not n:
+        return 0
+    starts = np.flatnonzero(codes == codes[0])
+    k = int(starts[1]) if len(starts) > 1 else n
+    if n % k or len(starts) != n // k or len(set(codes[:k].tolist())) != k:
+        return 0
+    return k if bool((codes.reshape(-1, k) == codes[:k]).all()) else 0
+
+
+def _held(s: Series, start: int = 0, joint_start: int = 0) -> int:
+    """Bytes of the columns of ``s`` from batch ``start`` (joint columns: ``joint_start``) on."""
+    n = sum(a.nbytes for a in s.log[start:]) + sum(a.nbytes for a in s.stamp[start:])
+    n += sum(a.nbytes for a in s.values[start:]) + sum(a.nbytes for a in s.codes[start:])
+    n += sum(c.nbytes for cols in s.joint_cols[joint_start:] for c in cols if c is not None)
     return n
