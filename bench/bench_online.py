@@ -36,10 +36,15 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
   session's own drag guide, 50 Hz), hands over, the robot turns 5 more under impedance
   control of the online skill, then the person takes the arm back for one more turn. The
   distance of every robot sample from the positions of the last demonstrated cycle. Then the
-  saw: 4 strokes dragged (the partner pulls 20 N for half of its own 2 s cycle), 5 robot
-  strokes, once with the hand-over's "taught" stiffness (the person's hand, 2000 N/m, that held
-  the taught stroke) and once with the "learned" one (the table's stiffness as recorded, which
-  is compliant while the partner pulls); the same distance from the last taught stroke.
+  saw: 4 strokes dragged (the partner pulls 20 N for half of its own 2 s cycle, on its own
+  clock), 6 robot periods, with each hand-over stiffness (``app.sim.online.HANDOVER_STIFFNESS``):
+  "table" (the default: the state-to-action table on the saw's live state), "learned" (the
+  online skill's stiffness channel, the table's as recorded) and "taught" (the person's hand,
+  2000 N/m, which never yields). Per mode: the whole strokes of the saw after the hand-over,
+  their period and amplitude against the taught strokes' (median per run), the robot's mean
+  stiffness along the saw while the saw goes toward the partner and while it comes back (the
+  table: compliant, then stiff), and while the partner pulls or not; the distance from the
+  last taught stroke. PASS/FAIL for the table's mode.
 
 Each cell is the worst over ``--seeds`` seeds.
 """
@@ -320,17 +325,73 @@ def sim_rows(seeds: int) -> None:
     line("wall time per run (s)", f"{max(r['wall_s'] for r in reports):.0f}")
 
     print()
-    print(f"Simulated saw hand-over after 4 strokes, 5 robot strokes, worst of {seeds} seeds")
-    print(f"{'hand-over stiffness':<30} {'mean (mm)':>12} {'max (mm)':>12}")
-    for stiffness in ("taught", "learned"):
-        saw = [
-            run_scripted_handover("saw", 4, 5, seed=seed, stiffness=stiffness)["report"]
+    print(
+        f"Simulated saw hand-over after 4 strokes, 6 robot periods, worst of {seeds} seeds; "
+        "k_u: the robot's stiffness along the saw (N/m)"
+    )
+    print(f"{'figure':<52} {'table':>10} {'learned':>10} {'taught':>10} {'target':>18}")
+    modes = ("table", "learned", "taught")
+    runs: dict[str, list[dict[str, Any]]] = {
+        mode: [
+            run_scripted_handover("saw", 4, 6, seed=seed, stiffness=mode)["report"]
             for seed in range(seeds)
         ]
-        mean = max(r["deviation_mean_m"] for r in saw) * 1000
-        worst = max(r["deviation_max_m"] for r in saw) * 1000
-        label = {"taught": "taught (the hand's)", "learned": "learned (the table's)"}[stiffness]
-        print(f"{label:<30} {mean:>12.2f} {worst:>12.2f}")
+        for mode in modes
+    }
+
+    def worst(mode: str, key: str, fn: Any = max) -> float:
+        return float(fn(r["saw"][key] for r in runs[mode]))
+
+    def saw_row(label: str, values: dict[str, float], target: str = "", fmt: str = ".3f") -> None:
+        cells = " ".join(f"{format(values[m], fmt):>10}" for m in modes)
+        print(f"{label:<52} {cells} {target:>18}")
+
+    def ratio(mode: str, key: str, fn: Any) -> float:
+        return float(fn(r["saw"][f"robot_{key}"] / r["saw"][f"taught_{key}"] for r in runs[mode]))
+
+    def dev(key: str) -> dict[str, float]:
+        return {m: max(r[key] for r in runs[m]) * 1000 for m in modes}
+
+    verdicts = []
+    strokes = {m: worst(m, "robot_strokes", min) for m in modes}
+    saw_row("whole strokes after the hand-over (of 6 periods)", strokes, ">= 5 (table)", ".0f")
+    verdicts.append(strokes["table"] >= 5)
+    taught = {m: worst(m, "taught_period_s", min) for m in modes}
+    saw_row("  taught stroke period, shortest (s)", taught, "")
+    per = {m: max(abs(ratio(m, "period_s", f) - 1.0) for f in (min, max)) for m in modes}
+    saw_row("robot / taught stroke period, |ratio - 1|", per, "< 0.05 (table)")
+    verdicts.append(per["table"] < 0.05)
+    amp = {m: ratio(m, "amplitude_m", min) for m in modes}
+    saw_row("robot / taught stroke amplitude, smallest", amp, ">= 1 (table)")
+    verdicts.append(amp["table"] >= 1.0)
+    saw_row("  largest robot / taught amplitude", {m: ratio(m, "amplitude_m", max) for m in modes})
+    travel = {m: worst(m, "travel_max_m") for m in modes}
+    saw_row("largest travel from the grip (m; the guide: 0.4)", travel, "< 0.4")
+    verdicts.append(travel["table"] < 0.4)
+    soft = {m: worst(m, "k_toward_partner") for m in modes}
+    stiff = {m: worst(m, "k_toward_robot", min) for m in modes}
+    saw_row("k_u while the saw goes toward the partner, mean", soft, "table: 100", ".0f")
+    saw_row("k_u while it comes back toward the robot, mean", stiff, "up to 1500", ".0f")
+    saw_row(
+        "  toward partner / toward robot, largest",
+        {
+            m: max(r["saw"]["k_toward_partner"] / r["saw"]["k_toward_robot"] for r in runs[m])
+            for m in modes
+        },
+        "< 0.3 (table)",
+    )
+    verdicts.append(soft["table"] < 0.3 * stiff["table"])
+    pull = {m: worst(m, "k_partner_pulling") for m in modes}
+    saw_row("k_u while the partner pulls, mean", pull, "", ".0f")
+    saw_row(
+        "k_u while it does not, mean",
+        {m: worst(m, "k_partner_not_pulling", min) for m in modes},
+        "",
+        ".0f",
+    )
+    saw_row("distance from the last taught stroke, mean (mm)", dev("deviation_mean_m"), "", ".1f")
+    saw_row("  max (mm)", dev("deviation_max_m"), "", ".1f")
+    print(f"saw hand-over with the table's stiffness: {'PASS' if all(verdicts) else 'FAIL'}")
 
 
 if __name__ == "__main__":

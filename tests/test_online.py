@@ -393,14 +393,45 @@ def test_drill_hand_over_after_four_turns_then_take_back() -> None:
 
 @pytest.mark.slow
 def test_saw_hand_over_follows_the_taught_stroke_with_the_hands_stiffness() -> None:
-    """The partner pulls with 20 N for half its own cycle, whatever the stroke's phase: the
-    robot hands over with the stiffness that held the taught stroke (the person's hand), not
-    the table's (compliant while the partner pulls), and stays on the taught stroke."""
+    """The partner pulls with 20 N for half its own cycle, whatever the stroke's phase: handed
+    over with ``stiffness="taught"`` (the person's hand's, 2000 N/m, which held the taught
+    stroke) the robot never yields and stays on the taught stroke."""
     from app.sim.online import run_scripted_handover
 
-    rep = run_scripted_handover("saw", 4, 3, seed=1)["report"]
+    rep = run_scripted_handover("saw", 4, 3, seed=1, stiffness="taught")["report"]
     assert rep["stiffness"] == "taught"
     assert rep["robot_cycles"] >= 3.0
     assert rep["deviation_max_m"] < 0.015  # the hand's 2000 N/m give 10 mm under 20 N
     assert rep["deviation_mean_m"] < 0.004
+    assert rep["handover_start_m"] < 0.002
+
+
+@pytest.mark.slow
+def test_saw_hand_over_yields_to_the_partner_as_the_table_says_and_strokes_go_on() -> None:
+    """The default saw hand-over looks the state-to-action table up on the saw's live state:
+    along the saw the robot is compliant (the table's minimum) while the saw goes toward the
+    partner and stiff while it comes back, and the strokes go on at the taught period."""
+    from app.sim.online import run_scripted_handover
+    from rpdmp.collaboration import CollaborationTable
+
+    table = CollaborationTable.default()
+    out = run_scripted_handover("saw", 4, 5, seed=0)
+    rep = out["report"]
+    assert rep["stiffness"] == "table"
+    saw = rep["saw"]
+    # the strokes go on: whole strokes after the hand-over, at the taught period, not smaller
+    assert saw["robot_strokes"] >= 4
+    assert saw["robot_period_s"] == pytest.approx(saw["taught_period_s"], rel=0.1)
+    assert saw["robot_amplitude_m"] >= saw["taught_amplitude_m"]
+    assert saw["travel_max_m"] < 0.4  # within the guide
+    # the stiffness along the saw: the table's compliant half and its stiff half
+    assert saw["k_toward_partner"] < table.min_stiffness * 2.0
+    assert saw["k_toward_robot"] > 0.5 * table.max_stiffness
+    assert saw["k_partner_pulling"] < 0.3 * saw["k_partner_not_pulling"]
+    # every step of the robot's run had the table's stiffness along the saw, within its bounds
+    k_u, robot = out["saw_trace"][:, 2], out["saw_trace"][:, 4]
+    run = robot == 1.0
+    assert run.sum() > 4000
+    assert np.all(k_u[run] >= table.min_stiffness - 1e-9)
+    assert np.all(k_u[run] <= table.max_stiffness + 1e-9)
     assert rep["handover_start_m"] < 0.002

@@ -9,16 +9,17 @@ how steady they were, in words).
 Once the period has been steady for two cycles, :meth:`OnlineTeaching.handover` lets the robot
 go on by itself: the online skill, started at the learner's current phase *where the hand is*
 (no jump), becomes the reference of the Cartesian impedance controller
-(:mod:`app.sim.controller`) at 1 kHz, with the skill's stiffness, or on the saw the stiffness
-that held the taught stroke (the person's hand's; see :meth:`OnlineTeaching.handover_stiffness`
-and docs/teaching.md). :meth:`OnlineTeaching.takeback` (or the person dragging
-again) returns the arm to the virtual hand at the pose it has reached; the learner continues
-from the robot's phase. The recording goes on through both, and the online skill is saved next
-to it (:func:`save_online_model`).
+(:mod:`app.sim.controller`) at 1 kHz, with the skill's stiffness; on the saw with the
+state-to-action table looked up on the saw's live state, stiff while the robot pulls and
+compliant while the partner does (see :data:`HANDOVER_STIFFNESS` and docs/teaching.md).
+:meth:`OnlineTeaching.takeback` (or the person dragging again) returns the arm to the virtual
+hand at the pose it has reached; the learner continues from the robot's phase. The recording
+goes on through both, and the online skill is saved next to it (:func:`save_online_model`).
 """
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from typing import TYPE_CHECKING, Any
@@ -32,6 +33,7 @@ from .controller import CartesianImpedanceController, Command, ImpedanceGains
 from .guide import guide_for
 from .robot import Array
 from .scenes import DrillScene, SawScene
+from .tasks import table_stiffness
 from .world import DT
 
 if TYPE_CHECKING:
@@ -43,11 +45,17 @@ logger = logging.getLogger(__name__)
 CYCLE_WORDS = {"drill": "turns", "saw": "strokes", "free": "cycles"}
 #: the learner's prior on the period (s); the warm start does not depend on it
 PERIOD_GUESS = 2.0
-#: the hand-over's stiffness: "taught" is the stiffness that held the taught motion (on the
-#: saw, the person's hand: the table's stiffness was only recorded while teaching, and it is
-#: compliant while the partner pulls, which would let the partner drag the stroke away);
-#: "learned" is the online skill's stiffness channel (the table's as recorded)
-HANDOVER_STIFFNESS = ("taught", "learned")
+#: the hand-over's stiffness on the saw (elsewhere the skill's own channel, whichever is
+#: chosen): "table" (the default) looks the state-to-action table up on the saw's live state
+#: at every step, as while teaching: stiff while the saw comes back toward the robot (the robot
+#: pulls), compliant while it goes toward the partner (the partner pulls, and the robot
+#: yields; the partner's pull then sets how far the stroke goes). "learned" is the online
+#: skill's stiffness channel, the table's stiffness as recorded, indexed by the skill's
+#: phase: it is compliant at the right moments only when the partner's pulls keep time with
+#: the stroke, and the simulated partner saws on its own clock. "taught" is the person's
+#: hand's constant stiffness (2000 N/m), which held the taught stroke: it stays on the taught
+#: stroke but never yields. Measured in bench/bench_online.py --sim.
+HANDOVER_STIFFNESS = ("table", "learned", "taught")
 #: drilling profile of the stiffness in use (N/m), as the saved recording's
 DRILL_K_MAX = 3000.0
 DRILL_K_MIN = 300.0
@@ -70,7 +78,7 @@ def _json(value: Any) -> Any:
 class OnlineTeaching:
     """The online learner of one teaching session and its hand-over (see the module)."""
 
-    def __init__(self, session: InteractiveSession, *, stiffness: str = "taught") -> None:
+    def __init__(self, session: InteractiveSession, *, stiffness: str = "table") -> None:
         if stiffness not in HANDOVER_STIFFNESS:
             raise ValueError(f"stiffness: expected one of {list(HANDOVER_STIFFNESS)}")
         self.session = session
@@ -82,6 +90,7 @@ class OnlineTeaching:
         self.state: Handover | None = None
         self.controller: CartesianImpedanceController | None = None
         self.handovers: list[dict[str, float | None]] = []
+        self.last_stiffness: Array | None = None  # the robot's at its last step
         scene = session.world.scene
         self.unit = CYCLE_WORDS.get(scene.name, "cycles")
         self._start: tuple[Array, Array] | None = None  # first pose (drill: the angle's origin)
@@ -130,9 +139,10 @@ class OnlineTeaching:
 
     # ------------------------------------------------------------------ hand-over
     def handover_stiffness(self) -> Array | None:
-        """The constant stiffness (3, 3) N/m the robot runs the skill with, or None for the
-        skill's own stiffness channel. On the saw with ``stiffness="taught"``: the stiffness of
-        the person's hand that held the taught stroke against the partner's pull."""
+        """The constant stiffness (3, 3) N/m the robot runs the skill with, or None (the
+        table's live stiffness on the saw with ``stiffness="table"``, else the skill's own
+        channel). On the saw with ``stiffness="taught"``: the stiffness of the person's hand
+        that held the taught stroke (it never yields to the partner)."""
         if self.stiffness == "taught" and isinstance(self.session.world.scene, SawScene):
             return float(self.session.session.hand.stiffness) * np.eye(3)
         return None
@@ -207,10 +217,14 @@ class OnlineTeaching:
         held = self.handover_stiffness()
         if held is not None:
             k = held
+        elif self.stiffness == "table" and teach.table_ctl is not None:
+            k = table_stiffness(teach.table_ctl, world.scene, DT)
+            teach.stiffness = k
         elif "stiffness" in values:
             k = np.asarray(values["stiffness"], dtype=float)
         else:
             k = self.controller.constant_stiffness()[0]
+        self.last_stiffness = k
         damping = self.controller.damping(k)
         q = q / np.linalg.norm(q)
         cmd = Command(p, q, vel["position"], vel["orientation"], k, damping)
@@ -331,19 +345,23 @@ def run_scripted_handover(
     seed: int = 0,
     drag_every_s: float = 0.02,
     max_wait_periods: int = 6,
-    stiffness: str = "taught",
+    stiffness: str = "table",
 ) -> dict[str, Any]:
     """A scripted person drags ``handover_after`` cycles in ``scene``, hands over (waiting up
     to ``max_wait_periods`` more cycles for the period to be steady), the robot runs
     ``robot_periods`` cycles of the online skill, and the person takes the arm back for one
     more cycle. Headless and unpaced.
 
-    Returns ``{"demo": Demonstration, "skill": Skill, "report": {...}, "deviation_m": (n,)}``
-    (the distance of every 5th robot sample from the last demonstrated cycle); the report has the
+    Returns ``{"demo": Demonstration, "skill": Skill, "report": {...}, "deviation_m": (n,),
+    "saw_trace": (m, 5)}`` (the distance of every 5th robot sample from the last demonstrated
+    cycle; on the saw, every step's time, slide, stiffness along the saw's axis, partner pulling
+    and robot running, see :func:`saw_handover_figures`; empty elsewhere); the report has the
     cycles taught before the hand-over, the robot's cycles (the drill's turns on the drill),
     the distance (m, mean and max) of the robot's hand from the last demonstrated cycle, the
     largest step of the reference against the hand at the hand-over (m) and the learner's
-    state in words. ``stiffness`` is the hand-over's (:data:`HANDOVER_STIFFNESS`).
+    state in words; on the saw also ``saw`` (:func:`saw_handover_figures`: strokes, their
+    amplitude and period, taught and the robot's, and the robot's stiffness along the saw in
+    either half of the stroke). ``stiffness`` is the hand-over's (:data:`HANDOVER_STIFFNESS`).
     """
     from .teaching import InteractiveSession
 
@@ -365,12 +383,24 @@ def run_scripted_handover(
             st = online.learner.status
             return float(st.cycles) if st.warm else 0.0
 
+        saw = world.scene if isinstance(world.scene, SawScene) else None
+        trace: list[tuple[float, float, float, float, float]] = []  # the saw's, per step
+
+        def log_saw(robot: bool) -> None:
+            if saw is None:
+                return
+            k_now = online.last_stiffness if robot else session.session.stiffness
+            k_u = math.nan if k_now is None else float(saw.axis @ k_now @ saw.axis)
+            s_now, _ = saw.slide()
+            trace.append((world.time, s_now, k_u, float(saw.partner.pulling), float(robot)))
+
         def teach_step(k: int) -> None:
             p, q = drag(DT)
             if k % every == 0:
                 session.drag(p, q)
             if not session.step():
                 raise RuntimeError(f"scripted teaching stopped: {session.stopped_reason}")
+            log_saw(False)
 
         k = 0
         nominal = 2.7  # s per cycle at most for the scripted people
@@ -404,6 +434,7 @@ def run_scripted_handover(
                 raise RuntimeError(f"the robot stopped: {session.stopped_reason}")
             if first_ref is None:
                 first_ref = np.asarray(session.hand_target[0]).copy()
+            log_saw(True)
             positions.append(world.robot.read().position.copy())
             done = (
                 cycles_done() - start
@@ -435,9 +466,74 @@ def run_scripted_handover(
             "learner_samples_after_takeback": online.learner.status.n_samples - n_before,
             "handovers": [dict(h) for h in online.handovers],
         }
+        if saw is not None:
+            report["saw"] = saw_handover_figures(np.asarray(trace), t0, robot_s)
         skill = online.skill
         demo = session.demonstration(f"{scene}-scripted-handover")
         demo.metadata["handover_after"] = str(handover_after)
-        return {"demo": demo, "skill": skill, "report": report, "deviation_m": dev}
+        return {
+            "demo": demo,
+            "skill": skill,
+            "report": report,
+            "deviation_m": dev,
+            "saw_trace": np.asarray(trace).reshape(-1, 5),
+        }
     finally:
         session.close()
+
+
+def _strokes(t: Array, s: Array) -> tuple[int, float, float]:
+    """Whole strokes in the saw's slide ``s`` (m) at times ``t`` (s): their number, median
+    amplitude (half the travel, m) and median period (s). A stroke is one cycle between two
+    upward crossings of the middle of the travel, with 5 mm of hysteresis."""
+    if len(s) < 2:
+        return 0, math.nan, math.nan
+    mid = 0.5 * (float(np.max(s)) + float(np.min(s)))
+    ups: list[int] = []
+    below = bool(s[0] < mid)
+    for i, x in enumerate(s):
+        if below and x > mid + 0.005:
+            ups.append(i)
+            below = False
+        elif not below and x < mid - 0.005:
+            below = True
+    if len(ups) < 2:
+        return 0, math.nan, math.nan
+    amps = [0.5 * float(np.ptp(s[a:b])) for a, b in itertools.pairwise(ups)]
+    periods = np.diff(t[ups])
+    return len(ups) - 1, float(np.median(amps)), float(np.median(periods))
+
+
+def saw_handover_figures(trace: Array, t0: float, robot_s: float) -> dict[str, float]:
+    """Saw figures of a scripted hand-over from its per-step ``trace`` (time, slide m,
+    stiffness along the saw's axis N/m, partner pulling 0/1, robot running 0/1): the strokes
+    taught and the robot's (number, amplitude, period) and the robot's mean stiffness along
+    the axis while the saw goes toward the partner (the partner's pull, the table's compliant
+    half) and toward the robot (the robot's pull), and while the partner pulls or not."""
+    t, s, k_u, pulling, robot = trace.T
+    taught = robot == 0.0
+    taught &= t < t0
+    run = robot == 1.0
+    n_t, a_t, p_t = _strokes(t[taught], s[taught])
+    n_r, a_r, p_r = _strokes(t[run], s[run])
+    v = np.gradient(s[run], t[run]) if run.sum() > 2 else np.zeros(int(run.sum()))
+    k_run, pull_run = k_u[run], pulling[run] > 0.5
+    toward_partner, toward_robot = v > 0.02, v < -0.02
+
+    def mean(mask: Any) -> float:
+        return float(np.mean(k_run[mask])) if mask.any() else math.nan
+
+    return {
+        "taught_strokes": float(n_t),
+        "taught_amplitude_m": a_t,
+        "taught_period_s": p_t,
+        "robot_strokes": float(n_r),
+        "robot_amplitude_m": a_r,
+        "robot_period_s": p_r,
+        "robot_s": robot_s,
+        "k_toward_partner": mean(toward_partner),
+        "k_toward_robot": mean(toward_robot),
+        "k_partner_pulling": mean(pull_run),
+        "k_partner_not_pulling": mean(~pull_run),
+        "travel_max_m": float(np.max(np.abs(s[run]))) if run.any() else math.nan,
+    }
