@@ -288,9 +288,98 @@ def main(argv: list[str] | None = None) -> int:
             "",
         )
     row("hand-over: offset decay time (periods)", worst["handover_decay_periods"], "")
+    wheelchair_rows()
     if args.sim:
         sim_rows(args.sim_seeds)
     return 0
+
+
+def wheelchair_hand(side: str) -> dict[str, Any]:
+    """The online learner fed one hand of the recorded wheelchair propulsion (70 Hz, frames
+    with a marker missing left out: the learner sees a gap) and its period at every cycle's end,
+    against the strokes counted without the library (the peaks of the hand's main coordinate)."""
+    from tests import wheelchair
+
+    hand = wheelchair.hand(side)
+    strokes = wheelchair.strokes(hand.t, hand.position)
+    intervals = np.diff(strokes)
+    lrn = OnlineSkill(period_guess=2.0)
+    cycles: list[dict[str, float]] = []
+    last = 0
+    for i, t in enumerate(hand.t):
+        p, q = hand.position[i], hand.orientation[i]
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+            continue
+        st = lrn.update(float(t), position=p, orientation=q)
+        if st.warm and st.cycles != last:
+            last = st.cycles
+            before = intervals[strokes[1:] <= t][-2:]
+            cycles.append(
+                {
+                    "cycles": float(st.cycles),
+                    "t": float(t),
+                    "skill": lrn.skill_period(),
+                    "omega": st.period,
+                    "local": float(np.mean(before)) if len(before) else math.nan,
+                }
+            )
+    return {
+        "median": float(np.median(intervals)),
+        "intervals": intervals,
+        "cycles": cycles,
+        "gaps": len(hand.missing_runs),
+    }
+
+
+def wheelchair_rows() -> None:
+    """The online period on each hand of the wheelchair recording: after 5 cycles against the
+    median stroke and against the last two strokes, and over the whole recording."""
+    from tests import wheelchair
+
+    if not wheelchair.PATH.is_file():
+        print(f"\nwheelchair rows skipped: no {wheelchair.PATH} (set RPDMP_SHARED_DATA)")
+        return
+    print()
+    print("Recorded wheelchair propulsion (70 Hz), the online learner on each hand's pose")
+    print(f"{'figure':<52} {'right':>10} {'left':>10} {'target':>12}")
+    hands = {side: wheelchair_hand(side) for side in ("R", "L")}
+
+    def line(label: str, values: list[float], target: str = "", fmt: str = ".3f") -> None:
+        print(f"{label:<52} {' '.join(f'{format(v, fmt):>10}' for v in values)} {target:>12}")
+
+    def at5(h: dict[str, Any]) -> dict[str, float]:
+        return next(c for c in h["cycles"] if c["cycles"] >= 5)
+
+    sides = [hands["R"], hands["L"]]
+    line("median stroke (s)", [h["median"] for h in sides])
+    line("  strokes' own range, shortest (s)", [float(np.min(h["intervals"])) for h in sides])
+    line("  longest (s)", [float(np.max(h["intervals"])) for h in sides])
+    line("online period after 5 cycles (s)", [at5(h)["skill"] for h in sides])
+    line("  vs the median stroke", [at5(h)["skill"] / h["median"] - 1 for h in sides], "", "+.3f")
+    local = [at5(h)["skill"] / at5(h)["local"] - 1 for h in sides]
+    line("  vs the last two strokes before it", local, "|.| < 0.03", "+.3f")
+    line(
+        "  oscillator's 2 pi / omega vs the last two",
+        [at5(h)["omega"] / at5(h)["local"] - 1 for h in sides],
+        "",
+        "+.3f",
+    )
+
+    def rms(h: dict[str, Any], key: str) -> float:
+        r = [c[key] / c["local"] - 1 for c in h["cycles"] if math.isfinite(c["local"])]
+        return float(np.sqrt(np.mean(np.square(r))))
+
+    whole = [rms(h, "skill") for h in sides]
+    line("every cycle: online period vs last two strokes, RMS", whole, "< 0.03")
+    line("  oscillator's 2 pi / omega, RMS", [rms(h, "omega") for h in sides])
+    line(
+        "online period's range over the cycles, shortest (s)",
+        [min(c["skill"] for c in h["cycles"]) for h in sides],
+    )
+    line("  longest (s)", [max(c["skill"] for c in h["cycles"]) for h in sides])
+    line("marker gaps (frames left out)", [float(h["gaps"]) for h in sides], "", ".0f")
+    ok = all(abs(v) < 0.03 for v in local) and all(v < 0.03 for v in whole)
+    print(f"online period on the wheelchair hands: {'PASS' if ok else 'FAIL'}")
 
 
 def sim_rows(seeds: int) -> None:

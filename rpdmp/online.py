@@ -934,7 +934,13 @@ class OnlineSkill:
         assert self._osc is not None
         self._buffer = list(self._recent)
         found = self._estimate_period()
-        osc_period = TWO_PI / self._osc.state.omega
+        # the oscillator's period over its last cycles (their durations): its frequency also
+        # swings within a cycle (a person's stroke is faster in one part than in another),
+        # which is no sign of a wrong lock
+        if len(self._periods) >= 2:
+            osc_period = 0.5 * (self._periods[-1] + self._periods[-2])
+        else:
+            osc_period = TWO_PI / self._osc.state.omega
         if found is None or abs(osc_period - found) <= RELOCK_TOLERANCE * found:
             self._buffer = []
             return False

@@ -435,3 +435,37 @@ def test_saw_hand_over_yields_to_the_partner_as_the_table_says_and_strokes_go_on
     assert np.all(k_u[run] >= table.min_stiffness - 1e-9)
     assert np.all(k_u[run] <= table.max_stiffness + 1e-9)
     assert rep["handover_start_m"] < 0.002
+
+
+@pytest.mark.parametrize("side", ["R", "L"])
+def test_online_period_on_the_wheelchair_hands_follows_the_strokes(
+    side: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Recorded wheelchair propulsion (70 Hz, marker gaps): after every cycle the online period
+    is within a few percent of the last two strokes (counted without the library), and the
+    oscillator's frequency swinging within a stroke does not restart the learner."""
+    import logging
+
+    from tests import wheelchair
+
+    if not wheelchair.PATH.is_file():
+        pytest.fail(f"{wheelchair.PATH}: the shared data set is missing (set RPDMP_SHARED_DATA)")
+    hand = wheelchair.hand(side)
+    strokes = wheelchair.strokes(hand.t, hand.position)
+    intervals = np.diff(strokes)
+    lrn = OnlineSkill(period_guess=2.0)
+    errors, last = [], 0
+    with caplog.at_level(logging.INFO, logger="rpdmp.online"):
+        for i, t in enumerate(hand.t):
+            p, q = hand.position[i], hand.orientation[i]
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+                continue  # a marker missing: the learner sees a gap
+            st = lrn.update(float(t), position=p, orientation=q)
+            if st.warm and st.cycles != last:
+                last = st.cycles
+                local = float(np.mean(intervals[strokes[1:] <= t][-2:]))
+                errors.append(lrn.skill_period() / local - 1.0)
+    assert last >= len(strokes) - 3  # every stroke after the warm start counted
+    assert not [r for r in caplog.records if "restarting" in r.getMessage()]
+    assert float(np.sqrt(np.mean(np.square(errors)))) < 0.02
+    assert float(np.max(np.abs(errors))) < 0.05
