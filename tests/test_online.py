@@ -356,6 +356,10 @@ def test_handover_routes_refuse_until_the_period_is_steady(sim_client) -> None:
     r = client.post("/api/teach/handover")
     assert r.status_code == 409
     assert r.json()["detail"].startswith("cannot hand over: not yet")
+    r = client.post("/api/teach/handover", json={"stiffness": "stiff"})
+    assert r.status_code == 422 and "stiffness" in json.dumps(r.json()["detail"])
+    r = client.post("/api/teach/handover", json={"stiffness": "learned"})
+    assert r.status_code == 409  # a valid choice, still not steady
     r = client.post("/api/teach/takeback")
     assert r.status_code == 409 and "not running the skill" in r.json()["detail"]
     deadline = time.monotonic() + 20.0
@@ -366,6 +370,7 @@ def test_handover_routes_refuse_until_the_period_is_steady(sim_client) -> None:
         state = client.get("/api/sim/state").json()
     online = state["online"]
     assert online["handover_ready"] is False and online["handed_over"] is False
+    assert online["handover_stiffness"] == "table"  # a refused hand-over changes nothing
     assert "period" in online["summary"]
     r = client.post("/api/teach/stop", json={"name": "short"})
     assert r.status_code == 200, r.text

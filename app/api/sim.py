@@ -31,7 +31,7 @@ input for a minute is ``paused`` (status ``paused``) and is not saved unless ask
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Depends, HTTPException, Request, status
 from pydantic import BaseModel, Field
@@ -107,6 +107,14 @@ class HandTarget(BaseModel):
     )
     orientation: list[float] = Field(
         min_length=4, max_length=4, examples=[[0.0, 1.0, 0.0, 0.0]], description="w, x, y, z"
+    )
+
+
+class HandoverRequest(BaseModel):
+    stiffness: Literal["table", "learned", "taught"] | None = Field(
+        default=None,
+        description="on the saw: 'table' (default) the state-to-action table on the saw's live "
+        "state, 'learned' the online skill's stiffness channel, 'taught' the hand's 2000 N/m",
     )
 
 
@@ -254,12 +262,13 @@ def teach_scripted(body: ScriptedRequest, sim: SimDep) -> dict[str, Any]:
         503: {"description": "the simulation is off or not running"},
     },
 )
-def teach_handover(sim: SimDep) -> dict[str, Any]:
+def teach_handover(sim: SimDep, body: HandoverRequest | None = None) -> dict[str, Any]:
     """The robot continues from the current phase under impedance control of the skill learned
     online, starting where the hand is; the answer is the session's state with a
     ``message``. Refused (409, with the reason) before the period is steady for two cycles
     (``online.handover_ready`` in the state)."""
-    out: dict[str, Any] = _call(sim.teach_handover)
+    stiffness = None if body is None else body.stiffness
+    out: dict[str, Any] = _call(sim.teach_handover, stiffness=stiffness)
     return out
 
 

@@ -163,11 +163,17 @@ class OnlineTeaching:
             )
         return True, "ready to hand over"
 
-    def handover(self) -> dict[str, Any]:
-        """The robot continues from the current phase, where the hand is (no jump)."""
+    def handover(self, stiffness: str | None = None) -> dict[str, Any]:
+        """The robot continues from the current phase, where the hand is (no jump), with the
+        hand-over's ``stiffness`` (:data:`HANDOVER_STIFFNESS`; None keeps the session's; a
+        refused hand-over changes nothing)."""
+        if stiffness is not None and stiffness not in HANDOVER_STIFFNESS:
+            raise ValueError(f"stiffness: expected one of {list(HANDOVER_STIFFNESS)}")
         ok, why = self.ready()
         if not ok:
             raise HandoverRefused(f"cannot hand over: {why}")
+        if stiffness is not None:
+            self.stiffness = stiffness
         world = self.session.world
         st = world.robot.read()
         skill = self.learner.to_skill()
@@ -259,6 +265,7 @@ class OnlineTeaching:
                 "handover_ready": ok,
                 "handover_note": why,
                 "handed_over": self.driving,
+                "handover_stiffness": self.stiffness,
                 "handovers": [dict(h) for h in self.handovers],
                 "error": self.error or None,
             }

@@ -236,12 +236,16 @@ class SimService:
             raise SimStateError(self._no_session_reason())
         return dict(self._call("teach_stop", {"name": name, "save": bool(save)}, timeout))
 
-    def teach_handover(self, *, timeout: float = 10.0) -> dict[str, Any]:
+    def teach_handover(
+        self, *, stiffness: str | None = None, timeout: float = 10.0
+    ) -> dict[str, Any]:
         """The robot continues the taught motion (the online skill, from the current phase,
-        where the hand is); refused (409) until the period is steady for two cycles."""
+        where the hand is), with the hand-over's ``stiffness`` (see
+        :data:`app.sim.online.HANDOVER_STIFFNESS`); refused (409) until the period is steady
+        for two cycles."""
         if self._mode != "teach":
             raise SimStateError(self._no_session_reason())
-        return dict(self._call("teach_handover", {}, timeout))
+        return dict(self._call("teach_handover", {"stiffness": stiffness}, timeout))
 
     def teach_takeback(self, *, timeout: float = 10.0) -> dict[str, Any]:
         """Control back to the person (as a drag does); the online learner continues."""
@@ -490,18 +494,18 @@ class SimService:
         return {"session_id": self._session.id, "name": self._session.name}
 
     def _do_teach_handover(self, args: dict[str, Any]) -> dict[str, Any]:
-        return self._online_command("handover")
+        return self._online_command("handover", args.get("stiffness"))
 
     def _do_teach_takeback(self, args: dict[str, Any]) -> dict[str, Any]:
         return self._online_command("takeback")
 
-    def _online_command(self, which: str) -> dict[str, Any]:
+    def _online_command(self, which: str, *args: Any) -> dict[str, Any]:
         from .online import HandoverRefused
 
         if self._session is None:
             raise SimStateError(self._no_session_reason())
         try:
-            out = getattr(self._session.online, which)()
+            out = getattr(self._session.online, which)(*args)
         except HandoverRefused as exc:
             raise SimStateError(str(exc)) from None
         snap = self._teach_snapshot("teaching")
