@@ -32,6 +32,15 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
   (the skill's rollout over 3 periods)
   (each in the channel manifold's metric), per channel. For comparison, the first step of
   ``start_state`` at the hand (the attractor pulls the hand's noisy sample toward the cycle);
+- *wheelchair*: the recorded wheelchair propulsion (``tests/wheelchair.py``; data in
+  ``$RPDMP_SHARED_DATA/wheelchair-propulsion``, the rows are skipped without it), each hand's
+  pose at 70 Hz fed as it comes (frames with a marker missing left out). The online period
+  (``skill_period``: the mean of the last two cycles' durations) after 5 cycles against the
+  median stroke of the whole recording and against the last two strokes before it (strokes:
+  peaks of the hand's main coordinate, counted without the library; the person slows from
+  0.49 s to 0.57 s a stroke, so the median is not the stroke of any one moment), and after
+  every cycle (RMS); the oscillator's ``2 pi / omega`` beside it. Target: within 3 % of the
+  last two strokes;
 - ``--sim``: the drill in the simulation: a scripted person drags 4 turns (the teaching
   session's own drag guide, 50 Hz), hands over, the robot turns 5 more under impedance
   control of the online skill, then the person takes the arm back for one more turn. The
