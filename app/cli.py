@@ -434,7 +434,13 @@ def _teach_handover(args: argparse.Namespace) -> int:
     from app.sim.online import run_scripted_handover
 
     try:
-        out = run_scripted_handover(args.scene, args.handover_after, args.periods, seed=args.seed)
+        out = run_scripted_handover(
+            args.scene,
+            args.handover_after,
+            args.periods,
+            seed=args.seed,
+            stiffness=args.handover_stiffness,
+        )
     except RuntimeError as exc:
         sys.stderr.write(f"rpdmp teach: {exc}\n")
         return 1
@@ -450,6 +456,15 @@ def _teach_handover(args: argparse.Namespace) -> int:
         f"{report['deviation_max_m'] * 1000:.1f} mm (mean {report['deviation_mean_m'] * 1000:.1f}"
         f" mm) of the last demonstrated cycle; learner: {report['learner']}"
     )
+    saw = report.get("saw")
+    if saw:
+        print(
+            f"saw ({report['stiffness']} stiffness): {saw['robot_strokes']:.0f} strokes of "
+            f"{saw['robot_amplitude_m'] * 1000:.0f} mm in {saw['robot_period_s']:.2f} s (taught: "
+            f"{saw['taught_amplitude_m'] * 1000:.0f} mm in {saw['taught_period_s']:.2f} s); "
+            f"along the saw {saw['k_toward_partner']:.0f} N/m toward the partner, "
+            f"{saw['k_toward_robot']:.0f} N/m back"
+        )
     return 0
 
 
@@ -611,6 +626,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="N",
         help="teach N cycles by dragging, hand over to the robot (the skill learned online), "
         "which does --periods more; the online skill is written next to DEMO (.online.json)",
+    )
+    p.add_argument(
+        "--handover-stiffness",
+        choices=["table", "learned", "taught"],
+        default="table",
+        help="the saw's hand-over stiffness: the table on the saw's live state (default), the "
+        "online skill's stiffness channel, or the hand's 2000 N/m (docs/teaching.md)",
     )
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="DEMO.mcap", help="file to write"
