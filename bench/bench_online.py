@@ -32,14 +32,28 @@ cycle's size, 250 Hz, position + quaternion + SPD(3) stiffness. The learner's on
   (the skill's rollout over 3 periods)
   (each in the channel manifold's metric), per channel. For comparison, the first step of
   ``start_state`` at the hand (the attractor pulls the hand's noisy sample toward the cycle);
+- *wheelchair*: the recorded wheelchair propulsion (``tests/wheelchair.py``; data in
+  ``$RPDMP_SHARED_DATA/wheelchair-propulsion``, the rows are skipped without it), each hand's
+  pose at 70 Hz fed as it comes (frames with a marker missing left out). The online period
+  (``skill_period``: the mean of the last two cycles' durations) after 5 cycles against the
+  median stroke of the whole recording and against the last two strokes before it (strokes:
+  peaks of the hand's main coordinate, counted without the library; the person slows from
+  0.49 s to 0.57 s a stroke, so the median is not the stroke of any one moment), and after
+  every cycle (RMS); the oscillator's ``2 pi / omega`` beside it. Target: within 3 % of the
+  last two strokes;
 - ``--sim``: the drill in the simulation: a scripted person drags 4 turns (the teaching
   session's own drag guide, 50 Hz), hands over, the robot turns 5 more under impedance
   control of the online skill, then the person takes the arm back for one more turn. The
   distance of every robot sample from the positions of the last demonstrated cycle. Then the
-  saw: 4 strokes dragged (the partner pulls 20 N for half of its own 2 s cycle), 5 robot
-  strokes, once with the hand-over's "taught" stiffness (the person's hand, 2000 N/m, that held
-  the taught stroke) and once with the "learned" one (the table's stiffness as recorded, which
-  is compliant while the partner pulls); the same distance from the last taught stroke.
+  saw: 4 strokes dragged (the partner pulls 20 N for half of its own 2 s cycle, on its own
+  clock), 6 robot periods, with each hand-over stiffness (``app.sim.online.HANDOVER_STIFFNESS``):
+  "table" (the default: the state-to-action table on the saw's live state), "learned" (the
+  online skill's stiffness channel, the table's as recorded) and "taught" (the person's hand,
+  2000 N/m, which never yields). Per mode: the whole strokes of the saw after the hand-over,
+  their period and amplitude against the taught strokes' (median per run), the robot's mean
+  stiffness along the saw while the saw goes toward the partner and while it comes back (the
+  table: compliant, then stiff), and while the partner pulls or not; the distance from the
+  last taught stroke. PASS/FAIL for the table's mode.
 
 Each cell is the worst over ``--seeds`` seeds.
 """
@@ -283,9 +297,98 @@ def main(argv: list[str] | None = None) -> int:
             "",
         )
     row("hand-over: offset decay time (periods)", worst["handover_decay_periods"], "")
+    wheelchair_rows()
     if args.sim:
         sim_rows(args.sim_seeds)
     return 0
+
+
+def wheelchair_hand(side: str) -> dict[str, Any]:
+    """The online learner fed one hand of the recorded wheelchair propulsion (70 Hz, frames
+    with a marker missing left out: the learner sees a gap) and its period at every cycle's end,
+    against the strokes counted without the library (the peaks of the hand's main coordinate)."""
+    from tests import wheelchair
+
+    hand = wheelchair.hand(side)
+    strokes = wheelchair.strokes(hand.t, hand.position)
+    intervals = np.diff(strokes)
+    lrn = OnlineSkill(period_guess=2.0)
+    cycles: list[dict[str, float]] = []
+    last = 0
+    for i, t in enumerate(hand.t):
+        p, q = hand.position[i], hand.orientation[i]
+        if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+            continue
+        st = lrn.update(float(t), position=p, orientation=q)
+        if st.warm and st.cycles != last:
+            last = st.cycles
+            before = intervals[strokes[1:] <= t][-2:]
+            cycles.append(
+                {
+                    "cycles": float(st.cycles),
+                    "t": float(t),
+                    "skill": lrn.skill_period(),
+                    "omega": st.period,
+                    "local": float(np.mean(before)) if len(before) else math.nan,
+                }
+            )
+    return {
+        "median": float(np.median(intervals)),
+        "intervals": intervals,
+        "cycles": cycles,
+        "gaps": len(hand.missing_runs),
+    }
+
+
+def wheelchair_rows() -> None:
+    """The online period on each hand of the wheelchair recording: after 5 cycles against the
+    median stroke and against the last two strokes, and over the whole recording."""
+    from tests import wheelchair
+
+    if not wheelchair.PATH.is_file():
+        print(f"\nwheelchair rows skipped: no {wheelchair.PATH} (set RPDMP_SHARED_DATA)")
+        return
+    print()
+    print("Recorded wheelchair propulsion (70 Hz), the online learner on each hand's pose")
+    print(f"{'figure':<52} {'right':>10} {'left':>10} {'target':>12}")
+    hands = {side: wheelchair_hand(side) for side in ("R", "L")}
+
+    def line(label: str, values: list[float], target: str = "", fmt: str = ".3f") -> None:
+        print(f"{label:<52} {' '.join(f'{format(v, fmt):>10}' for v in values)} {target:>12}")
+
+    def at5(h: dict[str, Any]) -> dict[str, float]:
+        return next(c for c in h["cycles"] if c["cycles"] >= 5)
+
+    sides = [hands["R"], hands["L"]]
+    line("median stroke (s)", [h["median"] for h in sides])
+    line("  strokes' own range, shortest (s)", [float(np.min(h["intervals"])) for h in sides])
+    line("  longest (s)", [float(np.max(h["intervals"])) for h in sides])
+    line("online period after 5 cycles (s)", [at5(h)["skill"] for h in sides])
+    line("  vs the median stroke", [at5(h)["skill"] / h["median"] - 1 for h in sides], "", "+.3f")
+    local = [at5(h)["skill"] / at5(h)["local"] - 1 for h in sides]
+    line("  vs the last two strokes before it", local, "|.| < 0.03", "+.3f")
+    line(
+        "  oscillator's 2 pi / omega vs the last two",
+        [at5(h)["omega"] / at5(h)["local"] - 1 for h in sides],
+        "",
+        "+.3f",
+    )
+
+    def rms(h: dict[str, Any], key: str) -> float:
+        r = [c[key] / c["local"] - 1 for c in h["cycles"] if math.isfinite(c["local"])]
+        return float(np.sqrt(np.mean(np.square(r))))
+
+    whole = [rms(h, "skill") for h in sides]
+    line("every cycle: online period vs last two strokes, RMS", whole, "< 0.03")
+    line("  oscillator's 2 pi / omega, RMS", [rms(h, "omega") for h in sides])
+    line(
+        "online period's range over the cycles, shortest (s)",
+        [min(c["skill"] for c in h["cycles"]) for h in sides],
+    )
+    line("  longest (s)", [max(c["skill"] for c in h["cycles"]) for h in sides])
+    line("marker gaps (frames left out)", [float(h["gaps"]) for h in sides], "", ".0f")
+    ok = all(abs(v) < 0.03 for v in local) and all(v < 0.03 for v in whole)
+    print(f"online period on the wheelchair hands: {'PASS' if ok else 'FAIL'}")
 
 
 def sim_rows(seeds: int) -> None:
@@ -320,17 +423,73 @@ def sim_rows(seeds: int) -> None:
     line("wall time per run (s)", f"{max(r['wall_s'] for r in reports):.0f}")
 
     print()
-    print(f"Simulated saw hand-over after 4 strokes, 5 robot strokes, worst of {seeds} seeds")
-    print(f"{'hand-over stiffness':<30} {'mean (mm)':>12} {'max (mm)':>12}")
-    for stiffness in ("taught", "learned"):
-        saw = [
-            run_scripted_handover("saw", 4, 5, seed=seed, stiffness=stiffness)["report"]
+    print(
+        f"Simulated saw hand-over after 4 strokes, 6 robot periods, worst of {seeds} seeds; "
+        "k_u: the robot's stiffness along the saw (N/m)"
+    )
+    print(f"{'figure':<52} {'table':>10} {'learned':>10} {'taught':>10} {'target':>18}")
+    modes = ("table", "learned", "taught")
+    runs: dict[str, list[dict[str, Any]]] = {
+        mode: [
+            run_scripted_handover("saw", 4, 6, seed=seed, stiffness=mode)["report"]
             for seed in range(seeds)
         ]
-        mean = max(r["deviation_mean_m"] for r in saw) * 1000
-        worst = max(r["deviation_max_m"] for r in saw) * 1000
-        label = {"taught": "taught (the hand's)", "learned": "learned (the table's)"}[stiffness]
-        print(f"{label:<30} {mean:>12.2f} {worst:>12.2f}")
+        for mode in modes
+    }
+
+    def worst(mode: str, key: str, fn: Any = max) -> float:
+        return float(fn(r["saw"][key] for r in runs[mode]))
+
+    def saw_row(label: str, values: dict[str, float], target: str = "", fmt: str = ".3f") -> None:
+        cells = " ".join(f"{format(values[m], fmt):>10}" for m in modes)
+        print(f"{label:<52} {cells} {target:>18}")
+
+    def ratio(mode: str, key: str, fn: Any) -> float:
+        return float(fn(r["saw"][f"robot_{key}"] / r["saw"][f"taught_{key}"] for r in runs[mode]))
+
+    def dev(key: str) -> dict[str, float]:
+        return {m: max(r[key] for r in runs[m]) * 1000 for m in modes}
+
+    verdicts = []
+    strokes = {m: worst(m, "robot_strokes", min) for m in modes}
+    saw_row("whole strokes after the hand-over (of 6 periods)", strokes, ">= 5 (table)", ".0f")
+    verdicts.append(strokes["table"] >= 5)
+    taught = {m: worst(m, "taught_period_s", min) for m in modes}
+    saw_row("  taught stroke period, shortest (s)", taught, "")
+    per = {m: max(abs(ratio(m, "period_s", f) - 1.0) for f in (min, max)) for m in modes}
+    saw_row("robot / taught stroke period, |ratio - 1|", per, "< 0.05 (table)")
+    verdicts.append(per["table"] < 0.05)
+    amp = {m: ratio(m, "amplitude_m", min) for m in modes}
+    saw_row("robot / taught stroke amplitude, smallest", amp, ">= 1 (table)")
+    verdicts.append(amp["table"] >= 1.0)
+    saw_row("  largest robot / taught amplitude", {m: ratio(m, "amplitude_m", max) for m in modes})
+    travel = {m: worst(m, "travel_max_m") for m in modes}
+    saw_row("largest travel from the grip (m; the guide: 0.4)", travel, "< 0.4")
+    verdicts.append(travel["table"] < 0.4)
+    soft = {m: worst(m, "k_toward_partner") for m in modes}
+    stiff = {m: worst(m, "k_toward_robot", min) for m in modes}
+    saw_row("k_u while the saw goes toward the partner, mean", soft, "table: 100", ".0f")
+    saw_row("k_u while it comes back toward the robot, mean", stiff, "up to 1500", ".0f")
+    saw_row(
+        "  toward partner / toward robot, largest",
+        {
+            m: max(r["saw"]["k_toward_partner"] / r["saw"]["k_toward_robot"] for r in runs[m])
+            for m in modes
+        },
+        "< 0.3 (table)",
+    )
+    verdicts.append(soft["table"] < 0.3 * stiff["table"])
+    pull = {m: worst(m, "k_partner_pulling") for m in modes}
+    saw_row("k_u while the partner pulls, mean", pull, "", ".0f")
+    saw_row(
+        "k_u while it does not, mean",
+        {m: worst(m, "k_partner_not_pulling", min) for m in modes},
+        "",
+        ".0f",
+    )
+    saw_row("distance from the last taught stroke, mean (mm)", dev("deviation_mean_m"), "", ".1f")
+    saw_row("  max (mm)", dev("deviation_max_m"), "", ".1f")
+    print(f"saw hand-over with the table's stiffness: {'PASS' if all(verdicts) else 'FAIL'}")
 
 
 if __name__ == "__main__":

@@ -356,6 +356,10 @@ def test_handover_routes_refuse_until_the_period_is_steady(sim_client) -> None:
     r = client.post("/api/teach/handover")
     assert r.status_code == 409
     assert r.json()["detail"].startswith("cannot hand over: not yet")
+    r = client.post("/api/teach/handover", json={"stiffness": "stiff"})
+    assert r.status_code == 422 and "stiffness" in json.dumps(r.json()["detail"])
+    r = client.post("/api/teach/handover", json={"stiffness": "learned"})
+    assert r.status_code == 409  # a valid choice, still not steady
     r = client.post("/api/teach/takeback")
     assert r.status_code == 409 and "not running the skill" in r.json()["detail"]
     deadline = time.monotonic() + 20.0
@@ -366,6 +370,7 @@ def test_handover_routes_refuse_until_the_period_is_steady(sim_client) -> None:
         state = client.get("/api/sim/state").json()
     online = state["online"]
     assert online["handover_ready"] is False and online["handed_over"] is False
+    assert online["handover_stiffness"] == "table"  # a refused hand-over changes nothing
     assert "period" in online["summary"]
     r = client.post("/api/teach/stop", json={"name": "short"})
     assert r.status_code == 200, r.text
@@ -393,14 +398,79 @@ def test_drill_hand_over_after_four_turns_then_take_back() -> None:
 
 @pytest.mark.slow
 def test_saw_hand_over_follows_the_taught_stroke_with_the_hands_stiffness() -> None:
-    """The partner pulls with 20 N for half its own cycle, whatever the stroke's phase: the
-    robot hands over with the stiffness that held the taught stroke (the person's hand), not
-    the table's (compliant while the partner pulls), and stays on the taught stroke."""
+    """The partner pulls with 20 N for half its own cycle, whatever the stroke's phase: handed
+    over with ``stiffness="taught"`` (the person's hand's, 2000 N/m, which held the taught
+    stroke) the robot never yields and stays on the taught stroke."""
     from app.sim.online import run_scripted_handover
 
-    rep = run_scripted_handover("saw", 4, 3, seed=1)["report"]
+    rep = run_scripted_handover("saw", 4, 3, seed=1, stiffness="taught")["report"]
     assert rep["stiffness"] == "taught"
     assert rep["robot_cycles"] >= 3.0
     assert rep["deviation_max_m"] < 0.015  # the hand's 2000 N/m give 10 mm under 20 N
     assert rep["deviation_mean_m"] < 0.004
     assert rep["handover_start_m"] < 0.002
+
+
+@pytest.mark.slow
+def test_saw_hand_over_yields_to_the_partner_as_the_table_says_and_strokes_go_on() -> None:
+    """The default saw hand-over looks the state-to-action table up on the saw's live state:
+    along the saw the robot is compliant (the table's minimum) while the saw goes toward the
+    partner and stiff while it comes back, and the strokes go on at the taught period."""
+    from app.sim.online import run_scripted_handover
+    from rpdmp.collaboration import CollaborationTable
+
+    table = CollaborationTable.default()
+    out = run_scripted_handover("saw", 4, 5, seed=0)
+    rep = out["report"]
+    assert rep["stiffness"] == "table"
+    saw = rep["saw"]
+    # the strokes go on: whole strokes after the hand-over, at the taught period, not smaller
+    assert saw["robot_strokes"] >= 4
+    assert saw["robot_period_s"] == pytest.approx(saw["taught_period_s"], rel=0.1)
+    assert saw["robot_amplitude_m"] >= saw["taught_amplitude_m"]
+    assert saw["travel_max_m"] < 0.4  # within the guide
+    # the stiffness along the saw: the table's compliant half and its stiff half
+    assert saw["k_toward_partner"] < table.min_stiffness * 2.0
+    assert saw["k_toward_robot"] > 0.5 * table.max_stiffness
+    assert saw["k_partner_pulling"] < 0.3 * saw["k_partner_not_pulling"]
+    # every step of the robot's run had the table's stiffness along the saw, within its bounds
+    k_u, robot = out["saw_trace"][:, 2], out["saw_trace"][:, 4]
+    run = robot == 1.0
+    assert run.sum() > 4000
+    assert np.all(k_u[run] >= table.min_stiffness - 1e-9)
+    assert np.all(k_u[run] <= table.max_stiffness + 1e-9)
+    assert rep["handover_start_m"] < 0.002
+
+
+@pytest.mark.parametrize("side", ["R", "L"])
+def test_online_period_on_the_wheelchair_hands_follows_the_strokes(
+    side: str, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Recorded wheelchair propulsion (70 Hz, marker gaps): after every cycle the online period
+    is within a few percent of the last two strokes (counted without the library), and the
+    oscillator's frequency swinging within a stroke does not restart the learner."""
+    import logging
+
+    from tests import wheelchair
+
+    if not wheelchair.PATH.is_file():
+        pytest.fail(f"{wheelchair.PATH}: the shared data set is missing (set RPDMP_SHARED_DATA)")
+    hand = wheelchair.hand(side)
+    strokes = wheelchair.strokes(hand.t, hand.position)
+    intervals = np.diff(strokes)
+    lrn = OnlineSkill(period_guess=2.0)
+    errors, last = [], 0
+    with caplog.at_level(logging.INFO, logger="rpdmp.online"):
+        for i, t in enumerate(hand.t):
+            p, q = hand.position[i], hand.orientation[i]
+            if not (np.all(np.isfinite(p)) and np.all(np.isfinite(q))):
+                continue  # a marker missing: the learner sees a gap
+            st = lrn.update(float(t), position=p, orientation=q)
+            if st.warm and st.cycles != last:
+                last = st.cycles
+                local = float(np.mean(intervals[strokes[1:] <= t][-2:]))
+                errors.append(lrn.skill_period() / local - 1.0)
+    assert last >= len(strokes) - 3  # every stroke after the warm start counted
+    assert not [r for r in caplog.records if "restarting" in r.getMessage()]
+    assert float(np.sqrt(np.mean(np.square(errors)))) < 0.02
+    assert float(np.max(np.abs(errors))) < 0.05
