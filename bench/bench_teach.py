@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
 import sys
 import threading
 import time
@@ -32,6 +33,61 @@ from app.sim.teaching import InteractiveSession
 from app.sim.world import DT
 
 MOUSE_EVERY = 20  # steps (ms) between two targets from the mouse
+
+
+def _ticks(stat_path: str) -> float:
+    """utime + stime (s) from a /proc .../stat file (0 when it is gone)."""
+    try:
+        with open(stat_path) as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def cpu_by_thread() -> dict[str, float]:
+    """CPU time (s) of this process by thread name (numbers dropped: a pool counts once),
+    and ``"process"`` for the whole process (threads Python does not know included)."""
+    out: dict[str, float] = {}
+    for th in threading.enumerate():
+        if th.native_id is None:
+            continue
+        name = re.sub(r"[-_]?\d+(_\d+)?$", "", th.name) or th.name
+        out[name] = out.get(name, 0.0) + _ticks(f"/proc/self/task/{th.native_id}/stat")
+    out["process"] = _ticks("/proc/self/stat")
+    return out
+
+
+def sched_of(name: str) -> tuple[float, float]:
+    """Time (s) the thread called ``name`` ran and waited for a CPU (run queue), so far."""
+    for th in threading.enumerate():
+        if th.name == name and th.native_id is not None:
+            try:
+                with open(f"/proc/self/task/{th.native_id}/schedstat") as f:
+                    ran, waited = (int(x) / 1e9 for x in f.read().split()[:2])
+            except (OSError, ValueError):
+                break
+            return ran, waited
+    return 0.0, 0.0
+
+
+def cpu_of_children() -> float:
+    """CPU time (s) of every process below this one (the browser and its driver)."""
+    parent: dict[int, int] = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    parent[int(d)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except (OSError, IndexError, ValueError):
+                continue
+    mine, grew = {os.getpid()}, True
+    while grew:
+        more = {p for p, pp in parent.items() if pp in mine and p not in mine}
+        grew = bool(more)
+        mine |= more
+    mine.discard(os.getpid())
+    return sum(_ticks(f"/proc/{p}/stat") for p in mine)
 
 
 def table(title: str, header: list[str], rows: list[list[str]]) -> None:
@@ -288,16 +344,18 @@ async ({pts, dt}) => {
   const canvas = document.elementFromPoint(pts[0][0], pts[0][1]);
   const t0 = performance.now();
   let sent = 0;
+  const at = [];
   return await new Promise((done) => {
     function step() {
       const now = performance.now() - t0;
+      at.push(now);
       const k = Math.min(pts.length - 1, Math.floor(now / dt));
       canvas.dispatchEvent(new PointerEvent('pointermove', {
         clientX: pts[k][0], clientY: pts[k][1], pointerId: 1, pointerType: 'mouse',
         isPrimary: true, buttons: 1, bubbles: true, cancelable: true, view: window}));
       sent++;
       if (k >= pts.length - 1) done({sent: sent, elapsed: (performance.now() - t0) / 1000,
-        target: canvas.tagName + '.' + canvas.className});
+        target: canvas.tagName + '.' + canvas.className, at: at});
       else setTimeout(step, Math.max(0, (k + 1) * dt - now));
     }
     step();
@@ -348,6 +406,16 @@ def _project(camera: object, point: np.ndarray, width: int, height: int) -> np.n
     return np.array([0.5 * width + f * p[0] / p[2], 0.5 * height + f * p[1] / p[2]])
 
 
+def judged(figure: str, measured: str, target: str, ok: bool, note: str = "") -> list[str]:
+    """A table row for a figure with a target: PASS or FAIL in its own column."""
+    return [figure, measured, target, "PASS" if ok else "FAIL", note]
+
+
+def with_results(rows: list[list[str]]) -> list[list[str]]:
+    """Rows of four columns (no target to judge) get an empty result column."""
+    return [r if len(r) == 5 else [*r[:3], "", *r[3:]] for r in rows]
+
+
 def _circle_errors(
     t: np.ndarray, p: np.ndarray, center: np.ndarray, e1: np.ndarray, e2: np.ndarray
 ) -> tuple[float, float, float]:
@@ -379,7 +447,8 @@ def view_figures(
     turns: int = 4,
     turn_s: float = 3.0,
     query: str = "?fixedDpr=0.5",
-    sim_pace: bool = True,
+    sim_pace: bool = False,
+    dump: str = "",
 ) -> list[list[str]]:
     """The 3D view as a person uses it, in headless Chromium with software WebGL, while a
     teaching session runs at 1 kHz: the robot's first frame, frames per second while dragging
@@ -456,12 +525,13 @@ def view_figures(
                     time.sleep(0.02)
                 t_robot = time.perf_counter() - t1
                 rows.append(
-                    [
+                    judged(
                         "robot on screen after opening /viewer/",
                         f"{t_robot:.1f} s",
                         "<= 5 s",
+                        t_robot <= 5.0,
                         "first frame drawn with every scene message",
-                    ]
+                    )
                 )
                 say("first frame")
                 client = next(iter(server.get_clients().values()))
@@ -485,8 +555,8 @@ def view_figures(
                 def point(angle: float) -> np.ndarray:
                     return hub + off * axis + rad * (math.cos(angle) * e1 + math.sin(angle) * e2)
 
-                # a person's pace on the recording's clock: a loaded machine runs the 1 kHz
-                # loop slower than the wall clock, so the drag is slowed to match
+                # a person's pace on the wall clock (with --sim-pace: slowed to the rate the
+                # 1 kHz loop ran at just before, a diagnostic of a machine too busy for it)
                 w0, s0 = time.perf_counter(), float(sim.snapshot()["time"])
                 time.sleep(1.5)
                 rtf_before = (float(sim.snapshot()["time"]) - s0) / (time.perf_counter() - w0)
@@ -512,13 +582,17 @@ def view_figures(
                 ]
                 t_drag = time.perf_counter()
                 sim_t0 = float(sim.snapshot()["time"])
+                skipped0 = sim.teach_skipped_s
                 clock_stop = threading.Event()
                 clock_thread = threading.Thread(target=read_clock, args=(clock_stop,))
                 clock_thread.start()
+                cpu0, kids0, sched0 = cpu_by_thread(), cpu_of_children(), sched_of("sim")
                 done = page.evaluate(IN_PAGE_DRAG, {"pts": pts, "dt": 16.0})
+                cpu1, kids1, sched1 = cpu_by_thread(), cpu_of_children(), sched_of("sim")
                 drag_s = float(done["elapsed"])
                 sent = int(done["sent"])
                 sim_drag = float(sim.snapshot()["time"]) - sim_t0  # the session's own clock
+                skipped = sim.teach_skipped_s - skipped0
                 wall_drag = time.perf_counter() - t_drag
                 f1 = int(page.evaluate("window.__frames"))
                 say(f"{sent} moves in {drag_s:.1f} s on {done['target']}")
@@ -529,13 +603,36 @@ def view_figures(
                 clock_stop.set()
                 clock_thread.join()
                 fps = (f1 - f0) / drag_s
+                used = {k: (cpu1.get(k, 0.0) - cpu0.get(k, 0.0)) / wall_drag for k in cpu1}
+                sim_cpu = used.pop("sim", 0.0)
+                studio = used.pop("process", 0.0)
+                busiest = sorted(used.items(), key=lambda kv: -kv[1])[:3]
+                ran, queued = ((b - a) / wall_drag for a, b in zip(sched0, sched1, strict=True))
                 rows.append(
                     [
+                        "CPU while dragging (cores): simulation / studio / browser",
+                        f"{sim_cpu:.2f} / {studio:.2f} / {(kids1 - kids0) / wall_drag:.2f}",
+                        "",
+                        "studio's busiest other threads: "
+                        + ", ".join(f"{k} {v:.2f}" for k, v in busiest),
+                    ]
+                )
+                rows.append(
+                    [
+                        "simulation thread while dragging: on a CPU / waiting for one",
+                        f"{ran * 100:.0f} % / {queued * 100:.0f} %",
+                        "",
+                        "of the wall clock; the rest it sleeps (ahead of time, or the GIL)",
+                    ]
+                )
+                rows.append(
+                    judged(
                         "frames per second while dragging",
                         f"{fps:.1f}",
                         ">= 20",
+                        fps >= 20.0,
                         f"requestAnimationFrame callbacks, {width} x {height}",
-                    ]
+                    )
                 )
                 rows.append(
                     [
@@ -543,6 +640,16 @@ def view_figures(
                         f"{sent} / {targets[0]}",
                         f"{1 / 0.016:.0f} per s",
                         f"{sent / drag_s:.0f} moves per s for {drag_s:.1f} s",
+                    ]
+                )
+                page_gaps = np.diff(np.asarray(done["at"], dtype=float))
+                rows.append(
+                    [
+                        "gaps between the page's moves: median / 90 % / longest",
+                        " / ".join(f"{g:.0f}" for g in np.percentile(page_gaps, [50, 90, 100]))
+                        + " ms",
+                        "16 ms",
+                        "a late move carries the mouse's position at that time",
                     ]
                 )
                 rows.append(
@@ -565,12 +672,13 @@ def view_figures(
                     time.sleep(0.02)
                 t_saved = time.perf_counter() - t2
                 rows.append(
-                    [
+                    judged(
                         "panel click answered ('Stop and save')",
                         f"{t_answer:.2f} s",
                         "<= 0.5 s",
+                        0.0 <= t_answer <= 0.5,
                         f"saved after {t_saved:.2f} s",
-                    ]
+                    )
                 )
                 say("stopped; start")
                 page.wait_for_timeout(500)
@@ -585,12 +693,13 @@ def view_figures(
                 while sim.mode != "teach" and time.perf_counter() - t3 < 60:
                     time.sleep(0.02)
                 rows.append(
-                    [
+                    judged(
                         "panel click answered ('Start teaching')",
                         f"{t_answer:.2f} s",
                         "<= 0.5 s",
+                        0.0 <= t_answer <= 0.5,
                         f"session running after {time.perf_counter() - t3:.2f} s",
-                    ]
+                    )
                 )
                 browser.close()
         finally:
@@ -606,6 +715,19 @@ def view_figures(
         demo = store.load_demo(demos[0]["id"])
         t = np.asarray(demo.t)
         p = np.asarray(demo.position)
+        if dump:  # the raw series, to look at a figure closely
+            np.savez(
+                dump,
+                t=t,
+                position=p,
+                delivered_wall=np.array([w for w, _ in delivered]),
+                delivered=np.array([q for _, q in delivered]),
+                clock=np.array(clock),
+                drag_wall=np.array([t_drag, t_drag + wall_drag]),
+                hub=hub + off * axis,
+                e1=e1,
+                e2=e2,
+            )
         # the steady part of the drag: the recording may be cropped (its clock then starts
         # later), so it is chosen by the hand's progress around the hub, 5 % to 95 % of it
         rel_p = p - (hub + off * axis)
@@ -626,7 +748,8 @@ def view_figures(
                 "simulation's rate during the drag",
                 f"{rtf:.2f} x real time",
                 "1.00",
-                f"{sim_drag:.2f} simulated s in {wall_drag:.2f} s",
+                f"{sim_drag:.2f} simulated s in {wall_drag:.2f} s; the clock skipped "
+                f"{skipped:.2f} s (behind by more than the lag allowed)",
             ]
         )
         sim_period = drag_period * rtf
@@ -673,29 +796,40 @@ def view_figures(
             fitted = float(fit_skill(demo, {}).metrics["period_s"])
         except FitError as exc:
             say(f"no fit: {exc}")
-            rows.append(["recording's period (fit)", "no fit", "within 3 %", str(exc)[:60]])
+            rows.append(
+                judged(
+                    "recording's period (fit) against the drag's",
+                    "no fit",
+                    "within 3 %",
+                    False,
+                    str(exc)[:60],
+                )
+            )
             return rows
+        off_pct = abs(fitted - drag_period) / drag_period * 100
+        rows.append(
+            judged(
+                "recording's period (fit) against the drag's (wall clock)",
+                f"{fitted:.3f} / {drag_period:.3f} s",
+                "within 3 %",
+                off_pct <= 3.0,
+                f"{off_pct:.1f} % off: what a person sees in the saved recording",
+            )
+        )
         rows.append(
             [
-                "drag period (wall clock) / recording's period (fit)",
-                f"{drag_period:.3f} / {fitted:.3f} s",
-                "within 3 %",
-                f"{abs(fitted - drag_period) / drag_period * 100:.1f} % off",
+                "  the same against the drag on the simulated clock",
+                f"{fitted:.3f} / {sim_period:.3f} s",
+                "",
+                f"{abs(fitted - sim_period) / sim_period * 100:.1f} % off (the drag's wall "
+                "period times the simulation's rate)",
             ]
         )
         rows.append(
             [
-                "drag period (simulated clock) / recording's period (fit)",
-                f"{sim_period:.3f} / {fitted:.3f} s",
-                "within 3 %",
-                f"{abs(fitted - sim_period) / sim_period * 100:.1f} % off",
-            ]
-        )
-        rows.append(
-            [
-                "delivered drag's period / recording's period (fit)",
-                f"{delivered_period:.3f} / {fitted:.3f} s",
-                "within 3 %",
+                "  the same against the delivered targets' period",
+                f"{fitted:.3f} / {delivered_period:.3f} s",
+                "",
                 f"{abs(fitted - delivered_period) / delivered_period * 100:.1f} % off",
             ]
         )
@@ -704,24 +838,24 @@ def view_figures(
                 "recording's constant-rate period (angle vs time)",
                 f"{rate_period:.3f} s",
                 "",
-                f"{abs(rate_period - sim_period) / sim_period * 100:.1f} % off the drag "
-                "(simulated clock)",
+                f"{abs(rate_period - drag_period) / drag_period * 100:.1f} % off the drag's",
             ]
         )
         rows.append(["path: max distance from its circle", f"{radial * 1000:.1f} mm", "", ""])
         rows.append(
-            [
+            judged(
                 "path: max distance from a smooth circle (constant rate)",
                 f"{smooth * 1000:.1f} mm",
                 "<= 5 mm",
-                "a staircase shows here",
-            ]
+                smooth <= 0.005,
+                "a staircase, or the clock slowing or skipping, shows here",
+            )
         )
         rows.append(
             [
                 "path: max distance from the delivered targets (lag removed)",
                 f"{float(along.max()) * 1000:.1f} mm",
-                "<= 5 mm",
+                "",
                 f"median {float(np.median(along)) * 1000:.1f} mm, hand "
                 f"{(best - base) * 1000:+.0f} ms from the mid-turn alignment",
             ]
@@ -743,17 +877,19 @@ def main() -> None:
         "for under software WebGL, static/js/viewer.js; '' for the client's own choice)",
     )
     parser.add_argument(
-        "--wall-pace",
+        "--sim-pace",
         action="store_true",
-        help="in --view, a turn every 3 s of wall clock even when the simulation runs slower",
+        help="in --view, slow the drag to the simulation's rate measured before it (a "
+        "diagnostic: a person drags at a person's pace, a turn every 3 s of wall clock)",
     )
+    parser.add_argument("--dump", default="", help="in --view, save the drag's raw series (.npz)")
     args = parser.parse_args()
-    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores (before)")
     if args.view or not args.no_browser:
         table(
             "3D view in headless Chromium (software WebGL), a teaching session at 1 kHz",
-            ["figure", "measured", "target", "note"],
-            view_figures(query=args.query, sim_pace=not args.wall_pace),
+            ["figure", "measured", "target", "result", "note"],
+            with_results(view_figures(query=args.query, sim_pace=args.sim_pace, dump=args.dump)),
         )
         print(f"load average {os.getloadavg()[0]:.2f} after the 3D view figures")
         if args.view:

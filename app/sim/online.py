@@ -53,6 +53,46 @@ DRILL_K_MAX = 3000.0
 DRILL_K_MIN = 300.0
 
 
+class DrillStiffness:
+    """The drilling profile's stiffness (3, 3) N/m pose by pose: for each pose the last row
+    of :func:`rpdmp.impedance.drilling_stiffness_profile` over ``[start, pose]`` (same
+    formula, docs/method.md#drilling), in scalar arithmetic: the teaching loop calls it at
+    250 Hz, where the batched function's checks cost more than a simulation step."""
+
+    def __init__(self, scene: DrillScene, start: Array) -> None:
+        axis = np.asarray(scene.axis, dtype=float)
+        axis = axis / float(np.linalg.norm(axis))
+        helper = np.eye(3)[int(np.argmin(np.abs(axis)))]  # the library's plane basis
+        e1 = np.cross(helper, axis)
+        e1 /= np.linalg.norm(e1)
+        self.hub = np.asarray(scene.center - scene.params.handle_offset * axis, dtype=float)
+        self.e1, self.e2 = e1, np.cross(axis, e1)
+        self.angle0 = self._angle(start)
+
+    def _angle(self, position: Array) -> float:
+        r = np.asarray(position, dtype=float) - self.hub
+        return math.atan2(float(r @ self.e2), float(r @ self.e1))
+
+    def __call__(self, position: Array, orientation: Array) -> Array:
+        theta = self._angle(position) - self.angle0
+        c, s = math.cos(theta), math.sin(theta)
+        dk = DRILL_K_MAX - DRILL_K_MIN
+        a, b, d = DRILL_K_MIN + dk * c * c, dk * c * s, DRILL_K_MIN + dk * s * s
+        w, x, y, z = (float(v) for v in orientation)
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        w, x, y, z = w / n, x / n, y / n, z / n
+        rot = np.array(
+            [
+                [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+            ]
+        )
+        kee = np.array([[a, b, 0.0], [b, d, 0.0], [0.0, 0.0, DRILL_K_MAX]])
+        k = rot @ kee @ rot.T
+        return np.asarray(0.5 * (k + k.T))
+
+
 class HandoverRefused(Exception):
     """The hand-over (or take-back) is not possible now; the message says why."""
 
@@ -85,6 +125,7 @@ class OnlineTeaching:
         scene = session.world.scene
         self.unit = CYCLE_WORDS.get(scene.name, "cycles")
         self._start: tuple[Array, Array] | None = None  # first pose (drill: the angle's origin)
+        self._drill: DrillStiffness | None = None  # the drilling profile from that pose
 
     # ------------------------------------------------------------------ learning
     def stiffness_in_use(self, position: Array, orientation: Array) -> Array | None:
@@ -94,20 +135,11 @@ class OnlineTeaching:
             k = self.session.session.stiffness
             return None if k is None else np.asarray(k, dtype=float)
         if isinstance(scene, DrillScene):
-            from rpdmp.impedance import drilling_stiffness_profile
-
             if self._start is None:
                 self._start = (position.copy(), orientation.copy())
-            p0, q0 = self._start
-            k = drilling_stiffness_profile(
-                np.stack([p0, position]),
-                np.stack([q0, orientation]),
-                k_max=DRILL_K_MAX,
-                k_min=DRILL_K_MIN,
-                center=scene.center - scene.params.handle_offset * scene.axis,
-                axis=scene.axis,
-            )
-            return np.asarray(k[1])
+                self._drill = DrillStiffness(scene, position)
+            assert self._drill is not None
+            return self._drill(position, orientation)
         return None
 
     def observe(self) -> None:

@@ -43,8 +43,10 @@ logger = logging.getLogger(__name__)
 
 #: A teaching snapshot is published every this many 1 ms steps (100 Hz: viewers poll at 25).
 PUBLISH_EVERY_STEPS = 10
-#: Most 1 ms steps the teaching session may lag behind the wall clock before its clock slows.
-MAX_LAG_STEPS = 100
+#: Most 1 ms steps the teaching session may lag behind the wall clock before its clock slows:
+#: a stall shorter than this (the machine busy drawing, the online learner's periodic work)
+#: is caught up at full speed afterwards, so the recording keeps the person's pace.
+MAX_LAG_STEPS = 500
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
 #: Why a command that needs the idle simulation is refused, by the mode it is in.
@@ -134,6 +136,9 @@ class SimService:
         self._ended = ""  # why the last session ended by itself (time limit), for the 409
         self._published_k = 0  # the teaching step of the last published snapshot
         self._paused_shown = False  # the paused session's snapshot is published
+        #: seconds of wall clock the running session's clock skipped (the machine too busy
+        #: for real time for longer than MAX_LAG_STEPS allows); 0 while it keeps up
+        self.teach_skipped_s = 0.0
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> None:
@@ -207,7 +212,10 @@ class SimService:
         makes the hand target of it (the knob's angle, the saw's slide, or the pose itself).
 
         ``wait=False`` queues the target and returns at once (for a viewer's gizmo that
-        streams targets); the result is then the target as given.
+        streams targets); the result is then the target as given. Such a target is
+        time-stamped here, on arrival, and played back on the session's clock
+        (:class:`app.sim.teaching.DragPath`): the recording follows the drag's pace even
+        when targets arrive in bursts or the simulation runs behind the wall clock.
         """
         p = check_reach(_check_vector(position, 3, "position"))
         q = _check_vector(orientation, 4, "orientation")
@@ -218,8 +226,9 @@ class SimService:
             )
         if self._mode != "teach":
             raise SimStateError(self._no_session_reason())
-        args = {"position": p, "orientation": q / nq}
+        args: dict[str, Any] = {"position": p, "orientation": q / nq}
         if not wait:
+            args["stamp"] = time.perf_counter()
             self._queue.put(_Command("teach_target", args))
             return {"position": p.tolist(), "orientation": (q / nq).tolist()}
         return dict(self._call("teach_target", args, 10.0))
@@ -399,9 +408,18 @@ class SimService:
     # ------------------------------------------------------------------ the simulation thread
     def _run(self) -> None:
         while not self._stop.is_set():
-            teaching = self._session is not None
-            try:
-                cmd = self._queue.get(timeout=0.001 if teaching else 0.1)
+            session = self._session
+            behind = (
+                session is not None
+                and not (session.paused or self._teach_frozen)
+                and time.perf_counter() - self._teach_t0 > (session.k + 1) * DT
+            )
+            try:  # behind the wall clock: no sleep, catch up
+                cmd = (
+                    self._queue.get_nowait()
+                    if behind
+                    else self._queue.get(timeout=0.001 if session is not None else 0.1)
+                )
             except queue.Empty:
                 cmd = None
             if cmd is not None:
@@ -455,6 +473,7 @@ class SimService:
         self._session = session
         self._paused_shown = False
         self._teach_t0 = time.perf_counter()
+        self.teach_skipped_s = 0.0
         self._teach_frozen = False
         self._ended = ""
         self._published_k = 0
@@ -473,10 +492,12 @@ class SimService:
         if self._session is None:
             raise SimStateError(self._no_session_reason())
         session = self._session
-        was_paused = session.paused
-        if session.drag(args["position"], args["orientation"]) and was_paused:
-            # the person is back: the simulated clock goes on from now, without a burst
+        if session.paused:
+            # the person may be back: the simulated clock goes on from now, without a burst
             self._teach_t0 = time.perf_counter() - session.k * DT
+        stamp = args.get("stamp")
+        at = None if stamp is None else float(stamp) - self._teach_t0  # on the session's clock
+        if session.drag(args["position"], args["orientation"], at=at):
             self._paused_shown = False
         out = session.feedback()
         out.update(position=args["position"].tolist(), orientation=args["orientation"].tolist())
@@ -529,8 +550,11 @@ class SimService:
         due = int((time.perf_counter() - self._teach_t0) / DT) - session.k
         if due > MAX_LAG_STEPS:
             # a machine too busy for real time: slow the simulated clock down instead of
-            # catching up later in a burst (which would make the arm jump)
-            self._teach_t0 += (due - MAX_LAG_STEPS) * DT
+            # falling ever further behind the person (that part of the drag is skipped)
+            skipped = (due - MAX_LAG_STEPS) * DT
+            self._teach_t0 += skipped
+            session.drag_path.shift(-skipped)
+            self.teach_skipped_s += skipped
             due = MAX_LAG_STEPS
         for _ in range(min(max(due, 0), 50)):
             if session.time >= MAX_TEACH_SECONDS:

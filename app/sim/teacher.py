@@ -55,6 +55,9 @@ class VirtualHand:
         return np.concatenate([f, m])
 
 
+_DAMPED_EYE6 = 1e-4 * np.eye(6)
+
+
 @dataclass
 class TeachingArm:
     """The arm's own torques while it is taught: compensation, damping, posture."""
@@ -72,13 +75,16 @@ class TeachingArm:
         """Motor torques (9,), clamped at the Panda's limits."""
         q, qd = state.q[:7], state.qd[:7]
         damp = np.array([self.joint_damping] * 4 + [self.wrist_damping] * 3)
-        jjt = jacobian @ jacobian.T + 1e-4 * np.eye(6)
-        null = np.eye(7) - jacobian.T @ np.linalg.solve(jjt, jacobian)
-        tau = bias[:7] - damp * qd + null @ (self.posture_stiffness * (rest - q))
+        jjt = jacobian @ jacobian.T + _DAMPED_EYE6
+        # the posture pull projected into the nullspace, (I - J^T (J J^T)^-1 J) x, without
+        # forming the 7 x 7 projector (the loop runs at 1 kHz)
+        pull = self.posture_stiffness * (rest - q)
+        pull -= jacobian.T @ np.linalg.solve(jjt, jacobian @ pull)
+        tau = bias[:7] - damp * qd + pull
         soft = self.velocity_limit_fraction * VELOCITY_LIMITS
-        tau -= self.velocity_limit_damping * (qd - np.clip(qd, -soft, soft))
+        tau -= self.velocity_limit_damping * (qd - np.minimum(np.maximum(qd, -soft), soft))
         out = np.empty(9)
-        out[:7] = np.clip(tau, -TORQUE_LIMITS, TORQUE_LIMITS)
+        out[:7] = np.minimum(np.maximum(tau, -TORQUE_LIMITS), TORQUE_LIMITS)
         out[7:] = bias[7:9] + fingers
         return out
 

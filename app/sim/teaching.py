@@ -73,6 +73,16 @@ PATH_EVERY = 10
 TAIL_S = 1.0
 #: Longest name of a session.
 MAX_NAME = 200
+#: Dragged poses streamed by a viewer arrive in bursts (a busy page takes a mouse move every
+#: 50-200 ms, and viser sends at most one every 50 ms): each is time-stamped on arrival and the
+#: drag is played back on the session's clock as late as the longest of the last
+#: :data:`DRAG_GAPS` gaps between arrivals, interpolated between the poses as they arrived (a
+#: smooth path at the person's pace, not a staircase of jumps) ...
+DRAG_GAPS = 16
+#: ... but never later than this (s), so the arm still answers a hand at once; gaps longer
+#: than :data:`DRAG_PAUSE_S` (s) are the person holding still, not the page's pace.
+MAX_DRAG_DELAY = 0.25
+DRAG_PAUSE_S = 0.5
 
 
 def check_name(name: Any) -> str | None:
@@ -141,6 +151,77 @@ def start_pose(world: World) -> tuple[Array, Array]:
     raise ValueError(f"scene: no start pose for {type(scene).__name__}")
 
 
+class DragPath:
+    """Dragged poses on the session's clock, played back :attr:`delay` s late (see
+    :data:`DRAG_GAPS`): :meth:`add` one as it arrives, :meth:`pose` at each step.
+
+    When the playback has reached the newest pose (the poses stopped coming for a while), the
+    pose it holds becomes the start of the next stretch, so a late pose is reached smoothly
+    over :attr:`delay` s from where the playback stands, never by a jump.
+    """
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.positions: list[Array] = []
+        self.orientations: list[Array] = []
+        self.delay = 0.0
+        self._gaps: list[float] = []
+        self._last_arrival: float | None = None
+
+    def clear(self) -> None:
+        self.times, self.positions, self.orientations = [], [], []
+        self._last_arrival = None
+
+    def shift(self, dt: float) -> None:
+        """Move every pose ``dt`` s on the clock (the session's clock skipped ``-dt`` s)."""
+        self.times = [t + dt for t in self.times]
+        if self._last_arrival is not None:
+            self._last_arrival += dt
+
+    def add(self, at: float, now: float, position: Array, orientation: Array, held: Any) -> None:
+        """A pose that arrived at ``at`` s of the session's clock, now ``now``; ``held`` is the
+        pose (position, orientation) the playback stands at, used when it ran dry."""
+        if self._last_arrival is not None and 0.0 < at - self._last_arrival < DRAG_PAUSE_S:
+            self._gaps = [*self._gaps[-(DRAG_GAPS - 1) :], at - self._last_arrival]
+        self._last_arrival = at
+        if not self.times or self.times[-1] <= now - self.delay:
+            # dry (the playback reached the newest pose): the delay changes only here, where
+            # it moves nothing, and the next stretch starts from where the playback stands
+            self.delay = min(MAX_DRAG_DELAY, max(self._gaps, default=0.0))
+            self.times = [now - self.delay]
+            self.positions = [np.asarray(held[0], dtype=float).copy()]
+            self.orientations = [np.asarray(held[1], dtype=float).copy()]
+        self.times.append(max(at, self.times[-1] + 1e-6))
+        self.positions.append(np.asarray(position, dtype=float).copy())
+        self.orientations.append(np.asarray(orientation, dtype=float).copy())
+
+    def pose(self, now: float) -> tuple[Array, Array] | None:
+        """The dragged pose at ``now`` (interpolated), or None once the newest is reached and
+        held (nothing left to play)."""
+        times = self.times
+        if not times:
+            return None
+        here = now - self.delay
+        drop = 0
+        while drop + 1 < len(times) and times[drop + 1] <= here:
+            drop += 1
+        if drop:
+            del times[:drop], self.positions[:drop], self.orientations[:drop]
+        if len(times) == 1:  # the newest pose reached: hold it (the arrivals' pace is kept)
+            p, q = self.positions[0], self.orientations[0]
+            self.times, self.positions, self.orientations = [], [], []
+            return p, q
+        if here <= times[0]:
+            return self.positions[0], self.orientations[0]
+        f = (here - times[0]) / (times[1] - times[0])
+        p0, p1 = self.positions[0], self.positions[1]
+        q0, q1 = self.orientations[0], self.orientations[1]
+        if float(q0 @ q1) < 0.0:
+            q1 = -q1
+        q = q0 + f * (q1 - q0)
+        return p0 + f * (p1 - p0), q / math.sqrt(float(q @ q))
+
+
 class InteractiveSession:
     """A teaching session driven by dragged poses (see the module docstring)."""
 
@@ -174,6 +255,9 @@ class InteractiveSession:
         self._path: list[Array] = []  # the person's asked hand target, every PATH_EVERY steps
         self._crank: list[float] = []  # the drill: the asked crank angle at the same steps
         self.direction = 0  # the drill: +1 counter-clockwise turns, -1 clockwise
+        #: time-stamped drags (a viewer's stream), played back on the session's clock
+        self.drag_path = DragPath()
+        self._latest = (self.guide.drag_position.copy(), self.guide.drag_orientation.copy())
 
         from .online import OnlineTeaching  # the online learner and its hand-over
 
@@ -207,15 +291,35 @@ class InteractiveSession:
         """No input from the person for :data:`IDLE_PAUSE_S` s: the session holds."""
         return self.idle_s >= IDLE_PAUSE_S
 
-    def drag(self, position: Array, orientation: Array) -> bool:
-        """A dragged pose; True when it is input from the person (it moved the drag)."""
+    def drag(self, position: Array, orientation: Array, *, at: float | None = None) -> bool:
+        """A dragged pose; True when it is input from the person (it moved the drag).
+
+        Without ``at`` the pose applies at once. With ``at`` (the session's time, s, at which
+        it arrived) it joins the :class:`DragPath` played back on the session's clock, so a
+        stream that arrives in bursts, or while the simulation runs behind the wall clock,
+        still moves the hand at the pace it was dragged.
+        """
+        position = np.asarray(position, dtype=float)
+        orientation = np.asarray(orientation, dtype=float)
+        moved = float(np.linalg.norm(position - self._latest[0]))
+        turned = float(np.linalg.norm(orientation - self._latest[1]))
+        self._latest = (position.copy(), orientation.copy())
+        still = moved < DRAG_STILL and turned < DRAG_STILL
+        if not still:
+            guide = self.guide
+            self.online.on_drag()  # dragging while the robot runs the skill takes it back
+            if self.guide is not guide:  # a new guide, at the hand: the old path is gone
+                self.drag_path.clear()
         g = self.guide
-        moved = float(np.linalg.norm(np.asarray(position, dtype=float) - g.drag_position))
-        turned = float(np.linalg.norm(np.asarray(orientation, dtype=float) - g.drag_orientation))
-        g.drag(position, orientation)
-        if moved < DRAG_STILL and turned < DRAG_STILL:
+        if at is None:
+            self.drag_path.clear()
+            g.drag(position, orientation)
+        elif not still:
+            self.drag_path.add(
+                at, self.time, position, orientation, (g.drag_position, g.drag_orientation)
+            )
+        if still:
             return False
-        self.online.on_drag()  # dragging while the robot runs the skill takes it back
         if self.first_input_k is None:
             self.first_input_k = self.k
             self.first_input_sample = self.session.recorder.n
@@ -229,6 +333,9 @@ class InteractiveSession:
                 self.stopped_reason = self.session.guard.reason
                 return False
             return True
+        played = self.drag_path.pose(self.time)
+        if played is not None:
+            self.guide.drag(*played)
         p, q, v = self.guide.target(DT)
         self.hand_target = (p, q)
         if not self.session.step(p, q, v):
