@@ -499,11 +499,13 @@ def view_figures(
         targets = [0]
         set_target = sim.set_hand_target
         delivered: list[tuple[float, np.ndarray]] = []  # (wall clock, hand target) as received
+        turned_to: list[np.ndarray] = []  # the orientation of each
         clock: list[tuple[float, float]] = []  # (wall clock, simulated time) during the drag
 
         def counted(*args: object, **kwargs: object) -> object:
             targets[0] += 1
             delivered.append((time.perf_counter(), np.array(args[0], dtype=float)))
+            turned_to.append(np.array(args[1], dtype=float))
             return set_target(*args, **kwargs)  # type: ignore[arg-type]
 
         def read_clock(stop: threading.Event) -> None:
@@ -860,7 +862,68 @@ def view_figures(
                 f"{(best - base) * 1000:+.0f} ms from the mid-turn alignment",
             ]
         )
+    # the studio's part alone: the same targets, at the times they arrived, into a session
+    # that keeps real time (no browser competing for the CPU)
+    say("the delivered drag into the simulation alone")
+    d_all = [(w, q, o) for (w, q), o in zip(delivered, turned_to, strict=True) if w >= t_drag]
+    alone = replay_delivered(d_all, hub + off * axis, e1, e2)
+    if alone is not None:
+        a_smooth, a_period, a_fit = alone
+        rows.append(
+            [
+                "the delivered drag replayed at real time: period (fit) / path from a smooth "
+                "circle",
+                f"{a_fit:.3f} s / {a_smooth * 1000:.1f} mm",
+                "",
+                f"{abs(a_fit - drag_period) / drag_period * 100:.1f} % off the drag's "
+                f"(constant rate {a_period:.3f} s); the studio's part alone, as on a machine "
+                "with a core to spare",
+            ]
+        )
     return rows
+
+
+def replay_delivered(
+    delivered: list[tuple[float, np.ndarray, np.ndarray]],
+    center: np.ndarray,
+    e1: np.ndarray,
+    e2: np.ndarray,
+) -> tuple[float, float, float] | None:
+    """The hand targets a viewer delivered (wall clock, position, orientation), played into a
+    new drill session at the times they arrived, stepped as fast as the machine allows (its
+    clock is exact): the recording's distance from a smooth circle, its constant-rate period
+    and its fitted period (None when it does not fit)."""
+    from app.fitting import FitError
+
+    if len(delivered) < 2:
+        return None
+    session = InteractiveSession("drill")
+    try:
+        w0 = delivered[0][0]
+        i = 0
+        times, points = [], []
+        for _ in range(int((delivered[-1][0] - w0 + 1.5) / DT)):
+            now = session.time
+            while i < len(delivered) and delivered[i][0] - w0 <= now:
+                session.drag(delivered[i][1], delivered[i][2], at=delivered[i][0] - w0)
+                i += 1
+            if not session.step():
+                return None
+            times.append(session.time)
+            points.append(session.world.robot.read().position)
+        t, p = np.asarray(times), np.asarray(points)
+        rel = p - center
+        turned = np.abs(np.unwrap(np.arctan2(rel @ e2, rel @ e1)))
+        turned = np.abs(turned - turned[0])
+        keep = (turned > 0.05 * turned.max()) & (turned < 0.95 * turned.max())
+        _, smooth, rate_period = _circle_errors(t[keep], p[keep], center, e1, e2)
+        try:
+            fitted = float(fit_skill(session.demonstration("bench replay"), {}).metrics["period_s"])
+        except FitError:
+            fitted = float("nan")
+        return smooth, rate_period, fitted
+    finally:
+        session.close()
 
 
 def main() -> None:

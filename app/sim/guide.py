@@ -146,6 +146,9 @@ class CrankGuide(Guide):
         self.angle = scene.wheel_angle()  # unwrapped angle asked for by the drag (rad)
         self._last = self._drag_angle(self.drag_position)
         self._goal_q = _limit_tilt(self.drag_orientation, self.nominal, self.max_tilt)
+        self._tilted_from = self.drag_orientation.copy()  # the drag orientation of _goal_q
+        # the knob's circle, for :meth:`goal` at 1 kHz (scene.grip_at in scalar arithmetic)
+        self._knob = (self.hub, scene.params.radius * scene.e1, scene.params.radius * scene.e2)
 
     def _drag_angle(self, position: Array) -> float | None:
         rel = np.asarray(position, dtype=float) - self.hub
@@ -156,7 +159,9 @@ class CrankGuide(Guide):
 
     def drag(self, position: Array, orientation: Array) -> None:
         super().drag(position, orientation)
-        self._goal_q = _limit_tilt(self.drag_orientation, self.nominal, self.max_tilt)
+        if not np.array_equal(self.drag_orientation, self._tilted_from):
+            self._goal_q = _limit_tilt(self.drag_orientation, self.nominal, self.max_tilt)
+            self._tilted_from = self.drag_orientation.copy()
         a = self._drag_angle(self.drag_position)
         if a is None:
             return
@@ -176,7 +181,8 @@ class CrankGuide(Guide):
     def goal(self) -> tuple[Array, Array]:
         wheel = self.scene.wheel_angle()
         lead = min(max(self.angle - wheel, -self.max_lead), self.max_lead)
-        return self.scene.grip_at(wheel + lead), self._goal_q
+        hub, u, v = self._knob
+        return hub + math.cos(wheel + lead) * u + math.sin(wheel + lead) * v, self._goal_q
 
 
 class SlideGuide(Guide):

@@ -47,7 +47,7 @@ class VirtualHand:
         f = self.stiffness * (position - state.position) - self.damping * v
         m = self.rot_stiffness * orientation_error_single(orientation, state.orientation)
         m -= self.rot_damping * state.angular_velocity
-        nf, nm = float(np.linalg.norm(f)), float(np.linalg.norm(m))
+        nf, nm = math.sqrt(float(f @ f)), math.sqrt(float(m @ m))
         if nf > self.max_force:
             f *= self.max_force / nf
         if nm > self.max_torque:

@@ -74,15 +74,16 @@ TAIL_S = 1.0
 #: Longest name of a session.
 MAX_NAME = 200
 #: Dragged poses streamed by a viewer arrive in bursts (a busy page takes a mouse move every
-#: 50-200 ms, and viser sends at most one every 50 ms): each is time-stamped on arrival and the
+#: 50-500 ms, and viser sends at most one every 50 ms): each is time-stamped on arrival and the
 #: drag is played back on the session's clock as late as the longest of the last
 #: :data:`DRAG_GAPS` gaps between arrivals, interpolated between the poses as they arrived (a
 #: smooth path at the person's pace, not a staircase of jumps) ...
 DRAG_GAPS = 16
-#: ... but never later than this (s), so the arm still answers a hand at once; gaps longer
-#: than :data:`DRAG_PAUSE_S` (s) are the person holding still, not the page's pace.
-MAX_DRAG_DELAY = 0.25
-DRAG_PAUSE_S = 0.5
+#: ... but never later than this (s), so the arm still answers a hand soon (a page drawn
+#: without a GPU can stall for half a second); gaps longer than :data:`DRAG_PAUSE_S` (s) are
+#: the person holding still, not the page's pace.
+MAX_DRAG_DELAY = 0.5
+DRAG_PAUSE_S = 0.75
 
 
 def check_name(name: Any) -> str | None:

@@ -1,0 +1,171 @@
+"""A drag streamed in bursts: played back on the session's clock at the pace it was dragged."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+
+from app.sim.online import DRILL_K_MAX, DRILL_K_MIN, DrillStiffness
+from app.sim.scenes import DrillScene
+from app.sim.service import SimService
+from app.sim.teaching import MAX_DRAG_DELAY, DragPath, InteractiveSession
+from app.sim.world import DT, World
+from rpdmp.impedance import drilling_stiffness_profile
+
+
+def bursty_arrivals(seed: int, until: float) -> np.ndarray:
+    """Arrival times (s) of a page that takes a mouse move every 16 to 200 ms."""
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.016, 0.2, int(until / 0.016) + 2))
+    return np.asarray(t[t < until])
+
+
+def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
+    """A straight drag at 0.2 m/s: the playback is the same drag, late by the path's delay
+    (the longest recent gap between arrivals, within its bound)."""
+    arrivals = bursty_arrivals(1, 3.0)
+    path = DragPath()
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    held = (np.zeros(3), q)
+    played: list[tuple[float, float, float]] = []
+    i = 0
+    for k in range(3500):
+        now = k * DT
+        while i < len(arrivals) and arrivals[i] <= now:
+            path.add(arrivals[i], now, np.array([0.2 * arrivals[i], 0.0, 0.0]), q, held)
+            i += 1
+        pose = path.pose(now)
+        if pose is not None:
+            held = (pose[0], pose[1])
+            played.append((now, float(pose[0][0]), path.delay))
+    t, x, delay = np.array(played).T
+    steady = (t > 1.0) & (t < arrivals[-1])
+    assert 0.1 < float(delay[steady].min()) and float(delay.max()) <= MAX_DRAG_DELAY
+    # wherever it moves, the played drag is the dragged one at that delay ...
+    lateness = t - x / 0.2
+    moving = steady & (np.r_[np.diff(x), 0.0] > 0.0)
+    np.testing.assert_allclose(lateness[moving], delay[moving], atol=1e-3)
+    # ... it holds still only briefly (a gap longer than any before) and never steps back
+    assert moving.sum() > 0.95 * steady.sum()
+    assert float(np.min(np.diff(x))) >= 0.0
+
+
+def circle_error(session: InteractiveSession, times: list[float], points: list[Any]) -> Any:
+    """Max distance (m) of the hand's path from a circle about the hub run at one constant
+    rate (the middle 80 % of the drag), and that rate's period (s)."""
+    scene = session.world.scene
+    assert isinstance(scene, DrillScene)
+    hub = scene.center - scene.params.handle_offset * scene.axis
+    t, p = np.asarray(times), np.asarray(points)
+    rel = p - hub
+    x, y, z = rel @ scene.e1, rel @ scene.e2, rel @ scene.axis
+    angle = np.unwrap(np.arctan2(y, x))
+    progress = angle - angle[0]
+    keep = (progress > 0.1 * progress.max()) & (progress < 0.9 * progress.max())
+    rate, a0 = np.polyfit(t[keep], angle[keep], 1)
+    radius = float(np.mean(np.hypot(x[keep], y[keep])))
+    ideal = np.stack(
+        [radius * np.cos(a0 + rate * t), radius * np.sin(a0 + rate * t), 0 * t + np.mean(z)], 1
+    )
+    err = np.linalg.norm(np.stack([x, y, z], 1) - ideal, axis=1)[keep]
+    return float(err.max()), 2.0 * math.pi / float(rate)
+
+
+def drag_turns(stamped: bool, period: float = 3.0, turns: float = 1.5) -> tuple[float, float]:
+    """Drag around the wheel at one rate, the targets arriving in bursts (each the drag's pose
+    at its arrival); the recorded hand's error from a constant-rate circle and its period."""
+    session = InteractiveSession("drill")
+    try:
+        scene = session.world.scene
+        assert isinstance(scene, DrillScene)
+        hub = scene.center - scene.params.handle_offset * scene.axis
+        q = session.guide.drag_orientation.copy()
+        rel = session.world.robot.read().position - hub
+        a0 = math.atan2(float(rel @ scene.e2), float(rel @ scene.e1))
+        arrivals = bursty_arrivals(0, period * turns)
+        times: list[float] = []
+        points: list[Any] = []
+        i = 0
+        for k in range(int((period * turns + 1.0) / DT)):
+            now = session.time
+            while i < len(arrivals) and arrivals[i] <= now:
+                a = a0 + 2.0 * math.pi * arrivals[i] / period
+                p = hub + 0.13 * (math.cos(a) * scene.e1 + math.sin(a) * scene.e2)
+                session.drag(p - 0.03 * scene.axis, q, at=float(arrivals[i]) if stamped else None)
+                i += 1
+            assert session.step()
+            if k % 4 == 0:
+                times.append(session.time)
+                points.append(session.world.robot.read().position)
+        return circle_error(session, times, points)
+    finally:
+        session.close()
+
+
+def test_a_bursty_drag_around_the_wheel_records_a_smooth_circle_at_its_pace() -> None:
+    err, period = drag_turns(stamped=True)
+    assert err < 0.005
+    assert period == pytest.approx(3.0, rel=0.01)
+    # the same targets applied as they arrive make a staircase
+    err_now, _ = drag_turns(stamped=False)
+    assert err_now > 2.0 * err
+
+
+def test_the_drill_stiffness_in_use_is_the_drilling_profile() -> None:
+    world = World("drill")
+    try:
+        scene = world.scene
+        assert isinstance(scene, DrillScene)
+        rng = np.random.default_rng(3)
+        hub = scene.center - scene.params.handle_offset * scene.axis
+        start = scene.grip_at(0.3)
+        stiffness = DrillStiffness(scene, start)
+        for _ in range(50):
+            p = scene.grip_at(float(rng.uniform(-8.0, 8.0))) + rng.normal(0.0, 0.01, 3)
+            q = rng.normal(size=4)
+            q /= np.linalg.norm(q)
+            ref = drilling_stiffness_profile(
+                np.stack([start, p]),
+                np.stack([q, q]),
+                k_max=DRILL_K_MAX,
+                k_min=DRILL_K_MIN,
+                center=hub,
+                axis=scene.axis,
+            )[1]
+            np.testing.assert_allclose(stiffness(p, q), ref, rtol=0, atol=1e-9)
+    finally:
+        world.close()
+
+
+def test_the_teaching_clock_catches_up_a_stall_instead_of_skipping_it(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A 0.3 s stall of the simulation thread: afterwards the session's clock is back at the
+    wall clock's pace, and none of the drag's time was skipped."""
+    stalled: list[bool] = []
+    step = InteractiveSession.step
+
+    def step_with_a_stall(self: InteractiveSession) -> bool:
+        if self.k == 300 and not stalled:
+            stalled.append(True)
+            time.sleep(0.3)
+        return step(self)
+
+    monkeypatch.setattr(InteractiveSession, "step", step_with_a_stall)
+    sim = SimService()
+    sim.start()
+    try:
+        sim.teach_start("free")
+        t0 = time.perf_counter()
+        s0 = float(sim.snapshot().get("time", 0.0))
+        time.sleep(1.5)
+        lag = (time.perf_counter() - t0) - (float(sim.snapshot()["time"]) - s0)
+        assert stalled
+        assert sim.teach_skipped_s == 0.0
+        assert lag < 0.15  # caught up (the snapshot itself is published every 10 ms)
+    finally:
+        sim.stop()
