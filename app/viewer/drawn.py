@@ -26,6 +26,7 @@ from .geometry import (
     Array,
     bounds,
     camera_framing,
+    clear_view_direction,
     ellipsoids,
     frame_segments,
     nearest_indices,
@@ -240,9 +241,13 @@ class DrawnData:
             self.frame_camera()
         return offset
 
-    def frame_camera(self, extra: Array | None = None) -> tuple[Array, Array] | None:
+    def frame_camera(
+        self, extra: Array | None = None, obstacles: Array | None = None
+    ) -> tuple[Array, Array] | None:
         """Point the camera (new clients and connected ones) at everything shown, and at the
-        ``extra`` points (N, 3) (the live task and hand)."""
+        ``extra`` points (N, 3) (the live task and hand); with ``obstacles`` (points on the
+        robot's surface) from a side where the robot hides as little of them as possible
+        (:func:`app.viewer.geometry.clear_view_direction`)."""
         server = self.server
         if server is None:
             return None
@@ -253,7 +258,10 @@ class DrawnData:
         box = bounds(*sets)
         if box is None:
             return None
-        position, look_at = camera_framing(*box, direction=view_direction(np.concatenate(sets)))
+        direction = view_direction(np.concatenate(sets))
+        if obstacles is not None and len(obstacles) and extra is not None:
+            direction = clear_view_direction(*box, extra, obstacles, preferred=direction)
+        position, look_at = camera_framing(*box, direction=direction)
         server.initial_camera.position = position
         server.initial_camera.look_at = look_at
         for client in server.get_clients().values():

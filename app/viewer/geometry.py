@@ -5,6 +5,7 @@ Everything is in the world frame, SI units; quaternions are w, x, y, z.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -255,3 +256,85 @@ def camera_framing(
     norm = float(np.linalg.norm(right))
     pan = (PAN_RIGHT * radius / norm) * right if norm > 1e-9 else np.zeros(3)
     return center + pan + distance * d, center + pan
+
+
+#: A robot surface point this close (m) to the line of sight hides what lies behind it ...
+SIGHT_RADIUS = 0.015
+#: ... unless it is this close (m) to the point looked at (the hand holding the knob).
+SIGHT_TOUCH = 0.05
+
+
+def hidden_fraction(
+    camera: ArrayLike, targets: ArrayLike, obstacles: ArrayLike, touching: Any = None
+) -> float:
+    """The fraction of ``targets`` (N, 3) that some point of ``obstacles`` (M, 3) (the robot's
+    surface) lies in front of, seen from ``camera`` (3,): within :data:`SIGHT_RADIUS` of the
+    line of sight, between the camera and the target, and not touching the target (closer
+    than :data:`SIGHT_TOUCH`; ``touching`` (N, M) may give that mask, computed once)."""
+    c = np.asarray(camera, dtype=float)
+    t = np.asarray(targets, dtype=float).reshape(-1, 3)
+    o = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    if not len(t) or not len(o):
+        return 0.0
+    if touching is None:
+        touching = touch_mask(t, o)
+    d = t - c  # (N, 3) lines of sight
+    length = np.sqrt(np.einsum("nk,nk->n", d, d))
+    u = d / np.maximum(length, 1e-12)[:, None]
+    rel = o - c  # (M, 3)
+    along = u @ rel.T  # (N, M) distance along each line
+    off2 = np.einsum("mk,mk->m", rel, rel)[None, :] - along * along
+    front = (along > 0.0) & (along < length[:, None]) & (off2 < SIGHT_RADIUS**2) & ~touching
+    return float(front.any(axis=1).mean())
+
+
+def touch_mask(targets: ArrayLike, obstacles: ArrayLike) -> Any:
+    """(N, M): which obstacle points touch which target (closer than :data:`SIGHT_TOUCH`)."""
+    t = np.asarray(targets, dtype=float).reshape(-1, 3)
+    o = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    d2 = (
+        np.einsum("nk,nk->n", t, t)[:, None]
+        + np.einsum("mk,mk->m", o, o)[None, :]
+        - 2.0 * (t @ o.T)
+    )
+    return d2 < SIGHT_TOUCH**2
+
+
+def clear_view_direction(
+    lower: ArrayLike,
+    upper: ArrayLike,
+    targets: ArrayLike,
+    obstacles: ArrayLike,
+    preferred: ArrayLike = VIEW_DIRECTION,
+) -> Array:
+    """A direction to frame the box ``lower``..``upper`` from (as :func:`camera_framing`) in
+    which the robot (``obstacles``, points on its surface) hides as little of the ``targets``
+    (the task's outline and trails) as possible; among those, one that sees a planar cycle
+    most open (face-on rather than edge-on), then the one closest to ``preferred``
+    (:func:`view_direction`). Directions from above the horizon, every 20 deg around and 15
+    deg up."""
+    pref = np.asarray(preferred, dtype=float)
+    pref = pref / np.linalg.norm(pref)
+    normal = plane_normal(targets)
+    best: tuple[float, float, float] | None = None
+    out = pref
+    candidates = [pref] + [
+        np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], dtype=float)
+        for el in np.radians([15.0, 30.0, 45.0, 60.0, 75.0])
+        for az in np.radians(np.arange(0.0, 360.0, 20.0))
+    ]
+    t = np.asarray(targets, dtype=float).reshape(-1, 3)
+    o = np.asarray(obstacles, dtype=float).reshape(-1, 3)
+    t = t[:: max(1, len(t) // 48)]  # a few dozen points tell whether a path is hidden
+    o = o[:: max(1, len(o) // 800)]
+    touching = touch_mask(t, o)
+    for d in candidates:
+        camera, _ = camera_framing(lower, upper, direction=d)
+        # hidden points first (a point or two in 50 counts as none), then how open a planar
+        # cycle is seen (not edge-on), then the preferred side
+        hidden = math.floor(hidden_fraction(camera, t, o, touching) / 0.04)
+        openness = abs(float(d @ normal)) if normal is not None else float(d @ pref)
+        score = (float(hidden), -round(openness, 1), -float(d @ pref))
+        if best is None or score < best:
+            best, out = score, d
+    return np.asarray(out)

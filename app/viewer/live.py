@@ -84,6 +84,8 @@ def gizmo_scale(geometry: dict[str, Any] | None) -> float:
     return float(np.clip(GIZMO_OF_TASK * extent, *GIZMO_RANGE))
 
 
+#: Points on the robot's surface the camera framing avoids looking through.
+SURFACE_POINTS = 1500
 #: Moves smaller than these (rad for joints, m for the hand) are not sent to the browsers: a
 #: still arm sends nothing, so software WebGL has nothing to redraw.
 JOINT_STILL = 5e-4
@@ -140,6 +142,7 @@ class LiveView:
         self.sim = sim
         self._lock = lock
         self.robot: ViserUrdf | None = None
+        self.urdf: Any = None  # the robot's yourdfpy model, posed as drawn
         self.outline: LineSegmentsHandle | None = None
         self.tool: LineSegmentsHandle | None = None
         self.live_trail: LineSegmentsHandle | None = None
@@ -209,6 +212,7 @@ class LiveView:
                 return
             self._joint_index = joint_index(list(robot.get_actuated_joint_names()))
             self.robot = robot
+            self.urdf = urdf
         self._set_joints(home_joints())
 
     def _set_joints(self, q: Array) -> None:
@@ -221,6 +225,27 @@ class LiveView:
             return
         robot.update_cfg(cfg)
         self.robot_cfg = cfg
+
+    def surface_points(self, most: int = SURFACE_POINTS) -> Array | None:
+        """Points (N, 3) on the drawn robot's surface at its current joints (the decimated
+        meshes' vertices, thinned to at most ``most``), or None without a robot model."""
+        urdf = self.urdf
+        if urdf is None:
+            return None
+        with self._lock:
+            scene = urdf.scene
+            parts = []
+            for node in scene.graph.nodes_geometry:
+                transform, name = scene.graph[node]
+                if name not in scene.geometry:  # merged into its link's first piece
+                    continue
+                v = np.asarray(scene.geometry[name].vertices, dtype=float)
+                parts.append(v @ transform[:3, :3].T + transform[:3, 3])
+        if not parts:
+            return None
+        points = np.concatenate(parts)
+        step = max(1, len(points) // most)
+        return np.asarray(points[::step])
 
     def _changed(self, key: str, value: Array, tol: float) -> bool:
         """Whether ``value`` moved more than ``tol`` since it was last sent (and remember it)."""

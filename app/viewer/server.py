@@ -23,6 +23,7 @@ proxy) or names a foreign Host or Origin (:mod:`app.viewer.guard`).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import threading
 from typing import TYPE_CHECKING, Any
@@ -79,6 +80,16 @@ def task_outline(geometry: dict[str, Any]) -> Any:
             return None
         return origin + np.outer([-travel, travel], axis)
     return scene_polyline(geometry)
+
+
+def densify(line: Any, step: float = 0.02) -> Any:
+    """The polyline ``line`` (N, 3) with points at most about ``step`` m apart (what the
+    camera should see of it, not only its corners)."""
+    parts = [line[:1]]
+    for a, b in itertools.pairwise(line):
+        n = max(1, int(np.ceil(float(np.linalg.norm(b - a)) / step)))
+        parts.append(a + np.outer(np.arange(1, n + 1) / n, b - a))
+    return np.concatenate(parts)
 
 
 def url_for(host: str, port: int, client_host: str | None = None) -> str:
@@ -317,8 +328,13 @@ class ViewerService:
             points = [np.asarray(snap["ee_position"], dtype=float)]
             line = task_outline(snap.get("scene_geometry") or {})
             if line is not None:
-                points.append(line)
-            self.data.frame_camera(np.concatenate([np.reshape(p, (-1, 3)) for p in points]))
+                points.append(densify(np.asarray(line, dtype=float)))
+            # from a side where the arm does not hide the task (the robot model is posed at
+            # the snapshot's joints by live.apply_snapshot above)
+            arm = live.surface_points() if live is not None else None
+            self.data.frame_camera(
+                np.concatenate([np.reshape(p, (-1, 3)) for p in points]), obstacles=arm
+            )
 
     # ------------------------------------------------------------------ the panel's interface
     def list_demos(self) -> list[dict[str, Any]]:
