@@ -809,13 +809,18 @@ def view_figures(
             )
             return rows
         off_pct = abs(fitted - drag_period) / drag_period * 100
+        busy = (
+            f" (the machine was too busy for real time: {skipped:.1f} s skipped)"
+            if skipped > 0.05
+            else ""
+        )
         rows.append(
             judged(
                 "recording's period (fit) against the drag's (wall clock)",
                 f"{fitted:.3f} / {drag_period:.3f} s",
                 "within 3 %",
                 off_pct <= 3.0,
-                f"{off_pct:.1f} % off: what a person sees in the saved recording",
+                f"{off_pct:.1f} % off: what a person sees in the saved recording" + busy,
             )
         )
         rows.append(
@@ -850,7 +855,7 @@ def view_figures(
                 f"{smooth * 1000:.1f} mm",
                 "<= 5 mm",
                 smooth <= 0.005,
-                "a staircase, or the clock slowing or skipping, shows here",
+                "a staircase, or the clock slowing or skipping, shows here" + busy,
             )
         )
         rows.append(
