@@ -12,7 +12,13 @@ import pytest
 from app.sim.online import DRILL_K_MAX, DRILL_K_MIN, DrillStiffness
 from app.sim.scenes import DrillScene
 from app.sim.service import SimService
-from app.sim.teaching import MAX_DRAG_DELAY, DragPath, InteractiveSession
+from app.sim.teaching import (
+    DRAG_GAPS,
+    DRAG_SMOOTH_S,
+    MAX_DRAG_DELAY,
+    DragPath,
+    InteractiveSession,
+)
 from app.sim.world import DT, World
 from rpdmp.impedance import drilling_stiffness_profile
 
@@ -26,7 +32,7 @@ def bursty_arrivals(seed: int, until: float) -> np.ndarray:
 
 def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
     """A straight drag at 0.2 m/s: the playback is the same drag, late by the path's delay
-    (the longest recent gap between arrivals, within its bound)."""
+    (the bound on a first stroke, then the longest recent gap plus the smoothing)."""
     arrivals = bursty_arrivals(1, 3.0)
     path = DragPath()
     q = np.array([1.0, 0.0, 0.0, 0.0])
@@ -52,6 +58,11 @@ def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
     # ... it holds still only briefly (a gap longer than any before) and never steps back
     assert moving.sum() > 0.95 * steady.sum()
     assert float(np.min(np.diff(x))) >= 0.0
+    assert float(delay.min()) == float(delay.max()) == MAX_DRAG_DELAY  # one stroke, one delay
+    # after the person held still, the next stroke is played as late as the gaps need
+    gaps = np.diff(arrivals)[-DRAG_GAPS:]
+    path.add(arrivals[-1] + 1.0, arrivals[-1] + 1.0, np.zeros(3), q, held)
+    assert path.delay == pytest.approx(min(MAX_DRAG_DELAY, float(gaps.max()) + DRAG_SMOOTH_S))
 
 
 def circle_error(session: InteractiveSession, times: list[float], points: list[Any]) -> Any:

@@ -21,6 +21,7 @@ simulation holds, the time limit does not run) until the next drag. Each session
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 import uuid
@@ -73,16 +74,18 @@ PATH_EVERY = 10
 TAIL_S = 1.0
 #: Longest name of a session.
 MAX_NAME = 200
-#: Dragged poses streamed by a viewer arrive in bursts (a busy page takes a mouse move every
-#: 50-500 ms, and viser sends at most one every 50 ms): each is time-stamped on arrival and the
-#: drag is played back on the session's clock as late as the longest of the last
-#: :data:`DRAG_GAPS` gaps between arrivals, interpolated between the poses as they arrived (a
-#: smooth path at the person's pace, not a staircase of jumps) ...
-DRAG_GAPS = 16
-#: ... but never later than this (s), so the arm still answers a hand soon (a page drawn
-#: without a GPU can stall for half a second); gaps longer than :data:`DRAG_PAUSE_S` (s) are
-#: the person holding still, not the page's pace.
+#: Dragged poses streamed by a viewer arrive in bursts (a page drawn without a GPU takes a
+#: mouse move every 50-500 ms, viser sends at most one every 50 ms, and each arrives 0-50 ms
+#: after the move it carries): each is time-stamped on arrival and the drag is played back on
+#: the session's clock :attr:`DragPath.delay` s late, along the poses as they arrived, averaged
+#: over :data:`DRAG_SMOOTH_S` s either side (the arrival's jitter smoothed out) ...
+DRAG_SMOOTH_S = 0.08
+#: ... at most this late (s): a person's first stroke is played this late, later ones as late
+#: as the longest of the last :data:`DRAG_GAPS` gaps between arrivals, plus the smoothing; the
+#: delay changes only when the person holds still for :data:`DRAG_PAUSE_S` s (a change while
+#: the drag moves would stretch or squeeze its time).
 MAX_DRAG_DELAY = 0.5
+DRAG_GAPS = 16
 DRAG_PAUSE_S = 0.75
 
 
@@ -154,18 +157,19 @@ def start_pose(world: World) -> tuple[Array, Array]:
 
 class DragPath:
     """Dragged poses on the session's clock, played back :attr:`delay` s late (see
-    :data:`DRAG_GAPS`): :meth:`add` one as it arrives, :meth:`pose` at each step.
+    :data:`DRAG_SMOOTH_S`): :meth:`add` one as it arrives, :meth:`pose` at each step.
 
-    When the playback has reached the newest pose (the poses stopped coming for a while), the
+    When the playback has passed the newest pose (the poses stopped coming for a while), the
     pose it holds becomes the start of the next stretch, so a late pose is reached smoothly
-    over :attr:`delay` s from where the playback stands, never by a jump.
+    from where the playback stands, never by a jump, and the drag is back on its clock by the
+    time that pose is reached.
     """
 
     def __init__(self) -> None:
         self.times: list[float] = []
         self.positions: list[Array] = []
         self.orientations: list[Array] = []
-        self.delay = 0.0
+        self.delay = MAX_DRAG_DELAY
         self._gaps: list[float] = []
         self._last_arrival: float | None = None
 
@@ -182,45 +186,58 @@ class DragPath:
     def add(self, at: float, now: float, position: Array, orientation: Array, held: Any) -> None:
         """A pose that arrived at ``at`` s of the session's clock, now ``now``; ``held`` is the
         pose (position, orientation) the playback stands at, used when it ran dry."""
-        if self._last_arrival is not None and 0.0 < at - self._last_arrival < DRAG_PAUSE_S:
-            self._gaps = [*self._gaps[-(DRAG_GAPS - 1) :], at - self._last_arrival]
+        gap = None if self._last_arrival is None else at - self._last_arrival
+        if gap is not None and 0.0 < gap < DRAG_PAUSE_S:
+            self._gaps = [*self._gaps[-(DRAG_GAPS - 1) :], gap]
+        elif gap is not None and self._gaps:  # the person held still: nothing moves now
+            longest = max(self._gaps) + DRAG_SMOOTH_S
+            self.delay = min(MAX_DRAG_DELAY, max(2.0 * DRAG_SMOOTH_S, longest))
         self._last_arrival = at
-        if not self.times or self.times[-1] <= now - self.delay:
-            # dry (the playback reached the newest pose): the delay changes only here, where
-            # it moves nothing, and the next stretch starts from where the playback stands
-            self.delay = min(MAX_DRAG_DELAY, max(self._gaps, default=0.0))
-            self.times = [now - self.delay]
+        here = now - self.delay
+        if not self.times or self.times[-1] <= here:  # dry: start from where it stands
+            self.times = [here]
             self.positions = [np.asarray(held[0], dtype=float).copy()]
             self.orientations = [np.asarray(held[1], dtype=float).copy()]
         self.times.append(max(at, self.times[-1] + 1e-6))
         self.positions.append(np.asarray(position, dtype=float).copy())
         self.orientations.append(np.asarray(orientation, dtype=float).copy())
 
+    def _at(self, t: float) -> tuple[Array, Array]:
+        """The poses as they arrived, linearly between them, at ``t`` (held at either end)."""
+        times = self.times
+        i = bisect.bisect_right(times, t) - 1
+        if i < 0:
+            return self.positions[0], self.orientations[0]
+        if i >= len(times) - 1:
+            return self.positions[-1], self.orientations[-1]
+        f = (t - times[i]) / (times[i + 1] - times[i])
+        q0, q1 = self.orientations[i], self.orientations[i + 1]
+        if float(q0 @ q1) < 0.0:
+            q1 = -q1
+        p0 = self.positions[i]
+        return p0 + f * (self.positions[i + 1] - p0), q0 + f * (q1 - q0)
+
     def pose(self, now: float) -> tuple[Array, Array] | None:
-        """The dragged pose at ``now`` (interpolated), or None once the newest is reached and
-        held (nothing left to play)."""
+        """The dragged pose at ``now``, or None once the newest is reached and held (nothing
+        left to play)."""
         times = self.times
         if not times:
             return None
         here = now - self.delay
-        drop = 0
-        while drop + 1 < len(times) and times[drop + 1] <= here:
-            drop += 1
-        if drop:
+        drop = bisect.bisect_right(times, here - DRAG_SMOOTH_S) - 1
+        if drop > 0:
             del times[:drop], self.positions[:drop], self.orientations[:drop]
-        if len(times) == 1:  # the newest pose reached: hold it (the arrivals' pace is kept)
-            p, q = self.positions[0], self.orientations[0]
+        if len(times) == 1 or here - DRAG_SMOOTH_S >= times[-1]:
+            # played to the newest pose: hold it (the arrivals' pace is kept)
+            p, q = self.positions[-1], self.orientations[-1]
             self.times, self.positions, self.orientations = [], [], []
             return p, q
-        if here <= times[0]:
-            return self.positions[0], self.orientations[0]
-        f = (here - times[0]) / (times[1] - times[0])
-        p0, p1 = self.positions[0], self.positions[1]
-        q0, q1 = self.orientations[0], self.orientations[1]
-        if float(q0 @ q1) < 0.0:
-            q1 = -q1
-        q = q0 + f * (q1 - q0)
-        return p0 + f * (p1 - p0), q / math.sqrt(float(q @ q))
+        w = DRAG_SMOOTH_S
+        samples = [self._at(here + w * k) for k in (-1.0, -0.5, 0.0, 0.5, 1.0)]
+        p = np.mean([s[0] for s in samples], axis=0)
+        q0 = samples[0][1]
+        q = np.sum([s[1] if float(s[1] @ q0) >= 0.0 else -s[1] for s in samples], axis=0)
+        return np.asarray(p), np.asarray(q / math.sqrt(float(q @ q)))
 
 
 class InteractiveSession:
