@@ -794,52 +794,55 @@ def view_figures(
         along = gap(best)
         from app.fitting import FitError
 
+        why = "the fit gave no period"
         try:
             fitted = float(fit_skill(demo, {}).metrics["period_s"])
         except FitError as exc:
             say(f"no fit: {exc}")
-            rows.append(
-                judged(
-                    "recording's period (fit) against the drag's",
-                    "no fit",
-                    "within 3 %",
-                    False,
-                    str(exc)[:60],
-                )
-            )
-            return rows
-        off_pct = abs(fitted - drag_period) / drag_period * 100
+            fitted, why = float("nan"), str(exc)[:60]
         busy = (
             f" (the machine was too busy for real time: {skipped:.1f} s skipped)"
             if skipped > 0.05
             else ""
         )
-        rows.append(
-            judged(
-                "recording's period (fit) against the drag's (wall clock)",
-                f"{fitted:.3f} / {drag_period:.3f} s",
-                "within 3 %",
-                off_pct <= 3.0,
-                f"{off_pct:.1f} % off: what a person sees in the saved recording" + busy,
+        if math.isnan(fitted):
+            rows.append(
+                judged(
+                    "recording's period (fit) against the drag's (wall clock)",
+                    "no fit",
+                    "within 3 %",
+                    False,
+                    why + busy,
+                )
             )
-        )
-        rows.append(
-            [
-                "  the same against the drag on the simulated clock",
-                f"{fitted:.3f} / {sim_period:.3f} s",
-                "",
-                f"{abs(fitted - sim_period) / sim_period * 100:.1f} % off (the drag's wall "
-                "period times the simulation's rate)",
-            ]
-        )
-        rows.append(
-            [
-                "  the same against the delivered targets' period",
-                f"{fitted:.3f} / {delivered_period:.3f} s",
-                "",
-                f"{abs(fitted - delivered_period) / delivered_period * 100:.1f} % off",
-            ]
-        )
+        else:
+            off_pct = abs(fitted - drag_period) / drag_period * 100
+            rows.append(
+                judged(
+                    "recording's period (fit) against the drag's (wall clock)",
+                    f"{fitted:.3f} / {drag_period:.3f} s",
+                    "within 3 %",
+                    off_pct <= 3.0,
+                    f"{off_pct:.1f} % off: what a person sees in the saved recording" + busy,
+                )
+            )
+            rows.append(
+                [
+                    "  the same against the drag on the simulated clock",
+                    f"{fitted:.3f} / {sim_period:.3f} s",
+                    "",
+                    f"{abs(fitted - sim_period) / sim_period * 100:.1f} % off (the drag's wall "
+                    "period times the simulation's rate)",
+                ]
+            )
+            rows.append(
+                [
+                    "  the same against the delivered targets' period",
+                    f"{fitted:.3f} / {delivered_period:.3f} s",
+                    "",
+                    f"{abs(fitted - delivered_period) / delivered_period * 100:.1f} % off",
+                ]
+            )
         rows.append(
             [
                 "recording's constant-rate period (angle vs time)",
