@@ -86,6 +86,10 @@ def test_no_link_stands_between_the_camera_and_the_task(viewer: Any, scene: str)
         [np.linspace(line[i], line[i + 1], 8, endpoint=False) for i in range(len(line) - 1)]
     )
     tris = triangles(viewer.live.urdf)  # the arm posed at the snapshot's joints
+    # (posed indeed: the drawn hand is at the simulated hand)
+    hand = np.asarray(snap["ee_position"], dtype=float)
+    drawn = viewer.live.urdf.get_transform(frame_to="panda_grasptarget")[:3, 3]
+    np.testing.assert_allclose(drawn, hand, atol=1e-3)
     # the hand holds the knob (or the saw's handle): what touches the point looked at is not
     # in front of it
     blocked = [p for p in points if hidden(camera, p, tris, touch=0.06)]

@@ -153,7 +153,7 @@ class LiveView:
         self.robot_cfg: Array | None = None
         self.updates = 0  # snapshots applied
         self.last: dict[str, Any] = {}  # the last snapshot applied
-        self._last_time: tuple[Any, str] | None = None
+        self._last_time: tuple[Any, str, Any] | None = None
         self._last_geometry: dict[str, Any] | None = None
         self._mode = "idle"
         self._gizmo_placed = False
@@ -269,7 +269,7 @@ class LiveView:
         geometry = snap.get("scene_geometry")
         if geometry is not None and geometry != self._last_geometry:
             self._draw_outline(geometry)
-        stamp = (snap.get("time"), mode)
+        stamp = (snap.get("time"), mode, run)  # a new run may start at the same time
         if stamp == self._last_time or "ee_position" not in snap:
             return  # nothing moved since the last poll
         self._last_time = stamp
