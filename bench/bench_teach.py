@@ -2,12 +2,14 @@
 
 Prints tables (no test times anything). Run from the repository root:
 
-    .venv/bin/python bench/bench_teach.py            # everything (~2 min)
+    .venv/bin/python bench/bench_teach.py            # everything (~4 min)
     .venv/bin/python bench/bench_teach.py --no-browser
+    .venv/bin/python bench/bench_teach.py --view     # the 3D view's figures, PASS/FAIL (~1 min)
 
 The drags are scripted as a mouse sends them: a new target every 20-40 ms (not every 1 ms
-step), with wobble and a shaky hand. Every run is unpaced (as fast as the machine allows); the
-simulated time is what counts.
+step), with wobble and a shaky hand. Those runs are unpaced (as fast as the machine allows);
+the simulated time is what counts. ``--view`` drags in headless Chromium at a person's pace
+while the session runs at 1 kHz on the wall clock, and judges each figure against its target.
 """
 
 from __future__ import annotations
