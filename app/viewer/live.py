@@ -460,16 +460,20 @@ class LiveView:
             self._gizmo_placed = True
         self._mode = mode
 
-    def _on_gizmo(self, event: TransformControlsEvent) -> None:
-        """A drag of the hand-target gizmo (any phase): stream the pose to the session."""
+    async def _on_gizmo(self, event: TransformControlsEvent) -> None:
+        """A drag of the hand-target gizmo (any phase): stream the pose to the session.
+
+        A coroutine, so viser runs it in its event loop as the pose arrives (not later in its
+        thread pool): each pose is sent, and time-stamped by the simulation, when it came.
+        Sending only queues the pose (:meth:`stream_hand_target`), so the loop is not held.
+        """
         self.stream_hand_target()
 
     def stream_hand_target(self) -> bool:
         """Send the gizmo's pose as the hand target of the running teaching session, without
         waiting; False (nothing sent) when no session runs or the target was refused.
 
-        The pose is read from the handle, not the event, so a drag callback that runs late in
-        viser's thread pool still sends the latest pose.
+        The pose is read from the handle, the newest the viewer has.
         """
         sim, gizmo = self.sim, self.gizmo
         if sim is None or getattr(sim, "mode", None) != "teach":
