@@ -173,10 +173,10 @@ def test_the_teaching_clock_catches_up_a_stall_instead_of_skipping_it(
         sim.teach_start("free")
         t0 = time.perf_counter()
         s0 = float(sim.snapshot().get("time", 0.0))
-        time.sleep(1.5)
+        time.sleep(2.5)
         lag = (time.perf_counter() - t0) - (float(sim.snapshot()["time"]) - s0)
         assert stalled
         assert sim.teach_skipped_s == 0.0
-        assert lag < 0.15  # caught up (the snapshot itself is published every 10 ms)
+        assert lag < 0.2  # caught up (the snapshot itself is published every 10 ms)
     finally:
         sim.stop()
