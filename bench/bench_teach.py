@@ -499,6 +499,7 @@ def view_figures(
             ]
         )
         targets = [0]
+        stamped = [0]  # targets that came with the page's time of the move
         set_target = sim.set_hand_target
         delivered: list[tuple[float, np.ndarray]] = []  # (wall clock, hand target) as received
         turned_to: list[np.ndarray] = []  # the orientation of each
@@ -506,7 +507,10 @@ def view_figures(
 
         def counted(*args: object, **kwargs: object) -> object:
             targets[0] += 1
-            delivered.append((time.perf_counter(), np.array(args[0], dtype=float)))
+            stamp = kwargs.get("stamp")  # the page's time of the move, when it sent one
+            stamped[0] += stamp is not None
+            at = time.perf_counter() if stamp is None else float(stamp)  # type: ignore[arg-type]
+            delivered.append((at, np.array(args[0], dtype=float)))
             turned_to.append(np.array(args[1], dtype=float))
             return set_target(*args, **kwargs)  # type: ignore[arg-type]
 
@@ -643,7 +647,8 @@ def view_figures(
                         "mouse moves the page took / hand targets received",
                         f"{sent} / {targets[0]}",
                         f"{1 / 0.016:.0f} per s",
-                        f"{sent / drag_s:.0f} moves per s for {drag_s:.1f} s",
+                        f"{sent / drag_s:.0f} moves per s for {drag_s:.1f} s; "
+                        f"{stamped[0]} targets stamped with the page's time",
                     ]
                 )
                 page_gaps = np.diff(np.asarray(done["at"], dtype=float))

@@ -75,20 +75,27 @@ async def viewer_page(path: str, request: Request) -> Response:
             detail="missing access token: sign in on the studio page first (POST /api/session)",
         )
     port, key = _viewer_port(request.app)
-    status_code, headers, body = await _http_get(port, key, "/" + path, request)
+    page = path in ("", "index.html")  # the page itself: it gets the gizmo stamps' script
+    status_code, headers, body = await _http_get(port, key, "/" + path, request, plain=page)
+    if page and "html" in headers.get("content-type", headers.get("Content-Type", "")):
+        from app.viewer.stamps import inject
+
+        body = inject(body)
+        headers = {k: v for k, v in headers.items() if k.lower() != "etag"}
     return Response(body, status_code=status_code, headers=headers)
 
 
 async def _http_get(
-    port: int, key: str, path: str, request: Request
+    port: int, key: str, path: str, request: Request, *, plain: bool = False
 ) -> tuple[int, dict[str, str], bytes]:
-    """A plain HTTP/1.1 GET to viser's loopback server (its client is one small page)."""
+    """A plain HTTP/1.1 GET to viser's loopback server (its client is one small page);
+    ``plain`` asks for an uncompressed answer."""
     if any(c in path for c in "\r\n ") or not path.startswith("/"):
         raise HTTPException(status.HTTP_404_NOT_FOUND, detail="no such viewer asset")
     accept = request.headers.get("accept-encoding", "")
     head = (
         f"GET {path} HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\n{KEY_HEADER}: {key}\r\n"
-        f"Accept-Encoding: {'gzip' if 'gzip' in accept else 'identity'}\r\n\r\n"
+        f"Accept-Encoding: {'gzip' if 'gzip' in accept and not plain else 'identity'}\r\n\r\n"
     )
     try:
         reader, writer = await asyncio.wait_for(asyncio.open_connection("127.0.0.1", port), 5)
@@ -163,6 +170,7 @@ async def viewer_socket(websocket: WebSocket) -> None:
         await websocket.close(code=1011, reason="viewer unavailable")
         return
     await websocket.accept(subprotocol=upstream.subprotocol)
+    viewer = websocket.app.state.viewer
 
     async def to_upstream() -> None:
         while True:
@@ -170,6 +178,8 @@ async def viewer_socket(websocket: WebSocket) -> None:
             if message["type"] == "websocket.disconnect":
                 return
             data = message.get("bytes")
+            if data is not None:
+                data = viewer.from_page(data)  # the page's gizmo stamp is the studio's
             await upstream.send(data if data is not None else message.get("text") or "")
 
     async def to_client() -> None:

@@ -205,7 +205,7 @@ class SimService:
         return dict(self._call("teach_name", {"name": name}, 10.0))
 
     def set_hand_target(
-        self, position: Any, orientation: Any, *, wait: bool = True
+        self, position: Any, orientation: Any, *, wait: bool = True, stamp: float | None = None
     ) -> dict[str, Any]:
         """Move the dragged target: position (3,) m inside the reach box
         (:func:`app.sim.guide.check_reach`), orientation (4,) w, x, y, z. The scene's guide
@@ -213,7 +213,8 @@ class SimService:
 
         ``wait=False`` queues the target and returns at once (for a viewer's gizmo that
         streams targets); the result is then the target as given. Such a target is
-        time-stamped here, on arrival, and played back on the session's clock
+        time-stamped (``stamp``, a ``time.perf_counter()`` time: when the person put the gizmo
+        there; default: now, on arrival) and played back on the session's clock
         (:class:`app.sim.teaching.DragPath`): the recording follows the drag's pace even
         when targets arrive in bursts or the simulation runs behind the wall clock.
         """
@@ -228,7 +229,8 @@ class SimService:
             raise SimStateError(self._no_session_reason())
         args: dict[str, Any] = {"position": p, "orientation": q / nq}
         if not wait:
-            args["stamp"] = time.perf_counter()
+            now = time.perf_counter()
+            args["stamp"] = now if stamp is None else min(float(stamp), now)
             self._queue.put(_Command("teach_target", args))
             return {"position": p.tolist(), "orientation": (q / nq).tolist()}
         return dict(self._call("teach_target", args, 10.0))

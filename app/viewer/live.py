@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from app.sim.scenes import quaternion_from_matrix
 
 from .geometry import Array, ellipsoids, scene_polyline, scene_tool, trail_segments
+from .stamps import PageStamps
 
 if TYPE_CHECKING:
     from viser import (
@@ -104,7 +105,9 @@ class Simulation(Protocol):
 
     def teach_rename(self, name: str | None) -> dict[str, Any]: ...
 
-    def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = ...) -> Any: ...
+    def set_hand_target(
+        self, position: Any, orientation: Any, *, wait: bool = ..., stamp: float | None = ...
+    ) -> Any: ...
 
     def teach_stop(self, *, name: str | None = ...) -> dict[str, Any]: ...
 
@@ -172,6 +175,8 @@ class LiveView:
             "/teach/target", scale=GIZMO_SCALE, line_width=4.0, depth_test=False, visible=False
         )
         self.gizmo.on_update(self._on_gizmo)
+        #: the page's times of the gizmo's updates (fed by the studio's proxy)
+        self.page_stamps = PageStamps()
 
     # ------------------------------------------------------------------ the robot model
     def load_robot(self, cancelled: threading.Event) -> None:
@@ -464,25 +469,33 @@ class LiveView:
         """A drag of the hand-target gizmo (any phase): stream the pose to the session.
 
         A coroutine, so viser runs it in its event loop as the pose arrives (not later in its
-        thread pool): each pose is sent, and time-stamped by the simulation, when it came.
-        Sending only queues the pose (:meth:`stream_hand_target`), so the loop is not held.
+        thread pool): each pose is sent when it came, with the page's time of the pointer move
+        it comes from when the page sent one (:mod:`app.viewer.stamps`). Sending only queues
+        the pose (:meth:`stream_hand_target`), so the loop is not held.
         """
-        self.stream_hand_target()
+        phase = getattr(event, "phase", "update")
+        stamp = self.page_stamps.take() if phase == "update" else None
+        if phase == "end":
+            self.page_stamps.clear()
+        self.stream_hand_target(stamp)
 
-    def stream_hand_target(self) -> bool:
+    def stream_hand_target(self, stamp: float | None = None) -> bool:
         """Send the gizmo's pose as the hand target of the running teaching session, without
         waiting; False (nothing sent) when no session runs or the target was refused.
 
-        The pose is read from the handle, the newest the viewer has.
+        The pose is read from the handle, the newest the viewer has; ``stamp`` is when the
+        person put it there (``time.perf_counter()``), else it counts from its arrival.
         """
         sim, gizmo = self.sim, self.gizmo
         if sim is None or getattr(sim, "mode", None) != "teach":
             return False
         try:
+            extra = {} if stamp is None else {"stamp": stamp}
             sim.set_hand_target(
                 np.asarray(gizmo.position, dtype=float),
                 np.asarray(gizmo.wxyz, dtype=float),
                 wait=False,
+                **extra,
             )
         except Exception as exc:  # a session that just ended, a malformed pose
             logger.info("3D viewer: hand target refused: %s", exc)

@@ -348,6 +348,16 @@ class ViewerService:
         live = self.live
         return False if live is None else live.stream_hand_target()
 
+    def from_page(self, data: bytes) -> bytes:
+        """A client message on its way to viser, without the gizmo stamp the studio's page
+        script adds (:mod:`app.viewer.stamps`); the stamp goes to the live view."""
+        live = self.live
+        if live is None:
+            return data
+        from .stamps import take_stamp
+
+        return take_stamp(data, live.page_stamps)
+
     def show_demo(self, demo_id: str) -> list[str]:
         """See :meth:`DrawnData.show_demo`."""
         return self.data.show_demo(demo_id)
