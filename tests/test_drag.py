@@ -62,7 +62,9 @@ def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
     # after the person held still, the next stroke is played as late as the gaps need
     gaps = np.diff(arrivals)[-DRAG_GAPS:]
     path.add(arrivals[-1] + 1.0, arrivals[-1] + 1.0, np.zeros(3), q, held)
-    assert path.delay == pytest.approx(min(MAX_DRAG_DELAY, float(gaps.max()) + DRAG_SMOOTH_S))
+    # (each gap as the playback waited for it: to the step the pose arrived at, 1 ms steps)
+    want = min(MAX_DRAG_DELAY, float(gaps.max()) + DRAG_SMOOTH_S)
+    assert path.delay == pytest.approx(want, abs=DT)
 
 
 def circle_error(session: InteractiveSession, times: list[float], points: list[Any]) -> Any:

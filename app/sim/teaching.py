@@ -81,7 +81,8 @@ MAX_NAME = 200
 #: over :data:`DRAG_SMOOTH_S` s either side (the arrival's jitter smoothed out) ...
 DRAG_SMOOTH_S = 0.08
 #: ... at most this late (s): a person's first stroke is played this late, later ones as late
-#: as the longest of the last :data:`DRAG_GAPS` gaps between arrivals, plus the smoothing; the
+#: as the longest of the last :data:`DRAG_GAPS` waits for a pose (from the previous pose's
+#: time to this one's arrival: the gap, and how late it came), plus the smoothing; the
 #: delay changes only when the person holds still for :data:`DRAG_PAUSE_S` s (a change while
 #: the drag moves would stretch or squeeze its time).
 MAX_DRAG_DELAY = 0.5
@@ -171,28 +172,30 @@ class DragPath:
         self.orientations: list[Array] = []
         self.delay = MAX_DRAG_DELAY
         self._gaps: list[float] = []
-        self._last_arrival: float | None = None
+        self._last_at: float | None = None
 
     def clear(self) -> None:
         self.times, self.positions, self.orientations = [], [], []
-        self._last_arrival = None
+        self._last_at = None
 
     def shift(self, dt: float) -> None:
         """Move every pose ``dt`` s on the clock (the session's clock skipped ``-dt`` s)."""
         self.times = [t + dt for t in self.times]
-        if self._last_arrival is not None:
-            self._last_arrival += dt
+        if self._last_at is not None:
+            self._last_at += dt
 
     def add(self, at: float, now: float, position: Array, orientation: Array, held: Any) -> None:
         """A pose that arrived at ``at`` s of the session's clock, now ``now``; ``held`` is the
         pose (position, orientation) the playback stands at, used when it ran dry."""
-        gap = None if self._last_arrival is None else at - self._last_arrival
+        # how long the playback must wait, at the previous pose, for this one: the gap
+        # between the two and how late this one arrived after its time
+        gap = None if self._last_at is None else now - self._last_at
         if gap is not None and 0.0 < gap < DRAG_PAUSE_S:
             self._gaps = [*self._gaps[-(DRAG_GAPS - 1) :], gap]
         elif gap is not None and self._gaps:  # the person held still: nothing moves now
             longest = max(self._gaps) + DRAG_SMOOTH_S
             self.delay = min(MAX_DRAG_DELAY, max(2.0 * DRAG_SMOOTH_S, longest))
-        self._last_arrival = at
+        self._last_at = at
         here = now - self.delay
         if not self.times or self.times[-1] <= here:  # dry: start from where it stands
             self.times = [here]
