@@ -351,12 +351,11 @@ class ViewerService:
     def from_page(self, data: bytes) -> bytes:
         """A client message on its way to viser, without the gizmo stamp the studio's page
         script adds (:mod:`app.viewer.stamps`); the stamp goes to the live view."""
-        live = self.live
-        if live is None:
-            return data
-        from .stamps import take_stamp
+        from .stamps import PageStamps, take_stamp
 
-        return take_stamp(data, live.page_stamps)
+        live = self.live
+        # without a live view the stamp is still taken out (viser would refuse the message)
+        return take_stamp(data, live.page_stamps if live is not None else PageStamps())
 
     def show_demo(self, demo_id: str) -> list[str]:
         """See :meth:`DrawnData.show_demo`."""
