@@ -21,6 +21,7 @@ simulation holds, the time limit does not run) until the next drag. Each session
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 import uuid
@@ -73,6 +74,20 @@ PATH_EVERY = 10
 TAIL_S = 1.0
 #: Longest name of a session.
 MAX_NAME = 200
+#: Dragged poses streamed by a viewer arrive in bursts (a page drawn without a GPU takes a
+#: mouse move every 50-500 ms, viser sends at most one every 50 ms, and each arrives 0-50 ms
+#: after the move it carries): each is time-stamped on arrival and the drag is played back on
+#: the session's clock :attr:`DragPath.delay` s late, along the poses as they arrived, averaged
+#: over :data:`DRAG_SMOOTH_S` s either side (the arrival's jitter smoothed out) ...
+DRAG_SMOOTH_S = 0.08
+#: ... at most this late (s): a person's first stroke is played this late, later ones as late
+#: as the longest of the last :data:`DRAG_GAPS` waits for a pose (from the previous pose's
+#: time to this one's arrival: the gap, and how late it came), plus the smoothing; the
+#: delay changes only when the person holds still for :data:`DRAG_PAUSE_S` s (a change while
+#: the drag moves would stretch or squeeze its time).
+MAX_DRAG_DELAY = 0.5
+DRAG_GAPS = 16
+DRAG_PAUSE_S = 0.75
 
 
 def check_name(name: Any) -> str | None:
@@ -141,6 +156,93 @@ def start_pose(world: World) -> tuple[Array, Array]:
     raise ValueError(f"scene: no start pose for {type(scene).__name__}")
 
 
+class DragPath:
+    """Dragged poses on the session's clock, played back :attr:`delay` s late (see
+    :data:`DRAG_SMOOTH_S`): :meth:`add` one as it arrives, :meth:`pose` at each step.
+
+    When the playback has passed the newest pose (the poses stopped coming for a while), the
+    pose it holds becomes the start of the next stretch, so a late pose is reached smoothly
+    from where the playback stands, never by a jump, and the drag is back on its clock by the
+    time that pose is reached.
+    """
+
+    def __init__(self) -> None:
+        self.times: list[float] = []
+        self.positions: list[Array] = []
+        self.orientations: list[Array] = []
+        self.delay = MAX_DRAG_DELAY
+        self._gaps: list[float] = []
+        self._last_at: float | None = None
+
+    def clear(self) -> None:
+        self.times, self.positions, self.orientations = [], [], []
+        self._last_at = None
+
+    def shift(self, dt: float) -> None:
+        """Move every pose ``dt`` s on the clock (the session's clock skipped ``-dt`` s)."""
+        self.times = [t + dt for t in self.times]
+        if self._last_at is not None:
+            self._last_at += dt
+
+    def add(self, at: float, now: float, position: Array, orientation: Array, held: Any) -> None:
+        """A pose that arrived at ``at`` s of the session's clock, now ``now``; ``held`` is the
+        pose (position, orientation) the playback stands at, used when it ran dry."""
+        # how long the playback must wait, at the previous pose, for this one: the gap
+        # between the two and how late this one arrived after its time
+        gap = None if self._last_at is None else now - self._last_at
+        if gap is not None and 0.0 < gap < DRAG_PAUSE_S:
+            self._gaps = [*self._gaps[-(DRAG_GAPS - 1) :], gap]
+        elif gap is not None and self._gaps:  # the person held still: nothing moves now
+            longest = max(self._gaps) + DRAG_SMOOTH_S
+            self.delay = min(MAX_DRAG_DELAY, max(2.0 * DRAG_SMOOTH_S, longest))
+        self._last_at = at
+        here = now - self.delay
+        if not self.times or self.times[-1] <= here:  # dry: start from where it stands
+            self.times = [here]
+            self.positions = [np.asarray(held[0], dtype=float).copy()]
+            self.orientations = [np.asarray(held[1], dtype=float).copy()]
+        self.times.append(max(at, self.times[-1] + 1e-6))
+        self.positions.append(np.asarray(position, dtype=float).copy())
+        self.orientations.append(np.asarray(orientation, dtype=float).copy())
+
+    def _at(self, t: float) -> tuple[Array, Array]:
+        """The poses as they arrived, linearly between them, at ``t`` (held at either end)."""
+        times = self.times
+        i = bisect.bisect_right(times, t) - 1
+        if i < 0:
+            return self.positions[0], self.orientations[0]
+        if i >= len(times) - 1:
+            return self.positions[-1], self.orientations[-1]
+        f = (t - times[i]) / (times[i + 1] - times[i])
+        q0, q1 = self.orientations[i], self.orientations[i + 1]
+        if float(q0 @ q1) < 0.0:
+            q1 = -q1
+        p0 = self.positions[i]
+        return p0 + f * (self.positions[i + 1] - p0), q0 + f * (q1 - q0)
+
+    def pose(self, now: float) -> tuple[Array, Array] | None:
+        """The dragged pose at ``now``, or None once the newest is reached and held (nothing
+        left to play)."""
+        times = self.times
+        if not times:
+            return None
+        here = now - self.delay
+        drop = bisect.bisect_right(times, here - DRAG_SMOOTH_S) - 1
+        if drop > 0:
+            del times[:drop], self.positions[:drop], self.orientations[:drop]
+        if len(times) == 1 or here - DRAG_SMOOTH_S >= times[-1]:
+            # played to the newest pose: hold it (the arrivals' pace is kept)
+            p, q = self.positions[-1], self.orientations[-1]
+            self.times, self.positions, self.orientations = [], [], []
+            return p, q
+        w = DRAG_SMOOTH_S
+        samples = [self._at(here + w * k) for k in (-1.0, -0.5, 0.0, 0.5, 1.0)]
+        p = np.mean([s[0] for s in samples], axis=0)
+        q0 = samples[0][1]
+        q = np.sum([s[1] if float(s[1] @ q0) >= 0.0 else -s[1] for s in samples], axis=0)
+        return np.asarray(p), np.asarray(q / math.sqrt(float(q @ q)))
+
+
 class InteractiveSession:
     """A teaching session driven by dragged poses (see the module docstring)."""
 
@@ -174,6 +276,9 @@ class InteractiveSession:
         self._path: list[Array] = []  # the person's asked hand target, every PATH_EVERY steps
         self._crank: list[float] = []  # the drill: the asked crank angle at the same steps
         self.direction = 0  # the drill: +1 counter-clockwise turns, -1 clockwise
+        #: time-stamped drags (a viewer's stream), played back on the session's clock
+        self.drag_path = DragPath()
+        self._latest = (self.guide.drag_position.copy(), self.guide.drag_orientation.copy())
 
         from .online import OnlineTeaching  # the online learner and its hand-over
 
@@ -207,15 +312,35 @@ class InteractiveSession:
         """No input from the person for :data:`IDLE_PAUSE_S` s: the session holds."""
         return self.idle_s >= IDLE_PAUSE_S
 
-    def drag(self, position: Array, orientation: Array) -> bool:
-        """A dragged pose; True when it is input from the person (it moved the drag)."""
+    def drag(self, position: Array, orientation: Array, *, at: float | None = None) -> bool:
+        """A dragged pose; True when it is input from the person (it moved the drag).
+
+        Without ``at`` the pose applies at once. With ``at`` (the session's time, s, at which
+        it arrived) it joins the :class:`DragPath` played back on the session's clock, so a
+        stream that arrives in bursts, or while the simulation runs behind the wall clock,
+        still moves the hand at the pace it was dragged.
+        """
+        position = np.asarray(position, dtype=float)
+        orientation = np.asarray(orientation, dtype=float)
+        moved = float(np.linalg.norm(position - self._latest[0]))
+        turned = float(np.linalg.norm(orientation - self._latest[1]))
+        self._latest = (position.copy(), orientation.copy())
+        still = moved < DRAG_STILL and turned < DRAG_STILL
+        if not still:
+            guide = self.guide
+            self.online.on_drag()  # dragging while the robot runs the skill takes it back
+            if self.guide is not guide:  # a new guide, at the hand: the old path is gone
+                self.drag_path.clear()
         g = self.guide
-        moved = float(np.linalg.norm(np.asarray(position, dtype=float) - g.drag_position))
-        turned = float(np.linalg.norm(np.asarray(orientation, dtype=float) - g.drag_orientation))
-        g.drag(position, orientation)
-        if moved < DRAG_STILL and turned < DRAG_STILL:
+        if at is None:
+            self.drag_path.clear()
+            g.drag(position, orientation)
+        elif not still:
+            self.drag_path.add(
+                at, self.time, position, orientation, (g.drag_position, g.drag_orientation)
+            )
+        if still:
             return False
-        self.online.on_drag()  # dragging while the robot runs the skill takes it back
         if self.first_input_k is None:
             self.first_input_k = self.k
             self.first_input_sample = self.session.recorder.n
@@ -229,6 +354,9 @@ class InteractiveSession:
                 self.stopped_reason = self.session.guard.reason
                 return False
             return True
+        played = self.drag_path.pose(self.time)
+        if played is not None:
+            self.guide.drag(*played)
         p, q, v = self.guide.target(DT)
         self.hand_target = (p, q)
         if not self.session.step(p, q, v):

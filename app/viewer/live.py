@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from app.sim.scenes import quaternion_from_matrix
 
 from .geometry import Array, ellipsoids, scene_polyline, scene_tool, trail_segments
+from .stamps import PageStamps
 
 if TYPE_CHECKING:
     from viser import (
@@ -84,6 +85,8 @@ def gizmo_scale(geometry: dict[str, Any] | None) -> float:
     return float(np.clip(GIZMO_OF_TASK * extent, *GIZMO_RANGE))
 
 
+#: Points on the robot's surface the camera framing avoids looking through.
+SURFACE_POINTS = 1500
 #: Moves smaller than these (rad for joints, m for the hand) are not sent to the browsers: a
 #: still arm sends nothing, so software WebGL has nothing to redraw.
 JOINT_STILL = 5e-4
@@ -102,7 +105,9 @@ class Simulation(Protocol):
 
     def teach_rename(self, name: str | None) -> dict[str, Any]: ...
 
-    def set_hand_target(self, position: Any, orientation: Any, *, wait: bool = ...) -> Any: ...
+    def set_hand_target(
+        self, position: Any, orientation: Any, *, wait: bool = ..., stamp: float | None = ...
+    ) -> Any: ...
 
     def teach_stop(self, *, name: str | None = ...) -> dict[str, Any]: ...
 
@@ -140,6 +145,7 @@ class LiveView:
         self.sim = sim
         self._lock = lock
         self.robot: ViserUrdf | None = None
+        self.urdf: Any = None  # the robot's yourdfpy model, posed as drawn
         self.outline: LineSegmentsHandle | None = None
         self.tool: LineSegmentsHandle | None = None
         self.live_trail: LineSegmentsHandle | None = None
@@ -150,7 +156,7 @@ class LiveView:
         self.robot_cfg: Array | None = None
         self.updates = 0  # snapshots applied
         self.last: dict[str, Any] = {}  # the last snapshot applied
-        self._last_time: tuple[Any, str] | None = None
+        self._last_time: tuple[Any, str, Any] | None = None
         self._last_geometry: dict[str, Any] | None = None
         self._mode = "idle"
         self._gizmo_placed = False
@@ -169,6 +175,8 @@ class LiveView:
             "/teach/target", scale=GIZMO_SCALE, line_width=4.0, depth_test=False, visible=False
         )
         self.gizmo.on_update(self._on_gizmo)
+        #: the page's times of the gizmo's updates (fed by the studio's proxy)
+        self.page_stamps = PageStamps()
 
     # ------------------------------------------------------------------ the robot model
     def load_robot(self, cancelled: threading.Event) -> None:
@@ -209,6 +217,7 @@ class LiveView:
                 return
             self._joint_index = joint_index(list(robot.get_actuated_joint_names()))
             self.robot = robot
+            self.urdf = urdf
         self._set_joints(home_joints())
 
     def _set_joints(self, q: Array) -> None:
@@ -221,6 +230,27 @@ class LiveView:
             return
         robot.update_cfg(cfg)
         self.robot_cfg = cfg
+
+    def surface_points(self, most: int = SURFACE_POINTS) -> Array | None:
+        """Points (N, 3) on the drawn robot's surface at its current joints (the decimated
+        meshes' vertices, thinned to at most ``most``), or None without a robot model."""
+        urdf = self.urdf
+        if urdf is None:
+            return None
+        with self._lock:
+            scene = urdf.scene
+            parts = []
+            for node in scene.graph.nodes_geometry:
+                transform, name = scene.graph[node]
+                if name not in scene.geometry:  # merged into its link's first piece
+                    continue
+                v = np.asarray(scene.geometry[name].vertices, dtype=float)
+                parts.append(v @ transform[:3, :3].T + transform[:3, 3])
+        if not parts:
+            return None
+        points = np.concatenate(parts)
+        step = max(1, len(points) // most)
+        return np.asarray(points[::step])
 
     def _changed(self, key: str, value: Array, tol: float) -> bool:
         """Whether ``value`` moved more than ``tol`` since it was last sent (and remember it)."""
@@ -244,7 +274,7 @@ class LiveView:
         geometry = snap.get("scene_geometry")
         if geometry is not None and geometry != self._last_geometry:
             self._draw_outline(geometry)
-        stamp = (snap.get("time"), mode)
+        stamp = (snap.get("time"), mode, run)  # a new run may start at the same time
         if stamp == self._last_time or "ee_position" not in snap:
             return  # nothing moved since the last poll
         self._last_time = stamp
@@ -435,25 +465,37 @@ class LiveView:
             self._gizmo_placed = True
         self._mode = mode
 
-    def _on_gizmo(self, event: TransformControlsEvent) -> None:
-        """A drag of the hand-target gizmo (any phase): stream the pose to the session."""
-        self.stream_hand_target()
+    async def _on_gizmo(self, event: TransformControlsEvent) -> None:
+        """A drag of the hand-target gizmo (any phase): stream the pose to the session.
 
-    def stream_hand_target(self) -> bool:
+        A coroutine, so viser runs it in its event loop as the pose arrives (not later in its
+        thread pool): each pose is sent when it came, with the page's time of the pointer move
+        it comes from when the page sent one (:mod:`app.viewer.stamps`). Sending only queues
+        the pose (:meth:`stream_hand_target`), so the loop is not held.
+        """
+        phase = getattr(event, "phase", "update")
+        stamp = self.page_stamps.take() if phase == "update" else None
+        if phase == "end":
+            self.page_stamps.clear()
+        self.stream_hand_target(stamp)
+
+    def stream_hand_target(self, stamp: float | None = None) -> bool:
         """Send the gizmo's pose as the hand target of the running teaching session, without
         waiting; False (nothing sent) when no session runs or the target was refused.
 
-        The pose is read from the handle, not the event, so a drag callback that runs late in
-        viser's thread pool still sends the latest pose.
+        The pose is read from the handle, the newest the viewer has; ``stamp`` is when the
+        person put it there (``time.perf_counter()``), else it counts from its arrival.
         """
         sim, gizmo = self.sim, self.gizmo
         if sim is None or getattr(sim, "mode", None) != "teach":
             return False
         try:
+            extra = {} if stamp is None else {"stamp": stamp}
             sim.set_hand_target(
                 np.asarray(gizmo.position, dtype=float),
                 np.asarray(gizmo.wxyz, dtype=float),
                 wait=False,
+                **extra,
             )
         except Exception as exc:  # a session that just ended, a malformed pose
             logger.info("3D viewer: hand target refused: %s", exc)
