@@ -77,6 +77,9 @@ WARM_SAMPLES = 2000
 #: a sample this long (in periods) after the previous one starts a new stretch: its phase is
 #: found again on the learned cycle and nothing is learned from the step across the gap
 GAP_PERIODS = 0.2
+#: after a pause (see OnlineSkill.pause) the hand starts from rest: for this many periods the
+#: phase follows it with the frequency held and nothing is learned
+RESUME_PERIODS = 0.5
 #: every this many (warm start) periods the period is estimated again on the last cycles' ...
 RELOCK_EVERY = 2
 #: ... and when the oscillator's is off it by more than this fraction, learning restarts there
@@ -354,6 +357,8 @@ class OnlineSkill:
         self._series_k = 0
         self._rls_n = 0
         self._windup = False
+        self._resume = False  # the next sample starts a new stretch (see pause)
+        self._grace_until = -math.inf  # until then the hand gets going again (see pause)
         self._status = self._make_status("collecting samples to estimate the period")
 
     @property
@@ -407,6 +412,24 @@ class OnlineSkill:
                 raise ValueError(f"t: {tt!r} is before the last sample's {self._t_prev!r}")
             self._t_prev = tt
             self._wraps = []  # the cycle in progress was not seen whole: do not time it
+
+    def pause(self, period: float | None = None) -> None:
+        """The motion has stopped (the person holds the hand still, say) and samples will not
+        be fed until it moves again: the frequency goes back to ``period`` (s; the caller's
+        period from before the hand slowed down, by default the mean of the last two whole
+        cycles), since a hand slowing to a stop drags the oscillator's frequency down with
+        it, and the next sample starts a new stretch, its phase found again on the learned
+        cycle as after a gap. Nothing happens before the period is found."""
+        if self._osc is None:
+            return
+        if period is not None:
+            per = check_number(period, "period", low=0.0, strict=True)
+            self._osc.state.omega = TWO_PI / per
+        elif len(self._periods) >= 2:
+            self._osc.state.omega = TWO_PI / (0.5 * (self._periods[-1] + self._periods[-2]))
+        self._resume = True
+        self._wraps = []  # the cycle in progress was not seen whole: do not time it
+        self._status = self._make_status("the motion stopped: waiting for it to resume")
 
     # ------------------------------------------------------------------ input
     def _check_sample(self, name: str, value: ArrayLike) -> Array:
@@ -768,7 +791,11 @@ class OnlineSkill:
         dt = t - self._t_prev if math.isfinite(self._t_prev) else 0.0
         period = TWO_PI / st.omega
         phase_before = st.phase
-        gap = dt > GAP_PERIODS * period
+        gap = dt > GAP_PERIODS * period or self._resume
+        if self._resume:
+            self._grace_until = t + RESUME_PERIODS * period
+        self._resume = False
+        grace = t < self._grace_until
         x = self._x
         for name, value in sample.items():
             x[self._channels[name].cols] = self._chart(self._channels[name], value)
@@ -827,12 +854,16 @@ class OnlineSkill:
                 osc.advance(osc_in, h, detector=0.0 if lag is None else lag)
                 # the series step covered h; the phase and frequency advance by dt only
                 st.phase, st.omega = phase_now, omega_now
+            omega_now = st.omega
             osc.advance_phase(dt, 0.0 if lag is None else lag)
+            if grace:
+                st.omega = omega_now
 
         phase = st.phase
         lam = math.exp(-dt / (self.forgetting_cycles * period)) if dt > 0.0 else 1.0
-        self._rls(feats, err, sample, lam)
-        if dt > 0.0:
+        if not grace:
+            self._rls(feats, err, sample, lam)
+        if dt > 0.0 and not grace:
             self._goal_dt += dt
             self._goal_k += 1
             if self._goal_k >= GOAL_EVERY:

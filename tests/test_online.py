@@ -279,6 +279,48 @@ def test_channels_missing_from_some_samples_and_a_pause() -> None:
     assert set(skill.channels_) == {"position", "orientation", "stiffness"}
 
 
+def test_the_learner_waits_while_the_person_holds_the_hand_still() -> None:
+    """Circles dragged in free space until the learner has the period, then the person holds
+    still for 4 s (as before pressing Stop): the online skill keeps the period it had, and
+    picks the motion up again when the drag moves."""
+    from app.sim.teaching import InteractiveSession
+    from app.sim.world import DT
+
+    period, radius = 1.5, 0.05
+    session = InteractiveSession("free")
+    try:
+        centre = session.world.robot.read().position.copy()
+        q = session.guide.drag_orientation.copy()
+
+        def circle(t: float) -> np.ndarray:
+            a = TWO_PI * t / period
+            ramp = min(1.0, t / 0.5)
+            return centre + ramp * radius * np.array([math.cos(a) - 1.0, math.sin(a), 0.0])
+
+        t = 0.0
+        for _ in range(int(7 * period / DT)):
+            if round(t / DT) % 20 == 0:  # a drag every 20 ms
+                session.drag(circle(t), q)
+            assert session.step()
+            t += DT
+        learner = session.online.learner
+        before = learner.status.period
+        assert learner.warm and before == pytest.approx(period, rel=0.05)
+        n = learner.status.n_samples
+        for _ in range(int(4.0 / DT)):  # held still: no drag moves
+            assert session.step()
+        assert learner.status.n_samples - n < 0.5 / DT / session.session.every
+        assert learner.status.period == pytest.approx(before, rel=0.02)
+        for _ in range(int(3 * period / DT)):
+            if round(t / DT) % 20 == 0:
+                session.drag(circle(t), q)
+            assert session.step()
+            t += DT
+        assert learner.status.period == pytest.approx(period, rel=0.05)
+    finally:
+        session.close()
+
+
 def test_status_in_words_and_before_the_warm_start() -> None:
     learner = OnlineSkill()
     st = learner.update(0.0, position=[0.5, 0.0, 0.4])

@@ -115,6 +115,11 @@ def _json(value: Any) -> Any:
     return value
 
 
+#: the learner waits once the drag has not moved for this long (s of simulated time): longer
+#: than the gap between two drag updates (a viewer's stream is played back smoothly)
+FEED_STILL_S = 0.1
+
+
 class OnlineTeaching:
     """The online learner of one teaching session and its hand-over (see the module)."""
 
@@ -125,6 +130,8 @@ class OnlineTeaching:
         self.stiffness = stiffness
         self.learner = OnlineSkill(n_basis=30, period_guess=PERIOD_GUESS)
         self.error = ""  # why the learner stopped (a sample it refused), "" while it runs
+        self.waiting = False  # the drag holds still: the learner is not fed
+        self._moving_period: float | None = None  # the learner's, while the drag last moved
         self.driving = False
         self.skill: Skill | None = None
         self.state: Handover | None = None
@@ -152,10 +159,22 @@ class OnlineTeaching:
         return None
 
     def observe(self) -> None:
-        """After a teaching step: feed the learner when the recorder took a sample."""
+        """After a teaching step: feed the learner when the recorder took a sample and the
+        person is moving the hand (a hand held still, say before pressing Stop, would teach the
+        learner a stillness that is not the skill: it waits, and finds its phase again when
+        the drag moves)."""
         teach = self.session.session
         if self.error or (teach.k - 1) % teach.every != 0:
             return
+        still = self.session.drag_still_s
+        if still > FEED_STILL_S:
+            if not self.waiting:
+                self.waiting = True
+                self.learner.pause(self._moving_period)
+            return
+        self.waiting = False
+        if still <= teach.every * DT and self.learner.warm:
+            self._moving_period = self.learner.period  # while the drag moves
         st = teach.last_state
         if st is None:
             return

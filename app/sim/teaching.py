@@ -279,6 +279,10 @@ class InteractiveSession:
         #: time-stamped drags (a viewer's stream), played back on the session's clock
         self.drag_path = DragPath()
         self._latest = (self.guide.drag_position.copy(), self.guide.drag_orientation.copy())
+        #: the step at which the drag the hand follows last moved (the online learner learns
+        #: only from the hand the person moves, see :meth:`drag_still_s`)
+        self.drag_moved_k = 0
+        self._drag_held = self._latest
 
         from .online import OnlineTeaching  # the online learner and its hand-over
 
@@ -306,6 +310,11 @@ class InteractiveSession:
     def idle_s(self) -> float:
         """Seconds of simulated time since the person's last drag (or since the start)."""
         return (self.k - (self.last_input_k if self.touched else 0)) * DT
+
+    @property
+    def drag_still_s(self) -> float:
+        """Seconds of simulated time since the drag the hand follows last moved."""
+        return (self.k - self.drag_moved_k) * DT
 
     @property
     def paused(self) -> bool:
@@ -357,6 +366,18 @@ class InteractiveSession:
         played = self.drag_path.pose(self.time)
         if played is not None:
             self.guide.drag(*played)
+        g = self.guide
+        if (
+            g.drag_position is not self._drag_held[0]
+            or g.drag_orientation is not self._drag_held[1]
+        ):
+            held = self._drag_held
+            if not (
+                np.array_equal(g.drag_position, held[0])
+                and np.array_equal(g.drag_orientation, held[1])
+            ):
+                self.drag_moved_k = self.k
+            self._drag_held = (g.drag_position, g.drag_orientation)
         p, q, v = self.guide.target(DT)
         self.hand_target = (p, q)
         if not self.session.step(p, q, v):
