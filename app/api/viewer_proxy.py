@@ -203,8 +203,8 @@ async def viewer_socket(websocket: WebSocket) -> None:
         await upstream.close()
         try:
             await websocket.close()
-        except RuntimeError:
-            pass  # already closed by the client
+        except (RuntimeError, WebSocketDisconnect):
+            pass  # already closed by the client (or its connection is gone)
 
 
 def standalone_app(viewer: Any, settings: Any, store: Any) -> Any:
