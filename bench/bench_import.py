@@ -32,14 +32,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-from fastapi.testclient import TestClient  # noqa: E402
 
 from app.demo import Demonstration  # noqa: E402
-from app.main import create_app  # noqa: E402
 from app.recordings import ImportOptions, read_demo, write_demo  # noqa: E402
 from app.recordings.reader import read_raw_from  # noqa: E402
-from app.settings import Settings  # noqa: E402
-from bench.bench_service import demo  # noqa: E402
+from bench.bench_service import demo, studio_client  # noqa: E402
 from rpdmp import Skill  # noqa: E402
 
 
@@ -139,34 +136,27 @@ def upload_and_fit(
 ) -> tuple[float, float, float, float]:
     """Median ms of: Skill.fit alone, upload + fit, upload, fit request (interleaved, so both
     see the same load), through the HTTP routes with the work pool on or off."""
-    with tempfile.TemporaryDirectory() as tmp:
-        settings = Settings(
-            data_dir=Path(tmp) / "recordings",
-            simulation=False,
-            work_processes=pool,
-            heavy_workers=1,
-        )
-        with TestClient(create_app(settings)) as client:
-            up_t: list[float] = []
-            fit_req_t: list[float] = []
+    with studio_client(pool) as client:
+        up_t: list[float] = []
+        fit_req_t: list[float] = []
 
-            def upload_fit() -> None:
-                t0 = time.perf_counter()
-                r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
-                assert r.status_code == 201, r.text
-                t1 = time.perf_counter()
-                r = client.post("/api/models", json={"demo_id": r.json()["id"]})
-                assert r.status_code == 201, r.text
-                up_t.append(t1 - t0)
-                fit_req_t.append(time.perf_counter() - t1)
+        def upload_fit() -> None:
+            t0 = time.perf_counter()
+            r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
+            assert r.status_code == 201, r.text
+            t1 = time.perf_counter()
+            r = client.post("/api/models", json={"demo_id": r.json()["id"]})
+            assert r.status_code == 201, r.text
+            up_t.append(t1 - t0)
+            fit_req_t.append(time.perf_counter() - t1)
 
-            upload_fit()
-            up_t.clear()
-            fit_req_t.clear()
-            fit_t, both_t = [], []
-            for _ in range(repeats):
-                fit_t.append(timed(fit_alone, 1))
-                both_t.append(timed(upload_fit, 1))
+        upload_fit()
+        up_t.clear()
+        fit_req_t.clear()
+        fit_t, both_t = [], []
+        for _ in range(repeats):
+            fit_t.append(timed(fit_alone, 1))
+            both_t.append(timed(upload_fit, 1))
     return (
         statistics.median(fit_t) * 1e3,
         statistics.median(both_t) * 1e3,

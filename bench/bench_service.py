@@ -13,13 +13,14 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # as `rpdmp serve` runs (before numpy)
 
 import argparse
+import contextlib
 import dataclasses
 import io
 import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +36,21 @@ from app.recordings import read_demo, write_demo
 from app.recordings.reader import read_raw_from
 from app.settings import Settings
 from app.store import DemoStore, estimate_demo_period
+
+
+@contextlib.contextmanager
+def studio_client(pool: bool) -> Iterator[TestClient]:
+    """A studio without the simulation on a temporary data folder, one heavy task at a time,
+    its fits in a worker process (``pool``, as ``rpdmp serve`` runs them) or in the server."""
+    with tempfile.TemporaryDirectory() as tmp:
+        settings = Settings(
+            data_dir=Path(tmp) / "recordings",
+            simulation=False,
+            work_processes=pool,
+            heavy_workers=1,
+        )
+        with TestClient(create_app(settings)) as client:
+            yield client
 
 
 def demo(duration_s: float, rate_hz: float, *, joints: bool, seed: int = 0) -> Demonstration:
@@ -96,38 +112,31 @@ def bench_upload_to_model(repeats: int, pool: bool) -> None:
         write_demo(dataclasses.replace(d, name=f"bench {i}"), vbuf)
         variants.append(vbuf.getvalue())
     rows: list[tuple[object, ...]] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        settings = Settings(
-            data_dir=Path(tmp) / "recordings",
-            simulation=False,
-            work_processes=pool,
-            heavy_workers=1,
-        )
-        with TestClient(create_app(settings)) as client:
+    with studio_client(pool) as client:
 
-            def upload() -> str:
-                r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
-                assert r.status_code == 201, r.text
-                return str(r.json()["id"])
+        def upload() -> str:
+            r = client.post("/api/demos", files={"file": ("d.mcap", variants.pop())})
+            assert r.status_code == 201, r.text
+            return str(r.json()["id"])
 
-            def both() -> None:
-                r = client.post("/api/models", json={"demo_id": upload()})
-                assert r.status_code == 201, r.text
+        def both() -> None:
+            r = client.post("/api/models", json={"demo_id": upload()})
+            assert r.status_code == 201, r.text
 
-            demo_id = upload()
+        demo_id = upload()
 
-            def fit() -> None:
-                r = client.post("/api/models", json={"demo_id": demo_id})
-                assert r.status_code == 201, r.text
+        def fit() -> None:
+            r = client.post("/api/models", json={"demo_id": demo_id})
+            assert r.status_code == 201, r.text
 
-            for label, fn in (
-                ("POST /api/demos", upload),
-                ("POST /api/models", fit),
-                ("upload + fit", both),
-            ):
-                med, best = timed(fn, repeats)
-                target = f"< 300 ms {verdict(med < 0.3)}" if fn is both else ""
-                rows.append((label, med * 1e3, best * 1e3, target))
+        for label, fn in (
+            ("POST /api/demos", upload),
+            ("POST /api/models", fit),
+            ("upload + fit", both),
+        ):
+            med, best = timed(fn, repeats)
+            target = f"< 300 ms {verdict(med < 0.3)}" if fn is both else ""
+            rows.append((label, med * 1e3, best * 1e3, target))
     loaded = read_demo(data)
     steps: tuple[tuple[str, Callable[[], object]], ...] = (
         ("  read + validate MCAP", lambda: read_demo(data)),
