@@ -150,6 +150,10 @@ class Span:
     bridged: list[int] = field(default_factory=list)
     #: strokes in the span: its cycles, with a pause counted by the motion around it
     n_strokes: int = 0
+    #: True where the period counts the part of an end cycle the hand moved for: it started
+    #: from rest in the first (a ramp in), or stopped in the last with no still run marking
+    #: the hold (a settling wobble out); the cycle span is then kept over the smooth phase
+    ends_measured: bool = False
 
     def __post_init__(self) -> None:
         if self.n_strokes == 0:
@@ -322,7 +326,7 @@ def find_span(
             raise PeriodError(
                 str(exc), best_period=exc.best_period, best_difference=exc.best_difference
             ) from None
-    if found.bridged or found.n_cycles >= INTERIOR_PERIOD:
+    if found.bridged or found.n_cycles >= INTERIOR_PERIOD or found.ends_measured:
         # a pause, or enough unbroken cycles that their boundaries place the ends and the
         # period as well as one smooth phase over the span would
         return found
@@ -378,6 +382,14 @@ def _first_span(tt: Array, coords: Mapping[str, Array], a: int, b: int, x: Array
             raise error from None
         return found
     if found is None or _accepted(wider) > _accepted(found):
+        return wider
+    if (
+        wider.ends_measured
+        and not found.ends_measured
+        and _accepted(wider) == _accepted(found)
+        and not found.bridged
+        and not wider.bridged
+    ):
         return wider
     return found
 
@@ -653,6 +665,11 @@ AGREE_PERIOD = 0.03
 #: the point of the cycle the hand holds at before the retreat sets the strokes in the last
 #: cycle when it agrees with its moving time to this fraction of a cycle
 HELD_PHASE_SLACK = 0.25
+# where no still run marks a rest or a hold at an end of the span (the hand settles with a
+# small wobble, or starts from rest with a ramp): the motion there is the speed reaching
+# MOTION_SPEED of the span's, with at least QUIET_SHARE of a cycle of quieter signal beside it
+MOTION_SPEED = 0.6
+QUIET_SHARE = 0.5
 #: numbers per block when cycle boundaries are refined (a block's arrays stay in cache)
 REFINE_BLOCK = 40_000
 
@@ -820,16 +837,40 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     # an end cycle may run into the hold before the retreat (the hold looks like the cycle
     # stopped at its boundary): the held time is left out of the period
     held_i = _start_rest(speed, ref, bounds[i], bounds[i + 1], h)
+    if held_i == 0.0 and j - i >= 2:
+        # no still run: where the motion began (a start from rest without a clear stillness)
+        held_i = _motion_start(speed, ref, bounds[i], bounds[i + 1], h)
+    # from rest (a ramp in, maybe), the first cycle holds the part of a stroke moved in it
+    timed_i = held_i > 0.0 and j - i >= 2
     stop_at = _hold_start(speed, ref, bounds[j - 1], bounds[j], h)
+    settled = stop_at is None and j - i >= 2
+    if settled:
+        # no still run: where the motion ended before a settling hold
+        stop_at = _motion_stop(speed, ref, bounds[j - 1], bounds[j], h)
+        settled = stop_at is not None
     # (negative where the hand stops after the last boundary: it moved until then)
     held_j = 0.0 if stop_at is None else float(bounds[j]) - stop_at
     # where the hand holds at the end, the point of the cycle it holds at says how much of
     # the last cycle it made
     made = None
-    if stop_at is not None and j - i >= 2:
+    if stop_at is not None and j - i >= 2 and not settled:
         template = np.median(cyc.curves[max(i, j - 5) : j - 1], axis=0)
         made = _held_phase(zr, template, bounds, j, stop_at, h)
-    per, strokes = _mean_stroke(bounds, i, j, bridged, speed, ref, h, dt, (held_i, held_j), made)
+    measured: list[int] = []
+    per, strokes = _mean_stroke(
+        bounds,
+        i,
+        j,
+        bridged,
+        speed,
+        ref,
+        h,
+        dt,
+        (held_i, held_j),
+        made,
+        (timed_i, settled),
+        measured,
+    )
     t_start = float(tu[0] + bounds[i] * dt)
     t_stop = float(tu[0] + bounds[j] * dt)
     start = int(np.searchsorted(tt, t_start - 1e-9 * dt))
@@ -869,6 +910,7 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
         good,
         [c - i for c in bridged],
         strokes,
+        bool(measured),
     )
     return span
 
@@ -904,6 +946,24 @@ def _end_stroke(
     if ratio < 1.0 / TEMPO_MAX:
         return ratio, moving
     return 1.0, moving
+
+
+def _timed_stroke(
+    duration: Array, i: int, j: int, c: int, held: float
+) -> tuple[float, float] | None:
+    """The part of a stroke in end cycle ``c`` of the span [i, j) and the time (s) it took,
+    where the hand started from rest or stopped for a hold ``held`` s into it (negative: that
+    long after its end) with no still run marking it (see :func:`_motion_start`,
+    :func:`_motion_stop`): its moving time over the median of the next three neighbours,
+    or None where that is not above 0 and under 1 + HELD_PHASE_SLACK (not a part of one)."""
+    nb = duration[c + 1 : min(c + 4, j)] if c == i else duration[max(c - 3, i) : c]
+    if nb.size < 2:
+        return None
+    until = max(float(duration[c]) - held, 0.0)
+    share = until / float(np.median(nb))
+    if 0.0 < share < 1.0 + HELD_PHASE_SLACK:
+        return share, until
+    return None
 
 
 def _held_phase(
@@ -966,6 +1026,52 @@ def _hold_start(speed: Array, ref: float, lo: float, hi: float, h: int) -> float
     return max(_stop_edge(speed, r0, 1, h), float(lo))
 
 
+def _motion_stop(speed: Array, ref: float, lo: float, hi: float, h: int) -> float | None:
+    """Where (fractional sample) the hand stops in the last cycle [lo, hi] or just after it
+    (within one cycle) where no still run marks the hold (it settles with a wobble), or
+    None: after the last sample whose speed reaches MOTION_SPEED of ``ref``, QUIET_SHARE of a
+    cycle or more of quieter signal (a hold, not the recording ending mid-stroke)."""
+    n = speed.size
+    cyc = hi - lo
+    a, b = max(int(math.floor(lo)), 0), min(int(math.ceil(hi + cyc)), n - 1)
+    if b - a < 4 or cyc <= 0.0:
+        return None
+    fast = np.flatnonzero(speed[a : b + 1] >= MOTION_SPEED * ref)
+    if not fast.size:
+        return None
+    k = a + int(fast[-1])
+    if k <= a or b - k < QUIET_SHARE * cyc:
+        return None
+    slow = np.flatnonzero(speed[k : b + 1] < 0.5 * ref)
+    if not slow.size:
+        return None
+    return max(_stop_edge(speed, k + int(slow[0]), 1, h), float(lo))
+
+
+def _motion_start(speed: Array, ref: float, lo: float, hi: float, h: int) -> float:
+    """Samples (fractional) at the start of the first cycle [lo, hi] before the hand began to
+    move where no still run marks the rest (0.0 where it moved from the start): the first
+    sample whose speed reaches MOTION_SPEED of ``ref`` (from one cycle before the boundary),
+    after QUIET_SHARE of a cycle of quieter signal, or after the start of the signal (the
+    rest before it trimmed) where h samples or more of it are still (STILL_SPEED)."""
+    n = speed.size
+    cyc = hi - lo
+    a, b = max(int(math.floor(lo - cyc)), 0), min(int(math.ceil(hi)), n - 1)
+    if b - a < 4 or cyc <= 0.0:
+        return 0.0
+    fast = np.flatnonzero(speed[a : b + 1] >= MOTION_SPEED * ref)
+    if not fast.size:
+        return 0.0
+    k = a + int(fast[0])
+    rest = int(np.count_nonzero(speed[a:k] < STILL_SPEED * ref))
+    if k >= b or (k - a < QUIET_SHARE * cyc and (a > 0 or rest < h)):
+        return 0.0
+    slow = np.flatnonzero(speed[a : k + 1] < 0.5 * ref)
+    if not slow.size:
+        return 0.0
+    return float(np.clip(_stop_edge(speed, a + int(slow[-1]), -1, h) - lo, 0.0, cyc))
+
+
 def _mean_stroke(
     bounds: Array,
     i: int,
@@ -977,6 +1083,8 @@ def _mean_stroke(
     dt: float,
     held_ends: tuple[float, float],
     made: float | None = None,
+    timed: tuple[bool, bool] = (False, False),
+    measured: list[int] | None = None,
 ) -> tuple[float, int]:
     """Mean stroke duration (s) and the strokes in the span [i, j) of cycles.
 
@@ -984,18 +1092,26 @@ def _mean_stroke(
     counts (the tempo varies, and a mean over some strokes is not the recording's), the time
     it held still does not. Unbroken, the span's cycles are its strokes; at either end the
     hand's stillness (``held_ends``, samples) is left out and the end cycles counted by
-    :func:`_end_stroke` (``made``: see :func:`_held_phase`). Across a pause, the stretch of
+    :func:`_end_stroke` (``made``: see :func:`_held_phase`), or where ``timed`` (start, end)
+    says no still run marked the rest or the hold, by :func:`_timed_stroke` (the cycles it
+    counted are appended to ``measured``). Across a pause, the stretch of
     the bridged cycles and their neighbours (whose boundaries the stillness moves) holds
     whole strokes and the pause: the time the hand held still there is measured and left
     out, and its strokes are the rest over the other cycles' median duration.
     """
     duration = np.diff(bounds) * dt
     total = float(bounds[j] - bounds[i]) * dt
+    measured = [] if measured is None else measured
     # the end cycles' strokes and moving time (a part of a stroke, or a stroke and more,
     # where a boundary went astray)
     ends = 0.0
     for c, held in ((i, held_ends[0]), (j - 1, held_ends[1])) if j - i > 1 else ():
-        share, moving = _end_stroke(duration, i, j, c, held * dt, made if c == j - 1 else None)
+        part = _timed_stroke(duration, i, j, c, held * dt) if timed[c != i] else None
+        if part is not None:
+            measured.append(c)
+        share, moving = part or _end_stroke(
+            duration, i, j, c, held * dt, made if c == j - 1 else None
+        )
         ends += share - 1.0
         total -= float(duration[c]) - moving
     if not bridged:
