@@ -149,7 +149,9 @@ def test_the_page_compares_the_real_online_skill_with_the_real_offline_fit(
             assert shown_unit == err["unit"]
             # the page shows 2-3 significant digits
             assert shown == pytest.approx(err["mean"], rel=0.05, abs=1e-6), (channel, col)
-    # both skills are real fits of a circle of 5 cm: errors well under the circle's size
+    # both skills are real fits of a circle of 5 cm: errors well under its size (the offline
+    # period of this short recording, cut at the first drag, comes out about 1.3 % short, and
+    # its timing error grows over the periods compared)
     for col in range(2):
         assert _number(cells["position"][col])[0] < 0.5 * RADIUS, cells
     assert console.errors == []
