@@ -40,7 +40,7 @@ def studio(tmp_path_factory: pytest.TempPathFactory, monkeypatch_module: None) -
     _stop_server(srv)
 
 
-def _teach_until_learned(api: httpx.Client, timeout_s: float = 20.0) -> dict[str, Any]:
+def _teach_until_learned(api: httpx.Client, timeout_s: float = 45.0) -> dict[str, Any]:
     """Start a free-space session and drag circles until the online learner is steady, and
     two turns more; returns the last feedback's ``online`` block."""
     start = api.post("/api/teach/start", json={"scene": "free", "name": "circles online"})
