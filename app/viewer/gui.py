@@ -206,17 +206,17 @@ class ViewerGui:
                 if str(self.name.value).strip() != (name or ""):
                     self.name.value = name or ""  # type: ignore[misc]
             return
+        if snap.get("mode") == "teach":
+            self.teach_message.content = "Teaching: drag the gizmo, then stop and save."
+            self.fit_message.content = ""
+            self.saved = self.fitted = None
+            self.fit.disabled = self.replay.disabled = True
+            self._shown_name = snap.get("name")
+            self.name.value = self._shown_name or ""  # type: ignore[misc]
+            if snap.get("scene") in SCENES and self.scene.value != snap["scene"]:
+                self.scene.value = snap["scene"]  # type: ignore[misc]
+        # last: whoever sees the new session's id sees the panel already cleared for it
         self.session_id = str(sid)
-        if snap.get("mode") != "teach":
-            return
-        self.teach_message.content = "Teaching: drag the gizmo, then stop and save."
-        self.fit_message.content = ""
-        self.saved = self.fitted = None
-        self.fit.disabled = self.replay.disabled = True
-        self._shown_name = snap.get("name")
-        self.name.value = self._shown_name or ""  # type: ignore[misc]
-        if snap.get("scene") in SCENES and self.scene.value != snap["scene"]:
-            self.scene.value = snap["scene"]  # type: ignore[misc]
 
     def rename_session(self) -> None:
         """The name box changed: the running session takes the name (every client's stop
