@@ -44,6 +44,23 @@ from app.sim.tasks import MAX_PERIODS
 router = APIRouter(tags=["simulation"])
 
 
+def _responses(
+    conflict: str = "busy, or not in the needed state",
+    *,
+    invalid: bool = True,
+    not_found: str | None = None,
+) -> dict[int | str, dict[str, Any]]:
+    """The error answers a simulation route documents (OpenAPI)."""
+    out: dict[int | str, dict[str, Any]] = {}
+    if not_found is not None:
+        out[404] = {"description": not_found}
+    out[409] = {"description": conflict}
+    if invalid:
+        out[422] = {"description": "invalid values"}
+    out[503] = {"description": "the simulation is off or not running"}
+    return out
+
+
 def get_sim(request: Request) -> SimService:
     sim: SimService | None = getattr(request.app.state, "sim", None)
     if sim is None:
@@ -152,12 +169,7 @@ def sim_state(sim: SimDep) -> dict[str, Any]:
     "/api/sim/replay",
     response_model=ReplayResult,
     summary="Replay a stored model in a scene",
-    responses={
-        404: {"description": "no such model"},
-        409: {"description": "busy, or not in the needed state"},
-        422: {"description": "invalid values"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(not_found="no such model"),
 )
 def sim_replay(body: ReplayRequest, sim: SimDep) -> dict[str, Any]:
     """Runs the model under Cartesian impedance control; returns the report (tracking
@@ -173,11 +185,7 @@ def sim_replay(body: ReplayRequest, sim: SimDep) -> dict[str, Any]:
 @router.post(
     "/api/teach/start",
     summary="Start an interactive teaching session",
-    responses={
-        409: {"description": "busy, or not in the needed state"},
-        422: {"description": "invalid values"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(),
 )
 def teach_start(body: TeachStartRequest, sim: SimDep) -> dict[str, Any]:
     out: dict[str, Any] = _call(sim.teach_start, body.scene, name=body.name)
@@ -187,11 +195,7 @@ def teach_start(body: TeachStartRequest, sim: SimDep) -> dict[str, Any]:
 @router.post(
     "/api/teach/name",
     summary="Name the running teaching session",
-    responses={
-        409: {"description": "no teaching session"},
-        422: {"description": "invalid values"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(conflict="no teaching session"),
 )
 def teach_name(body: TeachNameRequest, sim: SimDep) -> dict[str, Any]:
     """Every client's stop then saves the recording under this name (unless it names one)."""
@@ -204,11 +208,7 @@ def teach_name(body: TeachNameRequest, sim: SimDep) -> dict[str, Any]:
     response_model=TeachFeedback,
     response_model_exclude_unset=True,
     summary="Move the dragged target; answers with the live feedback",
-    responses={
-        409: {"description": "busy, or not in the needed state"},
-        422: {"description": "invalid values"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(),
 )
 def teach_target(body: HandTarget, sim: SimDep) -> dict[str, Any]:
     out: dict[str, Any] = _call(sim.set_hand_target, body.position, body.orientation)
@@ -218,11 +218,7 @@ def teach_target(body: HandTarget, sim: SimDep) -> dict[str, Any]:
 @router.post(
     "/api/teach/stop",
     summary="Stop teaching and save the demonstration",
-    responses={
-        409: {"description": "busy, or not in the needed state"},
-        422: {"description": "invalid values"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(),
 )
 def teach_stop(sim: SimDep, body: TeachStopRequest | None = None) -> dict[str, Any]:
     if body is None:
@@ -235,11 +231,7 @@ def teach_stop(sim: SimDep, body: TeachStopRequest | None = None) -> dict[str, A
     "/api/teach/scripted",
     summary="Record a scripted demonstration",
     status_code=status.HTTP_201_CREATED,
-    responses={
-        409: {"description": "busy, or not in the needed state"},
-        422: {"description": "invalid values"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(),
 )
 def teach_scripted(body: ScriptedRequest, sim: SimDep) -> dict[str, Any]:
     """A scripted teacher turns the handwheel (drill) or saws with the partner (saw) for
@@ -257,10 +249,9 @@ def teach_scripted(body: ScriptedRequest, sim: SimDep) -> dict[str, Any]:
 @router.post(
     "/api/teach/handover",
     summary="Hand the taught motion over to the robot",
-    responses={
-        409: {"description": "no session, or the period is not steady for two cycles yet"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(
+        conflict="no session, or the period is not steady for two cycles yet", invalid=False
+    ),
 )
 def teach_handover(sim: SimDep, body: HandoverRequest | None = None) -> dict[str, Any]:
     """The robot continues from the current phase under impedance control of the skill learned
@@ -275,10 +266,9 @@ def teach_handover(sim: SimDep, body: HandoverRequest | None = None) -> dict[str
 @router.post(
     "/api/teach/takeback",
     summary="Take the arm back from the robot",
-    responses={
-        409: {"description": "no session, or the robot is not running the skill"},
-        503: {"description": "the simulation is off or not running"},
-    },
+    responses=_responses(
+        conflict="no session, or the robot is not running the skill", invalid=False
+    ),
 )
 def teach_takeback(sim: SimDep) -> dict[str, Any]:
     """Control returns to the person's hand at the pose the robot reached (dragging does the
