@@ -398,6 +398,29 @@ def padded_json_mcap(path: Path, target_bytes: int) -> int:
     return decoded
 
 
+def million_row_db(path: Path, blob_sql: str) -> Path:
+    """A ROS 2 .db3 bag whose /tf topic holds a million rows, each message ``blob_sql``
+    (an SQL expression: ``x''`` for empty, ``randomblob(16)`` for garbage)."""
+    import sqlite3
+
+    conn = sqlite3.connect(path)
+    conn.executescript(
+        "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, "
+        "serialization_format TEXT, offered_qos_profiles TEXT);"
+        "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, "
+        "timestamp INTEGER, data BLOB);"
+        "INSERT INTO topics VALUES (1, '/tf', 'tf2_msgs/msg/TFMessage', 'cdr', '');"
+    )
+    conn.execute(
+        "INSERT INTO messages(topic_id, timestamp, data) WITH RECURSIVE n(i) AS "
+        "(SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 1000000) "
+        f"SELECT 1, i, {blob_sql} FROM n"
+    )
+    conn.commit()
+    conn.close()
+    return path
+
+
 def bench_hostile() -> None:
     import lz4.frame
 
@@ -419,40 +442,9 @@ def bench_hostile() -> None:
         lying = d / "lying.bag"
         lying.write_bytes(rf.ros1_bag_bomb(bag.read_bytes(), 1 << 30, lz4.frame, declared=4096))
         cases.append(("ROS 1 bag, 1 GiB chunk declaring 4 KiB", lying, {}, "read"))
-        import sqlite3
-
-        rows_db = d / "million.db3"
-        conn = sqlite3.connect(rows_db)
-        conn.executescript(
-            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, "
-            "serialization_format TEXT, offered_qos_profiles TEXT);"
-            "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, "
-            "timestamp INTEGER, data BLOB);"
-            "INSERT INTO topics VALUES (1, '/tf', 'tf2_msgs/msg/TFMessage', 'cdr', '');"
-        )
-        conn.execute(
-            "INSERT INTO messages(topic_id, timestamp, data) WITH RECURSIVE n(i) AS "
-            "(SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 1000000) SELECT 1, i, x'' FROM n"
-        )
-        conn.commit()
-        conn.close()
+        rows_db = million_row_db(d / "million.db3", "x''")
         cases.append(("sqlite .db3, a million empty rows", rows_db, {}, "read"))
-        garbage = d / "garbage.db3"
-        conn = sqlite3.connect(garbage)
-        conn.executescript(
-            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT, type TEXT, "
-            "serialization_format TEXT, offered_qos_profiles TEXT);"
-            "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER, "
-            "timestamp INTEGER, data BLOB);"
-            "INSERT INTO topics VALUES (1, '/tf', 'tf2_msgs/msg/TFMessage', 'cdr', '');"
-        )
-        conn.execute(
-            "INSERT INTO messages(topic_id, timestamp, data) WITH RECURSIVE n(i) AS "
-            "(SELECT 1 UNION ALL SELECT i + 1 FROM n WHERE i < 1000000) "
-            "SELECT 1, i, randomblob(16) FROM n"
-        )
-        conn.commit()
-        conn.close()
+        garbage = million_row_db(d / "garbage.db3", "randomblob(16)")
         cases.append(("sqlite .db3, a million 16-byte garbage rows", garbage, {}, "read"))
         line = d / "line.csv"
         with open(line, "wb") as f:
