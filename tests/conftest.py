@@ -170,3 +170,27 @@ def browser() -> Iterator[Any]:
         b = p.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS, headless=True)
         yield b
         b.close()
+
+
+def half_done_drill_report(**fields: Any) -> dict[str, Any]:
+    """The report (``as_dict``) of a drill replay that turned -1.49 of -3 commanded turns:
+    ``task_not_done`` at half the work; ``fields`` replace the report's own."""
+    from app.sim.metrics import drill_progress
+    from app.sim.reports import ReplayReport
+
+    half = drill_progress(-1.49, -3.0)
+    values: dict[str, Any] = {
+        "scene": "drill",
+        "periods": 3,
+        "period_s": 2.5,
+        "dt": 0.002,
+        "status": "task_not_done",
+        "reason": half.note,
+        "task": half,
+        "fraction_done": half.fraction_done,
+        "wheel_turns": -1.49,
+        "commanded_turns": -3.0,
+        "all_turns_completed": False,
+    }
+    values.update(fields)
+    return ReplayReport(**values).as_dict()

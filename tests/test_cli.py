@@ -191,23 +191,9 @@ def test_a_replay_that_did_half_its_turns_exits_1_and_says_so(
 ) -> None:
     from app.demo import Demonstration
     from app.sim import tasks
-    from app.sim.metrics import drill_progress
-    from app.sim.reports import ReplayReport
+    from tests.conftest import half_done_drill_report
 
-    half = drill_progress(-1.49, -3.0)
-    report = ReplayReport(
-        scene="drill",
-        periods=3,
-        period_s=2.5,
-        dt=0.002,
-        status="task_not_done",
-        reason=half.note,
-        task=half,
-        fraction_done=half.fraction_done,
-        wheel_turns=-1.49,
-        commanded_turns=-3.0,
-        all_turns_completed=False,
-    ).as_dict()
+    report = half_done_drill_report()
     t = np.arange(10) * 0.002
     run = Demonstration(
         t=t, position=np.zeros((10, 3)), orientation=np.tile([1.0, 0, 0, 0], (10, 1))

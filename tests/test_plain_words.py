@@ -121,24 +121,11 @@ class _HalfDoneSim:
     running = True
 
     def replay(self, model_id: str, scene: str, periods: int | None = None, **_: object) -> dict:  # type: ignore[type-arg]
-        from app.sim.metrics import drill_progress
-        from app.sim.reports import ReplayReport
+        from tests.conftest import half_done_drill_report
 
-        half = drill_progress(-1.49, -3.0)
-        report = ReplayReport(
-            scene=scene,
-            periods=periods or 3,
-            period_s=2.5,
-            dt=0.002,
-            status="task_not_done",
-            reason=half.note,
-            task=half,
-            fraction_done=half.fraction_done,
-            wheel_turns=-1.49,
-            commanded_turns=-3.0,
-            all_turns_completed=False,
-            min_stiffness_eigenvalue=float("nan"),
-        ).as_dict()
+        report = half_done_drill_report(
+            scene=scene, periods=periods or 3, min_stiffness_eigenvalue=float("nan")
+        )
         return {"report": report, "demo": None, "demo_id": None}
 
     def stop(self) -> None:

@@ -21,6 +21,7 @@ from app.sim.tasks import (
 )
 from app.sim.world import World
 from rpdmp import Skill
+from tests.conftest import half_done_drill_report
 
 
 def fit(demo: Demonstration, n_basis: int = 30) -> Skill:
@@ -152,19 +153,7 @@ def test_turns_the_wrong_way_or_half_done_are_not_done() -> None:
     assert "the other way" in wrong.note
     assert drill_progress(-2.95, -3.0).completed
     assert not drill_progress(-3.0, -3.0, held=False).completed
-    rep = ReplayReport(
-        scene="drill",
-        periods=3,
-        period_s=2.5,
-        dt=REPLAY_DT,
-        status="task_not_done",
-        reason=half.note,
-        task=half,
-        fraction_done=half.fraction_done,
-        wheel_turns=-1.49,
-        commanded_turns=-3.0,
-        all_turns_completed=False,
-    ).as_dict()
+    rep = half_done_drill_report(dt=REPLAY_DT)
     words = {line["key"]: line["text"] for line in rep["lines"]}
     assert words["task"] == "-1.49 of -3.00 turns (50 %)"
     assert words["all_turns_completed"] == "no"
