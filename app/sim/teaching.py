@@ -243,6 +243,10 @@ class DragPath:
         return np.asarray(p), np.asarray(q / math.sqrt(float(q @ q)))
 
 
+#: seconds after the drag's last move the hand still counts as moving (it settles)
+SETTLE_S = 0.2
+
+
 class InteractiveSession:
     """A teaching session driven by dragged poses (see the module docstring)."""
 
@@ -430,9 +434,13 @@ class InteractiveSession:
     def _estimate_cycles(self) -> None:
         from rpdmp.period import PeriodError, estimate_phase
 
-        path = np.asarray(self._path)
-        n = len(path)
         dt = PATH_EVERY * DT
+        # up to the drag's last move (and the hand's settling after it): a hand held still
+        # since then is no cycle, and would stretch the phase model's period
+        assert self.first_input_k is not None
+        moved = (self.drag_moved_k - self.first_input_k) * DT + SETTLE_S
+        path = np.asarray(self._path[: max(0, int(moved / dt)) + 1])
+        n = len(path)
         if n < MIN_SAMPLES or n * dt < 1.0 or float(np.ptp(path, axis=0).max()) < 0.005:
             self.n_cycles, self.period = 0, None
             return
