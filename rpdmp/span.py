@@ -351,14 +351,23 @@ def find_span(
 
 
 def _first_span(tt: Array, coords: Mapping[str, Array], a: int, b: int, x: Array) -> Span:
-    """The cycle-by-cycle span inside the active range, or, where the cycles run into its
-    ends (a trim that cut into them: small first strokes, a long hold), inside the range
-    trimmed of stillness only, whichever keeps more accepted cycles."""
+    """The cycle-by-cycle span inside the active range [a, b).
+
+    Where the cycles run into the range's ends, the trim may have cut into a stroke (small
+    first strokes, a ramp in from rest, a long hold): the range trimmed of stillness only is
+    tried too, and the one keeping more accepted cycles is used, so that an end stroke is
+    judged and measured with the others. That is skipped where the recording rests at both
+    ends and the span holds INTERIOR_PERIOD accepted cycles or more: there the trim stops in
+    the approach and the retreat, and the interior cycles set the period.
+    """
     error: PeriodError | None = None
     try:
         found: Span | None = _cycle_span(tt, coords, a, b)
     except PeriodError as exc:
         found, error = None, exc
+    lo, hi = _rest_trimmed(tt, x)
+    if found is not None and lo > 0 and hi < tt.size and _accepted(found) >= INTERIOR_PERIOD:
+        return found
     if found is not None and found.cycle_times.size:
         # the run of accepted cycles stops short of the first and the last cycle cut: the trim
         # did not cut into it
@@ -367,7 +376,6 @@ def _first_span(tt: Array, coords: Mapping[str, Array], a: int, b: int, x: Array
         last = int(np.argmin(np.abs(ct - (tt[min(found.stop, tt.size - 1)] - tt[0]))))
         if first > 0 and last < ct.size - 1:
             return found
-    lo, hi = _rest_trimmed(tt, x)
     lo, hi = min(lo, a), max(hi, b)
     if (lo, hi) == (a, b):
         if found is None:
@@ -647,7 +655,7 @@ STILL_SPEED = 0.25
 #: chance agreement of a few strokes, not a repeating motion)
 MIN_RUN_SHARE = 0.3
 #: samples per cycle the cycles are cut and compared on (finer recordings are thinned)
-CYCLE_SAMPLES = 100
+CYCLE_SAMPLES = 50
 #: samples a second the rhythm is sought on (eight per period of the fastest one)
 FUNDAMENTAL_RATE = 40.0
 #: bad cycles bridged inside a span: one, or up to this many around a pause

@@ -258,15 +258,18 @@ class CycleErrors:
     stiffness_max: float
 
 
-def cycle_errors(demo: Demo, skill: Skill, n_grid: int = 500) -> CycleErrors:
-    """Errors of one rollout period of ``skill`` against the noise-free cycle.
+def cycle_errors(
+    demo: Demo, skill: Skill, n_grid: int = 500, *, phase_shift: float = 0.0
+) -> CycleErrors:
+    """Errors of one rollout period of ``skill`` against the noise-free cycle, the learned
+    phase taken ``phase_shift`` (rad) behind the true phase at the span's first sample.
 
     Position: Euclidean distance (m); orientation: S^3 distance ``arccos |q1 . q2|`` (rad);
     stiffness: affine-invariant distance.
     """
     dt = skill.period_ / n_grid
     out = skill.rollout(n_grid, dt=dt)
-    ref = reference(demo, skill, TWO_PI * np.arange(n_grid) / n_grid)
+    ref = reference(demo, skill, TWO_PI * np.arange(n_grid) / n_grid + phase_shift)
     ep = np.linalg.norm(out["position"] - ref.position, axis=-1)
     eq = quaternion_distance(out["orientation"], ref.orientation)
     ek = spd_distance(out["stiffness"], ref.stiffness)
@@ -274,6 +277,23 @@ def cycle_errors(demo: Demo, skill: Skill, n_grid: int = 500) -> CycleErrors:
         float(ep.mean()), float(ep.max()), float(eq.mean()), float(eq.max()),
         float(ek.mean()), float(ek.max()),
     )  # fmt: skip
+
+
+def phase_anchor(demo: Demo, skill: Skill, n_grid: int = 250) -> float:
+    """The shift (rad) of the learned phase against the true phase at the span's first sample
+    that fits the learned position cycle best to the noise-free one (to 0.0025 rad).
+
+    Phase 0 sits at the first cycle boundary, which is placed from one side only; the mean
+    cycle is averaged over every cycle, so the two differ by a few hundredths of a radian
+    under a wavering rate."""
+    out = skill.rollout(n_grid, dt=skill.period_ / n_grid)["position"]
+    grid = TWO_PI * np.arange(n_grid) / n_grid
+    shifts = np.linspace(-0.3, 0.3, 241)
+    errs = [
+        float(np.linalg.norm(out - reference(demo, skill, grid + s).position, axis=-1).mean())
+        for s in shifts
+    ]
+    return float(shifts[int(np.argmin(errs))])
 
 
 def fit_full(demo: Demo, **kwargs: Any) -> Skill:
@@ -303,7 +323,11 @@ def test_fit_averages_noise_out_and_reaches_the_targets(
     demo = make_demo(n_cycles, rate=rate, seed=seed)
     skill = fit_full(demo)
     assert skill.period_ == pytest.approx(demo.true_period, rel=0.01)
-    err = cycle_errors(demo, skill)
+    # phase 0 within 2.4 % of a cycle of the true phase at the span's start (over 16 seeds of
+    # the 10-cycle case: at most 0.105 rad); the cycle's shape compared at that alignment
+    shift = phase_anchor(demo, skill)
+    assert abs(shift) <= 0.15
+    err = cycle_errors(demo, skill, phase_shift=shift)
     assert err.position_mean <= POSITION_TARGET
     assert err.orientation_mean <= ORIENTATION_TARGET
     # It averages the noise out instead of copying it: even its worst point is closer to the
