@@ -328,6 +328,10 @@ MAX_FUNDAMENTAL_HZ = 5.0
 #: a peak at 1/2 or 1/3 of the strongest frequency is the fundamental when the motion repeats
 #: at that longer period this much better (normalised difference) than at the shorter one
 SUBHARMONIC_GAIN = 0.5
+#: ... and only when it does not already repeat at the shorter one: a normalised difference
+#: under this is a repeat (a stroke that alternates a little, 0.03 at the stroke and 0.01 at
+#: two, repeats at the stroke)
+SUBHARMONIC_FLOOR = 0.1
 #: the phase follows the fundamental in this band (fractions of it): wide enough for a tempo
 #: that varies from stroke to stroke, below the second harmonic
 PHASE_BAND = (0.5, 1.7)
@@ -455,7 +459,7 @@ def fundamental(
         axis=1,
     )
     best = _best_lag_difference(x, 1.0 / (f * dt))
-    for m in (2, 3):
+    for m in (2, 3) if best >= SUBHARMONIC_FLOOR else ():
         fm = f / m
         if fm < lo:
             break
