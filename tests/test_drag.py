@@ -67,6 +67,34 @@ def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
     assert path.delay == pytest.approx(want, abs=DT)
 
 
+def test_a_simulation_behind_the_wall_clock_plays_the_drag_at_its_pace() -> None:
+    """The poses are stamped and arrive on the wall clock while the simulated clock the
+    playback runs on lags it by up to 0.4 s (a busy machine; it catches up later): the lag
+    is slack, not a gap, so one stroke keeps one delay and is played without a jump."""
+    arrivals = bursty_arrivals(2, 3.0)
+    path = DragPath()
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    held = (np.zeros(3), q)
+    played: list[tuple[float, float, float]] = []
+    i = 0
+    for k in range(3500):
+        now = k * DT  # the simulated clock ...
+        wall = now + 0.2 + 0.2 * math.sin(2.0 * math.pi * now / 1.3)  # ... behind the wall's
+        while i < len(arrivals) and arrivals[i] <= wall:
+            a = float(arrivals[i])
+            path.add(a, now, np.array([0.2 * a, 0.0, 0.0]), q, held, arrived=a)
+            i += 1
+        pose = path.pose(now)
+        if pose is not None:
+            held = (pose[0], pose[1])
+            played.append((now, float(pose[0][0]), path.delay))
+    t, x, delay = np.array(played).T
+    assert float(delay.min()) == float(delay.max()) == MAX_DRAG_DELAY
+    steady = (t > 1.0) & (t < arrivals[-1])
+    np.testing.assert_allclose((t - x / 0.2)[steady], MAX_DRAG_DELAY, atol=1e-3)
+    assert float(np.min(np.diff(x))) >= 0.0
+
+
 def circle_error(session: InteractiveSession, times: list[float], points: list[Any]) -> Any:
     """Max distance (m) of the hand's path from a circle about the hub run at one constant
     rate (the middle 80 % of the drag), and that rate's period (s)."""

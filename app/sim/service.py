@@ -502,8 +502,10 @@ class SimService:
             # the person may be back: the simulated clock goes on from now, without a burst
             self._teach_t0 = time.perf_counter() - session.k * DT
         stamp = args.get("stamp")
-        at = None if stamp is None else float(stamp) - self._teach_t0  # on the session's clock
-        if session.drag(args["position"], args["orientation"], at=at):
+        # on the session's clock, as the wall clock runs it (the simulation may lag behind it)
+        at = None if stamp is None else float(stamp) - self._teach_t0
+        arrived = time.perf_counter() - self._teach_t0
+        if session.drag(args["position"], args["orientation"], at=at, arrived=arrived):
             self._paused_shown = False
         out = session.feedback()
         out.update(position=args["position"].tolist(), orientation=args["orientation"].tolist())

@@ -184,15 +184,28 @@ class DragPath:
         if self._last_at is not None:
             self._last_at += dt
 
-    def add(self, at: float, now: float, position: Array, orientation: Array, held: Any) -> None:
-        """A pose that arrived at ``at`` s of the session's clock, now ``now``; ``held`` is the
-        pose (position, orientation) the playback stands at, used when it ran dry."""
+    def add(
+        self,
+        at: float,
+        now: float,
+        position: Array,
+        orientation: Array,
+        held: Any,
+        arrived: float | None = None,
+    ) -> None:
+        """A pose put at ``at`` s of the session's clock, now ``now`` (the simulated time the
+        playback runs on); ``held`` is the pose (position, orientation) the playback stands at,
+        used when it ran dry. ``arrived``: when the pose arrived, on the clock ``at`` is on
+        (default ``now``): a simulation behind the wall clock has ``now`` earlier than that."""
         # how long the playback must wait, at the previous pose, for this one: the gap
-        # between the two and how late this one arrived after its time
-        gap = None if self._last_at is None else now - self._last_at
+        # between the two and how late this one arrived after its time (on the clock the
+        # poses were stamped on: the simulation's lag behind it is slack, not a gap)
+        arrived = now if arrived is None else arrived
+        gap = None if self._last_at is None else arrived - self._last_at
         if gap is not None and 0.0 < gap < DRAG_PAUSE_S:
             self._gaps = [*self._gaps[-(DRAG_GAPS - 1) :], gap]
-        elif gap is not None and self._gaps:  # the person held still: nothing moves now
+        elif gap is not None and gap >= DRAG_PAUSE_S and self._gaps:
+            # the person held still: nothing moves now
             longest = max(self._gaps) + DRAG_SMOOTH_S
             self.delay = min(MAX_DRAG_DELAY, max(2.0 * DRAG_SMOOTH_S, longest))
         self._last_at = at
@@ -325,13 +338,21 @@ class InteractiveSession:
         """No input from the person for :data:`IDLE_PAUSE_S` s: the session holds."""
         return self.idle_s >= IDLE_PAUSE_S
 
-    def drag(self, position: Array, orientation: Array, *, at: float | None = None) -> bool:
+    def drag(
+        self,
+        position: Array,
+        orientation: Array,
+        *,
+        at: float | None = None,
+        arrived: float | None = None,
+    ) -> bool:
         """A dragged pose; True when it is input from the person (it moved the drag).
 
         Without ``at`` the pose applies at once. With ``at`` (the session's time, s, at which
-        it arrived) it joins the :class:`DragPath` played back on the session's clock, so a
-        stream that arrives in bursts, or while the simulation runs behind the wall clock,
-        still moves the hand at the pace it was dragged.
+        the person put it there) it joins the :class:`DragPath` played back on the session's
+        clock, so a stream that arrives in bursts, or while the simulation runs behind the
+        wall clock, still moves the hand at the pace it was dragged; ``arrived`` is when it
+        arrived on that clock (default: the simulated time now).
         """
         position = np.asarray(position, dtype=float)
         orientation = np.asarray(orientation, dtype=float)
@@ -350,7 +371,12 @@ class InteractiveSession:
             g.drag(position, orientation)
         elif not still:
             self.drag_path.add(
-                at, self.time, position, orientation, (g.drag_position, g.drag_orientation)
+                at,
+                self.time,
+                position,
+                orientation,
+                (g.drag_position, g.drag_orientation),
+                arrived,
             )
         if still:
             return False
