@@ -168,14 +168,15 @@ class DragPath:
 
     def __init__(self) -> None:
         self.times: list[float] = []
-        self.positions: list[Array] = []
-        self.orientations: list[Array] = []
+        #: each pose as 7 floats (position x, y, z; orientation w, x, y, z): played at 1 kHz,
+        #: its arithmetic runs on floats (numpy's per-call cost on 3- and 4-vectors dominates)
+        self.poses: list[tuple[float, ...]] = []
         self.delay = MAX_DRAG_DELAY
         self._gaps: list[float] = []
         self._last_at: float | None = None
 
     def clear(self) -> None:
-        self.times, self.positions, self.orientations = [], [], []
+        self.times, self.poses = [], []
         self._last_at = None
 
     def shift(self, dt: float) -> None:
@@ -212,26 +213,30 @@ class DragPath:
         here = now - self.delay
         if not self.times or self.times[-1] <= here:  # dry: start from where it stands
             self.times = [here]
-            self.positions = [np.asarray(held[0], dtype=float).copy()]
-            self.orientations = [np.asarray(held[1], dtype=float).copy()]
+            self.poses = [_pose_floats(held[0], held[1])]
         self.times.append(max(at, self.times[-1] + 1e-6))
-        self.positions.append(np.asarray(position, dtype=float).copy())
-        self.orientations.append(np.asarray(orientation, dtype=float).copy())
+        self.poses.append(_pose_floats(position, orientation))
 
-    def _at(self, t: float) -> tuple[Array, Array]:
+    def _at(self, t: float) -> tuple[float, ...]:
         """The poses as they arrived, linearly between them, at ``t`` (held at either end)."""
         times = self.times
         i = bisect.bisect_right(times, t) - 1
         if i < 0:
-            return self.positions[0], self.orientations[0]
+            return self.poses[0]
         if i >= len(times) - 1:
-            return self.positions[-1], self.orientations[-1]
+            return self.poses[-1]
         f = (t - times[i]) / (times[i + 1] - times[i])
-        q0, q1 = self.orientations[i], self.orientations[i + 1]
-        if float(q0 @ q1) < 0.0:
-            q1 = -q1
-        p0 = self.positions[i]
-        return p0 + f * (self.positions[i + 1] - p0), q0 + f * (q1 - q0)
+        a, b = self.poses[i], self.poses[i + 1]
+        sign = -1.0 if a[3] * b[3] + a[4] * b[4] + a[5] * b[5] + a[6] * b[6] < 0.0 else 1.0
+        return (
+            a[0] + f * (b[0] - a[0]),
+            a[1] + f * (b[1] - a[1]),
+            a[2] + f * (b[2] - a[2]),
+            a[3] + f * (sign * b[3] - a[3]),
+            a[4] + f * (sign * b[4] - a[4]),
+            a[5] + f * (sign * b[5] - a[5]),
+            a[6] + f * (sign * b[6] - a[6]),
+        )
 
     def pose(self, now: float) -> tuple[Array, Array] | None:
         """The dragged pose at ``now``, or None once the newest is reached and held (nothing
@@ -242,18 +247,38 @@ class DragPath:
         here = now - self.delay
         drop = bisect.bisect_right(times, here - DRAG_SMOOTH_S) - 1
         if drop > 0:
-            del times[:drop], self.positions[:drop], self.orientations[:drop]
+            del times[:drop], self.poses[:drop]
         if len(times) == 1 or here - DRAG_SMOOTH_S >= times[-1]:
             # played to the newest pose: hold it (the arrivals' pace is kept)
-            p, q = self.positions[-1], self.orientations[-1]
-            self.times, self.positions, self.orientations = [], [], []
-            return p, q
+            last = self.poses[-1]
+            self.times, self.poses = [], []
+            return np.array(last[:3]), np.array(last[3:])
         w = DRAG_SMOOTH_S
         samples = [self._at(here + w * k) for k in (-1.0, -0.5, 0.0, 0.5, 1.0)]
-        p = np.mean([s[0] for s in samples], axis=0)
-        q0 = samples[0][1]
-        q = np.sum([s[1] if float(s[1] @ q0) >= 0.0 else -s[1] for s in samples], axis=0)
-        return np.asarray(p), np.asarray(q / math.sqrt(float(q @ q)))
+        first = samples[0]
+        px = py = pz = qw = qx = qy = qz = 0.0
+        for s in samples:
+            px, py, pz = px + s[0], py + s[1], pz + s[2]
+            # each orientation on the first one's side of the sphere
+            sign = (
+                1.0
+                if s[3] * first[3] + s[4] * first[4] + s[5] * first[5] + s[6] * first[6] >= 0.0
+                else -1.0
+            )
+            qw, qx, qy, qz = qw + sign * s[3], qx + sign * s[4], qy + sign * s[5], qz + sign * s[6]
+        n = len(samples)
+        size = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        return (
+            np.array([px / n, py / n, pz / n]),
+            np.array([qw / size, qx / size, qy / size, qz / size]),
+        )
+
+
+def _pose_floats(position: Any, orientation: Any) -> tuple[float, ...]:
+    """A pose as 7 floats: position x, y, z, then orientation w, x, y, z."""
+    p = np.asarray(position, dtype=float).reshape(3)
+    q = np.asarray(orientation, dtype=float).reshape(4)
+    return (*p.tolist(), *q.tolist())
 
 
 #: seconds after the drag's last move the hand still counts as moving (it settles)
