@@ -74,7 +74,7 @@ class TeachingArm:
     ) -> Array:
         """Motor torques (9,), clamped at the Panda's limits."""
         q, qd = state.q[:7], state.qd[:7]
-        damp = np.array([self.joint_damping] * 4 + [self.wrist_damping] * 3)
+        damp = self._damping()
         jjt = jacobian @ jacobian.T + _DAMPED_EYE6
         # the posture pull projected into the nullspace, (I - J^T (J J^T)^-1 J) x, without
         # forming the 7 x 7 projector (the loop runs at 1 kHz)
@@ -87,6 +87,15 @@ class TeachingArm:
         out[:7] = np.minimum(np.maximum(tau, -TORQUE_LIMITS), TORQUE_LIMITS)
         out[7:] = bias[7:9] + fingers
         return out
+
+    def _damping(self) -> Array:
+        """Joint damping (7,) N m s/rad, built once for the gains in use."""
+        key = (self.joint_damping, self.wrist_damping)
+        cached = self.__dict__.get("_damping_cache")
+        if cached is None or cached[0] != key:
+            cached = (key, np.array([self.joint_damping] * 4 + [self.wrist_damping] * 3))
+            self.__dict__["_damping_cache"] = cached
+        return cached[1]
 
 
 class SmoothNoise:

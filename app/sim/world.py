@@ -125,11 +125,9 @@ class RunGuard:
 
     def check(self, state: RobotState, tau: Array, position_error: float, dt: float) -> bool:
         """True while the run may go on; otherwise ``status`` and ``reason`` say why not."""
-        if not (
-            np.all(np.isfinite(state.q))
-            and np.all(np.isfinite(state.qd))
-            and np.all(np.isfinite(tau))
-            and math.isfinite(position_error)
+        # a sum is finite only where every term is (one reduction a step, not three)
+        if not math.isfinite(
+            float(state.q.sum()) + float(state.qd.sum()) + float(tau.sum()) + position_error
         ):
             return self.stop("nan", "the simulation produced NaN (state or torque)")
         speed = np.abs(state.qd[:7]) / VELOCITY_LIMITS
