@@ -210,3 +210,46 @@ def test_the_teaching_clock_catches_up_a_stall_instead_of_skipping_it(
         assert lag < 0.2  # caught up (the snapshot itself is published every 10 ms)
     finally:
         sim.stop()
+
+
+def test_stop_and_save_first_runs_the_steps_still_due(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The simulation stalls for 0.8 s (a machine too busy for real time) and Stop is asked
+    0.6 s into the stall: the saved recording still reaches the moment Stop was asked (the
+    steps due run at once before saving), not the moment the simulation stalled."""
+    sim = SimService()
+    sim.start()
+    try:
+        sim.teach_start("free")
+        snap = sim.snapshot()
+        p0 = np.asarray(snap["hand_target"]["position"], dtype=float)
+        q0 = np.asarray(snap["hand_target"]["orientation"], dtype=float)
+        t0 = time.perf_counter()
+        while time.perf_counter() - t0 < 1.5:  # a person moving the gizmo
+            a = 2.0 * math.pi * (time.perf_counter() - t0) / 1.5
+            sim.set_hand_target(p0 + 0.03 * np.array([math.cos(a) - 1.0, math.sin(a), 0.0]), q0)
+            time.sleep(0.02)
+        step, demonstration = InteractiveSession.step, InteractiveSession.demonstration
+        stalled_at: list[float] = []
+        saved_at: list[float] = []
+
+        def stalled_step(self: InteractiveSession) -> bool:
+            if not stalled_at:
+                stalled_at.append(self.time)
+                time.sleep(0.8)
+            return step(self)
+
+        def saved(self: InteractiveSession, *args: Any, **kwargs: Any) -> Any:
+            saved_at.append(self.time)
+            return demonstration(self, *args, **kwargs)
+
+        monkeypatch.setattr(InteractiveSession, "step", stalled_step)
+        monkeypatch.setattr(InteractiveSession, "demonstration", saved)
+        while not stalled_at:
+            time.sleep(0.001)
+        time.sleep(0.6)
+        out = sim.teach_stop(name="catch up")
+        assert out["saved"]
+        assert saved_at[0] >= stalled_at[0] + 0.55
+        assert sim.teach_skipped_s == 0.0
+    finally:
+        sim.stop()

@@ -44,9 +44,11 @@ logger = logging.getLogger(__name__)
 #: A teaching snapshot is published every this many 1 ms steps (100 Hz: viewers poll at 25).
 PUBLISH_EVERY_STEPS = 10
 #: Most 1 ms steps the teaching session may lag behind the wall clock before its clock slows:
-#: a stall shorter than this (the machine busy drawing, the online learner's periodic work)
-#: is caught up at full speed afterwards, so the recording keeps the person's pace.
-MAX_LAG_STEPS = 500
+#: a stall shorter than this (the machine busy drawing, the online learner's periodic work,
+#: a machine a little too slow for real time while the person drags) is caught up at full
+#: speed afterwards, and the recording keeps the person's pace (the hand on screen follows
+#: the gizmo that much later meanwhile); Stop and save first runs the steps still due.
+MAX_LAG_STEPS = 2000
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
 #: Why a command that needs the idle simulation is refused, by the mode it is in.
@@ -245,7 +247,8 @@ class SimService:
         name = check_name(name)
         if self._mode != "teach":
             raise SimStateError(self._no_session_reason())
-        return dict(self._call("teach_stop", {"name": name, "save": bool(save)}, timeout))
+        args = {"name": name, "save": bool(save), "at": time.perf_counter()}
+        return dict(self._call("teach_stop", args, timeout))
 
     def teach_handover(
         self, *, stiffness: str | None = None, timeout: float = 10.0
@@ -583,6 +586,18 @@ class SimService:
             self._published_k = session.k
             self._publish(self._teach_snapshot("teaching"))
 
+    def _catch_up(self, until: float) -> None:
+        """Run the teaching steps still due at ``until`` (a perf_counter time: when Stop was
+        asked), so that a simulation behind the wall clock records the person's motion up to
+        the click."""
+        session = self._session
+        if session is None or self._teach_frozen or session.paused:
+            return
+        due = min(int((until - self._teach_t0) / DT) - session.k, MAX_LAG_STEPS)
+        for _ in range(max(due, 0)):
+            if session.time >= MAX_TEACH_SECONDS or not session.step():
+                return
+
     def _end_teaching(self, why: str, *, save: bool) -> None:
         """End the session from the simulation thread (time limit): save it when it can be
         read back, and leave a message in the snapshot and for the next target."""
@@ -636,6 +651,7 @@ class SimService:
         if problem is not None and session.too_short:
             raise SimStateError(f"cannot save yet: {problem}")  # the session goes on
         self._publish({**self._teach_snapshot("saving"), "message": "saving the recording"})
+        self._catch_up(float(args.get("at", time.perf_counter())))
         try:
             if problem is not None:
                 message = f"the session was stopped; nothing was saved: {problem}"
