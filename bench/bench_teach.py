@@ -729,6 +729,7 @@ def view_figures(
                 dump,
                 t=t,
                 position=p,
+                orientation=np.asarray(demo.orientation),
                 delivered_wall=np.array([w for w, _ in delivered]),
                 delivered=np.array([q for _, q in delivered]),
                 clock=np.array(clock),
