@@ -32,7 +32,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from app.demo import Demonstration
 from app.sim.scenes import SawScene
-from app.sim.service import SimService
+from app.sim.service import SimService, SimStateError
 from app.sim.tasks import replay_skill, saw_report, teach_scripted
 from app.sim.world import World
 from rpdmp import Skill
@@ -218,7 +218,7 @@ def bench_robustness(n_models: int, n_targets: int, seed: int = 7) -> list[list[
         nan_runs += int(rep["status"] == "nan")
     model_wall = time.perf_counter() - wall0
     t_statuses: Counter[str] = Counter()
-    t_nan = 0
+    t_nan = t_refused = 0
     wall0 = time.perf_counter()
     for _ in range(n_targets):
         scene = "drill" if rng.random() < 0.5 else "saw"
@@ -227,7 +227,10 @@ def bench_robustness(n_models: int, n_targets: int, seed: int = 7) -> list[list[
             for _ in range(3):
                 p = rng.uniform([-1.5, -1.5, -0.8], [1.5, 1.5, 1.8])
                 q = rng.normal(size=4)
-                sim.set_hand_target(p.tolist(), (q / np.linalg.norm(q)).tolist())
+                try:
+                    sim.set_hand_target(p.tolist(), (q / np.linalg.norm(q)).tolist())
+                except ValueError:  # outside the reach box: refused, the session goes on
+                    t_refused += 1
                 time.sleep(0.15)
             snap = sim.snapshot()
             finite = all(
@@ -236,17 +239,32 @@ def bench_robustness(n_models: int, n_targets: int, seed: int = 7) -> list[list[
             )
             t_nan += int(not finite)
             status = str(snap.get("status", ""))
-            summary = sim.teach_stop()
-            saved = "saved" if summary.get("n_samples", 0) > 0 else "empty"
+            try:
+                summary = sim.teach_stop()
+                saved = "saved" if summary.get("n_samples", 0) > 0 else "empty"
+            except SimStateError:  # no motion of the person's reached the hand: not saved
+                saved = "not saved"
+                if sim.mode == "teach":  # too short to save: the session went on
+                    sim.teach_stop(save=False)
             t_statuses[f"{saved}, {status.split(':')[0]}"] += 1
         except Exception as exc:
             escaped.append(repr(exc))
+            if sim.mode == "teach":
+                sim.teach_stop(save=False)
     target_wall = time.perf_counter() - wall0
     alive = sim.running
     sim.stop()
     rows = [
         ["random models replayed", n_models, dict(statuses), nan_runs, unclear, model_wall],
-        ["random hand targets taught", n_targets, dict(t_statuses), t_nan, 0, target_wall],
+        [
+            f"random hand targets taught ({t_refused} of {3 * n_targets} outside the reach "
+            "box, refused)",
+            n_targets,
+            dict(t_statuses),
+            t_nan,
+            0,
+            target_wall,
+        ],
         ["exceptions escaping the thread", len(escaped), escaped[:3], "-", "-", alive],
     ]
     return rows
