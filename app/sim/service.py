@@ -49,6 +49,9 @@ PUBLISH_EVERY_STEPS = 10
 #: speed afterwards, and the recording keeps the person's pace (the hand on screen follows
 #: the gizmo that much later meanwhile); Stop and save first runs the steps still due.
 MAX_LAG_STEPS = 2000
+#: Longest the teaching loop sleeps between two wake-ups (s): it then runs the 1 ms steps due
+#: (about four); waking for every step cost a seventh of a core in thread switches.
+TEACH_WAKE_S = 0.004
 #: Longest a caller waits for a command (s).
 COMMAND_TIMEOUT = 900.0
 #: Why a command that needs the idle simulation is refused, by the mode it is in.
@@ -427,7 +430,7 @@ class SimService:
                 cmd = (
                     self._queue.get_nowait()
                     if behind
-                    else self._queue.get(timeout=0.001 if session is not None else 0.1)
+                    else self._queue.get(timeout=TEACH_WAKE_S if session is not None else 0.1)
                 )
             except queue.Empty:
                 cmd = None
