@@ -30,25 +30,39 @@ def bursty_arrivals(seed: int, until: float) -> np.ndarray:
     return np.asarray(t[t < until])
 
 
-def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
-    """A straight drag at 0.2 m/s: the playback is the same drag, late by the path's delay
-    (the bound on a first stroke, then the longest recent gap plus the smoothing)."""
-    arrivals = bursty_arrivals(1, 3.0)
-    path = DragPath()
+def play_straight_drag(
+    path: DragPath, arrivals: np.ndarray, lag: Any = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[Any, Any]]:
+    """A straight drag at 0.2 m/s, each pose put and arriving at its time of ``arrivals`` on
+    the wall clock, which runs ``lag(now)`` s ahead of the simulated clock the playback runs
+    on (None: the two agree): the played time, x and delay at each 1 ms step (3.5 s), and the
+    pose the playback stood at last."""
     q = np.array([1.0, 0.0, 0.0, 0.0])
-    held = (np.zeros(3), q)
+    held: tuple[Any, Any] = (np.zeros(3), q)
     played: list[tuple[float, float, float]] = []
     i = 0
     for k in range(3500):
         now = k * DT
-        while i < len(arrivals) and arrivals[i] <= now:
-            path.add(arrivals[i], now, np.array([0.2 * arrivals[i], 0.0, 0.0]), q, held)
+        wall = now if lag is None else now + lag(now)
+        while i < len(arrivals) and arrivals[i] <= wall:
+            a = float(arrivals[i])
+            path.add(a, now, np.array([0.2 * a, 0.0, 0.0]), q, held, None if lag is None else a)
             i += 1
         pose = path.pose(now)
         if pose is not None:
             held = (pose[0], pose[1])
             played.append((now, float(pose[0][0]), path.delay))
     t, x, delay = np.array(played).T
+    return t, x, delay, held
+
+
+def test_poses_arriving_in_bursts_are_played_back_at_their_pace() -> None:
+    """A straight drag at 0.2 m/s: the playback is the same drag, late by the path's delay
+    (the bound on a first stroke, then the longest recent gap plus the smoothing)."""
+    arrivals = bursty_arrivals(1, 3.0)
+    path = DragPath()
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    t, x, delay, held = play_straight_drag(path, arrivals)
     steady = (t > 1.0) & (t < arrivals[-1])
     assert 0.1 < float(delay[steady].min()) and float(delay.max()) <= MAX_DRAG_DELAY
     # wherever it moves, the played drag is the dragged one at that delay ...
@@ -72,23 +86,10 @@ def test_a_simulation_behind_the_wall_clock_plays_the_drag_at_its_pace() -> None
     playback runs on lags it by up to 0.4 s (a busy machine; it catches up later): the lag
     is slack, not a gap, so one stroke keeps one delay and is played without a jump."""
     arrivals = bursty_arrivals(2, 3.0)
-    path = DragPath()
-    q = np.array([1.0, 0.0, 0.0, 0.0])
-    held = (np.zeros(3), q)
-    played: list[tuple[float, float, float]] = []
-    i = 0
-    for k in range(3500):
-        now = k * DT  # the simulated clock ...
-        wall = now + 0.2 + 0.2 * math.sin(2.0 * math.pi * now / 1.3)  # ... behind the wall's
-        while i < len(arrivals) and arrivals[i] <= wall:
-            a = float(arrivals[i])
-            path.add(a, now, np.array([0.2 * a, 0.0, 0.0]), q, held, arrived=a)
-            i += 1
-        pose = path.pose(now)
-        if pose is not None:
-            held = (pose[0], pose[1])
-            played.append((now, float(pose[0][0]), path.delay))
-    t, x, delay = np.array(played).T
+    # the wall clock 0-0.4 s ahead of the simulated one
+    t, x, delay, _ = play_straight_drag(
+        DragPath(), arrivals, lambda now: 0.2 + 0.2 * math.sin(2.0 * math.pi * now / 1.3)
+    )
     assert float(delay.min()) == float(delay.max()) == MAX_DRAG_DELAY
     steady = (t > 1.0) & (t < arrivals[-1])
     np.testing.assert_allclose((t - x / 0.2)[steady], MAX_DRAG_DELAY, atol=1e-3)
