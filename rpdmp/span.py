@@ -848,8 +848,18 @@ def _cycle_span(tt: Array, coords: Mapping[str, Array], a: int, b: int) -> Span:
     if held_i == 0.0 and j - i >= 2:
         # no still run: where the motion began (a start from rest without a clear stillness)
         held_i = _motion_start(speed, ref, bounds[i], bounds[i + 1], h)
-    # from rest (a ramp in, maybe), the first cycle holds the part of a stroke moved in it
-    timed_i = held_i > 0.0 and j - i >= 2
+    # from rest (a ramp in, maybe), the first cycle holds the part of a stroke moved in it;
+    # so does one that starts as the hand starts from rest and is shorter than the next ones
+    # (a stroke from rest is not faster than the next: the person took hold mid stroke, and
+    # its boundary is where the motion began, not a stroke's start)
+    timed_i = j - i >= 2 and (
+        held_i > 0.0
+        or (
+            j - i >= 3
+            and duration[i] < float(np.median(duration[i + 1 : min(j, i + 4)]))
+            and _rest_before(speed, ref, bounds[i], h)
+        )
+    )
     stop_at = _hold_start(speed, ref, bounds[j - 1], bounds[j], h)
     settled = stop_at is None and j - i >= 2
     if settled:
@@ -1054,6 +1064,19 @@ def _motion_stop(speed: Array, ref: float, lo: float, hi: float, h: int) -> floa
     if not slow.size:
         return None
     return max(_stop_edge(speed, k + int(slow[0]), 1, h), float(lo))
+
+
+def _rest_before(speed: Array, ref: float, lo: float, h: int) -> bool:
+    """Whether the hand was still (speed under STILL_SPEED of ``ref``) for h samples or more
+    within 2 h samples before sample ``lo``, and not moving at MOTION_SPEED of it there: it
+    started from rest at the boundary ``lo`` (a slowing approach is still only briefly)."""
+    a, b = max(int(math.floor(lo)) - 2 * h, 0), min(int(math.floor(lo)), speed.size - 1)
+    if b - a < h:
+        return False
+    near = speed[a:b]
+    return bool(
+        np.count_nonzero(near < STILL_SPEED * ref) >= h and not np.any(near >= MOTION_SPEED * ref)
+    )
 
 
 def _motion_start(speed: Array, ref: float, lo: float, hi: float, h: int) -> float:

@@ -41,3 +41,15 @@ def test_the_period_leaves_out_the_ramp_in_and_the_settling_hold(name: str) -> N
     assert abs(span.n_strokes - _moving_turns(t, p)) <= 1.0, span.n_strokes
     # the span's end cycles were measured, not counted whole
     assert span.ends_measured
+
+
+def test_a_first_cycle_from_rest_that_is_part_of_a_stroke_counts_as_that_part() -> None:
+    """Four turns dragged at 3.0 s each, the hand taken from rest a tenth of a turn after a
+    cycle's start: the first cycle (from the motion's start, 2.7 s) is 0.9 of a stroke, not
+    a whole faster one, and the period is the drag's (counted whole it read 2.943 s)."""
+    d = np.load(DATA / "drag-midstroke-4-turns.npz")
+    t = d["t"].astype(float)
+    p, q = d["position"].astype(float), d["orientation"].astype(float)
+    span = Skill().find_span(t, position=p, orientation=q)
+    assert abs(span.period / 3.0 - 1.0) < PERIOD_TOLERANCE, span.period
+    assert span.ends_measured
