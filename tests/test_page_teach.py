@@ -176,6 +176,44 @@ def test_a_reloaded_page_shows_the_running_session_and_stops_it(
     page.context.close()
 
 
+def test_a_session_started_elsewhere_shows_on_an_open_page_without_a_reload(
+    browser: Browser,  # noqa: F811
+    server: Server,
+) -> None:
+    """The page was open, idle, when the 3D view's panel started a session: within a few
+    seconds the page shows it and offers Stop, not Start."""
+    page, console = _open(browser, server.url + "/", VIEWER_404)
+    state: dict[str, Any] = {"mode": "idle", "status": "ready"}
+
+    def health(route: Route) -> None:
+        _json(route, {"status": "ok", "simulation": "running", "auth_required": False})
+
+    page.route("**/api/health", health)
+    page.route("**/api/sim/state", lambda route: _json(route, state))
+    page.reload()
+    expect(page.get_by_role("button", name="Start teaching")).to_be_enabled()
+    page.wait_for_timeout(2500)  # idle: nothing to show
+    expect(page.get_by_role("button", name="Stop and save")).to_be_disabled()
+    state.clear()
+    state.update(
+        mode="teach",
+        status="teaching",
+        session_id="0123456789ab",
+        scene="drill",
+        name="started in the 3D view",
+        time=3.0,
+        progress="1 turn so far, about 3.0 s each; keep going (2 more to fit).",
+        cycles=1,
+        time_left_s=597.0,
+    )
+    expect(page.get_by_role("button", name="Stop and save")).to_be_enabled(timeout=5000)
+    expect(page.get_by_role("button", name="Start teaching")).to_be_disabled()
+    expect(page.locator("#teach-name")).to_have_value("started in the 3D view")
+    expect(page.locator("#teach-live p.progress")).to_have_text(state["progress"])
+    assert console.errors == []
+    page.context.close()
+
+
 def test_the_online_skill_is_shown_against_the_offline_fit_of_the_same_recording(
     browser: Browser,  # noqa: F811
     server: Server,

@@ -7,6 +7,9 @@ import { reportView, valueText, withUnit, wordsFor } from "./metrics.js";
 import { emit } from "./state.js";
 
 const POLL_MS = 500;
+// while no session is shown: how often the page looks for one started elsewhere (the 3D
+// view's panel, the CLI, another page)
+const IDLE_POLL_MS = 2000;
 /** Snapshot fields too large or too raw to list (the 3D view shows them). */
 const HIDDEN = new Set(["mode", "status", "joint_positions", "ee_orientation", "ee_position",
   "stiffness", "scene_geometry", "grip_force", "hand_target", "drag_target", "last", "message",
@@ -366,4 +369,8 @@ export function setupSim() {
   $("teach-stop").addEventListener("click", stopTeaching);
   $("teach-name").addEventListener("change", renameSession);
   resumeTeaching();
+  // a session started elsewhere is shown here too, with its Stop button
+  setInterval(() => {
+    if (!teach.polling && !document.hidden && !$("teach-start").disabled) resumeTeaching();
+  }, IDLE_POLL_MS);
 }
