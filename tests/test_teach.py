@@ -395,3 +395,31 @@ def test_turns_are_counted_from_the_drag_and_said_in_plain_words() -> None:
         assert demo.name == "drill-taught"
     finally:
         session.close()
+
+
+def test_the_drill_counts_a_turn_as_soon_as_it_is_made() -> None:
+    """A turn dragged round the wheel in 3 s shows in the count within a quarter second of
+    its end (the count of the crank's angle is cheap; the period estimate of other scenes
+    refreshes every 2 s)."""
+    session = InteractiveSession("drill")
+    try:
+        scene = session.world.scene
+        assert isinstance(scene, DrillScene)
+        hub = scene.center - scene.params.handle_offset * scene.axis
+        q = session.guide.drag_orientation.copy()
+        rel = session.world.robot.read().position - hub
+        a0 = math.atan2(float(rel @ scene.e2), float(rel @ scene.e1))
+        counted_at = None
+        for k in range(int(4.0 / DT)):
+            t = k * DT
+            a = a0 + 2.0 * math.pi * min(t, 3.05) / 3.0  # one turn and a little, then still
+            p = hub + 0.13 * (math.cos(a) * scene.e1 + math.sin(a) * scene.e2)
+            if k % 16 == 0:
+                session.drag(p - 0.03 * scene.axis, q)
+            assert session.step()
+            if counted_at is None and session.n_cycles >= 1:
+                counted_at = session.time
+        assert counted_at is not None
+        assert counted_at < 3.0 + 0.4, counted_at
+    finally:
+        session.close()

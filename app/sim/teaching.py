@@ -52,6 +52,9 @@ MIN_SAMPLES = 16
 CYCLE_EVERY_S = 2.0
 #: ... over at most this many samples (the recording thinned), so one refresh stays ~10 ms.
 CYCLE_SAMPLES = 2000
+#: The drill's count of turns (a cheap count of the crank's angle) is refreshed this often
+#: instead, so the turn just made shows at once.
+TURNS_EVERY_S = 0.25
 #: The hand counts as following when it is this close to its target (m).
 FOLLOW_TOLERANCE = 0.02
 #: A joint this close to a limit (rad) is "at its limit".
@@ -447,7 +450,8 @@ class InteractiveSession:
             if isinstance(self.guide, CrankGuide):
                 self._crank.append(self.guide.angle)
         if self.world.time >= self._next_cycles:
-            self._next_cycles = self.world.time + CYCLE_EVERY_S
+            every = TURNS_EVERY_S if self._crank else CYCLE_EVERY_S
+            self._next_cycles = self.world.time + every
             self.update_cycles()
         return True
 
